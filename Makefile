@@ -1,0 +1,55 @@
+# Two commands do all set-up on a fresh machine: `make run` and `make test`.
+# Where ROS 2 Jazzy is sourced (ROS_DISTRO=jazzy) it is used as it is; with no ROS
+# sourced, a virtual environment .venv/ gets pinned wheels from requirements.txt.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -e -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV := .venv
+PKG := quad_attitude_sim
+PARAMS ?= install/$(PKG)/share/$(PKG)/config/params.yaml
+
+ifeq ($(ROS_DISTRO),)
+  ENV_READY := $(VENV)/.installed
+  ACTIVATE := source $(VENV)/bin/activate &&
+else ifeq ($(ROS_DISTRO),jazzy)
+  ENV_READY :=
+  ACTIVATE :=
+else
+  $(error quad_attitude_sim targets ROS 2 Jazzy, but ROS_DISTRO=$(ROS_DISTRO) is sourced: \
+use a shell with Jazzy sourced, or with no ROS sourced to use the wheels set-up)
+endif
+
+# Sourcing install/setup.bash is what makes the package's own installed files visible.
+SOURCED := $(ACTIVATE) source install/setup.bash &&
+
+.PHONY: help run test build clean
+
+help:
+	@echo 'make run    build, then run the attitude_sim node with config/params.yaml'
+	@echo 'make test   build, then run the whole test suite (colcon test)'
+
+$(VENV)/.installed: requirements.txt
+	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
+sys.exit(0 if (3, 10) <= v <= (3, 13) else "ROS 2 Jazzy wheels need CPython 3.10 to 3.13, " \
+"found %d.%d: set PYTHON=python3.X" % v)'
+	$(PYTHON) -m venv $(VENV)
+	touch $(VENV)/COLCON_IGNORE
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+build: $(ENV_READY)
+	$(ACTIVATE) colcon build --packages-select $(PKG) --event-handlers console_cohesion-
+
+run: build
+	$(SOURCED) exec install/$(PKG)/lib/$(PKG)/attitude_sim --ros-args --params-file $(PARAMS)
+
+test: build
+	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
+		--pytest-args -p no:cacheprovider
+	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,10 @@
+# attitude_sim parameters: the reference study's values (SI units).
+attitude_sim:
+  ros__parameters:
+    inertia: [0.002, 0.002, 0.004]            # kg m^2, principal [J_x, J_y, J_z]
+    max_torque: [0.1, 0.1, 0.1]               # N m, per-axis saturation of torque_cmd
+    max_angular_velocity: [30.0, 30.0, 30.0]  # rad/s, per-axis clamp after each step
+    step_size: 0.0125                         # s, RK4 step (read-only)
+    initial_angular_velocity: [0.0, 0.0, 0.0]  # rad/s at start
+    command_timeout: 0.5                      # s of simulated time; 0.0 = never expire
+    frame_id: base_link                       # body frame of all messages

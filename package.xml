@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>quad_attitude_sim</name>
+  <version>0.1.0</version>
+  <description>
+    Quadrotor attitude dynamics simulator: Euler's rotational equations integrated with
+    classical RK4, as a ROS 2 node driven by torque commands, with the reference study's
+    convergence, stability, control-authority, sensitivity and disturbance studies.
+  </description>
+  <maintainer email="maintainers@quad-attitude-sim.example.com">quad_attitude_sim maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

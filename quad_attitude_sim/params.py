@@ -1,0 +1,194 @@
+"""The simulator's parameters: names, defaults, units and rules, in one place.
+
+The node declares its ROS parameters from ``PARAMETERS``; the node, the study
+tool and the scenario node validate through :func:`validate`. Nothing here
+imports rclpy.
+"""
+
+from dataclasses import dataclass, fields
+import math
+from numbers import Real
+
+__all__ = ['PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams', 'validate']
+
+# Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
+# rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
+# is never refused for its last bit.
+_TRIANGLE_SLACK = 1e-12
+
+MAX_STEP_SIZE = 0.1
+
+
+class ParameterError(ValueError):
+    """A parameter value breaks a rule; the message names parameter, value and rule."""
+
+    def __init__(self, name, value, rule):
+        self.name = name
+        self.value = value
+        self.rule = rule
+        super().__init__(f"parameter '{name}' = {value!r} is invalid: {rule}")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One ROS parameter: its default, its description (with units) and its range."""
+
+    name: str
+    default: object
+    description: str
+    read_only: bool = False
+    # (from, to) for the descriptor's floating_point_range; the rule in
+    # validate() is the authority, the range is what `ros2 param describe` shows.
+    range: tuple = None
+
+
+PARAMETERS = (
+    ParameterSpec(
+        'inertia', [0.002, 0.002, 0.004],
+        'Principal moments of inertia [J_x, J_y, J_z] in kg m^2; each finite and > 0, and '
+        'J_x + J_y >= J_z (and its permutations), as for any rigid body.'),
+    ParameterSpec(
+        'max_torque', [0.1, 0.1, 0.1],
+        'Per-axis control torque limit in N m; torque_cmd is saturated to +-max_torque. '
+        'Each finite and >= 0.'),
+    ParameterSpec(
+        'max_angular_velocity', [30.0, 30.0, 30.0],
+        'Per-axis rate clamp in rad/s, applied after every step. Each finite and > 0.'),
+    ParameterSpec(
+        'step_size', 0.0125,
+        'RK4 step h in s; one step per timer tick, simulated time advances by exactly h. '
+        'Finite, > 0 and <= 0.1. Read-only.',
+        read_only=True, range=(0.0, MAX_STEP_SIZE)),
+    ParameterSpec(
+        'initial_angular_velocity', [0.0, 0.0, 0.0],
+        'Body-frame angular velocity at start, in rad/s. Each finite.'),
+    ParameterSpec(
+        'command_timeout', 0.5,
+        'Simulated seconds after the last torque_cmd at which the torque returns to zero; '
+        '0.0 means commands never expire. Finite and >= 0.'),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'Body frame id stamped on published messages; incoming messages must carry it or '
+        'an empty frame_id. Non-empty.'),
+)
+
+_SPECS = {spec.name: spec for spec in PARAMETERS}
+
+
+def _is_number(value):
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def _vector3(name, value, rule, check, unit):
+    """Return value as a tuple of 3 floats, or raise naming the rule."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ParameterError(name, value, f'must be a list of 3 numbers ({unit})')
+    if len(value) != 3:
+        raise ParameterError(
+            name, list(value), f'must have exactly 3 elements [x, y, z], got {len(value)}')
+    if not all(_is_number(v) for v in value):
+        raise ParameterError(name, list(value), f'must be a list of 3 numbers ({unit})')
+    result = tuple(float(v) for v in value)
+    if not all(check(v) for v in result):
+        raise ParameterError(name, list(value), f'each element must be {rule} ({unit})')
+    return result
+
+
+def _scalar(name, value, rule, check, unit):
+    if not _is_number(value):
+        raise ParameterError(name, value, f'must be a number ({unit})')
+    result = float(value)
+    if not check(result):
+        raise ParameterError(name, value, f'must be {rule} ({unit})')
+    return result
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """A validated, immutable parameter set. Build it with :func:`validate`."""
+
+    inertia: tuple
+    max_torque: tuple
+    max_angular_velocity: tuple
+    step_size: float
+    initial_angular_velocity: tuple
+    command_timeout: float
+    frame_id: str
+
+    @property
+    def step_ns(self):
+        """The step in integer nanoseconds, the unit of simulated time."""
+        return round(self.step_size * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate(merged)
+
+
+def _check_inertia(value):
+    jx, jy, jz = _vector3('inertia', value, 'finite and > 0',
+                          lambda v: math.isfinite(v) and v > 0, 'kg m^2')
+    for a, b, c, label in ((jx, jy, jz, 'J_x + J_y >= J_z'),
+                           (jy, jz, jx, 'J_y + J_z >= J_x'),
+                           (jz, jx, jy, 'J_z + J_x >= J_y')):
+        if a + b < c * (1.0 - _TRIANGLE_SLACK):
+            raise ParameterError(
+                'inertia', list(value),
+                f'violates the triangle inequality of a rigid body: {label} '
+                f'({a!r} + {b!r} < {c!r})')
+    return (jx, jy, jz)
+
+
+def _check_step_size(value):
+    return _scalar('step_size', value, f'finite, > 0 and <= {MAX_STEP_SIZE}',
+                   lambda v: math.isfinite(v) and 0.0 < v <= MAX_STEP_SIZE, 's')
+
+
+def _check_frame_id(value):
+    if not isinstance(value, str) or not value.strip():
+        raise ParameterError('frame_id', value, 'must be a non-empty string')
+    return value
+
+
+_CHECKS = {
+    'inertia': _check_inertia,
+    'max_torque': lambda v: _vector3(
+        'max_torque', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0, 'N m'),
+    'max_angular_velocity': lambda v: _vector3(
+        'max_angular_velocity', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        'rad/s'),
+    'step_size': _check_step_size,
+    'initial_angular_velocity': lambda v: _vector3(
+        'initial_angular_velocity', v, 'finite', math.isfinite, 'rad/s'),
+    'command_timeout': lambda v: _scalar(
+        'command_timeout', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0, 's'),
+    'frame_id': _check_frame_id,
+}
+
+
+def validate(values):
+    """Validate a mapping of parameter values and return a :class:`SimParams`.
+
+    Missing names take their defaults; an unknown name is an error. The first
+    broken rule raises :class:`ParameterError`; nothing is returned half-built.
+    """
+    unknown = sorted(set(values) - set(_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_SPECS)}')
+    checked = {}
+    for spec in PARAMETERS:
+        checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
+    return SimParams(**checked)
+
+
+def defaults():
+    """Return the validated default parameter set (the study's values)."""
+    return validate({})

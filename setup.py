@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'quad_attitude_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='quad_attitude_sim maintainers',
+    maintainer_email='maintainers@quad-attitude-sim.example.com',
+    description='Quadrotor attitude dynamics (Euler equations, RK4) as a ROS 2 node',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'attitude_sim = quad_attitude_sim.attitude_sim:main',
+        ],
+    },
+)
