@@ -1,4 +1,5 @@
-"""The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
+"""
+The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 
 Callbacks only check and store inputs; the step timer advances the simulator
 by exactly one step and publishes every topic from that one step result. No
@@ -50,6 +51,11 @@ def _vector(v):
     return (v.x, v.y, v.z)
 
 
+def _show(value):
+    # Array parameters arrive as array('d', ...); print them as YAML would show them.
+    return value if isinstance(value, (str, bool, int, float)) else list(value)
+
+
 def _finite(values):
     return all(math.isfinite(x) for x in values)
 
@@ -59,7 +65,11 @@ class AttitudeSim(Node):
 
     def __init__(self, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
-        self._params = self._declare_parameters()
+        try:
+            self._params = self._declare_parameters()
+        except StartupError:
+            self.destroy_node()
+            raise
         self.simulator = Simulator(self._params)
         # Rejected messages by kind: '<topic>.non_finite' and '<topic>.frame_id'.
         self.rejected = {f'{topic}.{why}': 0 for topic in ('torque_cmd', 'disturbance')
@@ -101,7 +111,9 @@ class AttitudeSim(Node):
                     f"parameter '{spec.name}' must be a {kind}"
                     f"{' (write 1.0, not 1)' if 'double' in kind else ''}: {error}") from None
             except (InvalidParameterValueException, ParameterException) as error:
-                raise StartupError(f"parameter '{spec.name}': {error}") from None
+                raise StartupError(
+                    f"parameter '{spec.name}' is invalid: {error}. Rule: {spec.description}"
+                ) from None
         try:
             return sim_params.validate(values)
         except sim_params.ParameterError as error:
@@ -121,7 +133,7 @@ class AttitudeSim(Node):
         self._params = self._pending
         self.simulator.params = self._params
         self.get_logger().info(
-            'parameters changed: ' + ', '.join(f'{p.name}={p.value!r}' for p in parameters))
+            'parameters changed: ' + ', '.join(f'{p.name}={_show(p.value)}' for p in parameters))
 
     # Inputs ---------------------------------------------------------------
 

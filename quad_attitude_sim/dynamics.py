@@ -1,4 +1,5 @@
-"""Euler's rotational equations and classical RK4 for a rigid body, free of ROS.
+"""
+Euler's rotational equations and classical RK4 for a rigid body, free of ROS.
 
 Units: angular velocity ``omega`` in rad/s (body frame, x forward, y left, z up),
 principal inertia ``inertia`` in kg m^2, torque in N m, time in s, energy in J,
@@ -46,7 +47,8 @@ def _rhs(wx, wy, wz, jx, jy, jz, tx, ty, tz):
 
 
 def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h):
-    """Advance one classical RK4 step, the study's equations (5)-(9).
+    """
+    Advance one classical RK4 step, the study's equations (5)-(9).
 
     torque_start, torque_mid and torque_end are the torques (3 values each) at
     t, t + h/2 and t + h; a zero-order hold passes the same triple three times.
@@ -94,7 +96,8 @@ def angular_acceleration(omega, inertia, torque):
 
 
 def rk4_step(omega, inertia, torque, h):
-    """Advance omega (rad/s) by one RK4 step of h seconds, torque (N m) held over the step.
+    """
+    Advance omega (rad/s) by one RK4 step of h seconds, torque (N m) held over the step.
 
     This is the zero-order-hold model the node uses: the torque is constant
     for the whole step.
@@ -107,7 +110,8 @@ def rk4_step(omega, inertia, torque, h):
 
 
 def rk4_step_timed(omega, inertia, torque_of_t, t, h):
-    """Advance omega (rad/s) from time t by one RK4 step of h seconds.
+    """
+    Advance omega (rad/s) from time t by one RK4 step of h seconds.
 
     torque_of_t(t) gives the torque in N m at time t (s); it is evaluated at the
     RK4 stage times t, t + h/2 and t + h, as the study's offline runs do.
@@ -129,7 +133,8 @@ def _clip(value, limit):
 
 
 def clamp(vector, limit):
-    """Clamp each axis of vector to [-limit_i, +limit_i].
+    """
+    Clamp each axis of vector to [-limit_i, +limit_i].
 
     Used for torque saturation (limit = max_torque, N m) and for the rate clamp
     applied after each step (limit = max_angular_velocity, rad/s). limit is 3
@@ -167,7 +172,8 @@ def angular_momentum(omega, inertia):
 
 def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.0,
              record=True):
-    """Integrate a body or a batch for a number of RK4 steps and return the trajectory.
+    """
+    Integrate a body or a batch for a number of RK4 steps and return the trajectory.
 
     omega0: initial rad/s, (3,) or (N, 3). inertia: kg m^2, (3,) or (N, 3).
     torque: N m, either constant ((3,) or (N, 3), zero-order hold) or a callable
@@ -191,7 +197,8 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     probe = np.asarray(torque(t0) if timed else torque, dtype=float)
     shape = np.broadcast_shapes(omega0.shape, inertia.shape, probe.shape)
     if shape[-1:] != (3,) or len(shape) > 2:
-        raise ValueError(f'omega0, inertia and torque must broadcast to (3,) or (N, 3), got {shape}')
+        raise ValueError(
+            f'omega0, inertia and torque must broadcast to (3,) or (N, 3), got {shape}')
     steps = int(steps)
     if steps < 0:
         raise ValueError(f'steps must be >= 0, got {steps}')

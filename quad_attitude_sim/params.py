@@ -1,4 +1,5 @@
-"""The simulator's parameters: names, defaults, units and rules, in one place.
+"""
+The simulator's parameters: names, defaults, units and rules, in one place.
 
 The node declares its ROS parameters from ``PARAMETERS``; the node, the study
 tool and the scenario node validate through :func:`validate`. Nothing here
@@ -117,7 +118,7 @@ class SimParams:
 
     @property
     def step_ns(self):
-        """The step in integer nanoseconds, the unit of simulated time."""
+        """Return the step in integer nanoseconds, the unit of simulated time."""
         return round(self.step_size * 1e9)
 
     def as_dict(self):
@@ -174,7 +175,8 @@ _CHECKS = {
 
 
 def validate(values):
-    """Validate a mapping of parameter values and return a :class:`SimParams`.
+    """
+    Validate a mapping of parameter values and return a :class:`SimParams`.
 
     Missing names take their defaults; an unknown name is an error. The first
     broken rule raises :class:`ParameterError`; nothing is returned half-built.

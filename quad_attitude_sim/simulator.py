@@ -1,4 +1,5 @@
-"""The stateful stepper that a node or a script drives, free of ROS.
+"""
+The stateful stepper that a node or a script drives, free of ROS.
 
 It holds the angular velocity, the held torque command and disturbance, the
 step count and the simulated time (an integer count of nanoseconds). Each
@@ -40,7 +41,7 @@ class Simulator:
 
     @property
     def params(self):
-        """The validated parameter set in use (a :class:`~.params.SimParams`)."""
+        """Return the validated parameter set in use (a :class:`~.params.SimParams`)."""
         return self._params
 
     @params.setter
@@ -67,7 +68,7 @@ class Simulator:
         self.disturbance = tuple(float(v) for v in torque)
 
     def command_age_ns(self):
-        """Simulated ns since the held command arrived, or None when none is held."""
+        """Return simulated ns since the held command arrived, or None when none is held."""
         if self.command_time_ns is None:
             return None
         return self.time_ns - self.command_time_ns

@@ -1,0 +1,104 @@
+"""The stateful stepper: zero-order hold, saturation, clamp, timeout, integer time."""
+
+from quad_attitude_sim import dynamics, params
+from quad_attitude_sim.simulator import Simulator
+
+J = (0.002, 0.002, 0.004)
+
+
+def make(**changes):
+    return Simulator(params.defaults().with_changes(**changes))
+
+
+def test_each_step_is_one_zero_order_hold_rk4_step_of_the_core():
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0)
+    sim.command_torque((0.05, -0.02, 0.01))
+    omega = (1.0, -2.0, 0.5)
+    for k in range(1, 41):
+        result = sim.step()
+        omega = dynamics.clamp(dynamics.rk4_step(omega, J, (0.05, -0.02, 0.01), 0.0125),
+                               (30.0, 30.0, 30.0))
+        assert result.angular_velocity == omega
+        assert result.step == k
+        assert result.time_ns == k * 12_500_000
+        assert result.kinetic_energy == dynamics.kinetic_energy(omega, J)
+        assert result.angular_acceleration == dynamics.angular_acceleration(
+            omega, J, (0.05, -0.02, 0.01))
+
+
+def test_command_is_saturated_per_axis_and_disturbance_added_after():
+    sim = make(command_timeout=0.0)
+    sim.command_torque((0.5, -0.5, 0.02))
+    sim.apply_disturbance((0.3, 0.0, 0.0))
+    result = sim.step()
+    assert result.applied_torque == (0.1, -0.1, 0.02)
+    assert result.saturated
+    assert result.disturbance_torque == (0.3, 0.0, 0.0)
+    assert result.angular_velocity == dynamics.rk4_step((0.0, 0.0, 0.0), J, (0.4, -0.1, 0.02),
+                                                        0.0125)
+
+
+def test_rate_clamp_acts_after_the_step():
+    sim = make(command_timeout=0.0, max_angular_velocity=[1.0, 30.0, 30.0])
+    sim.command_torque((0.1, 0.0, 0.0))
+    results = [sim.step() for _ in range(10)]
+    # 0.1 N m on 0.002 kg m^2 is 50 rad/s^2: 0.625 rad/s per step, clamped at 1 rad/s.
+    assert [r.angular_velocity[0] for r in results[:3]] == [0.625, 1.0, 1.0]
+    assert not results[0].clamped and results[1].clamped
+
+
+def test_command_expires_after_command_timeout_of_simulated_time():
+    sim = make(command_timeout=0.1)  # 8 steps of 12.5 ms
+    sim.command_torque((0.01, 0.0, 0.0))
+    results = [sim.step() for _ in range(12)]
+    assert [r.applied_torque[0] for r in results] == [0.01] * 8 + [0.0] * 4
+    assert [r.command_expired for r in results] == [False] * 8 + [True] + [False] * 3
+    assert sim.command_age_ns() is None
+
+
+def test_zero_timeout_never_expires():
+    sim = make(command_timeout=0.0)
+    sim.command_torque((0.01, 0.0, 0.0))
+    assert all(sim.step().applied_torque == (0.01, 0.0, 0.0) for _ in range(400))
+
+
+def test_new_parameters_apply_at_the_next_step_and_keep_the_state():
+    sim = make(command_timeout=0.0)
+    sim.command_torque((0.1, 0.0, 0.0))
+    first = sim.step()
+    sim.params = sim.params.with_changes(max_torque=[0.05, 0.1, 0.1])
+    assert sim.angular_velocity == first.angular_velocity
+    second = sim.step()
+    assert second.applied_torque == (0.05, 0.0, 0.0)
+
+
+def test_reset_restores_initial_state_and_clears_inputs():
+    sim = make(initial_angular_velocity=[0.0, 0.0, 1.0])
+    sim.command_torque((0.1, 0.1, 0.1))
+    sim.apply_disturbance((0.1, 0.0, 0.0))
+    for _ in range(5):
+        sim.step()
+    sim.reset()
+    assert sim.angular_velocity == (0.0, 0.0, 1.0)
+    assert (sim.step_count, sim.time_ns, sim.command, sim.disturbance) == (
+        0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_simulated_time_is_exact_integer_nanoseconds():
+    sim = make(command_timeout=0.0)
+    for _ in range(80_000):
+        result = sim.step()
+    assert result.time_ns == 1000 * 10**9  # 80,000 x 12.5 ms, no float accumulation
+    assert isinstance(result.time_ns, int)
+
+
+def test_same_inputs_give_the_same_bits():
+    def run():
+        sim = make(initial_angular_velocity=[1.0, -2.0, 0.5])
+        out = []
+        for k in range(200):
+            if k % 7 == 0:
+                sim.command_torque((0.03 * (k % 3), -0.02, 0.01))
+            out.append(sim.step().angular_velocity)
+        return out
+    assert run() == run()
