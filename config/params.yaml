@@ -7,4 +7,9 @@ attitude_sim:
     step_size: 0.0125                         # s, RK4 step (read-only)
     initial_angular_velocity: [0.0, 0.0, 0.0]  # rad/s at start
     command_timeout: 0.5                      # s of simulated time; 0.0 = never expire
+    initial_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion [x, y, z, w], normalised on use
+    real_time_factor: 1.0                     # simulated s per wall s; 0.0 = as fast as possible
+    publish_clock: false                      # publish /clock from zero (read-only)
+    lockstep: false                           # one step per torque_cmd, no timer (read-only)
+    publish_decimation: 1                     # publish every n-th step
     frame_id: base_link                       # body frame of all messages

@@ -1,24 +1,32 @@
 """
 The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 
-Callbacks only check and store inputs; the step timer advances the simulator
-by exactly one step and publishes every topic from that one step result. No
+Callbacks only check and store inputs; stepping advances the simulator by
+whole steps and publishes every topic of a step from that one step result. No
 physics is computed here.
 """
 
 import math
 import sys
+import time
 
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import SetBool, Trigger
 
 from . import params as sim_params
 from .simulator import Simulator
@@ -31,8 +39,22 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.K
 
 # Seconds between repeats of the same rejection warning.
 WARN_THROTTLE_S = 1.0
-# Wall seconds between status lines.
+# Wall seconds between status lines and between diagnostics.
 STATUS_PERIOD_S = 1.0
+DIAGNOSTICS_PERIOD_S = 1.0
+# Free run: wall time spent stepping before yielding to the executor, so that
+# subscriptions and services are served at least this often.
+FREE_RUN_SLICE_NS = 1_000_000
+# Paced run: steps a late tick may take to catch up with wall time; beyond that the
+# simulation re-anchors and falls behind real time (reported in diagnostics).
+MAX_CATCH_UP_STEPS = 16
+# Achieved real-time factor below this fraction of the target counts as behind.
+BEHIND_FRACTION = 0.9
+
+_STEADY = ClockType.STEADY_TIME
+_NS = 1_000_000_000
+_REJECTION_KINDS = tuple(f'{topic}.{why}' for topic in ('torque_cmd', 'disturbance')
+                         for why in ('non_finite', 'frame_id'))
 
 
 class StartupError(Exception):
@@ -41,10 +63,26 @@ class StartupError(Exception):
 
 def _descriptor(spec):
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.range is not None:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=spec.range[0], to_value=spec.range[1], step=0.0)]
+    if spec.bounds is not None:
+        low, high = spec.bounds
+        if isinstance(spec.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
     return descriptor
+
+
+def _type_name(default):
+    if isinstance(default, bool):
+        return 'bool (true or false)'
+    if isinstance(default, float):
+        return 'double (write 1.0, not 1)'
+    if isinstance(default, int):
+        return 'integer'
+    if isinstance(default, list):
+        return f'list of {len(default)} doubles (write 1.0, not 1)'
+    return 'string'
 
 
 def _vector(v):
@@ -60,8 +98,20 @@ def _finite(values):
     return all(math.isfinite(x) for x in values)
 
 
+class Counters:
+    """What the simulator did since start, for diagnostics; plain integers."""
+
+    def __init__(self):
+        self.saturated_steps = 0
+        self.clamped_steps = 0
+        self.timer_overruns = 0
+        self.catch_up_limit_hits = 0
+        self.diverged_at = None      # (step, simulated s) when the state first went bad
+        self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
+
+
 class AttitudeSim(Node):
-    """Simulate a rigid body's attitude rates from torque commands over ROS topics."""
+    """Simulate a rigid body's attitude from torque commands over ROS topics."""
 
     def __init__(self, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
@@ -70,30 +120,40 @@ class AttitudeSim(Node):
         except StartupError:
             self.destroy_node()
             raise
-        self.simulator = Simulator(self._params)
-        # Rejected messages by kind: '<topic>.non_finite' and '<topic>.frame_id'.
-        self.rejected = {f'{topic}.{why}': 0 for topic in ('torque_cmd', 'disturbance')
-                         for why in ('non_finite', 'frame_id')}
+        p = self._params
+        self.simulator = Simulator(p)
+        self.counters = Counters()
+        self.paused = False
+        self._last = None
+        self._last_stamp_ns = None
         self._force_warned = False
-        self._anchor_ns = self.get_clock().now().nanoseconds
+        self._divergence_logged = False
+        self._steady = Clock(clock_type=_STEADY)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
-        self._omega_pub = self.create_publisher(Vector3Stamped, 'angular_velocity', QOS)
-        self._energy_pub = self.create_publisher(Float64, 'kinetic_energy', QOS)
+        self._header = Header(frame_id=p.frame_id)
+        self._outputs = self._make_outputs()
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', QOS) \
+            if p.publish_clock else None
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self.create_subscription(Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS)
         self.create_subscription(WrenchStamped, 'disturbance', self._on_disturbance, QOS)
-        self._omega_msg = Vector3Stamped()
-        self._energy_msg = Float64()
-        self._last = None
-        self._step_timer = self.create_timer(self._params.step_size, self._on_step_timer)
-        self.create_timer(STATUS_PERIOD_S, self._log_status,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+
+        self._anchor_time()
+        self._step_timer = None
+        self._schedule()
+        self._mark_diagnostics()
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(STATUS_PERIOD_S, self._log_status, clock=self._steady)
+        mode = 'lockstep' if p.lockstep else (
+            'free run' if p.real_time_factor == 0.0 else f'real-time factor {p.real_time_factor}')
         self.get_logger().info(
-            f'stepping RK4 every {self._params.step_size} s; inertia {list(self._params.inertia)} '
-            f'kg m^2, max_torque {list(self._params.max_torque)} N m, max_angular_velocity '
-            f'{list(self._params.max_angular_velocity)} rad/s')
+            f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
+            f'{list(p.max_torque)} N m, max_angular_velocity {list(p.max_angular_velocity)} rad/s')
 
     # Parameters -----------------------------------------------------------
 
@@ -104,12 +164,9 @@ class AttitudeSim(Node):
                 values[spec.name] = self.declare_parameter(
                     spec.name, spec.default, _descriptor(spec)).value
             except InvalidParameterTypeException as error:
-                kind = 'double' if isinstance(spec.default, float) else (
-                    'list of 3 doubles' if isinstance(spec.default, list) else
-                    type(spec.default).__name__)
                 raise StartupError(
-                    f"parameter '{spec.name}' must be a {kind}"
-                    f"{' (write 1.0, not 1)' if 'double' in kind else ''}: {error}") from None
+                    f"parameter '{spec.name}' must be a {_type_name(spec.default)}: {error}"
+                ) from None
             except (InvalidParameterValueException, ParameterException) as error:
                 raise StartupError(
                     f"parameter '{spec.name}' is invalid: {error}. Rule: {spec.description}"
@@ -121,19 +178,96 @@ class AttitudeSim(Node):
 
     def _on_set_parameters(self, parameters):
         # Validate the whole set as it would be after the change; refuse it all or none.
+        ours = {p.name: p.value for p in parameters if p.name != 'use_sim_time'}
         try:
-            self._pending = self._params.with_changes(
-                **{p.name: p.value for p in parameters})
+            self._pending = self._params.with_changes(**ours)
         except sim_params.ParameterError as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
     def _post_set_parameters(self, parameters):
         # Called only after the whole set was accepted; the next step uses it.
-        self._params = self._pending
+        old, self._params = self._params, self._pending
         self.simulator.params = self._params
+        self._header.frame_id = self._params.frame_id
+        if self._params.real_time_factor != old.real_time_factor:
+            self._schedule()
         self.get_logger().info(
             'parameters changed: ' + ', '.join(f'{p.name}={_show(p.value)}' for p in parameters))
+
+    # Time and scheduling --------------------------------------------------
+
+    def _anchor_time(self):
+        """Fix the ROS time of simulated time zero (at start and at every reset)."""
+        if self._params.publish_clock:
+            # /clock restarts from zero, as Gazebo's reset does; stamps follow it.
+            self._anchor_ns = 0
+            self._publish_clock(Time())
+        else:
+            now = self.get_clock().now().nanoseconds
+            # Never behind the last stamp, so stamps stay monotonic across a reset.
+            self._anchor_ns = now if self._last_stamp_ns is None else max(
+                now, self._last_stamp_ns)
+
+    def _schedule(self):
+        """Create the step timer for the current mode, rate and pause state."""
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        p = self._params
+        if p.lockstep or self.paused:
+            return
+        period = 0.0 if p.real_time_factor == 0.0 else p.step_size / p.real_time_factor
+        # Pacing counts steps from here: step n is due n periods after this instant.
+        self._pace = (time.monotonic_ns(), self.simulator.step_count)
+        self._last_tick_ns = None
+        # Wall time, never ROS time: with use_sim_time the node must not wait for a
+        # /clock that it publishes itself.
+        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
+
+    def _on_step_timer(self):
+        p = self._params
+        now = time.monotonic_ns()
+        if p.real_time_factor == 0.0:
+            deadline = now + FREE_RUN_SLICE_NS
+            self._advance()
+            while time.monotonic_ns() < deadline:
+                self._advance()
+            return
+        period_ns = p.step_ns / p.real_time_factor
+        if self._last_tick_ns is not None and now - self._last_tick_ns > 2 * period_ns:
+            self.counters.timer_overruns += 1
+        self._last_tick_ns = now
+        start_ns, start_step = self._pace
+        due = start_step + int((now - start_ns) // period_ns)
+        steps = max(1, due - self.simulator.step_count)
+        if steps > MAX_CATCH_UP_STEPS:
+            self.counters.catch_up_limit_hits += 1
+            steps = MAX_CATCH_UP_STEPS
+            self._pace = (now, self.simulator.step_count + steps)
+        for _ in range(steps):
+            self._advance()
+
+    def _advance(self):
+        """Take one step, count what it did, and publish it (every publish_decimation)."""
+        result = self.simulator.step()
+        c = self.counters
+        c.saturated_steps += result.saturated
+        c.clamped_steps += result.clamped
+        if result.command_expired:
+            self.get_logger().warning(
+                f'torque_cmd expired: none for {self._params.command_timeout} s of simulated '
+                'time; torque back to zero')
+        if result.diverged and not self._divergence_logged:
+            self._divergence_logged = True
+            if c.diverged_at is None:
+                c.diverged_at = (result.step, result.time_ns / _NS)
+            self.get_logger().error(
+                f'state went non-finite at step {result.step} (t = {result.time_ns / _NS} s); '
+                'holding the last finite state until ~/reset')
+        if result.step % self._params.publish_decimation == 0:
+            self._publish(result)
+        self._last = result
 
     # Inputs ---------------------------------------------------------------
 
@@ -149,18 +283,26 @@ class AttitudeSim(Node):
                                      f"'{self._params.frame_id}' nor empty")
         else:
             return True
-        key = f'{topic}.{kind}'
-        self.rejected[key] += 1
+        rejected = self.counters.rejected
+        rejected[f'{topic}.{kind}'] += 1
         self.get_logger().warning(
             f'rejected {topic} message: {why}; state and held input unchanged '
-            f'({sum(self.rejected.values())} rejected so far)',
+            f'({sum(rejected.values())} rejected so far)',
             throttle_duration_sec=WARN_THROTTLE_S)
         return False
 
+    @property
+    def rejected(self):
+        """Return rejected message counts by kind ('<topic>.non_finite', '<topic>.frame_id')."""
+        return dict(self.counters.rejected)
+
     def _on_torque_cmd(self, msg):
         torque = _vector(msg.vector)
-        if self._check('torque_cmd', msg, torque):
-            self.simulator.command_torque(torque)
+        if not self._check('torque_cmd', msg, torque):
+            return
+        self.simulator.command_torque(torque)
+        if self._params.lockstep and not self.paused:
+            self._advance()
 
     def _on_disturbance(self, msg):
         torque = _vector(msg.wrench.torque)
@@ -173,27 +315,138 @@ class AttitudeSim(Node):
                 'disturbance force ignored: attitude only, the torque is applied')
         self.simulator.apply_disturbance(torque)
 
-    # Stepping and output --------------------------------------------------
+    # Services -------------------------------------------------------------
 
-    def _on_step_timer(self):
-        result = self.simulator.step()
-        if result.command_expired:
-            self.get_logger().warning(
-                f'torque_cmd expired: none for {self._params.command_timeout} s of simulated '
-                'time; torque back to zero')
-        self._publish(result)
+    def _on_reset(self, request, response):
+        self.simulator.reset()
+        self._divergence_logged = False
+        self._anchor_time()
+        self._mark_diagnostics()
+        if self._step_timer is not None:
+            self._schedule()
+        response.success = True
+        response.message = (
+            f'reset to omega {list(self._params.initial_angular_velocity)} rad/s, orientation '
+            f'{list(self.simulator.orientation)}, t = 0')
+        return response
+
+    def _on_pause(self, request, response):
+        if request.data != self.paused:
+            self.paused = request.data
+            self._schedule()
+        response.success = True
+        response.message = f'{"paused" if self.paused else "running"} at t = ' \
+            f'{self.simulator.time_ns / _NS} s'
+        return response
+
+    # Output ---------------------------------------------------------------
+
+    def _make_outputs(self):
+        """Create the publishers and their reusable messages, all sharing one header."""
+        def stamped(msg_type, topic):
+            msg = msg_type()
+            msg.header = self._header
+            return self.create_publisher(msg_type, topic, QOS), msg
+
+        outputs = {
+            'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
+            'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
+            'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
+            'imu': stamped(Imu, 'imu'),
+            'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
+        }
+        imu = outputs['imu'][1]
+        # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
+        # orientation and rate carry zero covariance (exact, from the simulator).
+        imu.linear_acceleration_covariance[0] = -1.0
+        return outputs
+
+    def _publish_clock(self, stamp):
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
 
     def _publish(self, result):
         stamp_ns = self._anchor_ns + result.time_ns
-        header = self._omega_msg.header
-        header.stamp.sec, header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        header.frame_id = self._params.frame_id
-        v = self._omega_msg.vector
-        v.x, v.y, v.z = result.angular_velocity
-        self._omega_pub.publish(self._omega_msg)
-        self._energy_msg.data = result.kinetic_energy
-        self._energy_pub.publish(self._energy_msg)
-        self._last = result
+        stamp = self._header.stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, _NS)
+        self._last_stamp_ns = stamp_ns
+        self._publish_clock(stamp)
+        out = self._outputs
+        for topic, vector in (('angular_velocity', result.angular_velocity),
+                              ('angular_acceleration', result.angular_acceleration),
+                              ('applied_torque', result.applied_torque)):
+            pub, msg = out[topic]
+            v = msg.vector
+            v.x, v.y, v.z = vector
+            pub.publish(msg)
+        pub, imu = out['imu']
+        o = imu.orientation
+        o.x, o.y, o.z, o.w = result.orientation
+        w = imu.angular_velocity
+        w.x, w.y, w.z = result.angular_velocity
+        pub.publish(imu)
+        pub, energy = out['kinetic_energy']
+        energy.data = result.kinetic_energy
+        pub.publish(energy)
+
+    def _mark_diagnostics(self):
+        # What the next diagnostics period is measured from.
+        c = self.counters
+        self._diagnostics_mark = (time.monotonic_ns(), self.simulator.time_ns,
+                                  c.saturated_steps, c.clamped_steps)
+
+    def _publish_diagnostics(self):
+        now = time.monotonic_ns()
+        mark_ns, mark_sim_ns, mark_saturated, mark_clamped = self._diagnostics_mark
+        sim_ns = self.simulator.time_ns
+        p, c = self._params, self.counters
+        self._mark_diagnostics()
+        achieved = (sim_ns - mark_sim_ns) / _NS / max((now - mark_ns) / _NS, 1e-9)
+        paced = not (p.lockstep or self.paused or p.real_time_factor == 0.0)
+        behind = paced and achieved < BEHIND_FRACTION * p.real_time_factor
+        saturating = c.saturated_steps > mark_saturated
+        clamping = c.clamped_steps > mark_clamped
+
+        if c.diverged_at is not None:
+            level = DiagnosticStatus.ERROR
+            step, t = c.diverged_at
+            message = (f'state went non-finite at step {step} (t = {t} s)' +
+                       ('; holding the last finite state' if self.simulator.diverged
+                        else '; reset since'))
+        elif saturating or clamping or behind:
+            level = DiagnosticStatus.WARN
+            message = ', '.join(m for m, on in (('saturating torque', saturating),
+                                                ('clamping rates', clamping),
+                                                ('behind real time', behind)) if on)
+        else:
+            level = DiagnosticStatus.OK
+            message = 'paused' if self.paused else 'running'
+        drift = self.simulator.last_drift
+        age = self.simulator.command_age_ns()
+        values = {
+            'steps': self.simulator.step_count,
+            'simulated time (s)': sim_ns / _NS,
+            'real-time factor (achieved)': f'{achieved:.4g}',
+            'real-time factor (target)': ('lockstep' if p.lockstep else
+                                          'free run' if p.real_time_factor == 0.0 else
+                                          p.real_time_factor),
+            'paused': self.paused,
+            'timer overruns': c.timer_overruns,
+            'catch-up limit hits': c.catch_up_limit_hits,
+            'saturated steps': c.saturated_steps,
+            'clamped steps': c.clamped_steps,
+            **{f'rejected {kind}': n for kind, n in c.rejected.items()},
+            'command age (s)': 'none held' if age is None else age / _NS,
+            'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
+            'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
+        }
+        status = DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}: simulation',
+            message=message, hardware_id=p.frame_id,
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
 
     def _log_status(self):
         r = self._last
@@ -201,8 +454,8 @@ class AttitudeSim(Node):
             return
         wx, wy, wz = r.angular_velocity
         self.get_logger().info(
-            f't = {r.time_ns / 1e9:.3f} s  omega = [{wx:+.4f}, {wy:+.4f}, {wz:+.4f}] rad/s  '
-            f'KE = {r.kinetic_energy:.6g} J')
+            f't = {r.time_ns / _NS:.3f} s  omega = [{wx:+.4f}, {wy:+.4f}, {wz:+.4f}] rad/s  '
+            f'KE = {r.kinetic_energy:.6g} J' + ('  (paused)' if self.paused else ''))
 
 
 def main(args=None):
@@ -221,6 +474,11 @@ def main(args=None):
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # SIGINT/SIGTERM shut the context down while the executor was building its
+        # wait set: rclpy reports that as an error, but it is the requested end.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

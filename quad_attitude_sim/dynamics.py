@@ -29,7 +29,9 @@ __all__ = [
     'clamp',
     'is_finite',
     'kinetic_energy',
+    'normalize_quaternion',
     'rk4_step',
+    'rk4_step_attitude',
     'rk4_step_timed',
     'simulate',
 ]
@@ -46,25 +48,71 @@ def _rhs(wx, wy, wz, jx, jy, jz, tx, ty, tz):
             (tz + (jx - jy) * wx * wy) / jz)
 
 
-def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h):
+def _quaternion_rate(qx, qy, qz, qw, wx, wy, wz):
+    """Return q' = 0.5 q (x) (0, omega) for q = [x, y, z, w], omega in the body frame."""
+    return (0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            -0.5 * (qx * wx + qy * wy + qz * wz))
+
+
+def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None):
     """
     Advance one classical RK4 step, the study's equations (5)-(9).
 
     torque_start, torque_mid and torque_end are the torques (3 values each) at
     t, t + h/2 and t + h; a zero-order hold passes the same triple three times.
+    With a quaternion q = [x, y, z, w], it is advanced in the same step from the
+    same stage values of omega, and (omega, q) is returned; omega's arithmetic
+    is the same either way, so it is bit-identical with or without attitude.
     """
     half = 0.5 * h
     a1x, a1y, a1z = _rhs(wx, wy, wz, jx, jy, jz, *torque_start)
-    a2x, a2y, a2z = _rhs(wx + half * a1x, wy + half * a1y, wz + half * a1z,
-                         jx, jy, jz, *torque_mid)
-    a3x, a3y, a3z = _rhs(wx + half * a2x, wy + half * a2y, wz + half * a2z,
-                         jx, jy, jz, *torque_mid)
-    a4x, a4y, a4z = _rhs(wx + h * a3x, wy + h * a3y, wz + h * a3z,
-                         jx, jy, jz, *torque_end)
+    w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
+    a2x, a2y, a2z = _rhs(w2x, w2y, w2z, jx, jy, jz, *torque_mid)
+    w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
+    a3x, a3y, a3z = _rhs(w3x, w3y, w3z, jx, jy, jz, *torque_mid)
+    w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
+    a4x, a4y, a4z = _rhs(w4x, w4y, w4z, jx, jy, jz, *torque_end)
     sixth = h / 6.0
-    return (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
-            wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
-            wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+             wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+             wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    if q is None:
+        return omega
+    qx, qy, qz, qw = q
+    b1 = _quaternion_rate(qx, qy, qz, qw, wx, wy, wz)
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], w2x, w2y, w2z)
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], w3x, w3y, w3z)
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], w4x, w4y, w4z)
+    return omega, tuple(c + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                        for c, k1, k2, k3, k4 in zip(q, b1, b2, b3, b4))
+
+
+def normalize_quaternion(q):
+    """Return q = [x, y, z, w] scaled to unit length; NaNs if q is zero or not finite."""
+    x, y, z, w = q
+    norm = math.hypot(x, y, z, w)
+    if not 0.0 < norm < math.inf:
+        return (math.nan,) * 4
+    return (x / norm, y / norm, z / norm, w / norm)
+
+
+def rk4_step_attitude(omega, orientation, inertia, torque, h):
+    """
+    Advance omega (rad/s) and the attitude quaternion by one zero-order-hold RK4 step.
+
+    orientation is [x, y, z, w], the body frame's rotation relative to the world
+    frame; it follows q' = 0.5 q (x) (0, omega) in the same RK4 step as omega and
+    is renormalised after it. Returns (omega, orientation); omega is exactly
+    what :func:`rk4_step` gives. One body.
+    """
+    tau = tuple(torque)
+    new_omega, q = _rk4(*omega, *inertia, tau, tau, tau, h, tuple(orientation))
+    return new_omega, normalize_quaternion(q)
 
 
 def _is_batch(*values):

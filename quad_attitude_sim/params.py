@@ -40,7 +40,7 @@ class ParameterSpec:
     read_only: bool = False
     # (from, to) for the descriptor's floating_point_range; the rule in
     # validate() is the authority, the range is what `ros2 param describe` shows.
-    range: tuple = None
+    bounds: tuple = None
 
 
 PARAMETERS = (
@@ -59,7 +59,7 @@ PARAMETERS = (
         'step_size', 0.0125,
         'RK4 step h in s; one step per timer tick, simulated time advances by exactly h. '
         'Finite, > 0 and <= 0.1. Read-only.',
-        read_only=True, range=(0.0, MAX_STEP_SIZE)),
+        read_only=True, bounds=(0.0, MAX_STEP_SIZE)),
     ParameterSpec(
         'initial_angular_velocity', [0.0, 0.0, 0.0],
         'Body-frame angular velocity at start, in rad/s. Each finite.'),
@@ -67,6 +67,29 @@ PARAMETERS = (
         'command_timeout', 0.5,
         'Simulated seconds after the last torque_cmd at which the torque returns to zero; '
         '0.0 means commands never expire. Finite and >= 0.'),
+    ParameterSpec(
+        'initial_orientation', [0.0, 0.0, 0.0, 1.0],
+        'Attitude quaternion [x, y, z, w] at start and after reset (body relative to world); '
+        'finite and non-zero, normalised on use.'),
+    ParameterSpec(
+        'real_time_factor', 1.0,
+        'Simulated seconds per wall second: the step timer period is step_size / '
+        'real_time_factor; 0.0 runs as fast as possible. Finite and >= 0.',
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'publish_clock', False,
+        'Publish rosgraph_msgs/Clock on /clock every step, starting from zero; stamps then '
+        'equal the published clock. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'lockstep', False,
+        'No timer: each accepted torque_cmd advances exactly one step, then the state is '
+        'published. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'publish_decimation', 1,
+        'Publish every n-th step (n >= 1); the simulation still steps every step_size.',
+        bounds=(1, 1_000_000)),
     ParameterSpec(
         'frame_id', 'base_link',
         'Body frame id stamped on published messages; incoming messages must carry it or '
@@ -114,6 +137,11 @@ class SimParams:
     step_size: float
     initial_angular_velocity: tuple
     command_timeout: float
+    initial_orientation: tuple
+    real_time_factor: float
+    publish_clock: bool
+    lockstep: bool
+    publish_decimation: int
     frame_id: str
 
     @property
@@ -152,6 +180,32 @@ def _check_step_size(value):
                    lambda v: math.isfinite(v) and 0.0 < v <= MAX_STEP_SIZE, 's')
 
 
+def _check_orientation(value):
+    name = 'initial_orientation'
+    sequence = hasattr(value, '__len__') and not isinstance(value, (str, bytes))
+    if not sequence or len(value) != 4 or not all(_is_number(v) for v in value):
+        raise ParameterError(name, list(value) if sequence else value,
+                             'must be a quaternion of 4 numbers [x, y, z, w]')
+    result = tuple(float(v) for v in value)
+    if not all(math.isfinite(v) for v in result) or math.hypot(*result) == 0.0:
+        raise ParameterError(name, list(value), 'must be finite and non-zero')
+    return result
+
+
+def _check_bool(name):
+    def check(value):
+        if not isinstance(value, bool):
+            raise ParameterError(name, value, 'must be true or false')
+        return value
+    return check
+
+
+def _check_decimation(value):
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise ParameterError('publish_decimation', value, 'must be an integer >= 1')
+    return value
+
+
 def _check_frame_id(value):
     if not isinstance(value, str) or not value.strip():
         raise ParameterError('frame_id', value, 'must be a non-empty string')
@@ -170,6 +224,13 @@ _CHECKS = {
         'initial_angular_velocity', v, 'finite', math.isfinite, 'rad/s'),
     'command_timeout': lambda v: _scalar(
         'command_timeout', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0, 's'),
+    'initial_orientation': _check_orientation,
+    'real_time_factor': lambda v: _scalar(
+        'real_time_factor', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0,
+        'simulated s per wall s; 0.0 = as fast as possible'),
+    'publish_clock': _check_bool('publish_clock'),
+    'lockstep': _check_bool('lockstep'),
+    'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
 }
 

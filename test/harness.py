@@ -2,11 +2,18 @@
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from quad_attitude_sim.attitude_sim import AttitudeSim, QOS
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from quad_attitude_sim.attitude_sim import QOS
+STEP_NS = 12_500_000
 
 
 def spin_until(executor, predicate, timeout_s=5.0):
@@ -34,14 +41,25 @@ def stamp_ns(msg):
 class Probe:
     """A node that plays the controller: publishes inputs, records the simulator's outputs."""
 
-    def __init__(self, context, namespace, name='probe'):
-        self.node = rclpy.create_node(name, namespace=namespace, context=context)
-        self.omega = []
-        self.energy = []
+    def __init__(self, context, namespace, name='probe', depth=None, **node_kwargs):
+        self.node = rclpy.create_node(name, namespace=namespace, context=context, **node_kwargs)
+        # A deeper subscription queue than the node's keeps every message of a fast run.
+        self._qos = QOS if depth is None else QoSProfile(
+            reliability=QOS.reliability, history=QOS.history, depth=depth)
         self.torque_pub = self.node.create_publisher(Vector3Stamped, 'torque_cmd', QOS)
         self.disturbance_pub = self.node.create_publisher(WrenchStamped, 'disturbance', QOS)
-        self.node.create_subscription(Vector3Stamped, 'angular_velocity', self.omega.append, QOS)
-        self.node.create_subscription(Float64, 'kinetic_energy', self.energy.append, QOS)
+        self.omega = self._record(Vector3Stamped, 'angular_velocity')
+        self.energy = self._record(Float64, 'kinetic_energy')
+        self.acceleration = self._record(Vector3Stamped, 'angular_acceleration')
+        self.applied = self._record(Vector3Stamped, 'applied_torque')
+        self.imu = self._record(Imu, 'imu')
+        self.clock = self._record(Clock, '/clock')
+        self.diagnostics = self._record(DiagnosticArray, '/diagnostics')
+
+    def _record(self, msg_type, topic):
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, self._qos)
+        return received
 
     def connected(self):
         """Return True once both publishers have a subscriber and outputs are arriving."""
@@ -62,3 +80,44 @@ class Probe:
         w.torque.x, w.torque.y, w.torque.z = map(float, torque)
         w.force.x, w.force.y, w.force.z = map(float, force)
         self.disturbance_pub.publish(msg)
+
+
+class Rig:
+    """An attitude_sim node and a probe in one executor, connected before use."""
+
+    def __init__(self, context, namespace, probe_kwargs=None, **overrides):
+        self.sim = AttitudeSim(
+            context=context, namespace=namespace,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.probe = Probe(context, namespace, **(probe_kwargs or {}))
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.sim)
+        self.executor.add_node(self.probe.node)
+        connected = self.probe.connected if not overrides.get('lockstep') else (
+            lambda: self.probe.torque_pub.get_subscription_count() > 0)
+        assert spin_until(self.executor, connected), 'probe never connected'
+
+    def step_of(self, msg):
+        """Return the step index of a published message, from its stamp."""
+        offset = stamp_ns(msg) - self.sim._anchor_ns
+        assert offset % STEP_NS == 0
+        return offset // STEP_NS
+
+    def send_and_wait(self, x, y, z):
+        """Publish a torque and return the step count at which the node took it."""
+        self.probe.send_torque(x, y, z)
+        assert spin_until(self.executor, lambda: self.sim.simulator.command == (x, y, z))
+        return self.sim.simulator.step_count
+
+    def spin_until_step(self, k):
+        assert spin_until(self.executor,
+                          lambda: self.probe.omega and self.step_of(self.probe.omega[-1]) >= k)
+
+    def received(self):
+        """Return {step: omega} of every angular_velocity message received."""
+        return {self.step_of(m): (m.vector.x, m.vector.y, m.vector.z) for m in self.probe.omega}
+
+    def close(self):
+        self.executor.shutdown()
+        self.sim.destroy_node()
+        self.probe.node.destroy_node()

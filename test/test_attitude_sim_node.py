@@ -2,63 +2,14 @@
 
 import math
 
-from harness import Probe, spin_until, stamp_ns
+from harness import spin_until, stamp_ns, STEP_NS
 import pytest
-from rclpy.executors import SingleThreadedExecutor
+from quad_attitude_sim import dynamics, params
+from quad_attitude_sim.attitude_sim import AttitudeSim
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from quad_attitude_sim import dynamics, params
-from quad_attitude_sim.attitude_sim import AttitudeSim
-
 J = (0.002, 0.002, 0.004)
-STEP_NS = 12_500_000
-
-
-class Rig:
-    """attitude_sim and a probe in one executor."""
-
-    def __init__(self, context, namespace, **overrides):
-        self.sim = AttitudeSim(
-            context=context, namespace=namespace,
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.probe = Probe(context, namespace)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.sim)
-        self.executor.add_node(self.probe.node)
-        assert spin_until(self.executor, self.probe.connected), 'probe never connected'
-
-    def step_of(self, msg):
-        offset = stamp_ns(msg) - self.sim._anchor_ns
-        assert offset % STEP_NS == 0
-        return offset // STEP_NS
-
-    def send_and_wait(self, x, y, z):
-        """Publish a torque and return the step count at which the node took it."""
-        self.probe.send_torque(x, y, z)
-        assert spin_until(self.executor, lambda: self.sim.simulator.command == (x, y, z))
-        return self.sim.simulator.step_count
-
-    def spin_until_step(self, k):
-        assert spin_until(self.executor,
-                          lambda: self.probe.omega and self.step_of(self.probe.omega[-1]) >= k)
-
-    def close(self):
-        self.executor.shutdown()
-        self.sim.destroy_node()
-        self.probe.node.destroy_node()
-
-
-@pytest.fixture
-def rig(context, namespace):
-    made = []
-
-    def make(**overrides):
-        made.append(Rig(context, namespace, **overrides))
-        return made[-1]
-    yield make
-    for r in made:
-        r.close()
 
 
 def core_trajectory(omega0, schedule, steps, limit=(30.0, 30.0, 30.0)):
@@ -70,10 +21,6 @@ def core_trajectory(omega0, schedule, steps, limit=(30.0, 30.0, 30.0)):
     return out
 
 
-def received(rig):
-    return {rig.step_of(m): (m.vector.x, m.vector.y, m.vector.z) for m in rig.probe.omega}
-
-
 def test_published_torque_gives_the_core_trajectory_step_for_step(rig):
     r = rig(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0)
     tau = (0.05, -0.02, 0.01)
@@ -81,7 +28,7 @@ def test_published_torque_gives_the_core_trajectory_step_for_step(rig):
     r.spin_until_step(k0 + 30)
     expected = core_trajectory((1.0, -2.0, 0.5),
                                lambda k: tau if k > k0 else (0.0, 0.0, 0.0), k0 + 30)
-    got = received(r)
+    got = r.received()
     assert len(got) >= 30
     for k, omega in got.items():
         assert omega == expected[k], f'step {k}'
@@ -107,7 +54,7 @@ def test_saturation_and_rate_clamp_act(rig):
     r = rig(max_angular_velocity=[2.0, 30.0, 30.0], command_timeout=0.0)
     k0 = r.send_and_wait(1.0, 0.0, 0.0)   # ten times max_torque
     r.spin_until_step(k0 + 8)
-    omega_x = [w[0] for k, w in sorted(received(r).items()) if k > k0]
+    omega_x = [w[0] for k, w in sorted(r.received().items()) if k > k0]
     # Saturated to 0.1 N m: 50 rad/s^2, 0.625 rad/s per step, clamped at 2 rad/s.
     assert omega_x[:5] == [0.625, 1.25, 1.875, 2.0, 2.0]
 
@@ -133,7 +80,7 @@ def test_bad_messages_are_rejected_and_leave_the_trajectory_unchanged(rig):
     r.spin_until_step(k0 + 20)
     expected = core_trajectory((0.0, 0.0, 1.0), lambda k: good if k > k0 else (0.0,) * 3,
                                k0 + 20)
-    for k, omega in received(r).items():
+    for k, omega in r.received().items():
         assert omega == expected[k], f'step {k}'
 
 
@@ -151,7 +98,7 @@ def test_disturbance_is_added_unsaturated_and_its_force_ignored(rig):
     k0 = r.sim.simulator.step_count
     assert r.sim._force_warned
     r.spin_until_step(k0 + 3)
-    got = received(r)
+    got = r.received()
     # 0.5 N m, five times max_torque, acts in full: 250 rad/s^2, 3.125 rad/s per step.
     assert got[k0 + 1][0] - got[k0][0] == pytest.approx(3.125, rel=1e-12)
     r.probe.send_disturbance((0.0, 0.0, 0.0))
@@ -165,7 +112,7 @@ def test_command_times_out_in_simulated_time(rig):
     expected = core_trajectory((0.0,) * 3,
                                lambda k: (0.01, 0.0, 0.0) if k0 < k <= k0 + 8 else (0.0,) * 3,
                                k0 + 12)
-    got = received(r)
+    got = r.received()
     for k in range(k0 + 1, k0 + 13):
         assert got[k] == expected[k], f'step {k}'
     assert got[k0 + 12] == got[k0 + 9]   # coasting: torque back to zero
@@ -188,7 +135,7 @@ def test_runtime_parameter_change_is_applied_or_refused_over_the_parameter_servi
     assert r.sim.simulator.params.max_torque == (0.05, 0.05, 0.05)
     k0 = r.send_and_wait(1.0, 0.0, 0.0)
     r.spin_until_step(k0 + 1)
-    assert received(r)[k0 + 1][0] == pytest.approx(0.05 * 0.0125 / 0.002, rel=1e-12)
+    assert r.received()[k0 + 1][0] == pytest.approx(0.05 * 0.0125 / 0.002, rel=1e-12)
 
     before = r.sim.simulator.params
     [refused] = call(r, client.set_parameters([Parameter('inertia', value=[1.0, 1.0, 3.0])]))

@@ -203,3 +203,46 @@ def test_shape_errors_are_reported():
         dynamics.simulate(np.zeros((2, 3, 3)), STUDY_J, TAU, 0.01, 1)
     with pytest.raises(ValueError, match='steps'):
         dynamics.simulate(OMEGA0, STUDY_J, TAU, 0.01, -1)
+
+
+def test_attitude_step_leaves_omega_bit_identical():
+    rng = np.random.default_rng(3)
+    q = dynamics.normalize_quaternion((0.1, -0.2, 0.3, 0.9))
+    for _ in range(200):
+        omega = tuple(rng.uniform(-30, 30, 3))
+        torque = tuple(rng.uniform(-0.1, 0.1, 3))
+        with_attitude, q = dynamics.rk4_step_attitude(omega, q, STUDY_J, torque, 0.0125)
+        assert with_attitude == dynamics.rk4_step(omega, STUDY_J, torque, 0.0125)
+        assert abs(math.hypot(*q) - 1.0) <= 4 * EPS
+
+
+@pytest.mark.parametrize('axis', [0, 1, 2])
+def test_quaternion_matches_closed_form_rotation_about_one_axis(axis):
+    # Constant omega = Omega e_axis (torque-free about a principal axis, so omega stays
+    # put): q(t) = [sin(Omega t / 2) e_axis, cos(Omega t / 2)]. q' = A q with A skew and
+    # eigenvalues +-i Omega / 2, so RK4 is off by at most theta^5 / 5! per step,
+    # theta = Omega h / 2; renormalising a point within e of the unit sphere moves it
+    # at most 2e, giving |q_n - q(t_n)| <= 2 n theta^5 / 120 (+ rounding). The leading
+    # phase error is n theta^5 / 120, so the error also reaches half the bound.
+    big_omega, h, n = 20.0, 0.0125, 80
+    omega = [0.0, 0.0, 0.0]
+    omega[axis] = big_omega
+    omega = tuple(omega)
+    q = (0.0, 0.0, 0.0, 1.0)
+    for _ in range(n):
+        new_omega, q = dynamics.rk4_step_attitude(omega, q, STUDY_J, (0.0, 0.0, 0.0), h)
+        assert new_omega == omega
+    half_angle = big_omega * n * h / 2
+    exact = [0.0, 0.0, 0.0, math.cos(half_angle)]
+    exact[axis] = math.sin(half_angle)
+    error = math.dist(q, exact)
+    theta = big_omega * h / 2
+    bound = 2 * n * theta ** 5 / 120 + 64 * n * EPS
+    assert 0.25 * bound <= error <= bound
+    assert abs(math.hypot(*q) - 1.0) <= 4 * EPS
+
+
+def test_normalize_quaternion_and_its_failure_value():
+    assert dynamics.normalize_quaternion((0.0, 0.0, 0.0, 2.0)) == (0.0, 0.0, 0.0, 1.0)
+    assert all(math.isnan(c) for c in dynamics.normalize_quaternion((0.0, 0.0, 0.0, 0.0)))
+    assert all(math.isnan(c) for c in dynamics.normalize_quaternion((math.inf, 0, 0, 1.0)))

@@ -1,5 +1,7 @@
 """The stateful stepper: zero-order hold, saturation, clamp, timeout, integer time."""
 
+import math
+
 from quad_attitude_sim import dynamics, params
 from quad_attitude_sim.simulator import Simulator
 
@@ -102,3 +104,58 @@ def test_same_inputs_give_the_same_bits():
             out.append(sim.step().angular_velocity)
         return out
     assert run() == run()
+
+
+def test_orientation_is_integrated_with_omega_and_reset_normalises_the_initial_one():
+    sim = make(initial_angular_velocity=[0.0, 0.0, 2.0], initial_orientation=[0.0, 0.0, 0.0, 3.0])
+    assert sim.orientation == (0.0, 0.0, 0.0, 1.0)
+    omega, q = (0.0, 0.0, 2.0), (0.0, 0.0, 0.0, 1.0)
+    for _ in range(10):
+        result = sim.step()
+        omega, q = dynamics.rk4_step_attitude(omega, q, J, (0.0, 0.0, 0.0), 0.0125)
+        assert (result.angular_velocity, result.orientation) == (omega, q)
+
+
+def test_divergence_holds_the_last_finite_state_until_reset():
+    # Limits out of the way and an absurd torque: the coupling terms overflow in step 3.
+    sim = make(max_torque=[1e300] * 3, max_angular_velocity=[1e300] * 3, command_timeout=0.0,
+               initial_angular_velocity=[1.0, 2.0, 3.0], inertia=[0.002, 0.003, 0.004])
+    sim.command_torque((1e3, 1e3, 1e3))
+    results = [sim.step() for _ in range(6)]
+    bad = next(i for i, r in enumerate(results) if r.diverged)
+    assert bad == 2
+    held = results[bad - 1]
+    for r in results[bad:]:
+        assert r.diverged
+        values = r.angular_velocity + r.orientation + r.angular_acceleration + (r.kinetic_energy,)
+        assert all(math.isfinite(v) for v in values)
+        assert (r.angular_velocity, r.orientation, r.kinetic_energy) == (
+            held.angular_velocity, held.orientation, held.kinetic_energy)
+    assert results[-1].time_ns == 6 * 12_500_000   # time still advances
+    sim.reset()
+    assert not sim.diverged and sim.step().angular_velocity != results[-1].angular_velocity
+
+
+def test_torque_free_stretch_reports_invariant_drift_and_restarts_after_torque():
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], inertia=[0.002, 0.003, 0.004],
+               command_timeout=0.0)
+    drifts = [sim.step().energy_drift for _ in range(400)]
+    assert all(d is not None and d < 1e-9 for d in drifts)
+    assert max(drifts) > 0.0            # RK4 does not conserve energy exactly
+    sim.command_torque((0.01, 0.0, 0.0))
+    assert sim.step().energy_drift is None
+    sim.command_torque((0.0, 0.0, 0.0))
+    first_free = sim.step()
+    # A new stretch is measured from its own start, not from the initial energy.
+    assert first_free.energy_drift < 1e-12 and first_free.momentum_drift < 1e-12
+
+
+def test_drift_matches_its_definition():
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], inertia=[0.002, 0.003, 0.004])
+    energy0 = dynamics.kinetic_energy((1.0, -2.0, 0.5), (0.002, 0.003, 0.004))
+    momentum0 = math.hypot(*dynamics.angular_momentum((1.0, -2.0, 0.5), (0.002, 0.003, 0.004)))
+    for _ in range(50):
+        r = sim.step()
+    momentum = math.hypot(*dynamics.angular_momentum(r.angular_velocity, (0.002, 0.003, 0.004)))
+    assert r.energy_drift == abs(r.kinetic_energy - energy0) / energy0
+    assert r.momentum_drift == abs(momentum - momentum0) / momentum0
