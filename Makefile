@@ -25,11 +25,12 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help run test build clean
+.PHONY: help run test stress build clean
 
 help:
 	@echo 'make run    build, then run the attitude_sim node with config/params.yaml'
 	@echo 'make test   build, then run the whole test suite (colcon test)'
+	@echo 'make stress the long robustness runs: 10 s flood, 1,000,000 free-run steps'
 
 $(VENV)/.installed: requirements.txt
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
@@ -49,6 +50,11 @@ run: build
 test: build
 	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
 		--pytest-args -p no:cacheprovider
+	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
+
+stress: build
+	$(SOURCED) QUAD_ATTITUDE_SIM_STRESS=1 colcon test --packages-select $(PKG) \
+		--event-handlers console_direct+ --pytest-args -p no:cacheprovider -s -k test_robustness
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
 
 clean:

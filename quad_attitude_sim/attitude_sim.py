@@ -108,6 +108,7 @@ class Counters:
         self.catch_up_limit_hits = 0
         self.diverged_at = None      # (step, simulated s) when the state first went bad
         self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
+        self.accepted = {'torque_cmd': 0, 'disturbance': 0}
 
 
 class AttitudeSim(Node):
@@ -300,6 +301,7 @@ class AttitudeSim(Node):
         torque = _vector(msg.vector)
         if not self._check('torque_cmd', msg, torque):
             return
+        self.counters.accepted['torque_cmd'] += 1
         self.simulator.command_torque(torque)
         if self._params.lockstep and not self.paused:
             self._advance()
@@ -313,6 +315,7 @@ class AttitudeSim(Node):
             self._force_warned = True
             self.get_logger().warning(
                 'disturbance force ignored: attitude only, the torque is applied')
+        self.counters.accepted['disturbance'] += 1
         self.simulator.apply_disturbance(torque)
 
     # Services -------------------------------------------------------------
@@ -435,6 +438,7 @@ class AttitudeSim(Node):
             'catch-up limit hits': c.catch_up_limit_hits,
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
+            **{f'accepted {topic}': n for topic, n in c.accepted.items()},
             **{f'rejected {kind}': n for kind, n in c.rejected.items()},
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',

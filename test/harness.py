@@ -1,6 +1,11 @@
-"""Helpers for tests that run real rclpy nodes over DDS: spinning, a probe node."""
+"""Helpers for tests that run real rclpy nodes over DDS: spinning, probes, processes."""
 
+import os
+import subprocess
+import tempfile
 import time
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
@@ -41,13 +46,16 @@ def stamp_ns(msg):
 class Probe:
     """A node that plays the controller: publishes inputs, records the simulator's outputs."""
 
-    def __init__(self, context, namespace, name='probe', depth=None, **node_kwargs):
+    def __init__(self, context, namespace, name='probe', depth=None, record=True,
+                 **node_kwargs):
         self.node = rclpy.create_node(name, namespace=namespace, context=context, **node_kwargs)
         # A deeper subscription queue than the node's keeps every message of a fast run.
         self._qos = QOS if depth is None else QoSProfile(
             reliability=QOS.reliability, history=QOS.history, depth=depth)
         self.torque_pub = self.node.create_publisher(Vector3Stamped, 'torque_cmd', QOS)
         self.disturbance_pub = self.node.create_publisher(WrenchStamped, 'disturbance', QOS)
+        if not record:
+            return
         self.omega = self._record(Vector3Stamped, 'angular_velocity')
         self.energy = self._record(Float64, 'kinetic_energy')
         self.acceleration = self._record(Vector3Stamped, 'angular_acceleration')
@@ -94,7 +102,9 @@ class Rig:
         self.executor.add_node(self.sim)
         self.executor.add_node(self.probe.node)
         connected = self.probe.connected if not overrides.get('lockstep') else (
-            lambda: self.probe.torque_pub.get_subscription_count() > 0)
+            lambda: self.probe.torque_pub.get_subscription_count() > 0
+            and self.probe.disturbance_pub.get_subscription_count() > 0
+            and self.probe.node.count_publishers('angular_velocity') > 0)
         assert spin_until(self.executor, connected), 'probe never connected'
 
     def step_of(self, msg):
@@ -121,3 +131,61 @@ class Rig:
         self.executor.shutdown()
         self.sim.destroy_node()
         self.probe.node.destroy_node()
+
+
+PACKAGE = 'quad_attitude_sim'
+
+
+def executable(name='attitude_sim'):
+    """Return the installed executable's path, found exactly as `ros2 run` finds it."""
+    # `ros2 run PKG EXE` runs <prefix of PKG in the ament index>/lib/PKG/EXE.
+    path = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
+    assert os.access(path, os.X_OK), f'{path} is not an executable'
+    return path
+
+
+def installed_config():
+    """Return the path of the installed config/params.yaml."""
+    return os.path.join(get_package_share_directory(PACKAGE), 'config', 'params.yaml')
+
+
+class NodeProcess:
+    """An installed executable run as a real subprocess, its output kept in a file."""
+
+    def __init__(self, *ros_args, namespace=None, name='attitude_sim', command=None):
+        args = command or [executable(name), '--ros-args', *ros_args]
+        if namespace:
+            args += ['-r', f'__ns:={namespace}']
+        # A file, not a pipe: a long run must never block on a full pipe.
+        self._log = tempfile.TemporaryFile(mode='w+')
+        self.process = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT,
+                                        text=True)
+        self.pid = self.process.pid
+
+    def rss_bytes(self):
+        """Return the resident set size of the process, from /proc."""
+        with open(f'/proc/{self.pid}/status') as status:
+            for line in status:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1]) * 1024
+        raise RuntimeError('no VmRSS')
+
+    def alive(self):
+        return self.process.poll() is None
+
+    def output(self):
+        self._log.seek(0)
+        return self._log.read()
+
+    def finish(self, signum=None, timeout=10.0):
+        """Send signum (if any), wait up to timeout s; return (exit code, output, seconds)."""
+        started = time.monotonic()
+        if signum is not None and self.alive():
+            self.process.send_signal(signum)
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            raise AssertionError(f'process did not end within {timeout} s:\n{self.output()}')
+        return self.process.returncode, self.output(), time.monotonic() - started

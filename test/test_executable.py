@@ -2,43 +2,10 @@
 
 import os
 import signal
-import subprocess
-import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
-from harness import Probe, spin_until
+from harness import installed_config, NodeProcess, Probe, spin_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
-
-PACKAGE = 'quad_attitude_sim'
-
-
-def executable():
-    # `ros2 run PKG EXE` runs <prefix of PKG in the ament index>/lib/PKG/EXE.
-    path = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, 'attitude_sim')
-    assert os.access(path, os.X_OK), f'{path} is not an executable'
-    return path
-
-
-def installed_config():
-    return os.path.join(get_package_share_directory(PACKAGE), 'config', 'params.yaml')
-
-
-def start(*ros_args, namespace=None):
-    args = [executable(), '--ros-args', *ros_args]
-    if namespace:
-        args += ['-r', f'__ns:={namespace}']
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def finish(process, timeout=10):
-    try:
-        out, err = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        out, err = process.communicate()
-        pytest.fail(f'process did not end within {timeout} s:\n{err}')
-    return process.returncode, out + err
 
 
 def test_installed_config_is_the_shipped_one():
@@ -49,7 +16,7 @@ def test_installed_config_is_the_shipped_one():
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_executable_answers_a_torque_over_dds_and_exits_cleanly(context, namespace, signum):
-    process = start('--params-file', installed_config(), namespace=namespace)
+    node = NodeProcess('--params-file', installed_config(), namespace=namespace)
     probe = Probe(context, namespace)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe.node)
@@ -64,8 +31,7 @@ def test_executable_answers_a_torque_over_dds_and_exits_cleanly(context, namespa
         assert xs[1] - xs[0] == pytest.approx(0.3125, rel=1e-9)
         assert probe.omega[-1].header.frame_id == 'base_link'
     finally:
-        process.send_signal(signum)
-        code, output = finish(process)
+        code, output, _ = node.finish(signum)
         executor.shutdown()
         probe.node.destroy_node()
     assert code == 0, output
@@ -79,19 +45,19 @@ def test_executable_answers_a_torque_over_dds_and_exits_cleanly(context, namespa
     ('max_angular_velocity:=[0.0,30.0,30.0]', ["'max_angular_velocity'", '> 0']),
 ])
 def test_invalid_start_up_parameter_exits_non_zero_with_one_clear_line(argument, words):
-    started = time.monotonic()
-    code, output = finish(start('--params-file', installed_config(), '-p', argument))
+    code, output, seconds = NodeProcess('--params-file', installed_config(),
+                                        '-p', argument).finish()
     assert code != 0
     assert 'Traceback' not in output
     [line] = [x for x in output.splitlines() if 'cannot start' in x]
     assert all(w in line for w in words), line
-    assert time.monotonic() - started < 10
+    assert seconds < 10
 
 
 def test_malformed_params_file_exits_non_zero_with_one_clear_line(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('attitude_sim:\n  ros__parameters:\n    inertia: [0.002, 0.002\n')
-    code, output = finish(start('--params-file', str(bad)))
+    code, output, _ = NodeProcess('--params-file', str(bad)).finish()
     assert code != 0
     assert 'Traceback' not in output
     [line] = [x for x in output.splitlines() if 'cannot start' in x]
