@@ -1,0 +1,136 @@
+"""
+Plotting shared by the offline study and the live demo (matplotlib, Agg backend).
+
+Every figure has axis labels with units, a legend, and a title whose second
+line states the set-up that produced it. Nothing here computes physics: the
+callers pass the numbers to plot.
+"""
+
+import os
+import textwrap
+
+import matplotlib
+matplotlib.use('Agg')  # noqa: E402 no display on a build machine or in CI
+from matplotlib import pyplot as plt, ticker  # noqa: E402
+
+__all__ = ['AXES', 'line_plot', 'timeseries_figures', 'TIMESERIES_FILES']
+
+AXES = ('x', 'y', 'z')
+# Matplotlib's first three default colours, so axis x, y, z look the same everywhere.
+AXIS_COLOURS = ('tab:blue', 'tab:orange', 'tab:green')
+DPI = 100
+
+# File names of the study's Figs. 2-5, written by both the study and the demo.
+TIMESERIES_FILES = {
+    'angular_velocity': 'timeseries_angular_velocity.png',
+    'torque': 'timeseries_torque.png',
+    'angular_acceleration': 'timeseries_angular_acceleration.png',
+    'kinetic_energy': 'timeseries_kinetic_energy.png',
+}
+
+
+def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
+              loglog=False, legend_loc='best', xticks=None):
+    """
+    Write one figure of line series to path (PNG) and return path.
+
+    series: a list of dicts with ``x``, ``y``, ``label`` and optional
+    matplotlib keyword arguments (``color``, ``linestyle``, ``marker``).
+    setup: a line stating the set-up, shown under the title. shade: optional
+    (x_from, x_to, label) span drawn in grey (e.g. a disturbance window).
+    legend_loc 'below' puts the legend under the axes, clear of the curves.
+    xticks: values to mark (and label) on the x axis instead of the defaults.
+    """
+    fig, ax = plt.subplots(figsize=(7.0, 4.8))
+    try:
+        for s in series:
+            style = {k: v for k, v in s.items() if k not in ('x', 'y', 'label')}
+            ax.plot(s['x'], s['y'], label=s['label'], **style)
+        if shade is not None:
+            ax.axvspan(shade[0], shade[1], color='grey', alpha=0.3, label=shade[2])
+        if loglog:
+            ax.set_xscale('log')
+            ax.set_yscale('log')
+            ax.grid(True, which='both')
+        else:
+            ax.grid(True)
+        if xticks is not None:
+            ax.set_xticks(list(xticks), labels=[f'{x:g}' for x in xticks])
+            ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, fontsize=11, loc='center', pad=8 + 12 * _lines(setup))
+        if setup is not None:
+            ax.text(0.5, 1.01, _wrap(setup), transform=ax.transAxes, ha='center', va='bottom',
+                    fontsize=8.5)
+        if legend_loc == 'below':
+            ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=9)
+        else:
+            ax.legend(loc=legend_loc)
+        fig.tight_layout()
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        fig.savefig(path, dpi=DPI)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _wrap(text, width=95):
+    return '\n'.join(textwrap.fill(line, width) for line in text.split('\n'))
+
+
+def _lines(text):
+    return 0 if text is None else _wrap(text).count('\n') + 1
+
+
+def _axes_series(t, values, symbol, suffix='', **style):
+    return [dict(x=t, y=values[:, i], label=f'${symbol}_{a}${suffix}', color=AXIS_COLOURS[i],
+                 **style) for i, a in enumerate(AXES)]
+
+
+def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torque_cmd=None,
+                       angular_acceleration=None, kinetic_energy=None, energy_note=''):
+    """
+    Write the study's Figs. 2-5 into out_dir and return {name: path} of those written.
+
+    Each data argument is (t, values) with t in s and values of shape (n, 3)
+    (kinetic_energy: shape (n,)), or None when there is nothing to plot:
+    angular_velocity in rad/s (Fig. 2); torque, the applied torque in N m,
+    and torque_cmd, the commanded torque as published, in N m (Fig. 3, either
+    or both); angular_acceleration in rad/s^2 (Fig. 4); kinetic_energy in J
+    (Fig. 5). A figure with no data is not written. setup is the set-up line
+    under each title; energy_note is added to Fig. 5's title.
+    """
+    written = {}
+    path = {k: os.path.join(out_dir, v) for k, v in TIMESERIES_FILES.items()}
+    if angular_velocity is not None:
+        t, w = angular_velocity
+        written['angular_velocity'] = line_plot(
+            path['angular_velocity'], _axes_series(t, w, r'\omega'), 'Time (s)',
+            'Angular velocity (rad/s)',
+            'Fig. 2 Time evolution of angular velocity components', setup, legend_loc='below')
+    if torque is not None or torque_cmd is not None:
+        series = []
+        if torque is not None:
+            series += _axes_series(*torque, r'\tau', ' applied')
+        if torque_cmd is not None:
+            series += _axes_series(*torque_cmd, r'\tau', ' commanded',
+                                   linestyle='--' if torque is not None else '-')
+        written['torque'] = line_plot(
+            path['torque'], series, 'Time (s)', 'Torque (N m)',
+            'Fig. 3 Control torques as a function of time', setup, legend_loc='below')
+    if angular_acceleration is not None:
+        t, a = angular_acceleration
+        written['angular_acceleration'] = line_plot(
+            path['angular_acceleration'], _axes_series(t, a, r'\dot{\omega}'), 'Time (s)',
+            'Angular acceleration (rad/s$^2$)',
+            'Fig. 4 Angular acceleration components versus time', setup, legend_loc='below')
+    if kinetic_energy is not None:
+        t, e = kinetic_energy
+        written['kinetic_energy'] = line_plot(
+            path['kinetic_energy'], [dict(x=t, y=e, label='$E = \\frac{1}{2}\\sum J_i'
+                                          '\\omega_i^2$', color='tab:purple')],
+            'Time (s)', 'Kinetic energy (J)',
+            'Fig. 5 Rotational kinetic energy over time' + energy_note, setup,
+            legend_loc='below')
+    return written

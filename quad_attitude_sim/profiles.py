@@ -1,0 +1,270 @@
+"""
+Torque and disturbance profiles: pure functions of time, free of ROS.
+
+A profile is a torque vector (N m, body frame) as a function of time t (s). It
+is described by a small mapping (a dict or a YAML block) whose ``profile`` key
+names its kind and whose other keys are its values, e.g.::
+
+    profile: gust
+    torque: [0.0, 0.1, 0.0]   # N m
+    start: 0.5                # s
+    end: 0.6                  # s
+
+:func:`from_dict` validates such a mapping and returns a :class:`Profile`;
+a broken rule raises :class:`~.params.ParameterError` naming the key, the
+value and the rule. A profile is a callable ``profile(t) -> (x, y, z)`` for
+scalar t, so it can be given to :func:`.dynamics.simulate` as ``torque``
+(evaluated at the RK4 stage times), and :meth:`Profile.sample` gives an
+array for many times. The study tool and the scenario node both build their
+inputs from these.
+
+Kinds (keys and defaults in :data:`KINDS`):
+
+* ``zero``: no torque.
+* ``constant``: ``torque`` for all t.
+* ``sinusoid``: ``amplitude_i sin(2 pi frequency_i t + phase_i)`` per axis;
+  the defaults are the study's phase-shifted excitation (0.05 N m, 1 Hz,
+  phases 0, 2 pi / 3, 4 pi / 3).
+* ``step``: zero before ``time``, ``torque`` from ``time`` on (t >= time).
+* ``gust``: ``torque`` on the window start <= t < end, zero outside; the
+  defaults are the study's gust, [0, 0.1, 0] N m from 0.5 s to 0.6 s.
+
+Why the gust's window is half-open although the study writes 0.5 <= t <= 0.6:
+RK4 samples the torque at stage times, and the step that ends at t = end and
+the step that starts there both sample that instant. On a step grid through
+the window's edges a half-open window gives RK4 the impulse torque * (end -
+start) exactly; a closed one adds h/3 to the duration (h = 0.01 s: +3.3 % on
+the study's gust). The half-open window also reproduces the published gust
+figure (omega_y = 3.38 rad/s at 0.6 s, peak 3.67 rad/s near 1.4 s, 3.50 rad/s
+at 2 s), which the closed window misses by about 0.15 rad/s. ``step`` follows
+the same convention (torque from ``time`` on, t >= time).
+"""
+
+from dataclasses import dataclass
+import math
+from numbers import Real
+
+import numpy as np
+
+from .params import ParameterError
+
+__all__ = ['KINDS', 'Profile', 'from_dict', 'from_yaml', 'describe_vector']
+
+ZERO = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One value of a profile kind: its default, unit, and what it must be."""
+
+    default: object
+    unit: str
+    rule: str          # the rule as the error message states it
+    vector: bool       # 3 numbers [x, y, z] or one number
+
+
+def _finite(v):
+    return math.isfinite(v)
+
+
+def _non_negative(v):
+    return math.isfinite(v) and v >= 0.0
+
+
+_RULES = {'finite': _finite, 'finite and >= 0': _non_negative}
+
+KINDS = {
+    'zero': {},
+    'constant': {
+        'torque': Key([0.0, 0.0, 0.0], 'N m', 'finite', True),
+    },
+    'sinusoid': {
+        'amplitude': Key([0.05, 0.05, 0.05], 'N m', 'finite and >= 0', True),
+        'frequency': Key([1.0, 1.0, 1.0], 'Hz', 'finite and >= 0', True),
+        'phase': Key([0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0], 'rad', 'finite', True),
+    },
+    'step': {
+        'torque': Key([0.1, 0.0, 0.0], 'N m', 'finite', True),
+        'time': Key(0.0, 's', 'finite', False),
+    },
+    'gust': {
+        'torque': Key([0.0, 0.1, 0.0], 'N m', 'finite', True),
+        'start': Key(0.5, 's', 'finite', False),
+        'end': Key(0.6, 's', 'finite', False),
+    },
+}
+
+
+def _is_number(value):
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def _check(name, key, value):
+    """Return value as a float or a tuple of 3 floats, or raise naming the rule."""
+    check = _RULES[key.rule]
+    if key.vector:
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+            raise ParameterError(name, value, f'must be a list of 3 numbers ({key.unit})')
+        if len(value) != 3:
+            raise ParameterError(name, list(value),
+                                 f'must have exactly 3 elements [x, y, z], got {len(value)}')
+        if not all(_is_number(v) for v in value):
+            raise ParameterError(name, list(value), f'must be a list of 3 numbers ({key.unit})')
+        result = tuple(float(v) for v in value)
+        if not all(check(v) for v in result):
+            raise ParameterError(name, list(value),
+                                 f'each element must be {key.rule} ({key.unit})')
+        return result
+    if not _is_number(value):
+        raise ParameterError(name, value, f'must be a number ({key.unit})')
+    if not check(float(value)):
+        raise ParameterError(name, value, f'must be {key.rule} ({key.unit})')
+    return float(value)
+
+
+class Profile:
+    """
+    A validated torque profile: call it with t (s) to get (x, y, z) in N m.
+
+    Build one with :func:`from_dict`. ``kind`` is the profile's name and
+    ``values`` its validated values by key (floats, or 3-tuples of floats).
+    """
+
+    def __init__(self, kind, values):
+        self.kind = kind
+        self.values = dict(values)
+        v = self.values
+        if kind == 'zero':
+            self._at = self._zero
+        elif kind == 'constant':
+            self._at = self._constant
+        elif kind == 'sinusoid':
+            self._omega = tuple(2.0 * math.pi * f for f in v['frequency'])
+            self._at = self._sinusoid
+        elif kind == 'step':
+            self._at = self._step
+        else:
+            self._at = self._gust
+
+    def _zero(self, t):
+        return ZERO
+
+    def _constant(self, t):
+        return self.values['torque']
+
+    def _sinusoid(self, t):
+        a, p = self.values['amplitude'], self.values['phase']
+        w = self._omega
+        return (a[0] * math.sin(w[0] * t + p[0]),
+                a[1] * math.sin(w[1] * t + p[1]),
+                a[2] * math.sin(w[2] * t + p[2]))
+
+    def _step(self, t):
+        return self.values['torque'] if t >= self.values['time'] else ZERO
+
+    def _gust(self, t):
+        v = self.values
+        return v['torque'] if v['start'] <= t < v['end'] else ZERO
+
+    def __call__(self, t):
+        """Return the torque at time t (s) as a tuple of 3 floats in N m."""
+        return self._at(float(t))
+
+    def sample(self, times):
+        """Return the torque at each of the given times (s) as an array of shape (n, 3)."""
+        return np.array([self._at(float(t)) for t in np.asarray(times, dtype=float).ravel()],
+                        dtype=float).reshape(-1, 3)
+
+    def as_dict(self):
+        """Return the describing mapping (``profile`` and every value, lists for vectors)."""
+        out = {'profile': self.kind}
+        out.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in self.values.items()})
+        return out
+
+    def describe(self):
+        """Return a one-line human description with units, for titles and summaries."""
+        v = self.values
+        if self.kind == 'zero':
+            return 'zero torque'
+        if self.kind == 'constant':
+            return f'constant {describe_vector(v["torque"])} N m'
+        if self.kind == 'step':
+            return f'step to {describe_vector(v["torque"])} N m at t = {v["time"]:g} s'
+        if self.kind == 'gust':
+            return (f'gust {describe_vector(v["torque"])} N m on '
+                    f'{v["start"]:g} <= t < {v["end"]:g} s')
+        return (f'sinusoid A = {_same_or_list(v["amplitude"])} N m, '
+                f'f = {_same_or_list(v["frequency"])} Hz, '
+                f'phases {", ".join(_phase(p) for p in v["phase"])}')
+
+    def __eq__(self, other):
+        return isinstance(other, Profile) and self.as_dict() == other.as_dict()
+
+    def __repr__(self):
+        return f'Profile({self.as_dict()!r})'
+
+
+def describe_vector(vector):
+    """Format 3 numbers as [x, y, z] with %g."""
+    return '[' + ', '.join(f'{c:g}' for c in vector) + ']'
+
+
+def _same_or_list(vector):
+    return f'{vector[0]:g}' if len(set(vector)) == 1 else describe_vector(vector)
+
+
+def _phase(p):
+    # Multiples of pi/3 (the study's phases) read better as fractions of pi.
+    thirds = p / (math.pi / 3.0)
+    n = round(thirds)
+    if abs(thirds - n) > 1e-12:
+        return f'{p:g} rad'
+    if n == 0:
+        return '0'
+    g = math.gcd(n, 3)
+    num, den = n // g, 3 // g
+    top = 'pi' if num == 1 else f'{num}pi'
+    return top if den == 1 else f'{top}/{den}'
+
+
+def from_dict(description, prefix=''):
+    """
+    Validate a profile description and return a :class:`Profile`.
+
+    description: a mapping with ``profile`` (a kind of :data:`KINDS`) and that
+    kind's values; a missing value takes its default. prefix is put before
+    each key in error messages (e.g. ``'torque_cmd.'`` in the scenario node).
+    Raises :class:`~.params.ParameterError` for an unknown kind, an unknown
+    key or a value that breaks its rule.
+    """
+    if not hasattr(description, 'get'):
+        raise ParameterError(prefix.rstrip('.') or 'profile', description,
+                             'must be a mapping with a "profile" key')
+    kind = description.get('profile', None)
+    if kind not in KINDS:
+        raise ParameterError(prefix + 'profile', kind,
+                             f'unknown profile; known: {", ".join(KINDS)}')
+    keys = KINDS[kind]
+    for name in description:
+        if name != 'profile' and name not in keys:
+            raise ParameterError(
+                prefix + str(name), description[name],
+                f"not a value of profile '{kind}'; it takes: "
+                f"{', '.join(keys) or 'no values'}")
+    values = {name: _check(prefix + name, key, description.get(name, key.default))
+              for name, key in keys.items()}
+    if kind == 'gust' and not values['end'] > values['start']:
+        raise ParameterError(prefix + 'end', values['end'],
+                             f'must be > start ({values["start"]!r} s)')
+    return Profile(kind, values)
+
+
+def from_yaml(text, prefix=''):
+    """Parse a YAML block (a mapping as in this module's docstring) into a :class:`Profile`."""
+    import yaml
+    try:
+        description = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ParameterError(prefix.rstrip('.') or 'profile', text,
+                             f'is not valid YAML: {str(error).splitlines()[0]}') from None
+    return from_dict(description, prefix)

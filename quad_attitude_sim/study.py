@@ -1,0 +1,708 @@
+"""
+The reference study, reproduced offline: figures, CSVs and printed summaries.
+
+``study SUBCOMMAND [options]`` (also ``python -m quad_attitude_sim.study``)
+writes PNG figures and a CSV of the plotted data per study into ``--out``
+(default ``out/``) and prints a short summary. Subcommands:
+
+* ``convergence``: Fig. 1, L2 error of omega at t = 1 s against h, with an
+  O(h^4) reference line; the fitted slope and the largest h below 1e-3 rad/s.
+* ``stability``: zero torque from omega0 for 5 s; energy and momentum drift.
+* ``control-authority``: tau = [T, -T, T/2] for several T, omega_x over 2 s.
+* ``sensitivity``: several J_x with tau = [0.1, 0, 0], omega_x over 2 s.
+* ``disturbance``: the gust on omega_y; its permanent change.
+* ``timeseries``: the study's Figs. 2-5 (omega, torque, angular acceleration,
+  kinetic energy) under the phase-shifted sinusoid from only omega_z != 0.
+* ``all``: every study above, plus ``index.html`` showing them all.
+
+Set-ups are the study notebook's (omega0 = [1, -2, 0.5] rad/s, J = [0.002,
+0.002, 0.004] kg m^2, RK4 h = 0.01 s, torque evaluated at the RK4 stage times,
+no rate clamp; see ``shared/reference/FIGURES.md``). ``--params FILE`` takes
+inertia, step_size and max_angular_velocity from an attitude_sim parameter
+file; flags override both. ``--clamp`` turns on the node's per-axis rate clamp
+(max_angular_velocity, +-30 rad/s by default) after every step; it is off by
+default because the study's own runs reach 30.5 and 200 rad/s. Parameter
+sweeps run as one batch call of :func:`.dynamics.simulate`.
+"""
+
+import argparse
+import csv
+from dataclasses import dataclass, field, replace
+import html
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from . import dynamics, figures, params, profiles
+
+__all__ = ['Setup', 'Result', 'STUDIES', 'main', 'run']
+
+PROG = 'study'
+
+# The study notebook's set-up (FIGURES.md, "Set-ups behind the images").
+STUDY_OMEGA0 = (1.0, -2.0, 0.5)            # rad/s
+STUDY_INERTIA = (0.002, 0.002, 0.004)      # kg m^2
+STUDY_STEP = 0.01                          # s
+CONVERGENCE_TORQUE = (0.1, -0.1, 0.05)     # N m
+CONVERGENCE_STEPS = (0.2, 0.1, 0.05, 0.025, 0.0125)  # s
+CONVERGENCE_REFERENCE_STEP = 1e-5          # s
+ERROR_CRITERION = 1e-3                     # rad/s, the study's accuracy criterion
+CONTROL_TORQUES = (0.01, 0.05, 0.1)        # N m, T in tau = [T, -T, T/2]
+SENSITIVITY_JX = (0.001, 0.002, 0.004)     # kg m^2
+SENSITIVITY_TORQUE = (0.1, 0.0, 0.0)       # N m
+# The time series is new work (the study does not show it): the study's
+# phase-shifted sinusoid at its profile defaults, from only omega_z non-zero
+# (omega_z = 0.5 rad/s, the study's omega0 z component).
+TIMESERIES_OMEGA0 = (0.0, 0.0, 0.5)        # rad/s
+DURATIONS = {                              # s
+    'convergence': 1.0,
+    'stability': 5.0,
+    'control-authority': 2.0,
+    'sensitivity': 2.0,
+    'disturbance': 2.0,
+    'timeseries': 10.0,
+}
+# Steps (times bodies) above which a run reports its progress.
+PROGRESS_STEPS = 20_000
+
+EPS = np.finfo(float).eps
+
+
+class SetupError(Exception):
+    """A set-up the study cannot run; printed as one line."""
+
+
+@dataclass(frozen=True)
+class Setup:
+    """
+    One study's inputs; None means the study's own default.
+
+    inertia in kg m^2, step_size in s, omega0 in rad/s, duration in s,
+    max_angular_velocity in rad/s (None: no rate clamp), torques in N m
+    (control authority), jx in kg m^2 (sensitivity), profile a
+    :class:`~.profiles.Profile` (timeseries torque; disturbance gust).
+    """
+
+    out: str = 'out'
+    inertia: tuple = STUDY_INERTIA
+    step_size: float = STUDY_STEP
+    omega0: tuple = None
+    duration: float = None
+    max_angular_velocity: tuple = None
+    torques: tuple = CONTROL_TORQUES
+    jx: tuple = SENSITIVITY_JX
+    profile: object = None
+    gust: object = None
+    progress: object = None   # a stream for progress lines, or None for quiet
+
+
+@dataclass
+class Result:
+    """What one study produced: summary lines, key numbers, files written."""
+
+    name: str
+    title: str
+    summary: list = field(default_factory=list)
+    numbers: dict = field(default_factory=dict)
+    figures: list = field(default_factory=list)
+    csv: list = field(default_factory=list)
+
+    def report(self):
+        """Return the printed summary: title, summary lines and the files written."""
+        lines = [f'{self.name}: {self.title}'] + [f'  {s}' for s in self.summary]
+        lines += [f'  wrote {p}' for p in self.figures + self.csv]
+        return '\n'.join(lines)
+
+
+# Helpers ------------------------------------------------------------------
+
+def _vec(v):
+    return profiles.describe_vector(v)
+
+
+def _clamp_text(setup):
+    if setup.max_angular_velocity is None:
+        return 'no rate clamp'
+    return f'rate clamp +-{_vec(setup.max_angular_velocity)} rad/s'
+
+
+def _steps(duration, h, what='duration'):
+    """Return duration / h as an integer step count, or raise if it is not whole."""
+    n = round(duration / h)
+    if n < 1 or abs(n * h - duration) > 1e-9 * max(duration, h):
+        raise SetupError(f'{what} {duration:g} s is not a whole number (>= 1) of steps of '
+                         f'{h:g} s')
+    return n
+
+
+class _Progress:
+    """
+    Wrap a torque (constant or callable) as a callable that reports progress.
+
+    simulate() evaluates torque(t) at every step's stage times, so t tells how
+    far the run is. A constant torque passed as a callable gives the same bits
+    as the zero-order hold (the same three values at every stage).
+    """
+
+    def __init__(self, torque, t0, t_end, label, stream):
+        self._torque = torque
+        self._constant = None if callable(torque) else np.asarray(torque, dtype=float)
+        self._t0, self._span = t0, t_end - t0
+        self._label, self._stream = label, stream
+        self._next = 0.1
+        self._started = time.monotonic()
+
+    def __call__(self, t):
+        if (t - self._t0) >= self._next * self._span:
+            elapsed = time.monotonic() - self._started
+            print(f'  {self._label}: {round(100 * self._next)} % ({elapsed:.1f} s)',
+                  file=self._stream, flush=True)
+            self._next += 0.1
+        return self._constant if self._constant is not None else self._torque(t)
+
+
+def _simulate(setup, omega0, inertia, torque, h, steps, label):
+    """Run dynamics.simulate, with progress lines when the run is long."""
+    shape = np.broadcast_shapes(np.shape(omega0), np.shape(inertia),
+                                (3,) if callable(torque) else np.shape(torque))
+    bodies = shape[0] if len(shape) == 2 else 1
+    if setup.progress is not None and steps * bodies > PROGRESS_STEPS:
+        torque = _Progress(torque, 0.0, steps * h, label, setup.progress)
+    return dynamics.simulate(omega0, inertia, torque, h, steps,
+                             max_angular_velocity=setup.max_angular_velocity)
+
+
+def _write_csv(path, columns):
+    """Write columns [(header with unit, 1-D array)] to path with full precision."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    headers = [name for name, _ in columns]
+    data = np.column_stack([np.asarray(values, dtype=float) for _, values in columns])
+    with open(path, 'w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(headers)
+        writer.writerows([repr(float(v)) for v in row] for row in data)
+    return path
+
+
+def _omega_columns(omega, suffix=''):
+    return [(f'omega_{a}{suffix} [rad/s]', omega[:, i]) for i, a in enumerate(figures.AXES)]
+
+
+def _setup_line(setup, omega0, extra=''):
+    return (f'omega0 = {_vec(omega0)} rad/s, J = {_vec(setup.inertia)} kg m$^2$, '
+            f'RK4 h = {setup.step_size:g} s{extra}, {_clamp_text(setup)}')
+
+
+def _out(setup, name):
+    return os.path.join(setup.out, name)
+
+
+# The studies -----------------------------------------------------------------
+
+def convergence(setup):
+    """
+    Plot Fig. 1: the L2 error of omega at t = 1 s against h, with an O(h^4) line.
+
+    omega0 = [1, -2, 0.5] rad/s, constant tau = [0.1, -0.1, 0.05] N m; the
+    reference is the same run with h = 1e-5 s. Prints the least-squares slope
+    of log(error) against log(h) and the largest h whose error is below
+    1e-3 rad/s.
+    """
+    omega0 = setup.omega0 or STUDY_OMEGA0
+    duration = setup.duration or DURATIONS['convergence']
+    hs = np.array(CONVERGENCE_STEPS)
+    counts = [_steps(duration, h) for h in hs]
+    ref_steps = _steps(duration, CONVERGENCE_REFERENCE_STEP)
+
+    def final(h, n, label):
+        _, omega = _simulate(setup, omega0, setup.inertia, CONVERGENCE_TORQUE, h, n, label)
+        return omega[-1]
+
+    reference = final(CONVERGENCE_REFERENCE_STEP, ref_steps,
+                      f'reference run, h = {CONVERGENCE_REFERENCE_STEP:g} s')
+    errors = np.array([np.linalg.norm(final(h, n, f'h = {h:g} s') - reference)
+                       for h, n in zip(hs, counts)])
+    slope = float(np.polyfit(np.log(hs), np.log(errors), 1)[0])
+    below = [float(h) for h, e in zip(hs, errors) if e < ERROR_CRITERION]
+    largest = max(below) if below else None
+    reference_line = errors[0] * (hs / hs[0]) ** 4
+
+    result = Result('convergence', f'L2 error of omega at t = {duration:g} s against h '
+                    f'(reference: h = {CONVERGENCE_REFERENCE_STEP:g} s)')
+    result.summary = [f'h = {h:<7g} s: error {e:.3e} rad/s' for h, e in zip(hs, errors)]
+    result.summary.append(f'fitted slope {slope:.3f} (RK4 is O(h^4): 4 expected)')
+    result.summary.append(
+        f'largest h with error below {ERROR_CRITERION:g} rad/s: '
+        + (f'{largest:g} s' if largest is not None else 'none of the steps tried'))
+    result.numbers = {'h': hs.tolist(), 'error': errors.tolist(), 'slope': slope,
+                      'largest_h_below_criterion': largest}
+    setup_line = (f'omega0 = {_vec(omega0)} rad/s, tau = {_vec(CONVERGENCE_TORQUE)} N m, '
+                  f'J = {_vec(setup.inertia)} kg m$^2$, reference run h = '
+                  f'{CONVERGENCE_REFERENCE_STEP:g} s, {_clamp_text(setup)}')
+    result.figures.append(figures.line_plot(
+        _out(setup, 'convergence.png'),
+        [dict(x=hs, y=errors, label='RK4 error (quadrotor)', marker='o'),
+         dict(x=hs, y=reference_line, label='$O(h^4)$ reference', linestyle='--')],
+        'Time step size h (s)', f'L2 norm of error at t = {duration:g} s (rad/s)',
+        'RK4 Convergence Study: Quadrotor Dynamics', setup_line, loglog=True,
+        legend_loc='upper left', xticks=hs))
+    result.csv.append(_write_csv(_out(setup, 'convergence.csv'), [
+        ('h [s]', hs), ('l2_error [rad/s]', errors),
+        ('o_h4_reference [rad/s]', reference_line)]))
+    return result
+
+
+def stability(setup):
+    """
+    Run zero torque from omega0 = [1, -2, 0.5] rad/s for 5 s: omega, its invariants.
+
+    Prints the omega_x peak, and the largest relative drift of the kinetic
+    energy and of |J omega|, which the torque-free body conserves exactly.
+    With J_x = J_y the closed form is known (omega_z constant, (omega_x,
+    omega_y) turning at (J_z - J_x) / J_x * omega_z): its largest deviation
+    is printed too.
+    """
+    omega0 = setup.omega0 or STUDY_OMEGA0
+    duration = setup.duration or DURATIONS['stability']
+    h = setup.step_size
+    n = _steps(duration, h)
+    t, omega = _simulate(setup, omega0, setup.inertia, (0.0, 0.0, 0.0), h, n, 'stability')
+    J = np.array(setup.inertia)
+    energy = dynamics.kinetic_energy(omega, J)
+    momentum = np.linalg.norm(dynamics.angular_momentum(omega, J), axis=1)
+    energy_drift = float(np.max(np.abs(energy - energy[0])) / energy[0]) if energy[0] else 0.0
+    momentum_drift = (float(np.max(np.abs(momentum - momentum[0])) / momentum[0])
+                      if momentum[0] else 0.0)
+    k = int(np.argmax(omega[:, 0]))
+
+    result = Result('stability', f'zero torque from omega0 = {_vec(omega0)} rad/s for '
+                    f'{duration:g} s')
+    result.summary = [
+        f'omega_x peaks at {omega[k, 0]:.6f} rad/s at t = {t[k]:.2f} s',
+        f'omega at t = {t[-1]:g} s: {_vec(np.round(omega[-1], 6))} rad/s',
+        f'kinetic energy {energy[0]:.6g} J, largest relative drift {energy_drift:.2e} '
+        '(an exact invariant without torque)',
+        f'|J omega| {momentum[0]:.6g} N m s, largest relative drift {momentum_drift:.2e} '
+        '(an exact invariant without torque)',
+    ]
+    result.numbers = {'omega_x_peak': float(omega[k, 0]), 'omega_x_peak_time': float(t[k]),
+                      'energy_drift': energy_drift, 'momentum_drift': momentum_drift}
+    if J[0] == J[1] and setup.max_angular_velocity is None:
+        lam = (J[2] - J[0]) / J[0] * omega0[2]
+        exact = complex(omega0[0], omega0[1]) * np.exp(1j * lam * t)
+        error = float(np.max(np.abs(omega[:, 0] + 1j * omega[:, 1] - exact)))
+        result.summary.append(
+            f'J_x = J_y: closed form omega_z = {omega0[2]:g} rad/s, omega_x^2 + omega_y^2 = '
+            f'{abs(exact[0]) ** 2:g} rad^2/s^2; largest deviation {error:.2e} rad/s')
+        result.numbers['closed_form_error'] = error
+    result.figures.append(figures.line_plot(
+        _out(setup, 'stability.png'),
+        [dict(x=t, y=omega[:, i], label=f'$\\omega_{a}$') for i, a in enumerate(figures.AXES)],
+        'Time (s)', 'Angular velocity (rad/s)', 'Stability Test: Zero Torque',
+        _setup_line(setup, omega0), legend_loc='upper left'))
+    result.csv.append(_write_csv(_out(setup, 'stability.csv'), [
+        ('t [s]', t), *_omega_columns(omega), ('kinetic_energy [J]', energy),
+        ('angular_momentum_norm [N m s]', momentum)]))
+    return result
+
+
+def control_authority(setup):
+    """
+    Apply tau = [T, -T, T/2] N m for each T (0.01, 0.05, 0.1): omega_x over 2 s.
+
+    All T run as one batch. Prints each omega_x peak.
+    """
+    omega0 = setup.omega0 or STUDY_OMEGA0
+    duration = setup.duration or DURATIONS['control-authority']
+    h = setup.step_size
+    n = _steps(duration, h)
+    torques = np.array([[T, -T, T / 2] for T in setup.torques])
+    t, omega = _simulate(setup, omega0, setup.inertia, torques, h, n, 'control authority')
+    wx = omega[:, :, 0]
+    result = Result('control-authority', f'tau = [T, -T, T/2] for T in '
+                    f'{", ".join(f"{T:g}" for T in setup.torques)} N m, omega_x over '
+                    f'{duration:g} s (one batch of {len(torques)} bodies)')
+    peaks = []
+    for i, T in enumerate(setup.torques):
+        k = int(np.argmax(wx[:, i]))
+        peaks.append(float(wx[k, i]))
+        result.summary.append(f'T = {T:g} N m: omega_x peaks at {wx[k, i]:.3f} rad/s at '
+                              f't = {t[k]:.2f} s, lowest {wx[:, i].min():.3f} rad/s')
+    result.numbers = {'torques': list(setup.torques), 'omega_x_peak': peaks,
+                      'omega_x_final': wx[-1].tolist()}
+    colours = ('blue', 'green', 'red')
+    result.figures.append(figures.line_plot(
+        _out(setup, 'control_authority.png'),
+        [dict(x=t, y=wx[:, i], label=f'$\\tau_x$ = {T:g} N m',
+              **({'color': colours[i]} if i < len(colours) else {}))
+         for i, T in enumerate(setup.torques)],
+        'Time (s)', r'$\omega_x$ (rad/s)', r'Control Authority: Effect of Torque on $\omega_x$',
+        _setup_line(setup, omega0, ', tau = [T, -T, T/2]'), legend_loc='lower left'))
+    result.csv.append(_write_csv(_out(setup, 'control_authority.csv'), [
+        ('t [s]', t), *[(f'omega_x_T{T:g} [rad/s]', wx[:, i])
+                        for i, T in enumerate(setup.torques)]]))
+    return result
+
+
+def sensitivity(setup):
+    """
+    Vary J_x over 0.001, 0.002, 0.004 kg m^2 under tau = [0.1, 0, 0] N m: omega_x, 2 s.
+
+    All J_x run as one batch; J_y and J_z come from the set-up's inertia. An
+    inertia that breaks the rigid-body triangle inequality (the study's J_x =
+    0.001 with J_y = 0.002, J_z = 0.004 does) is run as the study ran it and
+    flagged in the summary and the legend.
+    """
+    omega0 = setup.omega0 or STUDY_OMEGA0
+    duration = setup.duration or DURATIONS['sensitivity']
+    h = setup.step_size
+    n = _steps(duration, h)
+    _, jy, jz = setup.inertia
+    inertias = np.array([[jx, jy, jz] for jx in setup.jx])
+    if not np.all(np.isfinite(inertias)) or np.any(inertias <= 0):
+        raise SetupError(f'every J_x must be finite and > 0 (kg m^2), got {list(setup.jx)}')
+    t, omega = _simulate(setup, omega0, inertias, SENSITIVITY_TORQUE, h, n, 'sensitivity')
+    wx = omega[:, :, 0]
+    result = Result('sensitivity', f'J_x in {", ".join(f"{j:g}" for j in setup.jx)} kg m^2 '
+                    f'with tau = {_vec(SENSITIVITY_TORQUE)} N m, omega_x over {duration:g} s '
+                    f'(one batch of {len(inertias)} bodies)')
+    labels = []
+    for i, jx in enumerate(setup.jx):
+        label = f'$J_x$ = {jx:g} kg m$^2$'
+        try:
+            params.validate({'inertia': list(inertias[i])})
+        except params.ParameterError as error:
+            result.summary.append(f'note: J = {_vec(inertias[i])} is not a rigid body '
+                                  f'({error.rule}); run as the study ran it')
+            label += ' (not a rigid body)'
+        labels.append(label)
+        result.summary.append(f'J_x = {jx:g} kg m^2: omega_x = {wx[-1, i]:.3f} rad/s at '
+                              f't = {t[-1]:g} s, peak {wx[:, i].max():.3f} rad/s')
+    result.numbers = {'jx': list(setup.jx), 'omega_x_final': wx[-1].tolist(),
+                      'omega_x_peak': wx.max(axis=0).tolist()}
+    result.figures.append(figures.line_plot(
+        _out(setup, 'sensitivity.png'),
+        [dict(x=t, y=wx[:, i], label=labels[i]) for i in range(len(labels))],
+        'Time (s)', r'$\omega_x$ (rad/s)', r'Parameter Sensitivity: Effect of $J_x$ on $\omega_x$',
+        f'omega0 = {_vec(omega0)} rad/s, tau = {_vec(SENSITIVITY_TORQUE)} N m, '
+        f'J_y, J_z = {jy:g}, {jz:g} kg m$^2$, h = {h:g} s, {_clamp_text(setup)}',
+        legend_loc='upper left'))
+    result.csv.append(_write_csv(_out(setup, 'sensitivity.csv'), [
+        ('t [s]', t), *[(f'omega_x_Jx{jx:g} [rad/s]', wx[:, i])
+                        for i, jx in enumerate(setup.jx)]]))
+    return result
+
+
+def disturbance(setup):
+    """
+    Apply the study's gust, [0, 0.1, 0] N m from 0.5 s to 0.6 s, from omega0 over 2 s.
+
+    The gust run and the same body without the gust run as one batch of two.
+    Prints omega_y at the window's edges, the change it leaves at the end of
+    the run, and |delta (omega_x, omega_y)| after the window, which stays
+    constant without control when J_x = J_y (the difference only turns).
+    """
+    omega0 = setup.omega0 or STUDY_OMEGA0
+    duration = setup.duration or DURATIONS['disturbance']
+    gust = setup.gust or profiles.from_dict({'profile': 'gust'})
+    if gust.kind != 'gust':
+        raise SetupError(f"the disturbance study needs a 'gust' profile, got '{gust.kind}'")
+    h = setup.step_size
+    n = _steps(duration, h)
+    zero = np.zeros(3)
+
+    def torque(t):
+        return np.array([gust(t), zero])
+    t, omega = _simulate(setup, omega0, setup.inertia, torque, h, n, 'disturbance')
+    wy, free_y = omega[:, 0, 1], omega[:, 1, 1]
+    start, end = gust.values['start'], gust.values['end']
+    at_start = min(int(np.searchsorted(t, start)), len(t) - 1)   # first sample at or after
+    after = min(int(np.searchsorted(t, end)), len(t) - 1)
+    diff_norm = np.linalg.norm(omega[:, 0, :2] - omega[:, 1, :2], axis=1)
+    past = diff_norm[after:]
+    # The impulse as RK4 integrates it: Simpson's weights on the stage-time samples.
+    stages = gust.sample(np.concatenate([t[:-1], t[:-1] + 0.5 * h, t[1:]]))[:, 1]
+    seen = h / 6 * (stages[:n].sum() + 4 * stages[n:2 * n].sum() + stages[2 * n:].sum())
+    impulse = gust.values['torque'][1] * (end - start) / setup.inertia[1]
+    change = float(wy[-1] - free_y[-1])
+
+    result = Result('disturbance', f'{gust.describe()} from omega0 = {_vec(omega0)} rad/s '
+                    f'over {duration:g} s')
+    result.summary = [
+        f'omega_y {wy[at_start]:.3f} rad/s at t = {t[at_start]:.2f} s, {wy[after]:.3f} rad/s '
+        f'at t = {t[after]:.2f} s: a jump of {wy[after] - wy[at_start]:+.3f} rad/s '
+        f'(tau_y (end - start) / J_y = {impulse:.3f} rad/s; as RK4 samples it: '
+        f'{seen / setup.inertia[1]:.3f} rad/s)',
+        f'at t = {t[-1]:g} s omega_y = {wy[-1]:.3f} rad/s against {free_y[-1]:.3f} rad/s '
+        f'without the gust: a permanent change of {change:+.3f} rad/s',
+        f'|delta (omega_x, omega_y)| from t = {t[after]:.2f} s on: {past.min():.6f} to '
+        f'{past.max():.6f} rad/s (no control: the disturbance stays)',
+    ]
+    result.numbers = {'omega_y_start': float(wy[at_start]), 'omega_y_end': float(wy[after]),
+                      'omega_y_change_final': change, 'impulse_over_jy': impulse,
+                      'rk4_impulse_over_jy': float(seen / setup.inertia[1]),
+                      'diff_norm_after_min': float(past.min()),
+                      'diff_norm_after_max': float(past.max()),
+                      'omega_y_peak': float(wy.max()), 'omega_y_final': float(wy[-1])}
+    result.figures.append(figures.line_plot(
+        _out(setup, 'disturbance.png'),
+        [dict(x=t, y=wy, label=r'$\omega_y$ (affected by gust)', color='orange'),
+         dict(x=t, y=free_y, label=r'$\omega_y$ without the gust', color='grey',
+              linestyle=':')],
+        'Time (s)', 'Angular velocity (rad/s)',
+        r'Disturbance Rejection: Impulse Torque on $\omega_y$',
+        _setup_line(setup, omega0, f', {gust.describe()}'),
+        shade=(start, end, 'Disturbance'), legend_loc='lower right'))
+    result.csv.append(_write_csv(_out(setup, 'disturbance.csv'), [
+        ('t [s]', t), ('tau_y [N m]', gust.sample(t)[:, 1]),
+        *_omega_columns(omega[:, 0]), *_omega_columns(omega[:, 1], '_without_gust')]))
+    return result
+
+
+def _work(t, power):
+    """Integrate power (W) over t (s) with Simpson's rule (trapezoid for an odd interval)."""
+    n = len(t) - 1
+    if n < 2:
+        return float(np.trapezoid(power, t))
+    m = n - (n % 2)
+    h = t[1] - t[0]
+    simpson = h / 3 * (power[0] + 4 * power[1:m:2].sum() + 2 * power[2:m - 1:2].sum()
+                       + power[m])
+    return float(simpson + (np.trapezoid(power[m:], t[m:]) if m < n else 0.0))
+
+
+def timeseries(setup):
+    """
+    Plot Figs. 2-5: omega, torque, angular acceleration, kinetic energy over time.
+
+    The torque is the profile (default: the study's phase-shifted sinusoid,
+    0.05 N m, 1 Hz, phases 0, 2 pi / 3, 4 pi / 3) evaluated at the RK4 stage
+    times, from omega0 = [0, 0, 0.5] rad/s. Kinetic energy is not conserved
+    under torque: its change equals the work of the torques, which is printed.
+    """
+    omega0 = setup.omega0 or TIMESERIES_OMEGA0
+    duration = setup.duration or DURATIONS['timeseries']
+    profile = setup.profile or profiles.from_dict({'profile': 'sinusoid'})
+    h = setup.step_size
+    n = _steps(duration, h)
+    t, omega = _simulate(setup, omega0, setup.inertia, profile, h, n, 'timeseries')
+    J = np.array(setup.inertia)
+    torque = profile.sample(t)
+    alpha = dynamics.angular_acceleration(omega, J, torque)
+    energy = dynamics.kinetic_energy(omega, J)
+    work = _work(t, np.sum(torque * omega, axis=1))
+    gained = float(energy[-1] - energy[0])
+
+    result = Result('timeseries', f'{profile.describe()} from omega0 = {_vec(omega0)} rad/s '
+                    f'over {duration:g} s')
+    result.summary = [
+        'peak |omega| per axis: ' + _vec(np.round(np.abs(omega).max(axis=0), 3)) + ' rad/s',
+        'peak |d omega/dt| per axis: ' + _vec(np.round(np.abs(alpha).max(axis=0), 2))
+        + ' rad/s^2',
+        f'kinetic energy from {energy[0]:.6g} J, between {energy.min():.6g} and '
+        f'{energy.max():.6g} J, {energy[-1]:.6g} J at t = {t[-1]:g} s: not conserved, the '
+        'torques do work (the study\'s Fig. 5 text says energy-conserving; only the '
+        'torque-free run conserves it)',
+        f'E(end) - E(0) = {gained:.6g} J; work of the torques, integral of tau . omega dt '
+        f'(Simpson) = {work:.6g} J',
+    ]
+    result.numbers = {'energy_min': float(energy.min()), 'energy_max': float(energy.max()),
+                      'energy_gained': gained, 'work': work}
+    setup_line = _setup_line(setup, omega0) + f'\ntorque: {profile.describe()}, at RK4 stage times'
+    written = figures.timeseries_figures(
+        setup.out, setup_line, angular_velocity=(t, omega), torque=(t, torque),
+        angular_acceleration=(t, alpha), kinetic_energy=(t, energy),
+        energy_note=' (not conserved: the torques do work)')
+    result.figures.extend(written.values())
+    result.csv.append(_write_csv(_out(setup, 'timeseries.csv'), [
+        ('t [s]', t), *_omega_columns(omega),
+        *[(f'tau_{a} [N m]', torque[:, i]) for i, a in enumerate(figures.AXES)],
+        *[(f'domega_{a}_dt [rad/s^2]', alpha[:, i]) for i, a in enumerate(figures.AXES)],
+        ('kinetic_energy [J]', energy)]))
+    return result
+
+
+STUDIES = {
+    'convergence': convergence,
+    'stability': stability,
+    'control-authority': control_authority,
+    'sensitivity': sensitivity,
+    'disturbance': disturbance,
+    'timeseries': timeseries,
+}
+
+
+def write_index(out, results):
+    """Write out/index.html showing every figure with its study's summary; return its path."""
+    parts = ['<!DOCTYPE html>', '<html><head><meta charset="utf-8">',
+             '<title>quad_attitude_sim: the reference study, reproduced</title>',
+             '<style>body{font-family:sans-serif;max-width:60em;margin:auto}'
+             'img{max-width:100%}pre{background:#f4f4f4;padding:.5em;white-space:pre-wrap}'
+             '</style></head><body>',
+             '<h1>quad_attitude_sim: the reference study, reproduced</h1>']
+    for r in results:
+        parts.append(f'<h2 id="{html.escape(r.name)}">{html.escape(r.name)}</h2>')
+        parts.append(f'<p>{html.escape(r.title)}</p>')
+        parts.append('<pre>' + html.escape('\n'.join(r.summary)) + '</pre>')
+        for p in r.figures:
+            name = os.path.relpath(p, out)
+            parts.append(f'<p><img src="{html.escape(name)}" alt="{html.escape(name)}"></p>')
+        for p in r.csv:
+            name = os.path.relpath(p, out)
+            parts.append(f'<p>data: <a href="{html.escape(name)}">{html.escape(name)}</a></p>')
+    parts.append('</body></html>')
+    path = os.path.join(out, 'index.html')
+    with open(path, 'w') as f:
+        f.write('\n'.join(parts) + '\n')
+    return path
+
+
+def run(name, setup, stream=sys.stdout):
+    """Run one study (or 'all') with setup, print its summary to stream; return the results."""
+    names = list(STUDIES) if name == 'all' else [name]
+    os.makedirs(setup.out, exist_ok=True)
+    results = []
+    for i, n in enumerate(names):
+        if len(names) > 1:
+            print(f'[{i + 1}/{len(names)}] {n}', file=stream, flush=True)
+        started = time.monotonic()
+        result = STUDIES[n](setup)
+        result.summary.append(f'ran in {time.monotonic() - started:.1f} s')
+        print(result.report(), file=stream, flush=True)
+        results.append(result)
+    if name == 'all':
+        print(f'wrote {write_index(setup.out, results)}', file=stream, flush=True)
+    return results
+
+
+# Command line ------------------------------------------------------------------
+
+def _read_params_file(path):
+    """Return the validated attitude_sim parameters of a --params-file style YAML file."""
+    import yaml
+    try:
+        with open(path) as f:
+            document = yaml.safe_load(f)
+    except OSError as error:
+        raise SetupError(f'cannot read --params {path}: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        raise SetupError(f'--params {path} is not valid YAML: '
+                         f'{str(error).splitlines()[0]}') from None
+    for node in ('attitude_sim', '/attitude_sim', '/**'):
+        section = (document or {}).get(node) if isinstance(document, dict) else None
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            return params.validate(section['ros__parameters'])
+    raise SetupError(f'--params {path} has no attitude_sim: ros__parameters: section')
+
+
+def _parser():
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument('--out', default='out', metavar='DIR',
+                        help='folder for figures, CSVs and index.html (default: out)')
+    common.add_argument('--params', metavar='FILE',
+                        help='attitude_sim parameter file (e.g. config/params.yaml): takes '
+                             'inertia, step_size and max_angular_velocity from it')
+    common.add_argument('--inertia', nargs=3, type=float, metavar=('JX', 'JY', 'JZ'),
+                        help='principal inertia in kg m^2 (default: 0.002 0.002 0.004)')
+    common.add_argument('--step-size', type=float, metavar='H',
+                        help='RK4 step in s (default: 0.01, the study notebook\'s; the '
+                             'convergence study uses its own list of steps)')
+    common.add_argument('--duration', type=float, metavar='T',
+                        help='simulated seconds (default per study: ' + ', '.join(
+                            f'{k} {v:g}' for k, v in DURATIONS.items()) + ')')
+    common.add_argument('--omega0', nargs=3, type=float, metavar=('WX', 'WY', 'WZ'),
+                        help='initial angular velocity in rad/s (default: 1 -2 0.5; '
+                             'timeseries: 0 0 0.5)')
+    common.add_argument('--clamp', action='store_true',
+                        help='apply the node\'s per-axis rate clamp (max_angular_velocity, '
+                             '+-30 rad/s by default) after every step; off by default, as in '
+                             'the study\'s runs, which reach 30.5 and 200 rad/s')
+    common.add_argument('--torques', nargs='+', type=float, metavar='T',
+                        help='control-authority: T values in N m (default: 0.01 0.05 0.1)')
+    common.add_argument('--jx', nargs='+', type=float, metavar='JX',
+                        help='sensitivity: J_x values in kg m^2 (default: 0.001 0.002 0.004)')
+    common.add_argument('--profile', metavar='YAML',
+                        help='timeseries: torque profile as a YAML block or file, e.g. '
+                             '"{profile: sinusoid, amplitude: [0.05, 0.05, 0.05]}" '
+                             '(default: the study\'s phase-shifted sinusoid)')
+    common.add_argument('--gust', metavar='YAML',
+                        help='disturbance: gust profile as a YAML block or file, applied on '
+                             'start <= t < end (default: "{profile: gust, torque: [0, 0.1, 0], '
+                             'start: 0.5, end: 0.6}")')
+    common.add_argument('--quiet', action='store_true', help='no progress lines')
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Reproduce the reference study: figures, CSVs, summaries.')
+    sub = parser.add_subparsers(dest='study', required=True, metavar='STUDY')
+    helps = {'convergence': 'Fig. 1: RK4 error against step size',
+             'stability': 'zero torque: omega and its invariants',
+             'control-authority': 'omega_x under tau = [T, -T, T/2] for several T',
+             'sensitivity': 'omega_x for several J_x under tau = [0.1, 0, 0]',
+             'disturbance': 'the gust on omega_y and the change it leaves',
+             'timeseries': 'Figs. 2-5 under the phase-shifted sinusoid',
+             'all': 'every study, plus index.html'}
+    for name, text in helps.items():
+        sub.add_parser(name, parents=[common], help=text, description=text)
+    return parser
+
+
+def _profile_arg(text, name):
+    if os.path.isfile(text):
+        with open(text) as f:
+            text = f.read()
+    return profiles.from_yaml(text, prefix=f'--{name} ')
+
+
+def setup_from_args(args):
+    """Build a :class:`Setup` from parsed arguments: study defaults < --params < flags."""
+    setup = Setup(out=args.out, progress=None if args.quiet else sys.stderr)
+    clamp = params.defaults().max_angular_velocity
+    if args.params:
+        p = _read_params_file(args.params)
+        setup = replace(setup, inertia=p.inertia, step_size=p.step_size)
+        clamp = p.max_angular_velocity
+    overrides = {}
+    if args.inertia:
+        overrides['inertia'] = params.validate({'inertia': args.inertia}).inertia
+    if args.step_size is not None:
+        overrides['step_size'] = params.validate({'step_size': args.step_size}).step_size
+    if args.omega0:
+        overrides['omega0'] = params.validate(
+            {'initial_angular_velocity': args.omega0}).initial_angular_velocity
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise params.ParameterError('--duration', args.duration, 'must be finite and > 0 (s)')
+        overrides['duration'] = args.duration
+    if args.torques:
+        if not all(math.isfinite(v) for v in args.torques):
+            raise params.ParameterError('--torques', args.torques, 'each must be finite (N m)')
+        overrides['torques'] = tuple(args.torques)
+    if args.jx:
+        overrides['jx'] = tuple(args.jx)
+    if args.profile:
+        overrides['profile'] = _profile_arg(args.profile, 'profile')
+    if args.gust:
+        overrides['gust'] = _profile_arg(args.gust, 'gust')
+    if args.clamp:
+        overrides['max_angular_velocity'] = clamp
+    return replace(setup, **overrides)
+
+
+def main(argv=None):
+    """Run the study command line; return the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        setup = setup_from_args(args)
+        run(args.study, setup)
+    except (SetupError, params.ParameterError) as error:
+        print(f'{PROG}: error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
