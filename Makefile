@@ -1,4 +1,5 @@
-# Two commands do all set-up on a fresh machine: `make run` and `make test`.
+# Every target does all set-up on a fresh machine: `make demo` (the main job), `make test`,
+# `make run` (the node alone) and `make figures` (docs/ figures of `study all`).
 # Where ROS 2 Jazzy is sourced (ROS_DISTRO=jazzy) it is used as it is; with no ROS
 # sourced, a virtual environment .venv/ gets pinned wheels from requirements.txt.
 
@@ -25,11 +26,14 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help run test build clean
+.PHONY: help demo run test figures build clean
 
 help:
-	@echo 'make run    build, then run the attitude_sim node with config/params.yaml'
-	@echo 'make test   build, then run the whole test suite (colcon test)'
+	@echo 'make demo     build, then run attitude_sim and scenario over DDS and plot Figs. 2-5'
+	@echo '              from the recorded topics into out/demo/ (DEMO_ARGS="--duration 20")'
+	@echo 'make test     build, then run the whole test suite (colcon test)'
+	@echo 'make run      build, then run the attitude_sim node with config/params.yaml'
+	@echo 'make figures  build, then run `study all` and copy its figures into docs/'
 
 $(VENV)/.installed: requirements.txt
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
@@ -43,6 +47,9 @@ sys.exit(0 if (3, 10) <= v <= (3, 13) else "ROS 2 Jazzy wheels need CPython 3.10
 build: $(ENV_READY)
 	$(ACTIVATE) colcon build --packages-select $(PKG) --event-handlers console_cohesion-
 
+demo: build
+	$(SOURCED) install/$(PKG)/lib/$(PKG)/demo $(DEMO_ARGS)
+
 run: build
 	$(SOURCED) exec install/$(PKG)/lib/$(PKG)/attitude_sim --ros-args --params-file $(PARAMS)
 
@@ -50,6 +57,10 @@ test: build
 	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
 		--pytest-args -p no:cacheprovider
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
+
+figures: build
+	$(SOURCED) install/$(PKG)/lib/$(PKG)/study all --quiet --out out/study
+	rm -f docs/*.png && mkdir -p docs && cp out/study/*.png docs/
 
 clean:
 	rm -rf build install log

@@ -23,6 +23,9 @@ setup(
     entry_points={
         'console_scripts': [
             'attitude_sim = quad_attitude_sim.attitude_sim:main',
+            'study = quad_attitude_sim.study:main',
+            'scenario = quad_attitude_sim.scenario:main',
+            'demo = quad_attitude_sim.demo:main',
         ],
     },
 )

@@ -89,7 +89,8 @@ def _axes_series(t, values, symbol, suffix='', **style):
 
 
 def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torque_cmd=None,
-                       angular_acceleration=None, kinetic_energy=None, energy_note=''):
+                       angular_acceleration=None, kinetic_energy=None, energy_note='',
+                       xlabel='Time (s)'):
     """
     Write the study's Figs. 2-5 into out_dir and return {name: path} of those written.
 
@@ -99,14 +100,15 @@ def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torqu
     and torque_cmd, the commanded torque as published, in N m (Fig. 3, either
     or both); angular_acceleration in rad/s^2 (Fig. 4); kinetic_energy in J
     (Fig. 5). A figure with no data is not written. setup is the set-up line
-    under each title; energy_note is added to Fig. 5's title.
+    under each title; energy_note is added to Fig. 5's title; xlabel names
+    the time axis.
     """
     written = {}
     path = {k: os.path.join(out_dir, v) for k, v in TIMESERIES_FILES.items()}
     if angular_velocity is not None:
         t, w = angular_velocity
         written['angular_velocity'] = line_plot(
-            path['angular_velocity'], _axes_series(t, w, r'\omega'), 'Time (s)',
+            path['angular_velocity'], _axes_series(t, w, r'\omega'), xlabel,
             'Angular velocity (rad/s)',
             'Fig. 2 Time evolution of angular velocity components', setup, legend_loc='below')
     if torque is not None or torque_cmd is not None:
@@ -117,12 +119,12 @@ def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torqu
             series += _axes_series(*torque_cmd, r'\tau', ' commanded',
                                    linestyle='--' if torque is not None else '-')
         written['torque'] = line_plot(
-            path['torque'], series, 'Time (s)', 'Torque (N m)',
+            path['torque'], series, xlabel, 'Torque (N m)',
             'Fig. 3 Control torques as a function of time', setup, legend_loc='below')
     if angular_acceleration is not None:
         t, a = angular_acceleration
         written['angular_acceleration'] = line_plot(
-            path['angular_acceleration'], _axes_series(t, a, r'\dot{\omega}'), 'Time (s)',
+            path['angular_acceleration'], _axes_series(t, a, r'\dot{\omega}'), xlabel,
             'Angular acceleration (rad/s$^2$)',
             'Fig. 4 Angular acceleration components versus time', setup, legend_loc='below')
     if kinetic_energy is not None:
@@ -130,7 +132,7 @@ def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torqu
         written['kinetic_energy'] = line_plot(
             path['kinetic_energy'], [dict(x=t, y=e, label='$E = \\frac{1}{2}\\sum J_i'
                                           '\\omega_i^2$', color='tab:purple')],
-            'Time (s)', 'Kinetic energy (J)',
+            xlabel, 'Kinetic energy (J)',
             'Fig. 5 Rotational kinetic energy over time' + energy_note, setup,
             legend_loc='below')
     return written

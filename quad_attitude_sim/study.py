@@ -580,7 +580,7 @@ def run(name, setup, stream=sys.stdout):
 
 # Command line ------------------------------------------------------------------
 
-def _read_params_file(path):
+def read_node_params(path):
     """Return the validated attitude_sim parameters of a --params-file style YAML file."""
     import yaml
     try:
@@ -660,7 +660,7 @@ def setup_from_args(args):
     setup = Setup(out=args.out, progress=None if args.quiet else sys.stderr)
     clamp = params.defaults().max_angular_velocity
     if args.params:
-        p = _read_params_file(args.params)
+        p = read_node_params(args.params)
         setup = replace(setup, inertia=p.inertia, step_size=p.step_size)
         clamp = p.max_angular_velocity
     overrides = {}

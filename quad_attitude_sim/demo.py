@@ -1,0 +1,335 @@
+"""
+The demo: the study's time series, live over DDS, from the installed executables.
+
+``demo`` (``make demo``) starts the installed ``attitude_sim`` and ``scenario``
+executables as two processes, found in the ament index as ``ros2 run`` finds
+them, so it needs neither ``ros2`` nor ``ros2 launch``. attitude_sim runs with
+its shipped ``config/params.yaml`` from omega0 = [0, 0, 0.5] rad/s; scenario
+runs with its shipped ``config/scenario.yaml`` (the phase-shifted sinusoid on
+torque_cmd). A recorder node in this process subscribes to angular_velocity,
+kinetic_energy, torque_cmd and disturbance, and to applied_torque and
+angular_acceleration where the node publishes them, for ``--duration`` s. Then
+it stops both processes with SIGINT, writes the study's Figs. 2-5 from what the
+topics carried into ``--out`` (default ``out/demo``) and prints where they are.
+Nothing is computed in place of a topic that never arrived: the summary says
+so and the figure shows what exists.
+"""
+
+import argparse
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
+                                         PackageNotFoundError)
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64
+
+from . import figures, profiles
+from .attitude_sim import QOS
+from .scenario import read_params_file
+from .study import read_node_params, TIMESERIES_OMEGA0
+
+__all__ = ['Recorder', 'main']
+
+PACKAGE = 'quad_attitude_sim'
+PROG = 'demo'
+# Subscribers the scenario waits for on each topic: attitude_sim and the recorder.
+SUBSCRIBERS = 2
+# Wall seconds: for attitude_sim's first output, for a process to end after SIGINT,
+# and for the last messages to arrive after the scenario ended.
+START_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 10.0
+TAIL_S = 0.25
+
+# topic -> (message type, how to read its values, unit)
+TOPICS = {
+    'angular_velocity': (Vector3Stamped, lambda m: (m.vector.x, m.vector.y, m.vector.z),
+                         'rad/s'),
+    'kinetic_energy': (Float64, lambda m: (m.data,), 'J'),
+    'applied_torque': (Vector3Stamped, lambda m: (m.vector.x, m.vector.y, m.vector.z), 'N m'),
+    'angular_acceleration': (Vector3Stamped, lambda m: (m.vector.x, m.vector.y, m.vector.z),
+                             'rad/s^2'),
+    'torque_cmd': (Vector3Stamped, lambda m: (m.vector.x, m.vector.y, m.vector.z), 'N m'),
+    'disturbance': (WrenchStamped, lambda m: (m.wrench.torque.x, m.wrench.torque.y,
+                                              m.wrench.torque.z), 'N m'),
+}
+# Topics the attitude_sim of this branch may not publish yet; the demo works without them.
+OPTIONAL = ('applied_torque', 'angular_acceleration')
+
+
+class DemoError(Exception):
+    """The demo could not run; printed as one line."""
+
+
+class Recorder:
+    """
+    A node that records every message of TOPICS with its arrival time.
+
+    For each topic, ``samples[topic]`` is a list of (arrival ns on the
+    recorder's clock, header stamp ns or None, values tuple).
+    """
+
+    def __init__(self, context, namespace=''):
+        self.node = rclpy.create_node('demo_recorder', namespace=namespace or None,
+                                      context=context)
+        self.samples = {topic: [] for topic in TOPICS}
+        for topic, (kind, read, _) in TOPICS.items():
+            self.node.create_subscription(kind, topic, self._callback(topic, read), QOS)
+
+    def _callback(self, topic, read):
+        store = self.samples[topic]
+        clock = self.node.get_clock()
+
+        def record(msg):
+            stamp = getattr(msg, 'header', None)
+            stamp_ns = None if stamp is None else (
+                stamp.stamp.sec * 1_000_000_000 + stamp.stamp.nanosec)
+            store.append((clock.now().nanoseconds, stamp_ns, read(msg)))
+        return record
+
+    def count(self, topic):
+        """Return the number of messages recorded on topic."""
+        return len(self.samples[topic])
+
+    def series(self, topic, origin_ns):
+        """Return (t in s since origin_ns, values of shape (n, k)) for arrivals at or after it."""
+        rows = [(a, v) for a, _, v in self.samples[topic] if a >= origin_ns]
+        if not rows:
+            return None
+        t = (np.array([a for a, _ in rows], dtype=np.int64) - origin_ns) * 1e-9
+        return t, np.array([v for _, v in rows], dtype=float)
+
+
+def _installed(name):
+    try:
+        path = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
+    except PackageNotFoundError:
+        raise DemoError(f'{PACKAGE} is not in the ament index: build it and source '
+                        'install/setup.bash (make demo does both)') from None
+    if not os.access(path, os.X_OK):
+        raise DemoError(f'{path} is not an executable: rebuild the package')
+    return path
+
+
+def _config(name):
+    return os.path.join(get_package_share_directory(PACKAGE), 'config', name)
+
+
+def _vector_arg(values):
+    return '[' + ','.join(repr(float(v)) for v in values) + ']'
+
+
+def _start(name, args, log_dir):
+    log = open(os.path.join(log_dir, f'{name}.log'), 'w')
+    process = subprocess.Popen([_installed(name), '--ros-args', *args], stdout=log,
+                               stderr=subprocess.STDOUT)
+    process.log = log
+    return process
+
+
+def _stop(process):
+    """SIGINT process and wait for it; kill it if it does not end. Return its exit status."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    process.log.close()
+    return process.returncode
+
+
+def _log_tail(process, lines=5):
+    with open(process.log.name) as f:
+        return ''.join(f.readlines()[-lines:]).strip()
+
+
+def _spin_until(executor, predicate, timeout_s, tick=None):
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.01)
+        if tick is not None:
+            tick()
+    return True
+
+
+class _ProgressLine:
+    """Print a progress line about once a second (in place on a terminal)."""
+
+    def __init__(self, recorder, duration, stream=sys.stdout):
+        self._recorder, self._duration, self._stream = recorder, duration, stream
+        self._start = None
+        self._next = 0.0
+        self._tty = stream.isatty()
+
+    def __call__(self):
+        if self._start is None:
+            if not self._recorder.count('torque_cmd'):
+                return
+            self._start = time.monotonic()
+        elapsed = time.monotonic() - self._start
+        if elapsed < self._next:
+            return
+        self._next += 1.0
+        counts = ', '.join(f'{self._recorder.count(t)} {t}' for t in
+                           ('angular_velocity', 'kinetic_energy', 'torque_cmd'))
+        line = f'recording {min(elapsed, self._duration):4.1f} / {self._duration:g} s: {counts}'
+        print(('\r' + line) if self._tty else line, end='' if self._tty else '\n',
+              file=self._stream, flush=True)
+
+    def done(self):
+        if self._tty:
+            print(file=self._stream)
+
+
+def _write_csv(path, recorder, topic, origin_ns):
+    unit = TOPICS[topic][2]
+    rows = recorder.samples[topic]
+    names = ['data'] if topic == 'kinetic_energy' else [f'{topic}_{a}' for a in figures.AXES]
+    with open(path, 'w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(['t [s]', 'stamp [s]'] + [f'{n} [{unit}]' for n in names])
+        for arrival, stamp, values in rows:
+            writer.writerow([repr((arrival - origin_ns) * 1e-9),
+                             '' if stamp is None else repr(stamp * 1e-9),
+                             *(repr(float(v)) for v in values)])
+    return path
+
+
+def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.stdout):
+    """
+    Run attitude_sim and scenario for duration s, record the topics, write the figures.
+
+    Returns (summary lines, {figure name: path}, exit status of the children).
+    """
+    os.makedirs(out, exist_ok=True)
+    node_params = _config('params.yaml')
+    scenario_params = _config('scenario.yaml')
+    scenario = read_params_file(scenario_params, duration=duration)
+    sim_params = read_node_params(node_params)
+    remap = ['-r', f'__ns:={namespace}'] if namespace else []
+
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    recorder = Recorder(context, namespace)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(recorder.node)
+    sim = scen = None
+    try:
+        sim = _start('attitude_sim', ['--params-file', node_params, '-p',
+                                      f'initial_angular_velocity:={_vector_arg(omega0)}',
+                                      *remap], out)
+        print(f'started attitude_sim (pid {sim.pid}), waiting for its output', file=stream,
+              flush=True)
+        if not _spin_until(executor, lambda: recorder.count('angular_velocity') > 0
+                           or sim.poll() is not None, START_TIMEOUT_S) or sim.poll() is not None:
+            raise DemoError('attitude_sim published nothing on angular_velocity: '
+                            + _log_tail(sim))
+        scen = _start('scenario', ['--params-file', scenario_params,
+                                   '-p', f'duration:={float(duration)!r}',
+                                   '-p', f'wait_for_subscribers:={SUBSCRIBERS}', *remap], out)
+        print(f'started scenario (pid {scen.pid}): {scenario.torque_cmd.describe()} on '
+              f'torque_cmd at {scenario.rate:g} Hz for {duration:g} s', file=stream, flush=True)
+        progress = _ProgressLine(recorder, duration, stream)
+        ended = _spin_until(executor, lambda: scen.poll() is not None,
+                            START_TIMEOUT_S + duration, progress)
+        progress.done()
+        if not ended:
+            raise DemoError('scenario did not end by itself: ' + _log_tail(scen))
+        # The last zeros and the steps that follow them are still on their way.
+        _spin_until(executor, lambda: False, TAIL_S)
+    finally:
+        codes = {name: _stop(p) for name, p in (('scenario', scen), ('attitude_sim', sim))
+                 if p is not None}
+        executor.shutdown()
+        recorder.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    for name, code in codes.items():
+        if code != 0:
+            raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
+    if not recorder.count('torque_cmd'):
+        raise DemoError('no torque_cmd message arrived from scenario')
+    origin = recorder.samples['torque_cmd'][0][0]
+
+    summary = [f'{name} exited cleanly (status 0)' for name in codes]
+    data = {topic: recorder.series(topic, origin) for topic in TOPICS}
+    for topic in TOPICS:
+        n = recorder.count(topic)
+        if n:
+            summary.append(f'{topic}: {n} messages, written to '
+                           f'{_write_csv(os.path.join(out, topic + ".csv"), recorder, topic, origin)}')
+        else:
+            summary.append(f'{topic}: no message arrived'
+                           + (' (this attitude_sim does not publish it)'
+                              if topic in OPTIONAL else ''))
+    setup = (f'live over DDS: attitude_sim (RK4 h = {sim_params.step_size:g} s, zero-order hold, '
+             f'rate clamp +-{profiles.describe_vector(sim_params.max_angular_velocity)} rad/s), '
+             f'omega0 = {profiles.describe_vector(omega0)} rad/s\nscenario: '
+             f'{scenario.torque_cmd.describe()} on torque_cmd at {scenario.rate:g} Hz')
+    written = figures.timeseries_figures(
+        out, setup, angular_velocity=data['angular_velocity'],
+        torque=data['applied_torque'], torque_cmd=data['torque_cmd'],
+        angular_acceleration=data['angular_acceleration'],
+        kinetic_energy=(None if data['kinetic_energy'] is None else
+                        (data['kinetic_energy'][0], data['kinetic_energy'][1][:, 0])),
+        energy_note=' (not conserved: the torques do work)',
+        xlabel='Time since the first torque_cmd arrived (s)')
+    if data['applied_torque'] is None and 'torque' in written:
+        summary.append('Fig. 3 shows the commanded torque (torque_cmd): applied_torque never '
+                       'arrived')
+    for name in figures.TIMESERIES_FILES:
+        if name not in written:
+            summary.append(f'Fig. for {name} not written: its topic never arrived')
+    if data['kinetic_energy'] is not None:
+        e = data['kinetic_energy'][1][:, 0]
+        summary.append(f'kinetic energy between {e.min():.6g} and {e.max():.6g} J: not '
+                       'conserved, the torques do work')
+    return summary, written, codes
+
+
+def main(argv=None):
+    """Run the demo; return the exit status."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Run attitude_sim and scenario over DDS, record the topics, '
+                               'and plot the study\'s Figs. 2-5 from them.')
+    parser.add_argument('--duration', type=float, default=10.0, metavar='S',
+                        help='seconds of the scenario to record (default: 10)')
+    parser.add_argument('--out', default=os.path.join('out', 'demo'), metavar='DIR',
+                        help='folder for figures, CSVs and logs (default: out/demo)')
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='ROS namespace for both nodes and their topics (default: none)')
+    args = parser.parse_args(argv)
+    if not (args.duration > 0 and args.duration < float('inf')):
+        print(f'{PROG}: error: --duration must be finite and > 0 (s), got {args.duration}',
+              file=sys.stderr)
+        return 2
+    try:
+        summary, written, _ = record(args.duration, args.out, args.namespace)
+    except DemoError as error:
+        print(f'{PROG}: error: {error}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'{PROG}: interrupted; both nodes stopped', file=sys.stderr)
+        return 130
+    for line in summary:
+        print(line)
+    print(f'figures in {os.path.abspath(args.out)}:')
+    for path in written.values():
+        print(f'  {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
