@@ -200,10 +200,11 @@ def _write_csv(path, recorder, topic, origin_ns):
     names = ['data'] if topic == 'kinetic_energy' else [f'{topic}_{a}' for a in figures.AXES]
     with open(path, 'w', newline='') as f:
         writer = csv.writer(f)
-        writer.writerow(['t [s]', 'stamp [s]'] + [f'{n} [{unit}]' for n in names])
+        # Stamps stay integer nanoseconds: a float of seconds since 1970 keeps only 0.2 us.
+        writer.writerow(['t [s]', 'stamp [ns]'] + [f'{n} [{unit}]' for n in names])
         for arrival, stamp, values in rows:
             writer.writerow([repr((arrival - origin_ns) * 1e-9),
-                             '' if stamp is None else repr(stamp * 1e-9),
+                             '' if stamp is None else str(stamp),
                              *(repr(float(v)) for v in values)])
     return path
 

@@ -196,7 +196,7 @@ class Scenario(Node):
         self._timer = self.create_timer(1.0 / c.rate, self._tick)
         self.get_logger().info(
             f'torque_cmd: {c.torque_cmd.describe()}; disturbance: {c.disturbance.describe()}; '
-            f'{c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'ever'))
+            f'{c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'until stopped'))
         if c.wait_for_subscribers:
             self.get_logger().info(
                 f'waiting for {c.wait_for_subscribers} subscriber(s) on torque_cmd and '

@@ -1,0 +1,241 @@
+"""The offline study: each subcommand's files, CSV columns, and printed numbers."""
+
+import csv
+import math
+import os
+import subprocess
+import sys
+
+from ament_index_python.packages import get_package_prefix
+import numpy as np
+import pytest
+
+from quad_attitude_sim import dynamics, profiles, study
+
+EPS = np.finfo(float).eps
+PACKAGE = 'quad_attitude_sim'
+
+
+def read_csv(path):
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def setup(tmp_path, **changes):
+    return study.Setup(out=str(tmp_path), **changes)
+
+
+def files(result):
+    assert result.figures and result.csv
+    for path in result.figures + result.csv:
+        assert os.path.getsize(path) > 0, path
+    return [os.path.basename(p) for p in result.figures + result.csv]
+
+
+def test_convergence_is_fourth_order_and_finds_the_studys_step(tmp_path):
+    r = study.convergence(setup(tmp_path))
+    assert files(r) == ['convergence.png', 'convergence.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['h [s]', 'l2_error [rad/s]', 'o_h4_reference [rad/s]']
+    assert data[:, 0].tolist() == [0.2, 0.1, 0.05, 0.025, 0.0125]
+    assert 3.8 <= r.numbers['slope'] <= 4.2
+    assert r.numbers['largest_h_below_criterion'] == 0.0125
+    report = r.report()
+    assert f"fitted slope {r.numbers['slope']:.3f}" in report
+    assert 'largest h with error below 0.001 rad/s: 0.0125 s' in report
+
+
+def axisymmetric_bound(omega0, inertia, h, n):
+    # J_x = J_y, no torque: omega_x + i omega_y turns at lam; RK4 is off the exact turn
+    # by at most n (lam h)^5 / 120 |z0|, plus rounding (test_dynamics derives both).
+    lam = (inertia[2] - inertia[0]) / inertia[0] * omega0[2]
+    z0 = abs(complex(omega0[0], omega0[1]))
+    return lam, z0, n * (lam * h) ** 5 / 120 * z0 + 64 * n * EPS
+
+
+def test_stability_matches_the_closed_form_and_conserves_the_invariants(tmp_path):
+    r = study.stability(setup(tmp_path))
+    assert files(r) == ['stability.png', 'stability.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['t [s]', 'omega_x [rad/s]', 'omega_y [rad/s]', 'omega_z [rad/s]',
+                      'kinetic_energy [J]', 'angular_momentum_norm [N m s]']
+    omega0, J, h = study.STUDY_OMEGA0, np.array(study.STUDY_INERTIA), study.STUDY_STEP
+    n = len(data) - 1
+    assert n == 500 and data[-1, 0] == pytest.approx(5.0, abs=EPS * 8)
+    lam, z0, bound = axisymmetric_bound(omega0, J, h, n)
+    # The closed-form deviation it prints is within RK4's bound, and near it (so the
+    # run is really the study's and the bound is not vacuous).
+    assert 0.5 * bound <= r.numbers['closed_form_error'] <= bound
+    assert np.all(data[:, 3] == 0.5)
+    # omega_x peaks at |z0| = sqrt 5 at t* = -arg(z0) / lam (2.214 s); the grid sample
+    # nearest t* is at most h/2 away, so lower by at most |z0| (1 - cos(lam h / 2)).
+    t_star = -math.atan2(omega0[1], omega0[0]) / lam
+    assert abs(r.numbers['omega_x_peak_time'] - t_star) <= h / 2
+    assert math.sqrt(5) - z0 * (1 - math.cos(lam * h / 2)) - bound <= r.numbers['omega_x_peak']
+    assert r.numbers['omega_x_peak'] <= math.sqrt(5) + bound
+    # Energy and |J omega| drift: through their gradients, at most |J omega| / E0 (and
+    # max J / |L0|) times the state error bound.
+    e0 = dynamics.kinetic_energy(omega0, J)
+    l0 = np.linalg.norm(dynamics.angular_momentum(omega0, J))
+    assert r.numbers['energy_drift'] <= l0 * bound / e0
+    assert r.numbers['momentum_drift'] <= J.max() * bound / l0
+    assert f"{r.numbers['energy_drift']:.2e}" in r.report()
+
+
+def test_control_authority_batch_equals_single_runs_and_the_clamp_is_off(tmp_path):
+    r = study.control_authority(setup(tmp_path))
+    assert files(r) == ['control_authority.png', 'control_authority.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['t [s]', 'omega_x_T0.01 [rad/s]', 'omega_x_T0.05 [rad/s]',
+                      'omega_x_T0.1 [rad/s]']
+    for i, T in enumerate(study.CONTROL_TORQUES):
+        _, single = dynamics.simulate(study.STUDY_OMEGA0, study.STUDY_INERTIA,
+                                      (T, -T, T / 2), study.STUDY_STEP, 200)
+        assert np.array_equal(data[:, 1 + i], single[:, 0])
+    # The study's run goes past the node's envelope (30.5 rad/s at T = 0.1 N m) ...
+    assert r.numbers['omega_x_peak'][2] > 30.0
+    # ... and --clamp holds it there: the peak is the limit itself.
+    clamped = study.control_authority(setup(tmp_path / 'clamped',
+                                            max_angular_velocity=(30.0, 30.0, 30.0)))
+    assert clamped.numbers['omega_x_peak'][2] == 30.0
+    _, clamped_data = read_csv(clamped.csv[0])
+    assert np.all(np.abs(clamped_data[:, 1:]) <= 30.0)
+
+
+def test_sensitivity_batch_equals_single_runs_and_flags_the_non_rigid_body(tmp_path):
+    r = study.sensitivity(setup(tmp_path))
+    assert files(r) == ['sensitivity.png', 'sensitivity.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['t [s]', 'omega_x_Jx0.001 [rad/s]', 'omega_x_Jx0.002 [rad/s]',
+                      'omega_x_Jx0.004 [rad/s]']
+    for i, jx in enumerate(study.SENSITIVITY_JX):
+        _, single = dynamics.simulate(study.STUDY_OMEGA0, (jx, 0.002, 0.004),
+                                      study.SENSITIVITY_TORQUE, study.STUDY_STEP, 200)
+        assert np.array_equal(data[:, 1 + i], single[:, 0])
+        assert r.numbers['omega_x_final'][i] == single[-1, 0]
+    notes = [s for s in r.summary if s.startswith('note:')]
+    assert len(notes) == 1 and '[0.001, 0.002, 0.004]' in notes[0]
+    assert 'J_x + J_y >= J_z' in notes[0]
+
+
+def test_gust_leaves_a_permanent_change(tmp_path):
+    r = study.disturbance(setup(tmp_path))
+    assert files(r) == ['disturbance.png', 'disturbance.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['t [s]', 'tau_y [N m]', 'omega_x [rad/s]', 'omega_y [rad/s]',
+                      'omega_z [rad/s]', 'omega_x_without_gust [rad/s]',
+                      'omega_y_without_gust [rad/s]', 'omega_z_without_gust [rad/s]']
+    t = data[:, 0]
+    window = (t >= 0.5) & (t < 0.6)
+    assert np.all(data[window, 1] == 0.1) and np.all(data[~window, 1] == 0.0)
+    # J_x = J_y and tau_z = 0 keep omega_z = 0.5 in both runs, so omega_x + i omega_y is
+    # linear and RK4 is linear in it: the difference d of the two runs just turns, its
+    # modulus multiplied by |R(i lam h)| in [1 - (lam h)^6 / 144, 1] per step.
+    d = np.hypot(data[:, 2] - data[:, 5], data[:, 3] - data[:, 6])
+    after = d[t >= 0.6]
+    h, n = study.STUDY_STEP, len(after)
+    lam = (0.004 - 0.002) / 0.002 * 0.5
+    impulse = 0.1 * 0.1 / 0.002     # tau_y (end - start) / J_y = 5 rad/s
+    assert after.max() - after.min() <= after.max() * (n * (lam * h) ** 6 / 144
+                                                        + 64 * n * EPS)
+    # Its size is the impulse, turned by up to lam (end - start) while it was building up.
+    assert impulse * math.cos(lam * 0.1 / 2) - 64 * EPS * n <= after.min()
+    assert after.max() <= impulse * (1 + 64 * n * EPS)
+    assert r.numbers['rk4_impulse_over_jy'] == pytest.approx(impulse, rel=64 * EPS)
+    assert r.numbers['omega_y_change_final'] == data[-1, 3] - data[-1, 6] != 0.0
+    assert 'permanent change' in r.report()
+
+
+def test_timeseries_writes_figs_2_to_5_and_energy_follows_the_work_of_the_torques(tmp_path):
+    r = study.timeseries(setup(tmp_path, duration=2.0))
+    assert sorted(files(r)) == sorted(['timeseries_angular_velocity.png',
+                                       'timeseries_torque.png',
+                                       'timeseries_angular_acceleration.png',
+                                       'timeseries_kinetic_energy.png', 'timeseries.csv'])
+    header, data = read_csv(r.csv[0])
+    assert header == ['t [s]', 'omega_x [rad/s]', 'omega_y [rad/s]', 'omega_z [rad/s]',
+                      'tau_x [N m]', 'tau_y [N m]', 'tau_z [N m]',
+                      'domega_x_dt [rad/s^2]', 'domega_y_dt [rad/s^2]',
+                      'domega_z_dt [rad/s^2]', 'kinetic_energy [J]']
+    sinusoid = profiles.from_dict({'profile': 'sinusoid'})
+    t, omega = dynamics.simulate(study.TIMESERIES_OMEGA0, study.STUDY_INERTIA, sinusoid,
+                                 study.STUDY_STEP, 200)
+    assert np.array_equal(data[:, 1:4], omega)
+    assert np.array_equal(omega[0], [0.0, 0.0, 0.5])
+    assert np.array_equal(data[:, 4:7], sinusoid.sample(t))
+    assert np.array_equal(data[:, 7:10], dynamics.angular_acceleration(
+        omega, np.array(study.STUDY_INERTIA), sinusoid.sample(t)))
+    # Not conserved: the torques do work, and E(T) - E(0) equals it. Both the RK4
+    # trajectory and Simpson's rule are O(h^4), so the mismatch falls like h^4.
+    assert r.numbers['energy_max'] > 100 * r.numbers['energy_min']
+    coarse = abs(r.numbers['energy_gained'] - r.numbers['work'])
+    fine = study.timeseries(setup(tmp_path / 'fine', duration=2.0,
+                                  step_size=study.STUDY_STEP / 2)).numbers
+    order = math.log2(coarse / abs(fine['energy_gained'] - fine['work']))
+    assert 3.8 <= order <= 4.2
+    assert 'not conserved' in r.report()
+
+
+def test_duration_must_be_whole_steps(tmp_path):
+    with pytest.raises(study.SetupError, match='whole number'):
+        study.convergence(setup(tmp_path, duration=1.3))
+
+
+def run_installed(*args, cwd):
+    exe = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, 'study')
+    return subprocess.run([exe, *args], cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+def test_installed_study_all_writes_every_figure_and_index(tmp_path):
+    done = run_installed('all', '--out', 'figs', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    out = tmp_path / 'figs'
+    pngs = sorted(p.name for p in out.glob('*.png'))
+    assert pngs == sorted(['convergence.png', 'stability.png', 'control_authority.png',
+                           'sensitivity.png', 'disturbance.png',
+                           'timeseries_angular_velocity.png', 'timeseries_torque.png',
+                           'timeseries_angular_acceleration.png',
+                           'timeseries_kinetic_energy.png'])
+    index = (out / 'index.html').read_text()
+    assert all(f'src="{p}"' in index for p in pngs)
+    assert 'fitted slope' in done.stdout and 'permanent change' in done.stdout
+    assert 'largest h with error below 0.001 rad/s: 0.0125 s' in done.stdout
+    # The long reference run reports its progress.
+    assert '100 %' in done.stderr
+
+
+def test_params_file_sets_the_step_and_flags_override_it(tmp_path):
+    config = tmp_path / 'params.yaml'
+    config.write_text('attitude_sim:\n  ros__parameters:\n    step_size: 0.0125\n'
+                      '    inertia: [0.002, 0.003, 0.004]\n')
+    done = run_installed('stability', '--params', str(config), '--duration', '1.0',
+                         '--out', 'a', '--quiet', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    _, data = read_csv(tmp_path / 'a' / 'stability.csv')
+    assert len(data) == 81 and data[1, 0] == 0.0125
+    done = run_installed('stability', '--params', str(config), '--step-size', '0.01',
+                         '--duration', '1.0', '--out', 'b', '--quiet', cwd=tmp_path)
+    _, data = read_csv(tmp_path / 'b' / 'stability.csv')
+    assert len(data) == 101
+
+
+@pytest.mark.parametrize('args, words', [
+    (['stability', '--inertia', '0.001', '0.001', '0.004'], ["'inertia'", 'J_x + J_y >= J_z']),
+    (['stability', '--step-size', '0.5'], ["'step_size'", '<= 0.1']),
+    (['timeseries', '--profile', '{profile: ramp}'], ['unknown profile']),
+    (['convergence', '--duration', '1.3'], ['whole number']),
+])
+def test_bad_set_up_is_one_clear_line_and_exit_2(tmp_path, args, words):
+    done = run_installed(*args, '--out', 'x', cwd=tmp_path)
+    assert done.returncode == 2
+    assert 'Traceback' not in done.stderr
+    [line] = done.stderr.strip().splitlines()
+    assert all(w in line for w in words), line
+
+
+def test_module_entry_point_runs():
+    done = subprocess.run([sys.executable, '-m', 'quad_attitude_sim.study', '--help'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0
+    assert all(n in done.stdout for n in study.STUDIES)
