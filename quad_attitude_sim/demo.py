@@ -269,8 +269,8 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
     for topic in TOPICS:
         n = recorder.count(topic)
         if n:
-            summary.append(f'{topic}: {n} messages, written to '
-                           f'{_write_csv(os.path.join(out, topic + ".csv"), recorder, topic, origin)}')
+            path = _write_csv(os.path.join(out, topic + '.csv'), recorder, topic, origin)
+            summary.append(f'{topic}: {n} messages, written to {path}')
         else:
             summary.append(f'{topic}: no message arrived'
                            + (' (this attitude_sim does not publish it)'

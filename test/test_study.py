@@ -137,8 +137,8 @@ def test_gust_leaves_a_permanent_change(tmp_path):
     h, n = study.STUDY_STEP, len(after)
     lam = (0.004 - 0.002) / 0.002 * 0.5
     impulse = 0.1 * 0.1 / 0.002     # tau_y (end - start) / J_y = 5 rad/s
-    assert after.max() - after.min() <= after.max() * (n * (lam * h) ** 6 / 144
-                                                        + 64 * n * EPS)
+    per_step = (lam * h) ** 6 / 144 + 64 * EPS
+    assert after.max() - after.min() <= after.max() * n * per_step
     # Its size is the impulse, turned by up to lam (end - start) while it was building up.
     assert impulse * math.cos(lam * 0.1 / 2) - 64 * EPS * n <= after.min()
     assert after.max() <= impulse * (1 + 64 * n * EPS)
