@@ -136,8 +136,26 @@ def _start(name, args, log_dir):
     return process
 
 
-def _stop(process):
-    """SIGINT process and wait for it; kill it if it does not end. Return its exit status."""
+def _scenario_done(recorder, duration):
+    """Return True once the recorder has the zero torque that scenario sends at its end."""
+    torques = recorder.samples['torque_cmd']
+    if not torques:
+        return False
+    _, stamp, values = torques[-1]
+    return values == (0.0, 0.0, 0.0) and stamp - torques[0][1] >= duration * 1e9
+
+
+def _stop(process, wait_s=0.0):
+    """
+    Give process wait_s s to end by itself, then SIGINT it; kill it if that fails too.
+
+    Return its exit status.
+    """
+    if wait_s > 0.0:
+        try:
+            process.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            pass
     if process.poll() is None:
         process.send_signal(signal.SIGINT)
         try:
@@ -234,26 +252,34 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
                                       *remap], out)
         print(f'started attitude_sim (pid {sim.pid}), waiting for its output', file=stream,
               flush=True)
+        # Discovery is per pair of endpoints: the recorder must be receiving before t = 0.
         if not _spin_until(executor, lambda: recorder.count('angular_velocity') > 0
                            or sim.poll() is not None, START_TIMEOUT_S) or sim.poll() is not None:
             raise DemoError('attitude_sim published nothing on angular_velocity: '
                             + _log_tail(sim))
+        # scenario's t = 0 waits for the subscriptions of attitude_sim and the recorder.
         scen = _start('scenario', ['--params-file', scenario_params,
                                    '-p', f'duration:={float(duration)!r}',
                                    '-p', f'wait_for_subscribers:={SUBSCRIBERS}', *remap], out)
         print(f'started scenario (pid {scen.pid}): {scenario.torque_cmd.describe()} on '
               f'torque_cmd at {scenario.rate:g} Hz for {duration:g} s', file=stream, flush=True)
         progress = _ProgressLine(recorder, duration, stream)
-        ended = _spin_until(executor, lambda: scen.poll() is not None,
-                            START_TIMEOUT_S + duration, progress)
+
+        def over():
+            return (sim.poll() is not None or scen.poll() is not None
+                    or _scenario_done(recorder, duration))
+        ended = _spin_until(executor, over, START_TIMEOUT_S + duration, progress)
         progress.done()
+        if sim.poll() is not None:
+            raise DemoError(f'attitude_sim ended early (status {sim.returncode}): '
+                            + _log_tail(sim))
         if not ended:
             raise DemoError('scenario did not end by itself: ' + _log_tail(scen))
-        # The last zeros and the steps that follow them are still on their way.
+        # The steps that follow the final zeros are still on their way.
         _spin_until(executor, lambda: False, TAIL_S)
     finally:
-        codes = {name: _stop(p) for name, p in (('scenario', scen), ('attitude_sim', sim))
-                 if p is not None}
+        codes = {name: _stop(p, wait_s) for name, p, wait_s in (
+            ('scenario', scen, STOP_TIMEOUT_S), ('attitude_sim', sim, 0.0)) if p is not None}
         executor.shutdown()
         recorder.node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -55,11 +55,13 @@ def test_executable_answers_a_torque_over_dds_and_exits_cleanly(context, namespa
     executor.add_node(probe.node)
     try:
         assert spin_until(executor, probe.connected, timeout_s=20), 'no output from the node'
-        resting = len(probe.omega)
         probe.send_torque(0.05, 0.0, 0.0)
         # 0.05 N m on J_x = 0.002 kg m^2: 25 rad/s^2, so omega_x grows by 0.3125 per step.
         assert spin_until(executor, lambda: probe.omega[-1].vector.x > 0.0, timeout_s=5)
-        spin_until(executor, lambda: len(probe.omega) > resting + 5, timeout_s=5)
+        # Count steps after the torque took effect: zero steps that arrived meanwhile
+        # (the torque's own trip over DDS) must not stand in for them.
+        assert spin_until(executor, lambda: sum(m.vector.x > 0.0 for m in probe.omega) > 5,
+                          timeout_s=5)
         xs = [m.vector.x for m in probe.omega if m.vector.x > 0.0]
         assert xs[1] - xs[0] == pytest.approx(0.3125, rel=1e-9)
         assert probe.omega[-1].header.frame_id == 'base_link'

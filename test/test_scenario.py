@@ -218,11 +218,10 @@ def finish(process, timeout=10):
     return process.returncode, out + err
 
 
+# Every rule is tested on configure() above; these prove the executable's one line.
 @pytest.mark.parametrize('argument, words', [
     ('torque_cmd.profile:=ramp', ["'torque_cmd.profile'", 'unknown profile']),
     ('torque_cmd.amplitude:=[0.1,0.1]', ["'torque_cmd.amplitude'", '3 elements']),
-    ('rate:=-5.0', ["'rate'", '> 0']),
-    ('rat:=5.0', ["'rat'", 'unknown parameter']),
 ])
 def test_bad_start_up_parameter_is_one_clear_line(argument, words):
     code, output = finish(start('-p', argument))

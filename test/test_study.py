@@ -188,7 +188,8 @@ def run_installed(*args, cwd):
 
 
 def test_installed_study_all_writes_every_figure_and_index(tmp_path):
-    done = run_installed('all', '--out', 'figs', cwd=tmp_path)
+    # 1 s: the convergence study's own horizon, and short for the others.
+    done = run_installed('all', '--out', 'figs', '--duration', '1.0', cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     out = tmp_path / 'figs'
     pngs = sorted(p.name for p in out.glob('*.png'))
@@ -209,13 +210,13 @@ def test_params_file_sets_the_step_and_flags_override_it(tmp_path):
     config = tmp_path / 'params.yaml'
     config.write_text('attitude_sim:\n  ros__parameters:\n    step_size: 0.0125\n'
                       '    inertia: [0.002, 0.003, 0.004]\n')
-    done = run_installed('stability', '--params', str(config), '--duration', '1.0',
-                         '--out', 'a', '--quiet', cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
+    common = ['--params', str(config), '--duration', '1.0', '--quiet']
+    assert study.main(['stability', *common, '--out', str(tmp_path / 'a')]) == 0
     _, data = read_csv(tmp_path / 'a' / 'stability.csv')
     assert len(data) == 81 and data[1, 0] == 0.0125
-    done = run_installed('stability', '--params', str(config), '--step-size', '0.01',
-                         '--duration', '1.0', '--out', 'b', '--quiet', cwd=tmp_path)
+    assert data[0, 4] == dynamics.kinetic_energy(study.STUDY_OMEGA0, (0.002, 0.003, 0.004))
+    assert study.main(['stability', *common, '--step-size', '0.01',
+                       '--out', str(tmp_path / 'b')]) == 0
     _, data = read_csv(tmp_path / 'b' / 'stability.csv')
     assert len(data) == 101
 
@@ -225,13 +226,20 @@ def test_params_file_sets_the_step_and_flags_override_it(tmp_path):
     (['stability', '--step-size', '0.5'], ["'step_size'", '<= 0.1']),
     (['timeseries', '--profile', '{profile: ramp}'], ['unknown profile']),
     (['convergence', '--duration', '1.3'], ['whole number']),
+    (['disturbance', '--gust', '{profile: step}'], ["needs a 'gust' profile"]),
 ])
-def test_bad_set_up_is_one_clear_line_and_exit_2(tmp_path, args, words):
-    done = run_installed(*args, '--out', 'x', cwd=tmp_path)
+def test_bad_set_up_is_one_clear_line_and_exit_2(tmp_path, capsys, args, words):
+    assert study.main([*args, '--out', str(tmp_path)]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith('study: error:') and all(w in line for w in words), line
+
+
+def test_installed_study_reports_a_bad_set_up_in_one_line(tmp_path):
+    done = run_installed('stability', '--omega0', '1', 'nan', '0', '--out', 'x', cwd=tmp_path)
     assert done.returncode == 2
     assert 'Traceback' not in done.stderr
     [line] = done.stderr.strip().splitlines()
-    assert all(w in line for w in words), line
+    assert "'initial_angular_velocity'" in line and 'finite' in line, line
 
 
 def test_module_entry_point_runs():
