@@ -224,7 +224,7 @@ class Watcher:
         node = self.probe.node
         self.count = 0
         self.last = None
-        self.samples = []          # (wall s, stamp ns) while sampling
+        self.samples = []          # (system time ns at arrival, stamp ns) while sampling
         self.sampling = False
         self.non_finite = 0
         self.status = None
@@ -241,7 +241,7 @@ class Watcher:
         if not all(math.isfinite(c) for c in omega_of(msg)):
             self.non_finite += 1
         if self.sampling:
-            self.samples.append((time.monotonic(), stamp_ns(msg)))
+            self.samples.append((time.time_ns(), stamp_ns(msg)))
 
     def _on_applied(self, msg):
         self.applied = omega_of(msg)
@@ -306,20 +306,25 @@ def test_flood_keeps_steps_on_time_latest_command_wins_and_memory_flat(watcher, 
     finally:
         code, output, _ = node.finish(signal.SIGINT)
     assert code == 0, output
-    # Steps on time: stamps against the wall clock of their arrival, fitted over the
-    # flood, advance at real time within 1 % (the fit averages arrival jitter out).
-    wall = np.array([s[0] for s in w.samples])
-    sim = np.array([s[1] for s in w.samples]) / 1e9
-    slope = np.polyfit(wall - wall[0], sim - sim[0], 1)[0]
-    steps = round((sim[-1] - sim[0]) / H)
-    expected = (wall[-1] - wall[0]) / H
-    assert abs(slope - 1.0) <= 0.01, slope
-    assert abs(steps - expected) <= max(0.01 * expected, 1.5), (steps, expected)
+    # Steps on time. Stamps are the node's ROS (system) time at start plus simulated time,
+    # so arrival time minus stamp is delivery latency plus how far the node is behind.
+    # Its smallest value over a few messages at each end of the flood filters out the
+    # latency (any one prompt delivery shows it); the node may fall behind by at most
+    # 1 % of the flood's wall time, i.e. its step count stays within 1 % of wall / h.
+    arrival = np.array([a for a, _ in w.samples], dtype=np.int64)
+    stamps = np.array([st for _, st in w.samples], dtype=np.int64)
+    lag = (arrival - stamps) / 1e9
+    window = (arrival[-1] - arrival[0]) / 1e9
+    fell_behind = lag[-20:].min() - lag[:20].min()
+    steps = round((stamps[-1] - stamps[0]) / 1e9 / H)
+    assert abs(fell_behind) <= 0.01 * window, (fell_behind, window)
     # The watcher shares 2 cores with the node and the flood: it may miss a few, not many.
     assert len(w.samples) >= 0.9 * (steps + 1)
     assert rss_after - rss_before < 10 * MB
-    report('flood', published_per_s=round(rate), node_accepted_per_s=round(accepted / FLOOD_S),
-           real_time_slope=round(slope, 5), steps=steps, expected_steps=round(expected, 1),
+    report('flood', published_per_s=round(rate), node_accepted_per_s=round(accepted / float(seconds)),
+           window_s=round(window, 3), steps=steps, expected_steps=round(window / H, 1),
+           fell_behind_ms=round(1e3 * fell_behind, 2),
+           catch_up_limit_hits=w.values().get('catch-up limit hits'),
            rss_growth_MB=round((rss_after - rss_before) / MB, 2))
 
 
