@@ -15,12 +15,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -28,7 +25,9 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
+from . import node_main
 from . import params as sim_params
+from .node_main import StartupError
 from .simulator import Simulator
 
 NODE_NAME = 'attitude_sim'
@@ -55,10 +54,6 @@ _STEADY = ClockType.STEADY_TIME
 _NS = 1_000_000_000
 _REJECTION_KINDS = tuple(f'{topic}.{why}' for topic in ('torque_cmd', 'disturbance')
                          for why in ('non_finite', 'frame_id'))
-
-
-class StartupError(Exception):
-    """A start-up problem the user must fix; printed as one line, not a traceback."""
 
 
 def _descriptor(spec):
@@ -464,30 +459,7 @@ class AttitudeSim(Node):
 
 def main(args=None):
     """Run attitude_sim until Ctrl-C or SIGTERM; return the process exit status."""
-    try:
-        rclpy.init(args=args)
-    except Exception as error:  # noqa: B902 rcl raises its own types for bad arguments
-        print(f'{NODE_NAME}: cannot start: {error}'.splitlines()[0], file=sys.stderr)
-        return 2
-    node = None
-    try:
-        node = AttitudeSim()
-        rclpy.spin(node)
-    except StartupError as error:
-        print(f'{NODE_NAME}: cannot start: {error}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # SIGINT/SIGTERM shut the context down while the executor was building its
-        # wait set: rclpy reports that as an error, but it is the requested end.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_main.run(NODE_NAME, AttitudeSim, args=args)
 
 
 if __name__ == '__main__':

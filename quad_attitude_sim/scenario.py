@@ -17,19 +17,17 @@ parameter, its value and the rule, and a non-zero exit status.
 from dataclasses import dataclass
 import math
 from numbers import Integral, Real
-import signal
 import sys
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from . import profiles
+from . import node_main, profiles
 from .attitude_sim import QOS
+from .node_main import StartupError
 from .params import ParameterError
 
 __all__ = ['CHANNELS', 'Scenario', 'ScenarioConfig', 'configure', 'flatten', 'main',
@@ -155,10 +153,6 @@ def read_params_file(path, **overrides):
     return configure(values)
 
 
-class StartupError(Exception):
-    """A start-up problem the user must fix; printed as one line, not a traceback."""
-
-
 def _set(vector, values):
     vector.x, vector.y, vector.z = values
 
@@ -251,40 +245,20 @@ class Scenario(Node):
                 and self._disturbance_pub.wait_for_all_acked(timeout))
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
+def _spin(node):
+    rclpy.spin_until_future_complete(node, node.finished)
+    node.flush()
+
+
+def _say_goodbye(node):
+    # Ctrl-C or SIGTERM: the zeros still go out before the process ends.
+    node.stop()
+    node.flush()
 
 
 def main(args=None):
     """Run the scenario until its duration ends, Ctrl-C or SIGTERM; return the exit status."""
-    try:
-        # rclpy's own handlers would shut the context down at Ctrl-C before the final
-        # zeros could go out, so SIGINT and SIGTERM raise KeyboardInterrupt instead.
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:  # noqa: B902 rcl raises its own types for bad arguments
-        print(f'{NODE_NAME}: cannot start: {error}'.splitlines()[0], file=sys.stderr)
-        return 2
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = None
-    try:
-        node = Scenario()
-        rclpy.spin_until_future_complete(node, node.finished)
-        node.flush()
-    except StartupError as error:
-        print(f'{NODE_NAME}: cannot start: {error}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        if node is not None:
-            node.stop()
-            node.flush()
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_main.run(NODE_NAME, Scenario, spin=_spin, on_interrupt=_say_goodbye, args=args)
 
 
 if __name__ == '__main__':

@@ -321,8 +321,9 @@ def test_flood_keeps_steps_on_time_latest_command_wins_and_memory_flat(watcher, 
     # The watcher shares 2 cores with the node and the flood: it may miss a few, not many.
     assert len(w.samples) >= 0.9 * (steps + 1)
     assert rss_after - rss_before < 10 * MB
-    report('flood', published_per_s=round(rate), node_accepted_per_s=round(accepted / float(seconds)),
-           window_s=round(window, 3), steps=steps, expected_steps=round(window / H, 1),
+    report('flood', published_per_s=round(rate),
+           node_accepted_per_s=round(accepted / float(seconds)), window_s=round(window, 3),
+           steps=steps, expected_steps=round(window / H, 1),
            fell_behind_ms=round(1e3 * fell_behind, 2),
            catch_up_limit_hits=w.values().get('catch-up limit hits'),
            rss_growth_MB=round((rss_after - rss_before) / MB, 2))
