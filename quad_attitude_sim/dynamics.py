@@ -16,7 +16,10 @@ Every function takes either one body or a batch of N bodies:
 
 Both paths run the very same component-wise arithmetic (the private functions
 below take one value per axis, each a float or an array of N values), so a
-batch gives bit for bit the numbers of N single-body runs.
+batch gives bit for bit the numbers of N single-body runs. The batch loop of
+:func:`simulate` runs that arithmetic in place on preallocated buffers: the
+same operations in the same order, so the same bits, without a temporary
+array per operation.
 """
 
 import math
@@ -37,8 +40,11 @@ __all__ = [
 ]
 
 
-# Bodies per vectorised chunk in a batch run: 3 x 8192 doubles per stage fit in L2.
+# Bodies per vectorised chunk in a batch run: its 14 buffer rows of 8192 doubles (~0.9 MB)
+# stay in L2, and the chunk is long enough that numpy's per-call cost is small.
 _CHUNK = 8192
+
+_ndarray = np.ndarray
 
 
 def _rhs(wx, wy, wz, jx, jy, jz, tx, ty, tz):
@@ -46,14 +52,6 @@ def _rhs(wx, wy, wz, jx, jy, jz, tx, ty, tz):
     return ((tx + (jy - jz) * wy * wz) / jx,
             (ty + (jz - jx) * wz * wx) / jy,
             (tz + (jx - jy) * wx * wy) / jz)
-
-
-def _quaternion_rate(qx, qy, qz, qw, wx, wy, wz):
-    """Return q' = 0.5 q (x) (0, omega) for q = [x, y, z, w], omega in the body frame."""
-    return (0.5 * (qw * wx + qy * wz - qz * wy),
-            0.5 * (qw * wy + qz * wx - qx * wz),
-            0.5 * (qw * wz + qx * wy - qy * wx),
-            -0.5 * (qx * wx + qy * wy + qz * wz))
 
 
 def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None):
@@ -65,15 +63,33 @@ def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None
     With a quaternion q = [x, y, z, w], it is advanced in the same step from the
     same stage values of omega, and (omega, q) is returned; omega's arithmetic
     is the same either way, so it is bit-identical with or without attitude.
+
+    The stages are :func:`_rhs` and q' = 0.5 q (x) (0, omega) written out in
+    line, because on one body the calls would cost more than the arithmetic;
+    the coupling coefficients (J_y - J_z and so on) are the same subtraction at
+    every stage, so they are taken once. Same operations in the same order as
+    :func:`_rhs`, so the same bits.
     """
+    cx, cy, cz = jy - jz, jz - jx, jx - jy
     half = 0.5 * h
-    a1x, a1y, a1z = _rhs(wx, wy, wz, jx, jy, jz, *torque_start)
+    tx, ty, tz = torque_start
+    a1x = (tx + cx * wy * wz) / jx
+    a1y = (ty + cy * wz * wx) / jy
+    a1z = (tz + cz * wx * wy) / jz
     w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
-    a2x, a2y, a2z = _rhs(w2x, w2y, w2z, jx, jy, jz, *torque_mid)
+    tx, ty, tz = torque_mid
+    a2x = (tx + cx * w2y * w2z) / jx
+    a2y = (ty + cy * w2z * w2x) / jy
+    a2z = (tz + cz * w2x * w2y) / jz
     w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
-    a3x, a3y, a3z = _rhs(w3x, w3y, w3z, jx, jy, jz, *torque_mid)
+    a3x = (tx + cx * w3y * w3z) / jx
+    a3y = (ty + cy * w3z * w3x) / jy
+    a3z = (tz + cz * w3x * w3y) / jz
     w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
-    a4x, a4y, a4z = _rhs(w4x, w4y, w4z, jx, jy, jz, *torque_end)
+    tx, ty, tz = torque_end
+    a4x = (tx + cx * w4y * w4z) / jx
+    a4y = (ty + cy * w4z * w4x) / jy
+    a4z = (tz + cz * w4x * w4y) / jz
     sixth = h / 6.0
     omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
              wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
@@ -81,15 +97,29 @@ def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None
     if q is None:
         return omega
     qx, qy, qz, qw = q
-    b1 = _quaternion_rate(qx, qy, qz, qw, wx, wy, wz)
-    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
-                          qw + half * b1[3], w2x, w2y, w2z)
-    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
-                          qw + half * b2[3], w3x, w3y, w3z)
-    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
-                          qw + h * b3[3], w4x, w4y, w4z)
-    return omega, tuple(c + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                        for c, k1, k2, k3, k4 in zip(q, b1, b2, b3, b4))
+    b1x = 0.5 * (qw * wx + qy * wz - qz * wy)
+    b1y = 0.5 * (qw * wy + qz * wx - qx * wz)
+    b1z = 0.5 * (qw * wz + qx * wy - qy * wx)
+    b1w = -0.5 * (qx * wx + qy * wy + qz * wz)
+    px, py, pz, pw = qx + half * b1x, qy + half * b1y, qz + half * b1z, qw + half * b1w
+    b2x = 0.5 * (pw * w2x + py * w2z - pz * w2y)
+    b2y = 0.5 * (pw * w2y + pz * w2x - px * w2z)
+    b2z = 0.5 * (pw * w2z + px * w2y - py * w2x)
+    b2w = -0.5 * (px * w2x + py * w2y + pz * w2z)
+    px, py, pz, pw = qx + half * b2x, qy + half * b2y, qz + half * b2z, qw + half * b2w
+    b3x = 0.5 * (pw * w3x + py * w3z - pz * w3y)
+    b3y = 0.5 * (pw * w3y + pz * w3x - px * w3z)
+    b3z = 0.5 * (pw * w3z + px * w3y - py * w3x)
+    b3w = -0.5 * (px * w3x + py * w3y + pz * w3z)
+    px, py, pz, pw = qx + h * b3x, qy + h * b3y, qz + h * b3z, qw + h * b3w
+    b4x = 0.5 * (pw * w4x + py * w4z - pz * w4y)
+    b4y = 0.5 * (pw * w4y + pz * w4x - px * w4z)
+    b4z = 0.5 * (pw * w4z + px * w4y - py * w4x)
+    b4w = -0.5 * (px * w4x + py * w4y + pz * w4z)
+    return omega, (qx + sixth * (b1x + 2.0 * b2x + 2.0 * b3x + b4x),
+                   qy + sixth * (b1y + 2.0 * b2y + 2.0 * b3y + b4y),
+                   qz + sixth * (b1z + 2.0 * b2z + 2.0 * b3z + b4z),
+                   qw + sixth * (b1w + 2.0 * b2w + 2.0 * b3w + b4w))
 
 
 def normalize_quaternion(q):
@@ -110,13 +140,17 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     is renormalised after it. Returns (omega, orientation); omega is exactly
     what :func:`rk4_step` gives. One body.
     """
-    tau = tuple(torque)
-    new_omega, q = _rk4(*omega, *inertia, tau, tau, tau, h, tuple(orientation))
+    wx, wy, wz = omega
+    jx, jy, jz = inertia
+    new_omega, q = _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h, orientation)
     return new_omega, normalize_quaternion(q)
 
 
 def _is_batch(*values):
-    return any(isinstance(v, np.ndarray) and v.ndim > 1 for v in values)
+    for v in values:
+        if isinstance(v, _ndarray) and v.ndim > 1:
+            return True
+    return False
 
 
 def _columns(value):
@@ -131,14 +165,11 @@ def _stack(components):
     return np.stack(np.broadcast_arrays(*components), axis=-1)
 
 
-def _part(components, chunk):
-    """Return the chunk of each per-body component; shared floats pass through."""
-    return [c[chunk] if isinstance(c, np.ndarray) else c for c in components]
-
-
 def angular_acceleration(omega, inertia, torque):
     """Return d(omega)/dt in rad/s^2 from Euler's equations (study eq. 1)."""
-    if _is_batch(omega, inertia, torque):
+    # isinstance first: the single-body path should not pay for a call to find out.
+    if (isinstance(omega, _ndarray) or isinstance(inertia, _ndarray)
+            or isinstance(torque, _ndarray)) and _is_batch(omega, inertia, torque):
         return _stack(_rhs(*_columns(omega), *_columns(inertia), *_columns(torque)))
     return _rhs(*omega, *inertia, *torque)
 
@@ -150,11 +181,13 @@ def rk4_step(omega, inertia, torque, h):
     This is the zero-order-hold model the node uses: the torque is constant
     for the whole step.
     """
-    if _is_batch(omega, inertia, torque):
+    if (isinstance(omega, _ndarray) or isinstance(inertia, _ndarray)
+            or isinstance(torque, _ndarray)) and _is_batch(omega, inertia, torque):
         tau = _columns(torque)
         return _stack(_rk4(*_columns(omega), *_columns(inertia), tau, tau, tau, h))
-    tau = tuple(torque)
-    return _rk4(*omega, *inertia, tau, tau, tau, h)
+    wx, wy, wz = omega
+    jx, jy, jz = inertia
+    return _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h)
 
 
 def rk4_step_timed(omega, inertia, torque_of_t, t, h):
@@ -190,7 +223,7 @@ def clamp(vector, limit):
     """
     if limit is None:
         return vector if _is_batch(vector) else tuple(vector)
-    if _is_batch(vector, limit):
+    if (isinstance(vector, _ndarray) or isinstance(limit, _ndarray)) and _is_batch(vector, limit):
         bound = np.asarray(limit, dtype=float)
         return np.clip(vector, -bound, bound)
     vx, vy, vz = vector
@@ -200,7 +233,8 @@ def clamp(vector, limit):
 
 def kinetic_energy(omega, inertia):
     """Rotational kinetic energy 0.5 * sum(J_i * omega_i^2) in J."""
-    if _is_batch(omega, inertia):
+    if ((isinstance(omega, _ndarray) or isinstance(inertia, _ndarray))
+            and _is_batch(omega, inertia)):
         wx, wy, wz = _columns(omega)
         jx, jy, jz = _columns(inertia)
     else:
@@ -236,8 +270,9 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     has shape (3,) or (N, 3).
 
     A batch runs on contiguous per-axis arrays, converted once, in chunks of
-    bodies small enough for the cache, so a sweep costs one vectorised step
-    per time step rather than a Python loop over bodies.
+    bodies small enough for the cache, with buffers allocated once, so a sweep
+    costs a few dozen numpy calls per time step and chunk rather than a Python
+    loop over bodies or a fresh temporary per operation.
     """
     omega0 = np.asarray(omega0, dtype=float)
     inertia = np.asarray(inertia, dtype=float)
@@ -250,57 +285,147 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     steps = int(steps)
     if steps < 0:
         raise ValueError(f'steps must be >= 0, got {steps}')
-    body_shape = shape[:-1]
-
-    def components(value):
-        array = np.asarray(value, dtype=float)
-        if array.ndim == 1:
-            # Shared by every body (or one body): plain floats, no numpy call per use.
-            return tuple(map(float, array))
-        # Copies: the state is updated in place and must never alias the caller's arrays.
-        array = np.broadcast_to(array, shape)
-        return tuple(np.array(array[..., i]) for i in range(3))
-
-    w = components(np.broadcast_to(omega0, shape))
-    j = components(inertia)
 
     limit = None
     if max_angular_velocity is not None:
         limit = tuple(float(v) for v in max_angular_velocity)
         if len(limit) != 3:
             raise ValueError('max_angular_velocity must have 3 values')
+    if shape[:-1]:
+        return _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape)
 
-    out = np.empty((steps + 1,) + shape) if record else None
+    w = tuple(map(float, np.broadcast_to(omega0, shape)))
+    j = tuple(map(float, inertia))
+    out = np.empty((steps + 1, 3)) if record else None
     if record:
-        out[0] = np.broadcast_to(omega0, shape)
-    chunks = [slice(a, a + _CHUNK) for a in range(0, shape[0], _CHUNK)] if body_shape else None
-    held = None if timed else components(torque)
+        out[0] = w
+    held = tuple(map(float, probe))
     for k in range(steps):
         if timed:
             t = t0 + k * h
-            start = components(torque(t))
-            mid = components(torque(t + 0.5 * h))
-            end = components(torque(t + h))
+            start = tuple(map(float, torque(t)))
+            mid = tuple(map(float, torque(t + 0.5 * h)))
+            end = tuple(map(float, torque(t + h)))
         else:
             start = mid = end = held
-        if body_shape:
-            # Chunks keep every temporary of a stage in cache and off the page-fault path.
-            for s in chunks:
-                new = _rk4(*_part(w, s), *_part(j, s),
-                           _part(start, s), _part(mid, s), _part(end, s), h)
-                for i in range(3):
-                    w[i][s] = new[i] if limit is None else np.clip(new[i], -limit[i], limit[i])
-        else:
-            w = _rk4(*w, *j, start, mid, end, h)
-            if limit is not None:
-                w = tuple(_clip(c, b) for c, b in zip(w, limit))
+        w = _rk4(*w, *j, start, mid, end, h)
+        if limit is not None:
+            w = tuple(_clip(c, b) for c, b in zip(w, limit))
         if record:
-            for i in range(3):
-                out[k + 1, ..., i] = w[i]
+            out[k + 1] = w
     if not record:
-        return t0 + steps * h, (np.stack(w, axis=-1) if body_shape else np.array(w))
-    t = t0 + h * np.arange(steps + 1)
-    return t, out
+        return t0 + steps * h, np.array(w)
+    return t0 + h * np.arange(steps + 1), out
+
+
+def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape):
+    """
+    Run :func:`simulate` for N bodies: the arithmetic of :func:`_rk4`, in place.
+
+    Every quantity is held as a (3, N) array, one contiguous row per axis, or a
+    (3, 1) column when all bodies share it. Each stage is then a handful of
+    numpy calls writing into buffers allocated once, instead of dozens of calls
+    that allocate a temporary each; per element the operations, their order
+    and their operand order are exactly those of :func:`_rk4`, so the bits are
+    those of N single-body runs. omega and the stage state are kept in 5 rows,
+    x y z x y, so the cyclic products (omega_y omega_z, omega_z omega_x,
+    omega_x omega_y) are one call on two shifted views. Bodies go in chunks of
+    _CHUNK, so the buffers stay in cache; every view is made once.
+    """
+    n = shape[0]
+
+    def rows(value):
+        # (3, n) rows, or (3, 1) when shared; always a copy, never the caller's array.
+        array = np.asarray(value, dtype=float)
+        if array.ndim == 1:
+            return array.reshape(3, 1).copy()
+        return np.array(np.broadcast_to(array, shape).T, order='C')
+
+    timed = callable(torque)
+    omega = np.empty((5, n))
+    omega[0:3] = np.broadcast_to(omega0, shape).T
+    omega[3:5] = omega[0:2]
+    j = rows(inertia)
+    # Taken once: the same subtraction _rk4 makes at every stage.
+    c = np.stack([j[1] - j[2], j[2] - j[0], j[0] - j[1]])
+    bound = None if limit is None else np.array(limit).reshape(3, 1)
+
+    m = max(1, min(n, _CHUNK))
+    stage = np.empty((5, m))
+    product, rate, total = np.empty((3, m)), np.empty((3, m)), np.empty((3, m))
+
+    def part(array, s):
+        return array if array.shape[1] == 1 else array[:, s]
+
+    chunks = []
+    for first in range(0, n, m):
+        s = slice(first, first + m)
+        size = min(m, n - first)
+        chunks.append((s, omega[:, s], part(j, s), part(c, s), stage[:, :size],
+                       product[:, :size], rate[:, :size], total[:, :size]))
+    held = None if timed else rows(torque)
+    held = [(part(held, s),) * 3 for s, *_ in chunks] if held is not None else None
+
+    mul, add, div, copy = np.multiply, np.add, np.divide, np.copyto
+    half, sixth = 0.5 * h, h / 6.0
+    out = np.empty((steps + 1,) + shape) if record else None
+    if record:
+        out[0] = omega[0:3].T
+    for k in range(steps):
+        if timed:
+            t = t0 + k * h
+            start, mid, end = rows(torque(t)), rows(torque(t + 0.5 * h)), rows(torque(t + h))
+            torques = [(part(start, s), part(mid, s), part(end, s)) for s, *_ in chunks]
+        else:
+            torques = held
+        for (_, w, js, cs, e, p, r, acc), (t1, t2, t4) in zip(chunks, torques):
+            w0, w1, w2 = w[0:3], w[1:4], w[2:5]
+            e0, e1, e2 = e[0:3], e[1:4], e[2:5]
+            # k1 at omega, into acc: (tau + c * omega_next * omega_after) / J.
+            mul(cs, w1, out=p)
+            mul(p, w2, out=p)
+            add(t1, p, out=acc)
+            div(acc, js, out=acc)
+            # k2 at omega + h/2 k1, into r.
+            mul(half, acc, out=p)
+            add(w0, p, out=e0)
+            copy(e[3:5], e[0:2])
+            mul(cs, e1, out=p)
+            mul(p, e2, out=p)
+            add(t2, p, out=r)
+            div(r, js, out=r)
+            mul(2.0, r, out=p)
+            add(acc, p, out=acc)
+            # k3 at omega + h/2 k2, into r.
+            mul(half, r, out=p)
+            add(w0, p, out=e0)
+            copy(e[3:5], e[0:2])
+            mul(cs, e1, out=p)
+            mul(p, e2, out=p)
+            add(t2, p, out=r)
+            div(r, js, out=r)
+            mul(2.0, r, out=p)
+            add(acc, p, out=acc)
+            # k4 at omega + h k3, into r.
+            mul(h, r, out=p)
+            add(w0, p, out=e0)
+            copy(e[3:5], e[0:2])
+            mul(cs, e1, out=p)
+            mul(p, e2, out=p)
+            add(t4, p, out=r)
+            div(r, js, out=r)
+            add(acc, r, out=acc)
+            # omega + h/6 (k1 + 2 k2 + 2 k3 + k4), then the clamp.
+            mul(sixth, acc, out=acc)
+            add(w0, acc, out=w0)
+            if bound is not None:
+                np.clip(w0, -bound, bound, out=w0)
+            copy(w[3:5], w[0:2])
+        if record:
+            out[k + 1] = omega[0:3].T
+    if not record:
+        return t0 + steps * h, np.ascontiguousarray(omega[0:3].T)
+    return t0 + h * np.arange(steps + 1), out
 
 
 def is_finite(vector):

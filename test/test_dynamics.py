@@ -164,6 +164,26 @@ def test_batch_with_timed_torque_equals_single_runs():
         assert np.array_equal(batch[:, i], single)
 
 
+def test_batch_with_shared_inertia_and_torque_equals_single_runs_bit_for_bit():
+    # Shared (3,) inputs take the batch loop's broadcast-column path; the odd N leaves a
+    # short last chunk; record=False must end on the very same bits.
+    rng = np.random.default_rng(11)
+    n = 2 * dynamics._CHUNK + 5
+    omega0 = rng.uniform(-30, 30, (n, 3))
+    limit = (30.0, 25.0, 30.0)
+    for torque in (TAU, rng.uniform(-0.1, 0.1, (n, 3))):
+        _, batch = dynamics.simulate(omega0, STUDY_J, torque, 0.0125, 12,
+                                     max_angular_velocity=limit)
+        _, last = dynamics.simulate(omega0, STUDY_J, torque, 0.0125, 12,
+                                    max_angular_velocity=limit, record=False)
+        assert np.array_equal(last, batch[-1])
+        for i in (0, 1, dynamics._CHUNK, n - 1):
+            tau = torque if len(torque) == 3 else torque[i]
+            _, single = dynamics.simulate(omega0[i], STUDY_J, tau, 0.0125, 12,
+                                          max_angular_velocity=limit)
+            assert np.array_equal(batch[:, i], single)
+
+
 def test_simulate_does_not_modify_inputs_and_record_false_gives_the_last_state():
     omega0 = np.array([[1.0, 2.0, 3.0]])
     kept = omega0.copy()
