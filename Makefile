@@ -25,11 +25,12 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help run test build clean
+.PHONY: help run test bench build clean
 
 help:
 	@echo 'make run    build, then run the attitude_sim node with config/params.yaml'
 	@echo 'make test   build, then run the whole test suite (colcon test)'
+	@echo 'make bench  build, then run the benchmarks; table on stdout, figures in out/bench.json'
 
 $(VENV)/.installed: requirements.txt
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
@@ -50,6 +51,10 @@ test: build
 	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
 		--pytest-args -p no:cacheprovider
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
+
+# BENCH_ARGS passes options through, e.g. BENCH_ARGS='--only rk4 batch' or '--profile out/prof'.
+bench: build
+	$(SOURCED) python3 -m $(PKG).bench --out out/bench.json $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log

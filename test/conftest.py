@@ -7,31 +7,12 @@ localhost, so nothing from the network reaches the tests. Subprocesses that
 the tests start inherit both settings through the environment.
 """
 
-import fcntl
 import os
-import random
 
 import pytest
+from quad_attitude_sim.ros_domain import claim_domain
 
-DOMAIN_LOCK_DIR = '/tmp'
-
-
-def _claim_domain():
-    first = random.Random(os.getpid()).randrange(1, 101)
-    for offset in range(100):
-        domain = 1 + (first + offset - 1) % 100   # 1..100; 0 is what users run on
-        handle = open(os.path.join(DOMAIN_LOCK_DIR, f'quad_attitude_sim_domain_{domain}.lock'),
-                      'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100 for the tests')
-
-
-_DOMAIN, _DOMAIN_LOCK = _claim_domain()   # held open for the whole run
+_DOMAIN, _DOMAIN_LOCK = claim_domain()   # held open for the whole run
 os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
