@@ -185,9 +185,32 @@ def rk4_step(omega, inertia, torque, h):
             or isinstance(torque, _ndarray)) and _is_batch(omega, inertia, torque):
         tau = _columns(torque)
         return _stack(_rk4(*_columns(omega), *_columns(inertia), tau, tau, tau, h))
+    # The omega part of _rk4 once more, for one torque and without the call: the hot path
+    # of a single-body loop. Same operations in the same order; the tests compare the two.
     wx, wy, wz = omega
     jx, jy, jz = inertia
-    return _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h)
+    tx, ty, tz = torque
+    cx, cy, cz = jy - jz, jz - jx, jx - jy
+    half = 0.5 * h
+    a1x = (tx + cx * wy * wz) / jx
+    a1y = (ty + cy * wz * wx) / jy
+    a1z = (tz + cz * wx * wy) / jz
+    bx, by, bz = wx + half * a1x, wy + half * a1y, wz + half * a1z
+    a2x = (tx + cx * by * bz) / jx
+    a2y = (ty + cy * bz * bx) / jy
+    a2z = (tz + cz * bx * by) / jz
+    bx, by, bz = wx + half * a2x, wy + half * a2y, wz + half * a2z
+    a3x = (tx + cx * by * bz) / jx
+    a3y = (ty + cy * bz * bx) / jy
+    a3z = (tz + cz * bx * by) / jz
+    bx, by, bz = wx + h * a3x, wy + h * a3y, wz + h * a3z
+    a4x = (tx + cx * by * bz) / jx
+    a4y = (ty + cy * bz * bx) / jy
+    a4z = (tz + cz * bx * by) / jz
+    sixth = h / 6.0
+    return (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+            wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+            wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
 
 
 def rk4_step_timed(omega, inertia, torque_of_t, t, h):
