@@ -22,10 +22,13 @@ localhost discovery):
   angular_velocity messages it receives (stamps are exact multiples of
   step_size, so a message the probe is too slow to take does not hide a step).
 * ``node_realtime_cpu_percent``, ``timer_jitter_ms``, ``latency_ms``: the
-  default 80 Hz, CPU of the node process from psutil, |spacing - step_size| of
-  the arrival times of consecutive angular_velocity messages, and the time from
-  publishing a torque_cmd to receiving the first angular_velocity of the step
-  that applied it (identified by the applied_torque of the same stamp).
+  default 80 Hz; CPU of the node process (all its threads) from psutil;
+  |spacing - step_size| of consecutive angular_velocity messages by their DDS
+  source timestamps, i.e. when the node published them (the same by arrival
+  time at the probe is kept as an extra); and the time from publishing a
+  torque_cmd to receiving the first angular_velocity of the step that applied
+  it (identified by the applied_torque of the same stamp). The CPU has a
+  baseline too: an rclpy node whose only work is an empty 80 Hz timer.
 
 Prints a table (median, min, max over repeats, ratios to the baselines, the
 targets of issue 5) and writes the figures as JSON. ``--profile DIR`` instead
@@ -86,14 +89,14 @@ FULL = {
     'batch_sizes': (1_000, 100_000, 1_000_000), 'batch_body_steps': 4_000_000,
     'batch_repeats': 5,
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
-    'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0,
+    'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 10.0,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
     'rk4_steps': 300, 'rk4_repeats': 2,
     'batch_sizes': (10, 300), 'batch_body_steps': 3_000, 'batch_repeats': 2,
     'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
-    'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6,
+    'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 0.5,
 }
 
 
@@ -266,23 +269,31 @@ def executable():
 class NodeProcess:
     """The attitude_sim executable as a subprocess in its own namespace; stops on exit."""
 
-    def __init__(self, domain, namespace, ros_args=(), profile_path=None):
+    def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None):
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        command = [executable(), '--ros-args', '--params-file',
-                   os.path.join(get_package_share_directory(PACKAGE), 'config', 'params.yaml'),
-                   '-r', f'__ns:={namespace}', *ros_args]
+        if program is None:
+            command = [executable(), '--ros-args', '--params-file',
+                       os.path.join(get_package_share_directory(PACKAGE), 'config',
+                                    'params.yaml')]
+        else:
+            command = [sys.executable, '-c', program, '--ros-args']
+        command += ['-r', f'__ns:={namespace}', *ros_args]
         if profile_path is not None:
             command = [sys.executable, '-m', 'cProfile', '-o', profile_path] + command
-        self._log = tempfile.TemporaryFile(mode='w+')
-        self.process = subprocess.Popen(command, env=env, stdout=self._log,
-                                        stderr=subprocess.STDOUT, text=True)
+        handle, self._log_path = tempfile.mkstemp(prefix='quad_attitude_sim_bench_',
+                                                  suffix='.log')
+        os.close(handle)
+        # Appending, so that reading the log here never moves where the node writes.
+        with open(self._log_path, 'ab') as log:
+            self.process = subprocess.Popen(command, env=env, stdout=log,
+                                            stderr=subprocess.STDOUT)
         self.psutil = psutil.Process(self.process.pid)
 
     def log_tail(self, lines=20):
         """Return the last lines the node printed, for an error message."""
-        self._log.seek(0)
-        return ''.join(self._log.readlines()[-lines:])
+        with open(self._log_path, errors='replace') as log:
+            return ''.join(log.readlines()[-lines:])
 
     def cpu_seconds(self):
         """Return user + system CPU seconds used so far by all the node's threads."""
@@ -300,7 +311,7 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
-        self._log.close()
+        os.unlink(self._log_path)
 
 
 class Probe:
@@ -427,12 +438,15 @@ def bench_node_free_run(domain, warmup_s, windows, window_s, profile_path=None):
 def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.1,
                         profile_path=None):
     """Measure CPU, timer jitter and command latency of the node at its default 80 Hz."""
-    omega_arrivals = {}        # stamp ns -> arrival ns
+    omega_arrivals = {}        # stamp ns -> arrival ns (probe's monotonic clock)
+    omega_sources = {}         # stamp ns -> source timestamp ns (node's clock, at publish)
     applied_first = {}         # applied torque -> first stamp ns that carried it
     sent = []                  # (send ns, torque)
 
-    def on_omega(msg):
-        omega_arrivals.setdefault(_stamp_ns(msg), time.monotonic_ns())
+    def on_omega(msg, info):
+        stamp = _stamp_ns(msg)
+        omega_arrivals.setdefault(stamp, time.monotonic_ns())
+        omega_sources.setdefault(stamp, info['source_timestamp'])
 
     def on_applied(msg):
         applied_first.setdefault((msg.vector.x, msg.vector.y, msg.vector.z), _stamp_ns(msg))
@@ -469,12 +483,16 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
         probe.spin_for(max(0.3, 3 * H))
         end_load = _machine_load()
 
-    def within(a, b):
+    def spacing_error_ms(stamps, times):
+        # |spacing - step_size| of messages of consecutive steps.
+        return [abs((t1 - t0) - STEP_NS) / 1e6
+                for s0, s1, t0, t1 in zip(stamps, stamps[1:], times, times[1:])
+                if s1 - s0 == STEP_NS]
+
+    def within(a, b, arrivals=False):
         stamps = sorted(s for s, t in omega_arrivals.items() if a <= t <= b)
-        arrival = [omega_arrivals[s] for s in stamps]
-        jitter = [abs((t1 - t0) - STEP_NS) / 1e6
-                  for s0, s1, t0, t1 in zip(stamps, stamps[1:], arrival, arrival[1:])
-                  if s1 - s0 == STEP_NS]
+        clock = omega_arrivals if arrivals else omega_sources
+        jitter = spacing_error_ms(stamps, [clock[s] for s in stamps])
         latency = []
         for sent_ns, torque in sent:
             if a <= sent_ns <= b and torque in applied_first:
@@ -485,6 +503,7 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
 
     per_window = [within(a, b) for a, b in zip(marks, marks[1:])]
     jitter, latency = within(marks[0], marks[-1])
+    arrival_jitter, _ = within(marks[0], marks[-1], arrivals=True)
     cpu_percent = [(c1 - c0) / ((b - a) / 1e9) * 100.0
                    for a, b, c0, c1 in zip(marks, marks[1:], cpu, cpu[1:])]
     seconds = (marks[-1] - marks[0]) / 1e9
@@ -495,12 +514,49 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
         'jitter_ms': percentiles(jitter),
         'jitter_p99_windows': stats([percentiles(j)['p99'] for j, _ in per_window if j]),
         'jitter_samples': len(jitter),
+        'jitter_ms_of_arrival_at_probe': percentiles(arrival_jitter),
         'latency_ms': percentiles(latency),
         'latency_p99_windows': stats([percentiles(lat)['p99'] for _, lat in per_window if lat]),
         'latency_samples': len(latency),
         'commands_sent': sum(1 for t, _ in sent if marks[0] <= t <= marks[-1]),
         'load_at_start': load, 'load_at_end': end_load,
     }
+
+
+# The floor of rclpy for a paced node: a node whose only work is an empty callback of a
+# steady-clock timer at the simulator's rate, spun as attitude_sim is spun.
+TIMER_FLOOR_PROGRAM = f'''
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+rclpy.init()
+node = rclpy.create_node('bench_timer_floor')
+node.create_timer({H!r}, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
+print('ready', flush=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    rclpy.try_shutdown()
+'''
+
+
+def bench_timer_floor(domain, warmup_s, seconds):
+    """Return the CPU percent of an rclpy node doing nothing but an 80 Hz empty timer."""
+    with NodeProcess(domain, _namespace('timer_floor'), program=TIMER_FLOOR_PROGRAM) as node:
+        deadline = time.monotonic() + 30.0
+        while 'ready' not in node.log_tail():
+            if time.monotonic() > deadline or node.process.poll() is not None:
+                raise RuntimeError(f'timer floor node did not start:\n{node.log_tail()}')
+            time.sleep(0.05)
+        time.sleep(warmup_s)
+        start, cpu = time.monotonic(), node.cpu_seconds()
+        time.sleep(seconds)
+        if node.process.poll() is not None:
+            raise RuntimeError(f'timer floor node ended early:\n{node.log_tail()}')
+        return {'cpu_percent': (node.cpu_seconds() - cpu) / (time.monotonic() - start) * 100,
+                'seconds': seconds}
 
 
 def _stamp_ns(msg):
@@ -563,6 +619,9 @@ def _figures(raw):
         values['node real-time CPU %'] = r['cpu_percent']
         values['timer jitter p99 ms'] = r['jitter_ms']['p99']
         values['latency p99 ms'] = r['latency_ms']['p99']
+        floor = raw['timer_floor']['cpu_percent']
+        out['rclpy_timer_floor_cpu_percent'] = floor
+        ratios['node real-time CPU / rclpy timer floor'] = r['cpu_percent'] / floor
     targets = []
     for name, relation, limit, text in TARGETS:
         if name in values:
@@ -613,9 +672,15 @@ def table(raw, figures):
         lines.append(_row(f'node real-time CPU (whole {r["seconds"]:.0f} s: '
                           f'{r["cpu_percent"]:.2f})', r['cpu_percent_windows'], '% of a core',
                           'windows'))
+        floor = raw['timer_floor']
+        lines.append(f'{"rclpy 80 Hz empty-timer node (CPU floor)":<44} '
+                     f'{floor["cpu_percent"]:>12.4g} {"":>12} {"":>12}  {"% of a core":<14} '
+                     f'over {floor["seconds"]:g} s; attitude_sim uses '
+                     f'{ratios["node real-time CPU / rclpy timer floor"]:.2f} x this')
         lines.append(_row(f'timer jitter p99 (whole run: {r["jitter_ms"]["p99"]:.3f})',
                           r['jitter_p99_windows'], 'ms',
-                          f'p50 {r["jitter_ms"]["p50"]:.3f} ms, {r["jitter_samples"]} gaps'))
+                          f'p50 {r["jitter_ms"]["p50"]:.3f} ms, {r["jitter_samples"]} gaps; '
+                          f'at the probe p99 {r["jitter_ms_of_arrival_at_probe"]["p99"]:.3f}'))
         lines.append(_row(f'latency p99 (whole run: {r["latency_ms"]["p99"]:.3f})',
                           r['latency_p99_windows'], 'ms',
                           f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
@@ -668,6 +733,8 @@ def run(config, domain, only=None):
     if 'realtime' in wanted:
         raw['realtime'] = bench_node_realtime(domain, config['rt_warmup_s'],
                                               config['rt_windows'], config['rt_window_s'])
+        raw['timer_floor'] = bench_timer_floor(domain, config['rt_warmup_s'],
+                                               config['floor_s'])
     raw['load_at_end'] = _machine_load()
     return raw
 
