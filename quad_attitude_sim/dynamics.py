@@ -40,9 +40,10 @@ __all__ = [
 ]
 
 
-# Bodies per vectorised chunk in a batch run: its 14 buffer rows of 8192 doubles (~0.9 MB)
-# stay in L2, and the chunk is long enough that numpy's per-call cost is small.
-_CHUNK = 8192
+# Bodies per vectorised chunk in a batch run. Measured on the development machine (1 MB
+# of L2 per core): 16384 beat 8192 and 4096 and matched 32768; the chunk's 14 buffer rows
+# (1.8 MB) still come from cache, and numpy's cost per call is spread over more bodies.
+_CHUNK = 16384
 
 _ndarray = np.ndarray
 
