@@ -525,7 +525,7 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
 
 # The floor of rclpy for a paced node: a node whose only work is an empty callback of a
 # steady-clock timer at the simulator's rate, spun as attitude_sim is spun.
-TIMER_FLOOR_PROGRAM = f'''
+TIMER_FLOOR_PROGRAM = f"""
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -539,7 +539,7 @@ except (KeyboardInterrupt, ExternalShutdownException):
     pass
 finally:
     rclpy.try_shutdown()
-'''
+"""
 
 
 def bench_timer_floor(domain, warmup_s, seconds):
