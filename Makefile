@@ -26,7 +26,7 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help demo run test stress figures build clean
+.PHONY: help demo run test stress bench figures build clean
 
 help:
 	@echo 'make demo     build, then run attitude_sim and scenario over DDS and plot Figs. 2-5'
@@ -35,6 +35,7 @@ help:
 	@echo 'make run      build, then run the attitude_sim node with config/params.yaml'
 	@echo 'make figures  build, then run `study all` and copy its figures into docs/'
 	@echo 'make stress   the long robustness runs: 10 s flood, 1,000,000 free-run steps'
+	@echo 'make bench    build, then run the benchmarks; table on stdout, figures in out/bench.json'
 
 $(VENV)/.installed: requirements.txt
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
@@ -67,6 +68,10 @@ stress: build
 figures: build
 	$(SOURCED) install/$(PKG)/lib/$(PKG)/study all --quiet --out out/study
 	rm -f docs/*.png && mkdir -p docs && cp out/study/*.png docs/
+
+# BENCH_ARGS passes options through, e.g. BENCH_ARGS='--only rk4 batch' or '--profile out/prof'.
+bench: build
+	$(SOURCED) python3 -m $(PKG).bench --out out/bench.json $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log
