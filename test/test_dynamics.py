@@ -266,3 +266,15 @@ def test_normalize_quaternion_and_its_failure_value():
     assert dynamics.normalize_quaternion((0.0, 0.0, 0.0, 2.0)) == (0.0, 0.0, 0.0, 1.0)
     assert all(math.isnan(c) for c in dynamics.normalize_quaternion((0.0, 0.0, 0.0, 0.0)))
     assert all(math.isnan(c) for c in dynamics.normalize_quaternion((math.inf, 0, 0, 1.0)))
+
+
+def test_core_modules_never_import_rclpy():
+    import subprocess
+    import sys
+    code = ('import sys; import quad_attitude_sim.dynamics, quad_attitude_sim.params, '
+            'quad_attitude_sim.simulator, quad_attitude_sim.profiles, '
+            'quad_attitude_sim.study, quad_attitude_sim.figures; '
+            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'
