@@ -54,6 +54,7 @@ class Probe:
             reliability=QOS.reliability, history=QOS.history, depth=depth)
         self.torque_pub = self.node.create_publisher(Vector3Stamped, 'torque_cmd', QOS)
         self.disturbance_pub = self.node.create_publisher(WrenchStamped, 'disturbance', QOS)
+        self.subscriptions = {}
         if not record:
             return
         self.omega = self._record(Vector3Stamped, 'angular_velocity')
@@ -66,7 +67,8 @@ class Probe:
 
     def _record(self, msg_type, topic):
         received = []
-        self.node.create_subscription(msg_type, topic, received.append, self._qos)
+        self.subscriptions[topic] = self.node.create_subscription(
+            msg_type, topic, received.append, self._qos)
         return received
 
     def connected(self):
@@ -104,8 +106,13 @@ class Rig:
         connected = self.probe.connected if not overrides.get('lockstep') else (
             lambda: self.probe.torque_pub.get_subscription_count() > 0
             and self.probe.disturbance_pub.get_subscription_count() > 0
-            and self.probe.node.count_publishers('angular_velocity') > 0)
+            # Matched, not merely seen in the graph: the first step must not be lost.
+            and self.probe.subscriptions['angular_velocity'].get_publisher_count() > 0)
         assert spin_until(self.executor, connected), 'probe never connected'
+        if overrides.get('lockstep'):
+            # Discovery is asymmetric (our reader may know the node's writer before the
+            # writer knows our reader); in lockstep each message is a step, none may be lost.
+            spin_for(self.executor, 0.5)
 
     def step_of(self, msg):
         """Return the step index of a published message, from its stamp."""

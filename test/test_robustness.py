@@ -274,6 +274,13 @@ def watcher(context, namespace):
         w.close()
 
 
+def settle_discovery(executor):
+    # Discovery is asymmetric: our reader can know the node's writer before that writer
+    # knows our reader, and a volatile writer sends only to readers it knows. In
+    # lockstep every message is a step, so give the handshake time before the first.
+    spin_for(executor, 0.5)
+
+
 def start_node(namespace, *params):
     args = ['--params-file', installed_config()]
     for p in params:
@@ -424,13 +431,15 @@ def test_lockstep_runs_are_bit_identical_across_processes_and_restarts(watcher, 
 
         def record(msg):
             trajectory.append(omega_of(msg))
-        w.probe.node.create_subscription(Vector3Stamped, 'angular_velocity', record, QOS)
+        recorder = w.probe.node.create_subscription(Vector3Stamped, 'angular_velocity', record,
+                                                    QOS)
         try:
             assert w.spin_until(lambda: w.probe.torque_pub.get_subscription_count() > 0
-                                and w.probe.node.count_publishers('angular_velocity') > 0, 20)
+                                and recorder.get_publisher_count() > 0, 20)
+            settle_discovery(w.executor)
             for i, c in enumerate(commands):
                 w.probe.send_torque(*c)
-                assert w.spin_until(lambda: len(trajectory) == i + 1, 5)
+                assert w.spin_until(lambda: len(trajectory) == i + 1, 5), (run, i)
         finally:
             code, output, _ = node.finish(signal.SIGINT)
         assert code == 0, output
