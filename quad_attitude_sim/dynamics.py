@@ -410,35 +410,24 @@ def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape)
             mul(p, w2, out=p)
             add(t1, p, out=acc)
             div(acc, js, out=acc)
-            # k2 at omega + h/2 k1, into r.
-            mul(half, acc, out=p)
-            add(w0, p, out=e0)
-            copy(e[3:5], e[0:2])
-            mul(cs, e1, out=p)
-            mul(p, e2, out=p)
-            add(t2, p, out=r)
-            div(r, js, out=r)
-            mul(2.0, r, out=p)
-            add(acc, p, out=acc)
-            # k3 at omega + h/2 k2, into r.
-            mul(half, r, out=p)
-            add(w0, p, out=e0)
-            copy(e[3:5], e[0:2])
-            mul(cs, e1, out=p)
-            mul(p, e2, out=p)
-            add(t2, p, out=r)
-            div(r, js, out=r)
-            mul(2.0, r, out=p)
-            add(acc, p, out=acc)
-            # k4 at omega + h k3, into r.
-            mul(h, r, out=p)
-            add(w0, p, out=e0)
-            copy(e[3:5], e[0:2])
-            mul(cs, e1, out=p)
-            mul(p, e2, out=p)
-            add(t4, p, out=r)
-            div(r, js, out=r)
-            add(acc, r, out=acc)
+            # k2 at omega + h/2 k1, k3 at omega + h/2 k2, k4 at omega + h k3, each into r
+            # and summed into acc as k1 + 2 k2 + 2 k3 + k4, left to right.
+            previous = acc
+            for coefficient, stage_torque, doubled in ((half, t2, True), (half, t2, True),
+                                                       (h, t4, False)):
+                mul(coefficient, previous, out=p)
+                add(w0, p, out=e0)
+                copy(e[3:5], e[0:2])
+                mul(cs, e1, out=p)
+                mul(p, e2, out=p)
+                add(stage_torque, p, out=r)
+                div(r, js, out=r)
+                if doubled:
+                    mul(2.0, r, out=p)
+                    add(acc, p, out=acc)
+                else:
+                    add(acc, r, out=acc)
+                previous = r
             # omega + h/6 (k1 + 2 k2 + 2 k3 + k4), then the clamp.
             mul(sixth, acc, out=acc)
             add(w0, acc, out=w0)
