@@ -24,6 +24,10 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _ignore(signum, frame):
+    pass
+
+
 def run(name, make_node, spin=rclpy.spin, on_interrupt=None, args=None):
     """
     Initialise rclpy, make the node, spin it, and return the process exit status.
@@ -34,6 +38,13 @@ def run(name, make_node, spin=rclpy.spin, on_interrupt=None, args=None):
     it, rclpy's handlers shut the context down and wake the executor at once.
     """
     options = SignalHandlerOptions.NO if on_interrupt else SignalHandlerOptions.ALL
+    if not on_interrupt:
+        # rclpy's handler shuts the context down and wakes the executor, then calls the
+        # Python handler it found. Python's default raises KeyboardInterrupt wherever the
+        # main thread happens to be (even half-way through building an rclpy Task,
+        # whose __del__ then prints a traceback at exit); a no-op leaves the end to
+        # rclpy: spin returns once the context is down.
+        signal.signal(signal.SIGINT, _ignore)
     try:
         rclpy.init(args=args, signal_handler_options=options)
     except Exception as error:  # noqa: B902 rcl raises its own types for bad arguments

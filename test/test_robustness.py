@@ -414,10 +414,17 @@ def test_a_peer_killed_with_sigkill_does_not_disturb_the_node(watcher, namespace
     finally:
         code, output, _ = node.finish(signal.SIGINT)
     assert code == 0, output
+    arrivals = [s[0] for s in w.samples]
     stamps = [s[1] for s in w.samples]
     gaps = {b - a for a, b in zip(stamps, stamps[1:])}
-    assert gaps == {12_500_000}, gaps   # stepping and publishing went on without a gap
-    report('SIGKILLed peer', messages_after_kill=len(stamps), gaps_ns=sorted(gaps))
+    assert gaps == {12_500_000}, gaps   # every step published and received
+    # ... and on time: the samples span the 1.5 s after the kill at 80 Hz, no stall.
+    wall = (arrivals[-1] - arrivals[0]) / 1e9
+    longest = max(b - a for a, b in zip(arrivals, arrivals[1:])) / 1e9
+    assert wall >= 1.4 and longest < 0.1, (wall, longest)
+    assert (stamps[-1] - stamps[0]) / 1e9 == pytest.approx(wall, rel=0.05)
+    report('SIGKILLed peer', messages_after_kill=len(stamps), gaps_ns=sorted(gaps),
+           wall_s=round(wall, 3), longest_arrival_gap_ms=round(1e3 * longest, 1))
 
 
 def test_lockstep_runs_are_bit_identical_across_processes_and_restarts(watcher, namespace):
