@@ -55,6 +55,14 @@ def _rhs(wx, wy, wz, jx, jy, jz, tx, ty, tz):
             (tz + (jx - jy) * wx * wy) / jz)
 
 
+def _quaternion_rate(qx, qy, qz, qw, wx, wy, wz):
+    """Return q' = 0.5 q (x) (0, omega) for q = [x, y, z, w], omega in the body frame."""
+    return (0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            -0.5 * (qx * wx + qy * wy + qz * wz))
+
+
 def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None):
     """
     Advance one classical RK4 step, the study's equations (5)-(9).
@@ -65,11 +73,11 @@ def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None
     same stage values of omega, and (omega, q) is returned; omega's arithmetic
     is the same either way, so it is bit-identical with or without attitude.
 
-    The stages are :func:`_rhs` and q' = 0.5 q (x) (0, omega) written out in
-    line, because on one body the calls would cost more than the arithmetic;
-    the coupling coefficients (J_y - J_z and so on) are the same subtraction at
-    every stage, so they are taken once. Same operations in the same order as
-    :func:`_rhs`, so the same bits.
+    The omega stages are :func:`_rhs` written out in line, because on one body
+    the calls would cost more than the arithmetic; the coupling coefficients
+    (J_y - J_z and so on) are the same subtraction at every stage, so they are
+    taken once. Same operations in the same order as :func:`_rhs`, so the same
+    bits. The quaternion stages go through :func:`_quaternion_rate`.
     """
     cx, cy, cz = jy - jz, jz - jx, jx - jy
     half = 0.5 * h
@@ -98,29 +106,17 @@ def _rk4(wx, wy, wz, jx, jy, jz, torque_start, torque_mid, torque_end, h, q=None
     if q is None:
         return omega
     qx, qy, qz, qw = q
-    b1x = 0.5 * (qw * wx + qy * wz - qz * wy)
-    b1y = 0.5 * (qw * wy + qz * wx - qx * wz)
-    b1z = 0.5 * (qw * wz + qx * wy - qy * wx)
-    b1w = -0.5 * (qx * wx + qy * wy + qz * wz)
-    px, py, pz, pw = qx + half * b1x, qy + half * b1y, qz + half * b1z, qw + half * b1w
-    b2x = 0.5 * (pw * w2x + py * w2z - pz * w2y)
-    b2y = 0.5 * (pw * w2y + pz * w2x - px * w2z)
-    b2z = 0.5 * (pw * w2z + px * w2y - py * w2x)
-    b2w = -0.5 * (px * w2x + py * w2y + pz * w2z)
-    px, py, pz, pw = qx + half * b2x, qy + half * b2y, qz + half * b2z, qw + half * b2w
-    b3x = 0.5 * (pw * w3x + py * w3z - pz * w3y)
-    b3y = 0.5 * (pw * w3y + pz * w3x - px * w3z)
-    b3z = 0.5 * (pw * w3z + px * w3y - py * w3x)
-    b3w = -0.5 * (px * w3x + py * w3y + pz * w3z)
-    px, py, pz, pw = qx + h * b3x, qy + h * b3y, qz + h * b3z, qw + h * b3w
-    b4x = 0.5 * (pw * w4x + py * w4z - pz * w4y)
-    b4y = 0.5 * (pw * w4y + pz * w4x - px * w4z)
-    b4z = 0.5 * (pw * w4z + px * w4y - py * w4x)
-    b4w = -0.5 * (px * w4x + py * w4y + pz * w4z)
-    return omega, (qx + sixth * (b1x + 2.0 * b2x + 2.0 * b3x + b4x),
-                   qy + sixth * (b1y + 2.0 * b2y + 2.0 * b3y + b4y),
-                   qz + sixth * (b1z + 2.0 * b2z + 2.0 * b3z + b4z),
-                   qw + sixth * (b1w + 2.0 * b2w + 2.0 * b3w + b4w))
+    b1 = _quaternion_rate(qx, qy, qz, qw, wx, wy, wz)
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], w2x, w2y, w2z)
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], w3x, w3y, w3z)
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], w4x, w4y, w4z)
+    return omega, (qx + sixth * (b1[0] + 2.0 * b2[0] + 2.0 * b3[0] + b4[0]),
+                   qy + sixth * (b1[1] + 2.0 * b2[1] + 2.0 * b3[1] + b4[1]),
+                   qz + sixth * (b1[2] + 2.0 * b2[2] + 2.0 * b3[2] + b4[2]),
+                   qw + sixth * (b1[3] + 2.0 * b2[3] + 2.0 * b3[3] + b4[3]))
 
 
 def normalize_quaternion(q):

@@ -141,7 +141,7 @@ class Simulator:
                                 clamped=False, drift=(None, None))
 
         clamped = omega != free
-        drift = self._track_invariants(before, omega, total == ZERO and not clamped)
+        drift = self._track_invariants(before, omega, energy, total == ZERO and not clamped)
         return self._result(applied, expired, applied != self.command, clamped, drift)
 
     def _result(self, applied, expired, saturated, clamped, drift):
@@ -163,7 +163,7 @@ class Simulator:
             momentum_drift=drift[1],
         )
 
-    def _track_invariants(self, before, after, torque_free):
+    def _track_invariants(self, before, after, energy_after, torque_free):
         """Return the relative (energy, momentum) drift of a torque-free stretch, or Nones."""
         if not torque_free:
             self._invariant_reference = None
@@ -173,6 +173,6 @@ class Simulator:
             self._invariant_reference = (dynamics.kinetic_energy(before, inertia),
                                          _momentum(before, inertia))
         energy0, momentum0 = self._invariant_reference
-        self.last_drift = (_relative(dynamics.kinetic_energy(after, inertia), energy0),
+        self.last_drift = (_relative(energy_after, energy0),
                            _relative(_momentum(after, inertia), momentum0))
         return self.last_drift
