@@ -23,10 +23,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'attitude_sim = quad_attitude_sim.attitude_sim:main',
-            'study = quad_attitude_sim.study:main',
-            'scenario = quad_attitude_sim.scenario:main',
-            'demo = quad_attitude_sim.demo:main',
+            'attitude_sim = quad_attitude_sim.nodes.attitude_sim:main',
+            'study = quad_attitude_sim.tools.study:main',
+            'scenario = quad_attitude_sim.nodes.scenario:main',
+            'demo = quad_attitude_sim.tools.demo:main',
         ],
     },
 )

@@ -10,7 +10,7 @@ the tests start inherit both settings through the environment.
 import os
 
 import pytest
-from quad_attitude_sim.ros_domain import claim_domain
+from quad_attitude_sim.tools.ros_domain import claim_domain
 
 _DOMAIN, _DOMAIN_LOCK = claim_domain()   # held open for the whole run
 os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN)

@@ -9,7 +9,7 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-from quad_attitude_sim.attitude_sim import AttitudeSim, QOS
+from quad_attitude_sim.nodes.attitude_sim import AttitudeSim, QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter

@@ -13,7 +13,7 @@ import sys
 import time
 
 from geometry_msgs.msg import Vector3Stamped
-from quad_attitude_sim.attitude_sim import QOS
+from quad_attitude_sim.nodes.attitude_sim import QOS
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException

@@ -4,8 +4,8 @@ import math
 
 from harness import spin_until, stamp_ns, STEP_NS
 import pytest
-from quad_attitude_sim import dynamics, params
-from quad_attitude_sim.attitude_sim import AttitudeSim
+from quad_attitude_sim.core import dynamics, params
+from quad_attitude_sim.nodes.attitude_sim import AttitudeSim
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -164,7 +164,7 @@ def test_declared_parameters_carry_descriptions_with_units(rig):
 
 
 def test_invalid_start_up_parameter_is_a_clear_error(context, namespace):
-    from quad_attitude_sim.attitude_sim import StartupError
+    from quad_attitude_sim.nodes.attitude_sim import StartupError
     with pytest.raises(StartupError, match="'inertia'.*triangle inequality"):
         AttitudeSim(context=context, namespace=namespace,
                     parameter_overrides=[Parameter('inertia', value=[1.0, 1.0, 3.0])])

@@ -3,7 +3,7 @@
 import json
 import math
 
-from quad_attitude_sim import bench
+from quad_attitude_sim.tools import bench
 
 
 def positive(value):

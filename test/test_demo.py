@@ -7,8 +7,9 @@ import subprocess
 from ament_index_python.packages import get_package_prefix
 import numpy as np
 
-from quad_attitude_sim import figures, profiles
-from quad_attitude_sim.study import TIMESERIES_OMEGA0
+from quad_attitude_sim.core import profiles
+from quad_attitude_sim.tools import figures
+from quad_attitude_sim.tools.study import TIMESERIES_OMEGA0
 
 PACKAGE = 'quad_attitude_sim'
 DURATION_S = 1.0

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_sim import dynamics
+from quad_attitude_sim.core import dynamics
 
 STUDY_J = (0.002, 0.002, 0.004)
 OMEGA0 = (1.0, -2.0, 0.5)
@@ -269,11 +269,17 @@ def test_normalize_quaternion_and_its_failure_value():
 
 
 def test_core_modules_never_import_rclpy():
+    """Every module of core/ (found on disk, so a new one is covered) and the offline tools."""
+    import pathlib
     import subprocess
     import sys
-    code = ('import sys; import quad_attitude_sim.dynamics, quad_attitude_sim.params, '
-            'quad_attitude_sim.simulator, quad_attitude_sim.profiles, '
-            'quad_attitude_sim.study, quad_attitude_sim.figures; '
+    import quad_attitude_sim.core as core
+    modules = sorted(f'quad_attitude_sim.core.{path.stem}'
+                     for path in pathlib.Path(core.__file__).parent.glob('*.py')
+                     if path.stem != '__init__')
+    modules += ['quad_attitude_sim.tools.study', 'quad_attitude_sim.tools.figures']
+    assert 'quad_attitude_sim.core.dynamics' in modules
+    code = (f'import sys; import {", ".join(modules)}; '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout

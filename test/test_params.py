@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from quad_attitude_sim import params
-from quad_attitude_sim.params import ParameterError, validate
+from quad_attitude_sim.core import params
+from quad_attitude_sim.core.params import ParameterError, validate
 
 
 def test_defaults_are_the_study_values():

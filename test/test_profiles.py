@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_sim import dynamics, profiles
-from quad_attitude_sim.params import ParameterError
+from quad_attitude_sim.core import dynamics, profiles
+from quad_attitude_sim.core.params import ParameterError
 
 EPS = np.finfo(float).eps
 J = (0.002, 0.002, 0.004)

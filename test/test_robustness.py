@@ -18,8 +18,8 @@ from geometry_msgs.msg import Vector3Stamped
 from harness import installed_config, NodeProcess, Probe, spin_for, spin_until, stamp_ns
 import numpy as np
 import pytest
-from quad_attitude_sim import dynamics
-from quad_attitude_sim.attitude_sim import QOS
+from quad_attitude_sim.core import dynamics
+from quad_attitude_sim.nodes.attitude_sim import QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient

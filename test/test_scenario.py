@@ -10,9 +10,10 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from harness import spin_until, stamp_ns
 import pytest
-from quad_attitude_sim import profiles, scenario
-from quad_attitude_sim.attitude_sim import QOS
-from quad_attitude_sim.params import ParameterError
+from quad_attitude_sim.core import profiles
+from quad_attitude_sim.core.params import ParameterError
+from quad_attitude_sim.nodes import scenario
+from quad_attitude_sim.nodes.attitude_sim import QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter

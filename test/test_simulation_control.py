@@ -8,8 +8,8 @@ import time
 from ament_index_python.packages import get_package_share_directory
 from harness import Probe, spin_for, spin_until, stamp_ns, STEP_NS
 import pytest
-from quad_attitude_sim import dynamics
-from quad_attitude_sim.attitude_sim import AttitudeSim
+from quad_attitude_sim.core import dynamics
+from quad_attitude_sim.nodes.attitude_sim import AttitudeSim
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger

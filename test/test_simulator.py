@@ -2,8 +2,8 @@
 
 import math
 
-from quad_attitude_sim import dynamics, params
-from quad_attitude_sim.simulator import Simulator
+from quad_attitude_sim.core import dynamics, params
+from quad_attitude_sim.core.simulator import Simulator
 
 J = (0.002, 0.002, 0.004)
 

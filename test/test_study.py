@@ -10,7 +10,8 @@ from ament_index_python.packages import get_package_prefix
 import numpy as np
 import pytest
 
-from quad_attitude_sim import dynamics, profiles, study
+from quad_attitude_sim.core import dynamics, profiles
+from quad_attitude_sim.tools import study
 
 EPS = np.finfo(float).eps
 PACKAGE = 'quad_attitude_sim'
@@ -243,7 +244,7 @@ def test_installed_study_reports_a_bad_set_up_in_one_line(tmp_path):
 
 
 def test_module_entry_point_runs():
-    done = subprocess.run([sys.executable, '-m', 'quad_attitude_sim.study', '--help'],
+    done = subprocess.run([sys.executable, '-m', 'quad_attitude_sim.tools.study', '--help'],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0
     assert all(n in done.stdout for n in study.STUDIES)

@@ -25,10 +25,11 @@ import rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
-from . import node_main, profiles
+from . import node_main
 from .attitude_sim import QOS
 from .node_main import StartupError
-from .params import ParameterError
+from ..core import profiles
+from ..core.params import ParameterError
 
 __all__ = ['CHANNELS', 'Scenario', 'ScenarioConfig', 'configure', 'flatten', 'main',
            'parameter_values', 'read_params_file']

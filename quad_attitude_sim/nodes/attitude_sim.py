@@ -26,9 +26,9 @@ from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import node_main
-from . import params as sim_params
 from .node_main import StartupError
-from .simulator import Simulator
+from ..core import params as sim_params
+from ..core.simulator import Simulator
 
 NODE_NAME = 'attitude_sim'
 

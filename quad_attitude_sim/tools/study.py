@@ -1,7 +1,7 @@
 """
 The reference study, reproduced offline: figures, CSVs and printed summaries.
 
-``study SUBCOMMAND [options]`` (also ``python -m quad_attitude_sim.study``)
+``study SUBCOMMAND [options]`` (also ``python -m quad_attitude_sim.tools.study``)
 writes PNG figures and a CSV of the plotted data per study into ``--out``
 (default ``out/``) and prints a short summary. Subcommands:
 
@@ -36,7 +36,8 @@ import time
 
 import numpy as np
 
-from . import dynamics, figures, params, profiles
+from . import figures
+from ..core import dynamics, params, profiles
 
 __all__ = ['Setup', 'Result', 'STUDIES', 'main', 'run']
 

@@ -60,9 +60,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from . import dynamics, params
-from .attitude_sim import QOS
 from .ros_domain import claim_domain
+from ..core import dynamics, params
+from ..nodes.attitude_sim import QOS
 
 PACKAGE = 'quad_attitude_sim'
 STUDY_J = (0.002, 0.002, 0.004)
@@ -741,7 +741,7 @@ def run(config, domain, only=None):
 
 def main(argv=None):
     """Run the benchmarks, print the table and write the JSON report; return 0."""
-    parser = argparse.ArgumentParser(prog='python -m quad_attitude_sim.bench',
+    parser = argparse.ArgumentParser(prog='python -m quad_attitude_sim.tools.bench',
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('--out', default='out/bench.json', help='JSON report to write')
     parser.add_argument('--smoke', action='store_true',

@@ -33,10 +33,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
 
-from . import figures, profiles
-from .attitude_sim import QOS
-from .scenario import read_params_file
+from . import figures
 from .study import read_node_params, TIMESERIES_OMEGA0
+from ..core import profiles
+from ..nodes.attitude_sim import QOS
+from ..nodes.scenario import read_params_file
 
 __all__ = ['Recorder', 'main']
 

@@ -1,0 +1,1 @@
+"""ROS-free core: the physics, the integrator, parameters, the stepper and profiles."""

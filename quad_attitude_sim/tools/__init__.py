@@ -1,0 +1,1 @@
+"""Offline and driving tools: the study, figures, the demo and the benchmarks."""
