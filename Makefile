@@ -12,6 +12,11 @@ VENV := .venv
 PKG := quad_attitude_sim
 PARAMS ?= install/$(PKG)/share/$(PKG)/config/params.yaml
 
+# Off the network by default (Jazzy's discovery setting): what make starts neither sees nor
+# disturbs ROS machines on the LAN. A value already in the environment wins (SUBNET opens up).
+ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_AUTOMATIC_DISCOVERY_RANGE
+
 ifeq ($(ROS_DISTRO),)
   ENV_READY := $(VENV)/.installed
   ACTIVATE := source $(VENV)/bin/activate &&

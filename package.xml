@@ -21,8 +21,14 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <!-- /tf where it is installed; the node runs without it (pose carries the attitude). -->
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- MCAP bags of demo and record; the rosdep key brings mcap along. -->
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- attitude_sim.launch.py rviz:=true -->
+  <exec_depend>rviz2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

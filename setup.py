@@ -11,7 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.rviz')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
@@ -27,6 +27,7 @@ setup(
             'study = quad_attitude_sim.tools.study:main',
             'scenario = quad_attitude_sim.nodes.scenario:main',
             'demo = quad_attitude_sim.tools.demo:main',
+            'record = quad_attitude_sim.nodes.record:main',
         ],
     },
 )

@@ -13,3 +13,5 @@ attitude_sim:
     lockstep: false                           # one step per torque_cmd, no timer (read-only)
     publish_decimation: 1                     # publish every n-th step
     frame_id: base_link                       # body frame of all messages
+    world_frame_id: world                     # fixed frame of pose and parent frame on /tf
+    tf_rate: 50.0                             # Hz of simulated time, upper bound on /tf; 0.0 = off

@@ -94,6 +94,16 @@ PARAMETERS = (
         'frame_id', 'base_link',
         'Body frame id stamped on published messages; incoming messages must carry it or '
         'an empty frame_id. Non-empty.'),
+    ParameterSpec(
+        'world_frame_id', 'world',
+        'Fixed frame of the pose topic (its header.frame_id) and parent frame of the /tf '
+        'transform world_frame_id -> frame_id. Non-empty and not frame_id.'),
+    ParameterSpec(
+        'tf_rate', 50.0,
+        'Upper bound on /tf broadcasts in Hz of simulated time: a transform goes out when at '
+        'least 1/tf_rate s of simulated time passed since the last one; 0.0 = no /tf. Finite '
+        'and >= 0 (Hz).',
+        bounds=(0.0, 1.0e6)),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -143,6 +153,8 @@ class SimParams:
     lockstep: bool
     publish_decimation: int
     frame_id: str
+    world_frame_id: str
+    tf_rate: float
 
     @property
     def step_ns(self):
@@ -206,9 +218,9 @@ def _check_decimation(value):
     return value
 
 
-def _check_frame_id(value):
+def _check_frame_id(value, name='frame_id'):
     if not isinstance(value, str) or not value.strip():
-        raise ParameterError('frame_id', value, 'must be a non-empty string')
+        raise ParameterError(name, value, 'must be a non-empty string')
     return value
 
 
@@ -232,6 +244,10 @@ _CHECKS = {
     'lockstep': _check_bool('lockstep'),
     'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
+    'world_frame_id': lambda v: _check_frame_id(v, 'world_frame_id'),
+    'tf_rate': lambda v: _scalar(
+        'tf_rate', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0,
+        'Hz of simulated time; 0.0 = no /tf'),
 }
 
 
@@ -249,6 +265,10 @@ def validate(values):
     checked = {}
     for spec in PARAMETERS:
         checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
+    if checked['world_frame_id'] == checked['frame_id']:
+        # A transform from a frame to itself is no transform: TF tools reject it.
+        raise ParameterError('world_frame_id', checked['world_frame_id'],
+                             f"must differ from frame_id ('{checked['frame_id']}')")
     return SimParams(**checked)
 
 

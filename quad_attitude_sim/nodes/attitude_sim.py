@@ -12,7 +12,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
@@ -29,6 +29,13 @@ from . import node_main
 from .node_main import StartupError
 from ..core import params as sim_params
 from ..core.simulator import Simulator
+
+try:
+    from tf2_msgs.msg import TFMessage
+    TF_UNAVAILABLE = None
+except ImportError as error:
+    # The wheels-only set-up has no tf2_msgs; pose carries the same attitude.
+    TFMessage, TF_UNAVAILABLE = None, str(error)
 
 NODE_NAME = 'attitude_sim'
 
@@ -130,6 +137,10 @@ class AttitudeSim(Node):
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
         self._header = Header(frame_id=p.frame_id)
+        # Messages in the fixed frame share the body messages' stamp object: one write a step.
+        self._world_header = Header(frame_id=p.world_frame_id)
+        self._world_header.stamp = self._header.stamp
+        self._last_tf_ns = None
         self._outputs = self._make_outputs()
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', QOS) \
             if p.publish_clock else None
@@ -150,6 +161,11 @@ class AttitudeSim(Node):
         self.get_logger().info(
             f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
             f'{list(p.max_torque)} N m, max_angular_velocity {list(p.max_angular_velocity)} rad/s')
+        if TFMessage is None:
+            self.get_logger().info(
+                f'/tf off: tf2_msgs cannot be imported ({TF_UNAVAILABLE}); the attitude is on '
+                f'pose ({p.world_frame_id} -> {p.frame_id}); a ROS 2 install with tf2_msgs '
+                'turns /tf on')
 
     # Parameters -----------------------------------------------------------
 
@@ -186,6 +202,9 @@ class AttitudeSim(Node):
         old, self._params = self._params, self._pending
         self.simulator.params = self._params
         self._header.frame_id = self._params.frame_id
+        self._world_header.frame_id = self._params.world_frame_id
+        if 'tf' in self._outputs:
+            self._outputs['tf'][1].transforms[0].child_frame_id = self._params.frame_id
         if self._params.real_time_factor != old.real_time_factor:
             self._schedule()
         self.get_logger().info(
@@ -352,7 +371,15 @@ class AttitudeSim(Node):
             'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
             'imu': stamped(Imu, 'imu'),
             'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
+            'pose': stamped(PoseStamped, 'pose'),
         }
+        outputs['pose'][1].header = self._world_header
+        if TFMessage is not None:
+            # /tf is global, as TF listeners expect; one transform world -> body, no offset.
+            transform = TransformStamped(child_frame_id=self._params.frame_id)
+            transform.header = self._world_header
+            outputs['tf'] = (self.create_publisher(TFMessage, '/tf', QOS),
+                             TFMessage(transforms=[transform]))
         imu = outputs['imu'][1]
         # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
         # orientation and rate carry zero covariance (exact, from the simulator).
@@ -386,6 +413,25 @@ class AttitudeSim(Node):
         pub, energy = out['kinetic_energy']
         energy.data = result.kinetic_energy
         pub.publish(energy)
+        pub, pose = out['pose']
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = result.orientation
+        pub.publish(pose)
+        if 'tf' in out and self._tf_due(stamp_ns):
+            pub, tf = out['tf']
+            r = tf.transforms[0].transform.rotation
+            r.x, r.y, r.z, r.w = result.orientation
+            pub.publish(tf)
+
+    def _tf_due(self, stamp_ns):
+        """Return True when /tf may go out at stamp_ns: 1/tf_rate s of simulated time passed."""
+        rate = self._params.tf_rate
+        last = self._last_tf_ns
+        # A stamp before the last one is a reset with publish_clock: start afresh.
+        if rate == 0.0 or (last is not None and 0 <= stamp_ns - last < _NS / rate):
+            return False
+        self._last_tf_ns = stamp_ns
+        return True
 
     def _mark_diagnostics(self):
         # What the next diagnostics period is measured from.
