@@ -122,20 +122,12 @@ class Record(Node):
                 self.get_logger().error(f'{topic} not recorded: {error}')
                 self.pending.remove(topic)
                 continue
-            self.create_subscription(msg_type, topic, self._writer(topic), _qos(publishers),
-                                     raw=True)
+            self.create_subscription(msg_type, topic,
+                                     bags.recording_callback(self.bag, topic, self._clock),
+                                     _qos(publishers), raw=True)
             self.pending.remove(topic)
             self.recording[topic] = types[0]
             self.get_logger().info(f'subscribed to {topic} ({types[0]})')
-
-    def _writer(self, topic):
-        write, clock = self.bag.write, self._clock
-
-        def on_message(data, info):
-            log_time, publish_time = bags.message_times(clock, info)
-            write(topic, data, log_time, publish_time,
-                  info.get('publication_sequence_number', 0))
-        return on_message
 
     def _flush(self):
         count = self.bag.message_count

@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
 from rosidl_parser.definition import NamespacedType
 
 __all__ = ['BagError', 'BagWriter', 'DELIMITER', 'interface_path', 'message_class',
-           'message_definition', 'message_times']
+           'message_definition', 'message_times', 'recording_callback', 'type_name_of']
 
 DELIMITER = '=' * 80
 # Bytes of serialised messages per chunk before the chunk is compressed and written.
@@ -49,7 +49,8 @@ def message_class(type_name):
         raise BagError(f"message type '{type_name}' is not installed") from None
 
 
-def _type_name(cls):
+def type_name_of(cls):
+    """Return the ROS 2 type name 'pkg/msg/Name' of a message class."""
     return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
 
 
@@ -129,6 +130,21 @@ def message_times(clock, info):
     return received, (source or received)
 
 
+def recording_callback(bag, topic, clock, then=None):
+    """
+    Return a raw subscription's callback (data, info) that writes each message to bag.
+
+    Log time, publish time and sequence (the publisher's DDS sequence number) as
+    :func:`message_times` gives them; then(data, log_time), if given, runs after.
+    """
+    def on_message(data, info):
+        log_time, publish_time = message_times(clock, info)
+        bag.write(topic, data, log_time, publish_time, info.get('publication_sequence_number', 0))
+        if then is not None:
+            then(data, log_time)
+    return on_message
+
+
 class BagWriter:
     """
     One MCAP file with the ROS 2 profile; topics are added as they become known.
@@ -161,7 +177,8 @@ class BagWriter:
             if known != type_name:
                 raise BagError(f'{topic} is already recorded as {known}, not {type_name}')
             return channel
-        type_name = _type_name(message_class(type_name))
+        # 'pkg/Name' and 'pkg/msg/Name' are one type: the schema carries the full name.
+        type_name = type_name_of(message_class(type_name))
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding=SchemaEncoding.ROS2,

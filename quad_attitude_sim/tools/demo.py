@@ -12,7 +12,8 @@ angular_acceleration where the node publishes them, for ``--duration`` s. Then
 it stops both processes with SIGINT, writes the study's Figs. 2-5 from what the
 topics carried into ``--out`` (default ``out/demo``) and prints where they are.
 Nothing is computed in place of a topic that never arrived: the summary says
-so and the figure shows what exists.
+so and the figure shows what exists. Every recorded topic, and imu and pose
+for the viewers, also goes into ``demo.mcap`` (:mod:`.bag`).
 """
 
 import argparse
@@ -25,14 +26,17 @@ import time
 
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          PackageNotFoundError)
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bag as bags
 from . import figures
 from .study import read_node_params, TIMESERIES_OMEGA0
 from ..core import profiles
@@ -63,6 +67,9 @@ TOPICS = {
     'disturbance': (WrenchStamped, lambda m: (m.wrench.torque.x, m.wrench.torque.y,
                                               m.wrench.torque.z), 'N m'),
 }
+# Recorded into the bag only (no CSV, no figure): the attitude, for RViz and Foxglove.
+BAG_ONLY = {'imu': Imu, 'pose': PoseStamped}
+BAG_FILE = 'demo.mcap'
 # Topics the attitude_sim of this branch may not publish yet; the demo works without them.
 OPTIONAL = ('applied_torque', 'angular_acceleration')
 
@@ -76,25 +83,33 @@ class Recorder:
     A node that records every message of TOPICS with its arrival time.
 
     For each topic, ``samples[topic]`` is a list of (arrival ns on the
-    recorder's clock, header stamp ns or None, values tuple).
+    recorder's clock, header stamp ns or None, values tuple). Every message of
+    TOPICS and BAG_ONLY also goes into bag (a :class:`.bag.BagWriter`), the
+    arrival time as its log time.
     """
 
-    def __init__(self, context, namespace=''):
+    def __init__(self, context, bag, namespace=''):
         self.node = rclpy.create_node('demo_recorder', namespace=namespace or None,
                                       context=context)
         self.samples = {topic: [] for topic in TOPICS}
-        for topic, (kind, read, _) in TOPICS.items():
-            self.node.create_subscription(kind, topic, self._callback(topic, read), QOS)
-
-    def _callback(self, topic, read):
-        store = self.samples[topic]
         clock = self.node.get_clock()
+        for topic, kind in {**{t: k for t, (k, _, _) in TOPICS.items()}, **BAG_ONLY}.items():
+            # Serialised as DDS carried it: the bag stores these bytes, the CSV decodes them.
+            name = self.node.resolve_topic_name(topic)
+            bag.add_topic(name, bags.type_name_of(kind))
+            then = self._callback(topic, kind, TOPICS[topic][1]) if topic in TOPICS else None
+            self.node.create_subscription(
+                kind, topic, bags.recording_callback(bag, name, clock, then), QOS, raw=True)
 
-        def record(msg):
+    def _callback(self, topic, kind, read):
+        store = self.samples[topic]
+
+        def record(data, arrival_ns):
+            msg = deserialize_message(data, kind)
             stamp = getattr(msg, 'header', None)
             stamp_ns = None if stamp is None else (
                 stamp.stamp.sec * 1_000_000_000 + stamp.stamp.nanosec)
-            store.append((clock.now().nanoseconds, stamp_ns, read(msg)))
+            store.append((arrival_ns, stamp_ns, read(msg)))
         return record
 
     def count(self, topic):
@@ -243,7 +258,8 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
 
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    recorder = Recorder(context, namespace)
+    bag = bags.BagWriter(os.path.join(out, BAG_FILE))
+    recorder = Recorder(context, bag, namespace)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(recorder.node)
     sim = scen = None
@@ -284,6 +300,7 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
         executor.shutdown()
         recorder.node.destroy_node()
         rclpy.try_shutdown(context=context)
+        bag.close()
     for name, code in codes.items():
         if code != 0:
             raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
@@ -292,6 +309,8 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
     origin = recorder.samples['torque_cmd'][0][0]
 
     summary = [f'{name} exited cleanly (status 0)' for name in codes]
+    summary.append(f'{bag.message_count} messages on {len(bag.counts)} topics written to '
+                   f'{bag.path} (MCAP: ros2 bag, Foxglove, PlotJuggler)')
     data = {topic: recorder.series(topic, origin) for topic in TOPICS}
     for topic in TOPICS:
         n = recorder.count(topic)
