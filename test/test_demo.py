@@ -7,9 +7,15 @@ import subprocess
 from ament_index_python.packages import get_package_prefix
 import numpy as np
 
+from harness import stamp_ns
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from quad_attitude_sim.core import profiles
 from quad_attitude_sim.tools import figures
+from quad_attitude_sim.tools.demo import BAG_ONLY, TOPICS
 from quad_attitude_sim.tools.study import TIMESERIES_OMEGA0
+from rclpy.serialization import deserialize_message
+from test_bag import fields, installed_msg
 
 PACKAGE = 'quad_attitude_sim'
 DURATION_S = 1.0
@@ -73,3 +79,56 @@ def test_short_demo_run_writes_figures_from_the_recorded_topics(tmp_path, namesp
     assert (int(rows[-1][1]) - start) * 1e-9 >= DURATION_S
     for name in ('attitude_sim.log', 'scenario.log'):
         assert (out / name).exists()
+    check_bag(out, namespace, done.stdout)
+
+
+def check_bag(out, namespace, stdout):
+    """The demo's MCAP holds exactly what the CSVs hold, and imu and pose of the same steps."""
+    path = out / 'demo.mcap'
+    assert f'written to {path}' in stdout
+    with open(path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()       # written at the end: footer, summary, indexes
+        assert reader.get_header().profile == 'ros2' and summary.chunk_indexes
+        messages = {}
+        for schema, channel, record, decoded in reader.iter_decoded_messages(
+                log_time_order=False):
+            messages.setdefault(channel.topic, []).append((schema, channel, record, decoded))
+    topics = {f'{namespace}/{t}': t for t in list(TOPICS) + list(BAG_ONLY)}
+    counts = {c.topic: summary.statistics.channel_message_counts[i]
+              for i, c in summary.channels.items()}
+    assert counts == {name: len(messages.get(name, [])) for name in topics}
+    kinds = {t: k for t, (k, _, _) in TOPICS.items()} | BAG_ONLY
+    by_stamp = {}
+    for name, topic in topics.items():
+        kind = kinds[topic]
+        package = kind.__module__.split('.')[0]
+        for schema, channel, record, decoded in messages[name]:
+            assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg'
+            assert schema.name == f'{package}/msg/{kind.__name__}'
+            assert schema.data.decode().startswith(installed_msg(package, kind.__name__))
+            # Publish time is the DDS source timestamp, strictly before the receive time.
+            assert record.publish_time < record.log_time
+        decoded_msgs = [deserialize_message(r.data, kind) for _, _, r, _ in messages[name]]
+        # Foxglove's way (schema text only) and rclpy's agree on every message.
+        assert [fields(d) for _, _, _, d in messages[name]] == [fields(m) for m in decoded_msgs]
+        by_stamp[topic] = {stamp_ns(m): m for m in decoded_msgs if hasattr(m, 'header')}
+        if topic not in TOPICS:
+            continue
+        # Row for row the CSV: t from the log time (= arrival), the stamp, the values.
+        origin = messages[f'{namespace}/torque_cmd'][0][2].log_time
+        _, rows = read(out / f'{topic}.csv')
+        assert len(rows) == len(decoded_msgs)
+        read_values = TOPICS[topic][1]
+        for row, (_, _, record, _), msg in zip(rows, messages[name], decoded_msgs):
+            assert row[0] == repr((record.log_time - origin) * 1e-9)
+            assert row[1] == ('' if not hasattr(msg, 'header') else str(stamp_ns(msg)))
+            assert row[2:] == [repr(float(v)) for v in read_values(msg)]
+    # imu and pose carry the attitude of the same steps as angular_velocity.
+    assert by_stamp['pose'] and by_stamp['pose'].keys() == by_stamp['imu'].keys()
+    for stamp, pose in by_stamp['pose'].items():
+        imu, omega = by_stamp['imu'][stamp], by_stamp['angular_velocity'][stamp]
+        assert pose.header.frame_id == 'world' and imu.header.frame_id == 'base_link'
+        assert pose.pose.orientation == imu.orientation
+        assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (0, 0, 0)
+        assert imu.angular_velocity == omega.vector

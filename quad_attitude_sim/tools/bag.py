@@ -91,7 +91,8 @@ def _dependencies(cls):
             slot = slot.value_type
         if isinstance(slot, NamespacedType):
             found.add((slot.namespaces[0], slot.name))
-    return sorted(found)
+    # Sorted as rosbag2 sorts the names 'pkg/Name'.
+    return sorted(found, key='/'.join)
 
 
 def message_definition(type_name):
@@ -172,13 +173,13 @@ class BagWriter:
 
     def add_topic(self, topic, type_name):
         """Register topic with its message type (once); return the channel id."""
+        # 'pkg/Name' and 'pkg/msg/Name' are one type: the schema carries the full name.
+        type_name = type_name_of(message_class(type_name))
         if topic in self._channels:
             channel, known = self._channels[topic]
             if known != type_name:
                 raise BagError(f'{topic} is already recorded as {known}, not {type_name}')
             return channel
-        # 'pkg/Name' and 'pkg/msg/Name' are one type: the schema carries the full name.
-        type_name = type_name_of(message_class(type_name))
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding=SchemaEncoding.ROS2,
