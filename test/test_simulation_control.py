@@ -311,3 +311,7 @@ def test_launch_file_is_installed_and_uses_only_launch_and_launch_ros():
         n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
     assert {'namespace', 'params_file', 'use_sim_time', 'attitude_sim', 'params.yaml'} <= strings
+    # rviz:=true starts rviz2 with the installed RViz config.
+    assert {'rviz', 'rviz2', 'attitude_sim.rviz'} <= strings
+    assert os.path.isfile(os.path.join(os.path.dirname(os.path.dirname(path)), 'config',
+                                       'attitude_sim.rviz'))
