@@ -128,8 +128,8 @@ def test_a_written_bag_reads_back_with_mcap_and_decodes_with_rclpy_and_mcap_ros2
 
 def test_pkg_name_and_pkg_msg_name_are_one_topic_type(tmp_path):
     writer = bags.BagWriter(str(tmp_path / 'b.mcap'))
-    assert writer.add_topic('/a', 'std_msgs/Float64') == writer.add_topic('/a',
-                                                                           'std_msgs/Float64')
+    first = writer.add_topic('/a', 'std_msgs/Float64')
+    assert writer.add_topic('/a', 'std_msgs/msg/Float64') == first
     with pytest.raises(bags.BagError, match='already recorded as std_msgs/msg/Float64'):
         writer.add_topic('/a', 'std_msgs/msg/String')
     writer.close()

@@ -5,11 +5,10 @@ import os
 import subprocess
 
 from ament_index_python.packages import get_package_prefix
-import numpy as np
-
 from harness import stamp_ns
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 from quad_attitude_sim.core import profiles
 from quad_attitude_sim.tools import figures
 from quad_attitude_sim.tools.demo import BAG_ONLY, TOPICS
@@ -83,7 +82,7 @@ def test_short_demo_run_writes_figures_from_the_recorded_topics(tmp_path, namesp
 
 
 def check_bag(out, namespace, stdout):
-    """The demo's MCAP holds exactly what the CSVs hold, and imu and pose of the same steps."""
+    """Check that the demo's MCAP holds what the CSVs hold, and imu and pose of those steps."""
     path = out / 'demo.mcap'
     assert f'written to {path}' in stdout
     with open(path, 'rb') as f:

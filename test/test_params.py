@@ -17,6 +17,7 @@ def test_defaults_are_the_study_values():
     assert p.initial_angular_velocity == (0.0, 0.0, 0.0)
     assert p.command_timeout == 0.5
     assert p.frame_id == 'base_link'
+    assert (p.world_frame_id, p.tf_rate) == ('world', 50.0)
 
 
 def test_specs_and_dataclass_cover_the_same_names():
@@ -37,6 +38,9 @@ def test_specs_and_dataclass_cover_the_same_names():
     ('command_timeout', 0.0),
     ('command_timeout', 10.0),
     ('frame_id', 'body'),
+    ('world_frame_id', 'map'),
+    ('tf_rate', 0.0),
+    ('tf_rate', 1000.0),
 ])
 def test_valid_values_are_accepted(name, value):
     p = validate({name: value})
@@ -78,6 +82,11 @@ def test_valid_values_are_accepted(name, value):
     ('command_timeout', math.inf, 'finite'),
     ('frame_id', '', 'non-empty'),
     ('frame_id', 3, 'non-empty string'),
+    ('world_frame_id', '', 'non-empty'),
+    ('world_frame_id', 'base_link', "must differ from frame_id ('base_link')"),
+    ('tf_rate', -1.0, '>= 0'),
+    ('tf_rate', math.inf, 'finite'),
+    ('tf_rate', 'fast', 'must be a number'),
     ('no_such_parameter', 1.0, 'unknown parameter'),
 ])
 def test_invalid_values_name_parameter_value_and_rule(name, value, rule):

@@ -7,15 +7,14 @@ import time
 from harness import executable, installed_config, NodeProcess, spin_until, stamp_ns, STEP_NS
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader, NonSeekingReader
-from quad_attitude_sim.nodes.attitude_sim import QOS
 import pytest
+from quad_attitude_sim.nodes.attitude_sim import QOS
+from quad_attitude_sim.tools.bag import message_class
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
-
-from quad_attitude_sim.tools.bag import message_class
 
 SIM_TOPICS = ('angular_velocity', 'pose', 'imu', 'kinetic_energy')
 
@@ -144,5 +143,5 @@ def test_a_sigkilled_recording_is_readable_up_to_its_last_flushed_chunk(tmp_path
             for _, channel, record in NonSeekingReader(f).iter_messages(log_time_order=False):
                 values.append(deserialize_message(record.data, Float64).data)
     assert values == list(range(len(values)))
-    print("[record] recovered", len(values))
+    print(f'[record] SIGKILL: {len(values)} of 100 messages readable (50 flushed before)')
     assert 50 <= len(values) <= 100

@@ -165,7 +165,8 @@ class BagWriter:
             raise BagError(f'cannot write {path}: {error.strerror}') from None
         self.path = path
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
-        self._writer.start(profile=Profile.ROS2, library=f'quad_attitude_sim ({LIBRARY_IDENTIFIER})')
+        self._writer.start(profile=Profile.ROS2,
+                           library=f'quad_attitude_sim ({LIBRARY_IDENTIFIER})')
         self._schemas = {}     # type name -> schema id
         self._channels = {}    # topic -> (channel id, type name)
         self.counts = {}       # topic -> messages written
@@ -214,4 +215,3 @@ class BagWriter:
     def message_count(self):
         """Return the number of messages written so far."""
         return sum(self.counts.values())
-
