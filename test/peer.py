@@ -7,6 +7,9 @@ A separate ROS process for the robustness tests.
     python peer.py peer NAMESPACE
         a controller-like peer: subscribe angular_velocity and publish torque_cmd at
         50 Hz until killed; print 'ready' once connected.
+    python peer.py graph NAMESPACE SECONDS [NODE]
+        watch the ROS graph for SECONDS (less once NODE is seen); print 'nodes' and the
+        names of the nodes discovered.
 """
 
 import sys
@@ -61,6 +64,13 @@ def peer(node):
     rclpy.spin(node)
 
 
+def graph(node, seconds, wanted):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and wanted not in node.get_node_names():
+        rclpy.spin_once(node, timeout_sec=0.1)
+    print(' '.join(['nodes', *sorted(node.get_node_names())]), flush=True)
+
+
 def main():
     mode, namespace = sys.argv[1], sys.argv[2]
     rclpy.init()
@@ -68,6 +78,8 @@ def main():
     try:
         if mode == 'flood':
             flood(node, float(sys.argv[3]), tuple(float(v) for v in sys.argv[4:7]))
+        elif mode == 'graph':
+            graph(node, float(sys.argv[3]), sys.argv[4] if len(sys.argv) > 4 else None)
         else:
             peer(node)
     except (KeyboardInterrupt, ExternalShutdownException):
