@@ -90,7 +90,7 @@ def _unprivileged_netns():
 # Runs as root of a new user namespace, in a new network namespace A (no privilege of the
 # real machine is used). B is a second network namespace; one veth pair links A and B with
 # addresses of their own (nothing outside the two namespaces is reachable from them).
-NETNS_SCRIPT = r'''
+NETNS_SCRIPT = r"""
 set -eu
 trap 'kill ${B:-} ${MAKE:-} 2>/dev/null || true' EXIT
 ip link set lo up
@@ -115,7 +115,7 @@ kill -INT $NODE
 status=0
 wait $MAKE || status=$?
 echo "make run exited $status"
-'''
+"""
 
 
 @pytest.mark.skipif(not _unprivileged_netns(),
