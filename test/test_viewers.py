@@ -13,6 +13,7 @@ import pytest
 from quad_attitude_sim.core import params
 from quad_attitude_sim.nodes.attitude_sim import QOS
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 import yaml
 
 # Gate, not stub: the /tf path runs where tf2_msgs really imports (a system ROS 2).
@@ -20,9 +21,14 @@ HAVE_TF2_MSGS = importlib.util.find_spec('tf2_msgs') is not None
 SHARE = get_package_share_directory('quad_attitude_sim')
 
 
+# Deep subscription queues: the in-process rig catches up in bursts of steps under load.
+DEEP = QoSProfile(reliability=QOS.reliability, history=QOS.history, depth=1000)
+PROBE = {'depth': DEEP.depth}
+
+
 def subscribe(r, kind, topic):
     received = []
-    r.probe.node.create_subscription(kind, topic, received.append, QOS)
+    r.probe.node.create_subscription(kind, topic, received.append, DEEP)
     return received
 
 
@@ -31,7 +37,7 @@ def set_parameter(r, name, value):
 
 
 def test_pose_is_the_imu_orientation_in_the_world_frame_at_every_step(rig):
-    r = rig(initial_angular_velocity=[1.0, -2.0, 0.5])
+    r = rig(probe_kwargs=PROBE, initial_angular_velocity=[1.0, -2.0, 0.5])
     poses = subscribe(r, PoseStamped, 'pose')
     assert spin_until(r.executor, lambda: len(poses) >= 30)
     imu = {stamp_ns(m): m for m in r.probe.imu}
@@ -82,7 +88,7 @@ def test_without_tf2_msgs_the_node_says_once_why_tf_is_off_and_publishes_none(ri
                     reason='tf2_msgs does not import (wheels-only set-up): /tf is off there')
 def test_tf_carries_world_to_body_at_most_at_tf_rate(rig):
     from tf2_msgs.msg import TFMessage
-    r = rig(initial_angular_velocity=[1.0, -2.0, 0.5])
+    r = rig(probe_kwargs=PROBE, initial_angular_velocity=[1.0, -2.0, 0.5])
     tfs = subscribe(r, TFMessage, '/tf')
     poses = subscribe(r, PoseStamped, 'pose')
     assert spin_until(r.executor, lambda: len(tfs) >= 20)
@@ -99,9 +105,10 @@ def test_tf_carries_world_to_body_at_most_at_tf_rate(rig):
             assert transform.transform.rotation == pose[stamp_ns(transform)].pose.orientation
     # tf_rate at the step rate: every step; 0.0: none.
     assert set_parameter(r, 'tf_rate', 80.0).successful
+    spin_until(r.executor, lambda: False, timeout_s=0.3)   # transforms still on their way
     n = len(tfs)
     assert spin_until(r.executor, lambda: len(tfs) >= n + 10)
-    later = [stamp_ns(t.transforms[0]) for t in tfs[n + 1:]]
+    later = [stamp_ns(t.transforms[0]) for t in tfs[n:]]
     assert all(b - a == STEP_NS for a, b in zip(later, later[1:]))
     assert set_parameter(r, 'tf_rate', 0.0).successful
     spin_until(r.executor, lambda: False, timeout_s=0.3)
