@@ -32,8 +32,6 @@ NODE_NAME = 'record'
 # progress lines.
 DISCOVERY_PERIOD_S = 0.1
 PROGRESS_PERIOD_S = 1.0
-# Subscription queue: a recorder that falls behind for a moment keeps every message.
-DEPTH = 1000
 
 
 def _parse(argv):
@@ -67,7 +65,7 @@ def _qos(publishers):
     def every(attribute, value):
         return all(getattr(p.qos_profile, attribute) == value for p in publishers)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+        history=HistoryPolicy.KEEP_LAST, depth=bags.RECORD_DEPTH,
         reliability=(ReliabilityPolicy.RELIABLE if every('reliability', ReliabilityPolicy.RELIABLE)
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL

@@ -29,6 +29,9 @@ __all__ = ['BagError', 'BagWriter', 'DELIMITER', 'interface_path', 'message_clas
 DELIMITER = '=' * 80
 # Bytes of serialised messages per chunk before the chunk is compressed and written.
 CHUNK_SIZE = 256 * 1024
+# Subscription queue of a recorder: one that falls behind for a moment (a loaded
+# machine, a burst of steps) keeps every message instead of the newest few.
+RECORD_DEPTH = 1000
 _SEQUENCE_MOD = 2 ** 32   # MCAP's sequence field is uint32; DDS counts in int64
 
 

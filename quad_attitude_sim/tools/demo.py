@@ -31,6 +31,7 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu
@@ -70,6 +71,9 @@ TOPICS = {
 # Recorded into the bag only (no CSV, no figure): the attitude, for RViz and Foxglove.
 BAG_ONLY = {'imu': Imu, 'pose': PoseStamped}
 BAG_FILE = 'demo.mcap'
+# attitude_sim's QoS with a recorder's deep queue: a loaded demo loses no message.
+RECORD_QOS = QoSProfile(reliability=QOS.reliability, history=QOS.history,
+                        depth=bags.RECORD_DEPTH)
 # Topics the attitude_sim of this branch may not publish yet; the demo works without them.
 OPTIONAL = ('applied_torque', 'angular_acceleration')
 
@@ -99,7 +103,8 @@ class Recorder:
             bag.add_topic(name, bags.type_name_of(kind))
             then = self._callback(topic, kind, TOPICS[topic][1]) if topic in TOPICS else None
             self.node.create_subscription(
-                kind, topic, bags.recording_callback(bag, name, clock, then), QOS, raw=True)
+                kind, topic, bags.recording_callback(bag, name, clock, then), RECORD_QOS,
+                raw=True)
 
     def _callback(self, topic, kind, read):
         store = self.samples[topic]
