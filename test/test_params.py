@@ -97,3 +97,57 @@ def test_with_changes_validates_and_never_modifies_the_original():
     with pytest.raises(ParameterError):
         p.with_changes(max_torque=[0.05, 0.05, 0.05], inertia=[1.0, 1.0, 3.0])
     assert p == params.defaults()
+
+
+# The attitude controller's parameters ------------------------------------------
+
+def test_controller_specs_and_dataclass_cover_the_same_names():
+    assert ([s.name for s in params.CONTROLLER_PARAMETERS]
+            == list(params.controller_defaults().as_dict()))
+
+
+@pytest.mark.parametrize('name, value, rule', [
+    ('mode', 'angle', "one of 'attitude', 'rate'"),
+    ('attitude_gain', [-1.0, 1.0, 1.0], 'finite and >= 0 (1/s)'),
+    ('rate_gain', [0.1, math.nan, 0.1], 'finite and >= 0 (N m s/rad)'),
+    ('rate_integral_gain', [0.1, 0.1], 'exactly 3 elements'),
+    ('rate_derivative_gain', [0.0, 0.0, -1e-3], 'finite and >= 0 (N m s^2/rad)'),
+    ('integral_limit', [0.0, math.inf, 0.0], 'finite and >= 0 (N m)'),
+    ('max_rate_setpoint', [0.0, 1.0, 1.0], 'finite and > 0 (rad/s)'),
+    ('feed_forward', 1, 'true or false'),
+    ('anti_windup', 'yes', 'true or false'),
+    ('initial_attitude_setpoint', [0.0, 0.0, 0.0, 0.0], 'finite and non-zero'),
+    ('initial_attitude_setpoint', [0.0, 0.0, 1.0], 'quaternion of 4 numbers'),
+    ('initial_rate_setpoint', [math.nan, 0.0, 0.0], 'finite'),
+    ('max_update_interval', 0.0, 'finite and > 0'),
+    ('no_such_parameter', 1.0, 'unknown parameter'),
+])
+def test_invalid_controller_values_name_parameter_value_and_rule(name, value, rule):
+    with pytest.raises(ParameterError) as caught:
+        params.validate_controller({name: value})
+    assert caught.value.name == name
+    assert rule in str(caught.value) and repr(value) in str(caught.value)
+
+
+@pytest.mark.parametrize('name, value', [
+    ('inertia', [0.001, 0.001, 0.004]),
+    ('inertia', [0.0, 0.002, 0.004]),
+    ('max_torque', [-0.1, 0.1, 0.1]),
+    ('frame_id', ''),
+])
+def test_rules_shared_with_the_simulator_have_the_simulators_wording(name, value):
+    with pytest.raises(ParameterError) as sim_error:
+        validate({name: value})
+    with pytest.raises(ParameterError) as controller_error:
+        params.validate_controller({name: value})
+    assert str(controller_error.value) == str(sim_error.value)
+
+
+def test_controller_with_changes_validates_and_never_modifies_the_original():
+    p = params.controller_defaults()
+    q = p.with_changes(mode='rate', rate_gain=[0.1, 0.1, 0.2])
+    assert q.mode == 'rate' and q.rate_gain == (0.1, 0.1, 0.2) and p.mode == 'attitude'
+    with pytest.raises(ParameterError):
+        p.with_changes(mode='rate', inertia=[1.0, 1.0, 3.0])
+    assert p == params.controller_defaults()
+    assert p.max_update_interval_ns == 500_000_000

@@ -2,15 +2,19 @@
 The simulator's parameters: names, defaults, units and rules, in one place.
 
 The node declares its ROS parameters from ``PARAMETERS``; the node, the study
-tool and the scenario node validate through :func:`validate`. Nothing here
-imports rclpy.
+tool and the scenario node validate through :func:`validate`. The attitude
+controller's parameters (``CONTROLLER_PARAMETERS``, :class:`ControllerParams`,
+:func:`validate_controller`) live here too and go through the same checkers,
+so a rule shared by both (inertia, max_torque, frame_id) has one wording.
+Nothing here imports rclpy.
 """
 
 from dataclasses import dataclass, fields
 import math
 from numbers import Real
 
-__all__ = ['PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams', 'validate']
+__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
+           'ParameterSpec', 'SimParams', 'validate', 'validate_controller']
 
 # Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
 # rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
@@ -181,7 +185,11 @@ def _check_step_size(value):
 
 
 def _check_orientation(value):
-    name = 'initial_orientation'
+    return _quaternion('initial_orientation', value)
+
+
+def _quaternion(name, value):
+    """Return value as a tuple of 4 floats [x, y, z, w], finite and not all zero."""
     sequence = hasattr(value, '__len__') and not isinstance(value, (str, bytes))
     if not sequence or len(value) != 4 or not all(_is_number(v) for v in value):
         raise ParameterError(name, list(value) if sequence else value,
@@ -255,3 +263,170 @@ def validate(values):
 def defaults():
     """Return the validated default parameter set (the study's values)."""
     return validate({})
+
+
+# The attitude controller ---------------------------------------------------------------
+
+CONTROLLER_MODES = ('attitude', 'rate')
+
+CONTROLLER_PARAMETERS = (
+    ParameterSpec(
+        'mode', 'attitude',
+        "Control mode: 'attitude' tracks attitude_setpoint through the attitude P loop; "
+        "'rate' tracks rate_setpoint with the rate PID alone."),
+    ParameterSpec(
+        'attitude_gain', [10.0, 10.0, 5.0],
+        'Attitude P gain per body axis in 1/s: rate setpoint (rad/s) per rad of attitude '
+        'error. Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_gain', [0.07, 0.07, 0.14],
+        'Rate P gain per body axis in N m s/rad (N m per rad/s of rate error). Each finite '
+        'and >= 0.'),
+    ParameterSpec(
+        'rate_integral_gain', [0.28, 0.28, 0.56],
+        'Rate integral gain per body axis in N m/rad (N m per rad/s of rate error per s). '
+        'Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_derivative_gain', [0.0002, 0.0002, 0.0004],
+        'Rate derivative gain per body axis in N m s^2/rad, on the measured rate (not on the '
+        'error), so a setpoint step gives no kick. Each finite and >= 0.'),
+    ParameterSpec(
+        'integral_limit', [0.05, 0.05, 0.05],
+        'Per-axis bound of the rate integral term in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'max_rate_setpoint', [5.0, 5.0, 2.5],
+        'Per-axis limit of the rate setpoint in rad/s, from the attitude loop or from '
+        'rate_setpoint. Each finite and > 0.'),
+    ParameterSpec(
+        'max_torque', [0.1, 0.1, 0.1],
+        'Per-axis saturation of the torque command in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'inertia', [0.002, 0.002, 0.004],
+        'Principal moments of inertia [J_x, J_y, J_z] in kg m^2 for the gyroscopic '
+        'feed-forward omega x (J omega); each finite and > 0, and J_x + J_y >= J_z (and its '
+        'permutations), as for any rigid body.'),
+    ParameterSpec(
+        'feed_forward', True,
+        'Add the gyroscopic feed-forward omega x (J omega) (N m) to the rate PID output.'),
+    ParameterSpec(
+        'anti_windup', True,
+        'Stop integrating on an axis while its output saturates in the direction the '
+        'integral would grow (conditional integration).'),
+    ParameterSpec(
+        'initial_attitude_setpoint', [0.0, 0.0, 0.0, 1.0],
+        'Attitude setpoint quaternion [x, y, z, w] (body relative to world) at start, until '
+        'attitude_setpoint sets one; finite and non-zero, normalised on use. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'initial_rate_setpoint', [0.0, 0.0, 0.0],
+        'Body rate setpoint in rad/s for rate mode at start, until rate_setpoint sets one. '
+        'Each finite. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'max_update_interval', 0.5,
+        'Longest stamp interval in s that counts as one control period; a longer gap (or a '
+        'stamp that goes back) restarts the time base: that update adds no integral and no '
+        'derivative. Finite and > 0.',
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'Body frame id stamped on torque_cmd; imu and rate_setpoint must carry it or an '
+        'empty frame_id. Non-empty.'),
+)
+
+_CONTROLLER_SPECS = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
+
+
+def _non_negative_vector(name, unit):
+    return lambda v: _vector3(name, v, 'finite and >= 0',
+                              lambda x: math.isfinite(x) and x >= 0, unit)
+
+
+def _check_mode(value):
+    if value not in CONTROLLER_MODES:
+        raise ParameterError('mode', value,
+                             f'must be one of {", ".join(repr(m) for m in CONTROLLER_MODES)}')
+    return value
+
+
+_CONTROLLER_CHECKS = {
+    'mode': _check_mode,
+    'attitude_gain': _non_negative_vector('attitude_gain', '1/s'),
+    'rate_gain': _non_negative_vector('rate_gain', 'N m s/rad'),
+    'rate_integral_gain': _non_negative_vector('rate_integral_gain', 'N m/rad'),
+    'rate_derivative_gain': _non_negative_vector('rate_derivative_gain', 'N m s^2/rad'),
+    'integral_limit': _non_negative_vector('integral_limit', 'N m'),
+    'max_rate_setpoint': lambda v: _vector3(
+        'max_rate_setpoint', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        'rad/s'),
+    # The simulator's own rules, so the two nodes word them alike.
+    'max_torque': _CHECKS['max_torque'],
+    'inertia': _check_inertia,
+    'feed_forward': _check_bool('feed_forward'),
+    'anti_windup': _check_bool('anti_windup'),
+    'initial_attitude_setpoint': lambda v: _quaternion('initial_attitude_setpoint', v),
+    'initial_rate_setpoint': lambda v: _vector3(
+        'initial_rate_setpoint', v, 'finite', math.isfinite, 'rad/s'),
+    'max_update_interval': lambda v: _scalar(
+        'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        's'),
+    'frame_id': _check_frame_id,
+}
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """A validated, immutable controller parameter set; build it with validate_controller()."""
+
+    mode: str
+    attitude_gain: tuple
+    rate_gain: tuple
+    rate_integral_gain: tuple
+    rate_derivative_gain: tuple
+    integral_limit: tuple
+    max_rate_setpoint: tuple
+    max_torque: tuple
+    inertia: tuple
+    feed_forward: bool
+    anti_windup: bool
+    initial_attitude_setpoint: tuple
+    initial_rate_setpoint: tuple
+    max_update_interval: float
+    frame_id: str
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_controller(merged)
+
+
+def validate_controller(values):
+    """
+    Validate a mapping of controller parameter values and return a :class:`ControllerParams`.
+
+    The same contract as :func:`validate`: missing names take their defaults, an
+    unknown name is an error, the first broken rule raises :class:`ParameterError`.
+    """
+    unknown = sorted(set(values) - set(_CONTROLLER_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_CONTROLLER_SPECS)}')
+    return ControllerParams(**{
+        spec.name: _CONTROLLER_CHECKS[spec.name](values.get(spec.name, spec.default))
+        for spec in CONTROLLER_PARAMETERS})
+
+
+def controller_defaults():
+    """Return the validated default controller parameters (tuned for the study's vehicle)."""
+    return validate_controller({})

@@ -1,0 +1,124 @@
+"""
+The offline closed loop: the attitude controller driving the simulator, free of ROS.
+
+The very control-law code of the ``attitude_controller`` node
+(:class:`~.control.AttitudeController`) drives :class:`~.simulator.Simulator`,
+with the simulator's state and integer time, and its torque held over the next
+zero-order-hold RK4 step. The lockstep loop over DDS (attitude_sim and
+attitude_controller in two processes) gives the same trajectory, bit for bit;
+a test compares them.
+
+One sample k = 0 .. n of the loop is: the state at t_k, the setpoints at t_k,
+the controller's update at t_k, then (for k < n) the torque and the
+disturbance at t_k held over the step to t_{k+1}. The last sample's torque is
+the answer to the final state, as the DDS loop also computes it.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import dynamics
+from .control import AttitudeController
+from .simulator import Simulator
+
+__all__ = ['ClosedLoopRun', 'run_closed_loop']
+
+
+class ClosedLoopRun(NamedTuple):
+    """The samples of one closed-loop run; row k is time t_k, n + 1 rows in all."""
+
+    time_ns: np.ndarray           # (n + 1,) int64, simulated ns from 0
+    time: np.ndarray              # (n + 1,) s
+    orientation: np.ndarray       # (n + 1, 4) quaternion [x, y, z, w], body relative to world
+    angular_velocity: np.ndarray  # (n + 1, 3) rad/s, body frame
+    attitude_setpoint: np.ndarray  # (n + 1, 4) the controller's unit setpoint quaternion
+    rate_command: np.ndarray      # (n + 1, 3) rad/s, the rate setpoint the rate loop followed
+    torque_cmd: np.ndarray        # (n + 1, 3) N m, the controller's output at t_k
+    applied_torque: np.ndarray    # (n + 1, 3) N m, torque_cmd saturated by the simulator
+    disturbance: np.ndarray       # (n + 1, 3) N m, external torque held from t_k
+    integral: np.ndarray          # (n + 1, 3) N m, the rate integral after the update
+    saturated: np.ndarray         # (n + 1, 3) bool, the controller's output was cut
+
+
+def _schedule(value):
+    """Return a function of t (s) for None, a constant, or a callable."""
+    if value is None or callable(value):
+        return value
+    constant = tuple(float(v) for v in value)
+    return lambda t: constant
+
+
+def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None,
+                    rate_setpoint=None, disturbance=None, angular_velocity=None,
+                    orientation=None, measure=None):
+    """
+    Run the controller and the simulator in a closed loop for steps steps; return a run.
+
+    sim_params: a validated :class:`~.params.SimParams` (step_size, inertia,
+    limits; its initial_angular_velocity and initial_orientation are the initial
+    state unless angular_velocity (rad/s) or orientation ([x, y, z, w]) are
+    given). controller_params: a validated :class:`~.params.ControllerParams`.
+    attitude_setpoint, rate_setpoint, disturbance: each None (the controller's
+    initial setpoint; no disturbance), a constant, or a function of t in s
+    (a :class:`~.profiles.Profile` is one) evaluated at t_k; quaternions
+    [x, y, z, w], rates in rad/s, the disturbance in N m, held over the step.
+    measure: optional ``measure(time_ns, orientation, angular_velocity) ->
+    (orientation, angular_velocity)``, what the controller sees of the true
+    state (a sensor model); by default the true state.
+    Returns a :class:`ClosedLoopRun`.
+    """
+    steps = int(steps)
+    if steps < 0:
+        raise ValueError(f'steps must be >= 0, got {steps}')
+    changes = {}
+    if angular_velocity is not None:
+        changes['initial_angular_velocity'] = list(angular_velocity)
+    if orientation is not None:
+        changes['initial_orientation'] = list(orientation)
+    if changes:
+        sim_params = sim_params.with_changes(**changes)
+    sim = Simulator(sim_params)
+    controller = AttitudeController(controller_params)
+    attitude_of, rate_of = _schedule(attitude_setpoint), _schedule(rate_setpoint)
+    disturbance_of = _schedule(disturbance)
+    max_torque = sim_params.max_torque
+
+    rows = steps + 1
+    time_ns = np.empty(rows, dtype=np.int64)
+    q = np.empty((rows, 4))
+    omega = np.empty((rows, 3))
+    q_sp = np.empty((rows, 4))
+    rate_cmd = np.empty((rows, 3))
+    torque = np.empty((rows, 3))
+    applied = np.empty((rows, 3))
+    external = np.zeros((rows, 3))
+    integral = np.empty((rows, 3))
+    saturated = np.empty((rows, 3), dtype=bool)
+    for k in range(rows):
+        now = sim.time_ns
+        t = now / 1e9
+        if attitude_of is not None:
+            controller.set_attitude_setpoint(attitude_of(t))
+        if rate_of is not None:
+            controller.set_rate_setpoint(rate_of(t))
+        state = (sim.orientation, sim.angular_velocity)
+        seen = state if measure is None else measure(now, *state)
+        command = controller.update(now, *seen)
+        time_ns[k] = now
+        q[k], omega[k] = state
+        q_sp[k] = controller.attitude_setpoint
+        rate_cmd[k] = controller.rate_command
+        torque[k] = command
+        integral[k] = controller.integral
+        saturated[k] = controller.saturated
+        applied[k] = dynamics.clamp(command, max_torque)
+        if k == steps:
+            break
+        sim.command_torque(command)
+        if disturbance_of is not None:
+            external[k] = sim_external = tuple(float(v) for v in disturbance_of(t))
+            sim.apply_disturbance(sim_external)
+        sim.step()
+    return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
+                         external, integral, saturated)
