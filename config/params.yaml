@@ -11,5 +11,6 @@ attitude_sim:
     real_time_factor: 1.0                     # simulated s per wall s; 0.0 = as fast as possible
     publish_clock: false                      # publish /clock from zero (read-only)
     lockstep: false                           # one step per torque_cmd, no timer (read-only)
+    lockstep_handshake: false                 # lockstep: offer each state, step on its answer
     publish_decimation: 1                     # publish every n-th step
     frame_id: base_link                       # body frame of all messages

@@ -91,6 +91,13 @@ PARAMETERS = (
         'published. Read-only.',
         read_only=True),
     ParameterSpec(
+        'lockstep_handshake', False,
+        'With lockstep: publish the state that awaits a command (at start once imu has a '
+        'matched subscriber, after ~/reset, on resume) and step only on a torque_cmd whose '
+        'stamp is that state\'s stamp, as a controller answering imu sends it; any other '
+        'torque_cmd is ignored and counted as stale. Every step is published. Read-only.',
+        read_only=True),
+    ParameterSpec(
         'publish_decimation', 1,
         'Publish every n-th step (n >= 1); the simulation still steps every step_size.',
         bounds=(1, 1_000_000)),
@@ -145,6 +152,7 @@ class SimParams:
     real_time_factor: float
     publish_clock: bool
     lockstep: bool
+    lockstep_handshake: bool
     publish_decimation: int
     frame_id: str
 
@@ -238,6 +246,7 @@ _CHECKS = {
         'simulated s per wall s; 0.0 = as fast as possible'),
     'publish_clock': _check_bool('publish_clock'),
     'lockstep': _check_bool('lockstep'),
+    'lockstep_handshake': _check_bool('lockstep_handshake'),
     'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
 }

@@ -144,6 +144,16 @@ class Simulator:
         drift = self._track_invariants(before, omega, energy, total == ZERO and not clamped)
         return self._result(applied, expired, applied != self.command, clamped, drift)
 
+    def current_result(self):
+        """
+        Return the current state as a :class:`StepResult` of no step (step and time unchanged).
+
+        Nothing was applied for it: applied torque zero, no flags, no drift. This is
+        the state a lockstep controller is offered before the first step (or after
+        reset), with the acceleration and energy of the last finite state.
+        """
+        return self._result(ZERO, False, saturated=False, clamped=False, drift=(None, None))
+
     def _result(self, applied, expired, saturated, clamped, drift):
         acceleration, energy = self._held
         return StepResult(

@@ -13,11 +13,8 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -25,8 +22,8 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import node_main
-from .node_main import StartupError
+from . import node_main, parameters
+from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator
 
@@ -56,37 +53,8 @@ _REJECTION_KINDS = tuple(f'{topic}.{why}' for topic in ('torque_cmd', 'disturban
                          for why in ('non_finite', 'frame_id'))
 
 
-def _descriptor(spec):
-    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.bounds is not None:
-        low, high = spec.bounds
-        if isinstance(spec.default, int):
-            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-    return descriptor
-
-
-def _type_name(default):
-    if isinstance(default, bool):
-        return 'bool (true or false)'
-    if isinstance(default, float):
-        return 'double (write 1.0, not 1)'
-    if isinstance(default, int):
-        return 'integer'
-    if isinstance(default, list):
-        return f'list of {len(default)} doubles (write 1.0, not 1)'
-    return 'string'
-
-
 def _vector(v):
     return (v.x, v.y, v.z)
-
-
-def _show(value):
-    # Array parameters arrive as array('d', ...); print them as YAML would show them.
-    return value if isinstance(value, (str, bool, int, float)) else list(value)
 
 
 def _finite(values):
@@ -104,6 +72,7 @@ class Counters:
         self.diverged_at = None      # (step, simulated s) when the state first went bad
         self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
         self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.stale_commands = 0      # lockstep handshake: torque_cmd answering no offered state
 
 
 class AttitudeSim(Node):
@@ -112,7 +81,7 @@ class AttitudeSim(Node):
     def __init__(self, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         try:
-            self._params = self._declare_parameters()
+            self._params = parameters.declare(self, sim_params.PARAMETERS, sim_params.validate)
         except StartupError:
             self.destroy_node()
             raise
@@ -126,8 +95,14 @@ class AttitudeSim(Node):
         self._divergence_logged = False
         self._steady = Clock(clock_type=_STEADY)
 
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._parameter_sets = parameters.RuntimeSets(self, lambda: self._params,
+                                                      self._apply_parameters)
+        # Lockstep handshake: the state awaiting a command, the stamp it was published
+        # with (None until it was), and whether its answer came in while paused.
+        self._handshake = p.lockstep and p.lockstep_handshake
+        self._offered = self.simulator.current_result()
+        self._awaited_ns = None
+        self._answered_while_paused = False
 
         self._header = Header(frame_id=p.frame_id)
         self._outputs = self._make_outputs()
@@ -145,7 +120,7 @@ class AttitudeSim(Node):
         self._mark_diagnostics()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
         self.create_timer(STATUS_PERIOD_S, self._log_status, clock=self._steady)
-        mode = 'lockstep' if p.lockstep else (
+        mode = 'lockstep with handshake' if self._handshake else 'lockstep' if p.lockstep else (
             'free run' if p.real_time_factor == 0.0 else f'real-time factor {p.real_time_factor}')
         self.get_logger().info(
             f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
@@ -153,43 +128,13 @@ class AttitudeSim(Node):
 
     # Parameters -----------------------------------------------------------
 
-    def _declare_parameters(self):
-        values = {}
-        for spec in sim_params.PARAMETERS:
-            try:
-                values[spec.name] = self.declare_parameter(
-                    spec.name, spec.default, _descriptor(spec)).value
-            except InvalidParameterTypeException as error:
-                raise StartupError(
-                    f"parameter '{spec.name}' must be a {_type_name(spec.default)}: {error}"
-                ) from None
-            except (InvalidParameterValueException, ParameterException) as error:
-                raise StartupError(
-                    f"parameter '{spec.name}' is invalid: {error}. Rule: {spec.description}"
-                ) from None
-        try:
-            return sim_params.validate(values)
-        except sim_params.ParameterError as error:
-            raise StartupError(str(error)) from None
-
-    def _on_set_parameters(self, parameters):
-        # Validate the whole set as it would be after the change; refuse it all or none.
-        ours = {p.name: p.value for p in parameters if p.name != 'use_sim_time'}
-        try:
-            self._pending = self._params.with_changes(**ours)
-        except sim_params.ParameterError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _post_set_parameters(self, parameters):
-        # Called only after the whole set was accepted; the next step uses it.
-        old, self._params = self._params, self._pending
-        self.simulator.params = self._params
-        self._header.frame_id = self._params.frame_id
-        if self._params.real_time_factor != old.real_time_factor:
+    def _apply_parameters(self, old, new):
+        # A whole validated set, accepted; the next step uses it.
+        self._params = new
+        self.simulator.params = new
+        self._header.frame_id = new.frame_id
+        if new.real_time_factor != old.real_time_factor:
             self._schedule()
-        self.get_logger().info(
-            'parameters changed: ' + ', '.join(f'{p.name}={_show(p.value)}' for p in parameters))
 
     # Time and scheduling --------------------------------------------------
 
@@ -201,9 +146,13 @@ class AttitudeSim(Node):
             self._publish_clock(Time())
         else:
             now = self.get_clock().now().nanoseconds
-            # Never behind the last stamp, so stamps stay monotonic across a reset.
-            self._anchor_ns = now if self._last_stamp_ns is None else max(
-                now, self._last_stamp_ns)
+            # Never behind the last stamp, so stamps stay monotonic across a reset. The
+            # handshake publishes the state at time zero too: a step later, so that its
+            # stamp is new and an answer to a state from before the reset is stale.
+            last = self._last_stamp_ns
+            if last is not None and self._handshake:
+                last += self._params.step_ns
+            self._anchor_ns = now if last is None else max(now, last)
 
     def _schedule(self):
         """Create the step timer for the current mode, rate and pause state."""
@@ -261,9 +210,38 @@ class AttitudeSim(Node):
             self.get_logger().error(
                 f'state went non-finite at step {result.step} (t = {result.time_ns / _NS} s); '
                 'holding the last finite state until ~/reset')
-        if result.step % self._params.publish_decimation == 0:
+        if self._handshake:
+            self._offer(result)
+        elif result.step % self._params.publish_decimation == 0:
             self._publish(result)
         self._last = result
+
+    # Lockstep handshake ---------------------------------------------------
+
+    def _offer(self, result=None):
+        """Publish the state that awaits a command (result, or the one offered before)."""
+        if result is not None:
+            self._offered = result
+        self._awaited_ns = self._publish(self._offered)
+
+    def _on_imu_matched(self, info):
+        # A new reader of imu may be the controller: offer it the awaited state (again;
+        # a controller answers a repeated stamp with the same command, and the sim takes
+        # only the first answer to a stamp).
+        if info.current_count_change > 0 and not self.paused:
+            self._offer()
+
+    def _answers_offer(self, msg):
+        """Return True when a torque_cmd carries the stamp of the state awaiting it."""
+        stamp = msg.header.stamp
+        if stamp.sec * _NS + stamp.nanosec == self._awaited_ns:
+            return True
+        self.counters.stale_commands += 1
+        self.get_logger().warning(
+            'ignored a torque_cmd that answers no state awaiting a command (stamp '
+            f'{stamp.sec}.{stamp.nanosec:09d}); {self.counters.stale_commands} so far',
+            throttle_duration_sec=WARN_THROTTLE_S)
+        return False
 
     # Inputs ---------------------------------------------------------------
 
@@ -296,10 +274,14 @@ class AttitudeSim(Node):
         torque = _vector(msg.vector)
         if not self._check('torque_cmd', msg, torque):
             return
+        if self._handshake and not self._answers_offer(msg):
+            return
         self.counters.accepted['torque_cmd'] += 1
         self.simulator.command_torque(torque)
         if self._params.lockstep and not self.paused:
             self._advance()
+        elif self._handshake:
+            self._answered_while_paused = True
 
     def _on_disturbance(self, msg):
         torque = _vector(msg.wrench.torque)
@@ -322,6 +304,12 @@ class AttitudeSim(Node):
         self._mark_diagnostics()
         if self._step_timer is not None:
             self._schedule()
+        if self._handshake:
+            self._answered_while_paused = False
+            self._offered = self.simulator.current_result()
+            self._awaited_ns = None
+            if not self.paused:
+                self._offer()
         response.success = True
         response.message = (
             f'reset to omega {list(self._params.initial_angular_velocity)} rad/s, orientation '
@@ -332,6 +320,14 @@ class AttitudeSim(Node):
         if request.data != self.paused:
             self.paused = request.data
             self._schedule()
+            if self._handshake and not self.paused:
+                # The loop goes on: with the answer that came in while paused, or by
+                # offering the awaited state again.
+                if self._answered_while_paused:
+                    self._answered_while_paused = False
+                    self._advance()
+                else:
+                    self._offer()
         response.success = True
         response.message = f'{"paused" if self.paused else "running"} at t = ' \
             f'{self.simulator.time_ns / _NS} s'
@@ -341,16 +337,17 @@ class AttitudeSim(Node):
 
     def _make_outputs(self):
         """Create the publishers and their reusable messages, all sharing one header."""
-        def stamped(msg_type, topic):
+        def stamped(msg_type, topic, **kwargs):
             msg = msg_type()
             msg.header = self._header
-            return self.create_publisher(msg_type, topic, QOS), msg
+            return self.create_publisher(msg_type, topic, QOS, **kwargs), msg
 
         outputs = {
             'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
             'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
             'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
-            'imu': stamped(Imu, 'imu'),
+            'imu': stamped(Imu, 'imu', **({'event_callbacks': PublisherEventCallbacks(
+                matched=self._on_imu_matched)} if self._handshake else {})),
             'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
         }
         imu = outputs['imu'][1]
@@ -364,6 +361,7 @@ class AttitudeSim(Node):
             self._clock_pub.publish(ClockMsg(clock=stamp))
 
     def _publish(self, result):
+        """Publish every output topic of one step result; return its stamp in ns."""
         stamp_ns = self._anchor_ns + result.time_ns
         stamp = self._header.stamp
         stamp.sec, stamp.nanosec = divmod(stamp_ns, _NS)
@@ -386,6 +384,7 @@ class AttitudeSim(Node):
         pub, energy = out['kinetic_energy']
         energy.data = result.kinetic_energy
         pub.publish(energy)
+        return stamp_ns
 
     def _mark_diagnostics(self):
         # What the next diagnostics period is measured from.
@@ -434,6 +433,7 @@ class AttitudeSim(Node):
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
             **{f'accepted {topic}': n for topic, n in c.accepted.items()},
+            **({'stale torque_cmd (handshake)': c.stale_commands} if self._handshake else {}),
             **{f'rejected {kind}': n for kind, n in c.rejected.items()},
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
