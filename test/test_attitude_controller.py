@@ -252,8 +252,8 @@ def test_shipped_config_is_installed_and_holds_the_defaults():
     ('mode:=angle', ["'mode'", "'attitude', 'rate'"]),
     ('max_update_interval:=1', ["'max_update_interval'", 'double']),
     ('inertia:=[0.001,0.001,0.004]', ["'inertia'", 'J_x + J_y >= J_z']),
-    ('initial_attitude_setpoint:=[0.0,0.0,0.0,0.0]', ["'initial_attitude_setpoint'",
-                                                       'non-zero']),
+    ('initial_attitude_setpoint:=[0.0,0.0,0.0,0.0]',
+     ["'initial_attitude_setpoint'", 'non-zero']),
     ('max_rate_setpoint:=[0.0,1.0,1.0]', ["'max_rate_setpoint'", '> 0']),
 ])
 def test_invalid_start_up_parameter_exits_non_zero_with_one_clear_line(argument, words):

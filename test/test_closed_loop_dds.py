@@ -1,4 +1,4 @@
-"""The closed loop over real DDS: the lockstep handshake, the two-process loop, reset, real time."""
+"""The closed loop over real DDS: the lockstep handshake, two processes, reset, real time."""
 
 import math
 import signal

@@ -162,3 +162,46 @@ def test_describe_states_values_and_units():
     assert make(profile='gust').describe() == 'gust [0, 0.1, 0] N m on 0.5 <= t < 0.6 s'
     assert make(profile='step', torque=[0.1, 0, 0], time=2).describe() == (
         'step to [0.1, 0, 0] N m at t = 2 s')
+
+
+# Attitude setpoint profiles ----------------------------------------------------------
+
+def test_attitude_steps_hold_each_attitude_from_its_time_on_and_are_level_before():
+    from quad_attitude_sim.core import quaternion
+    r30 = math.radians(30.0)
+    p = make(profile='attitude_steps', times=[0.5, 2.0], roll=[r30, 0.0], pitch=[0.0, -r30],
+             yaw=[0.0, 1.0])
+    assert p.width == 4 and p.kind in profiles.ATTITUDE_KINDS
+    assert p(0.0) == p(0.4999) == (0.0, 0.0, 0.0, 1.0)
+    assert p(0.5) == p(1.99) == (math.sin(r30 / 2), 0.0, 0.0, math.cos(r30 / 2))
+    assert p(2.0) == p(1e6) == quaternion.from_euler(0.0, -r30, 1.0)
+    # The Euler angles come back out of the quaternions.
+    assert quaternion.to_euler(p(3.0)) == pytest.approx((0.0, -r30, 1.0), abs=4 * EPS)
+    assert p.sample([0.0, 1.0, 3.0]).shape == (3, 4)
+    assert p.step_times() == (0.5, 2.0)
+    assert p.describe() == ('attitude steps (roll, pitch, yaw in degrees) at 0.5 s to '
+                            '(30, 0, 0), at 2 s to (0, -30, 57.3)')
+    assert profiles.from_dict(p.as_dict()) == p
+
+
+@pytest.mark.parametrize('description, name, words', [
+    ({'profile': 'attitude_steps', 'times': [0.0, 1.0], 'roll': [0.1]}, 'roll',
+     ['one value per entry of times (2)']),
+    ({'profile': 'attitude_steps', 'times': [1.0, 1.0], 'roll': [0.0, 0.0],
+      'pitch': [0.0, 0.0], 'yaw': [0.0, 0.0]}, 'times', ['strictly increase']),
+    ({'profile': 'attitude_steps', 'times': []}, 'times', ['one or more numbers', '(s)']),
+    ({'profile': 'attitude_steps', 'yaw': [math.inf]}, 'yaw', ['finite', 'rad']),
+    ({'profile': 'attitude_steps', 'pitch': 0.1}, 'pitch', ['list of one or more']),
+])
+def test_bad_attitude_steps_name_key_value_and_rule(description, name, words):
+    with pytest.raises(ParameterError) as raised:
+        profiles.from_dict(description, prefix='attitude_setpoint.')
+    assert raised.value.name == 'attitude_setpoint.' + name
+    assert all(w in str(raised.value) for w in words), str(raised.value)
+
+
+def test_a_topic_takes_only_its_own_kinds():
+    with pytest.raises(ParameterError, match='unknown profile; known: zero'):
+        profiles.from_dict({'profile': 'attitude_steps'}, kinds=profiles.TORQUE_KINDS)
+    with pytest.raises(ParameterError, match='known: attitude_steps'):
+        profiles.from_dict({'profile': 'gust'}, kinds=profiles.ATTITUDE_KINDS)

@@ -1,5 +1,6 @@
 """The scenario node: its configuration, its messages over DDS, its executable."""
 
+import math
 import os
 import signal
 import subprocess
@@ -7,7 +8,7 @@ import time
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from harness import spin_until, stamp_ns
 import pytest
 from quad_attitude_sim.core import profiles
@@ -186,6 +187,61 @@ def test_follows_clock_with_use_sim_time(rig, context):
     # Simulated time, not wall time, ended it: 1 s of /clock after the start.
     assert torques[-1][0] - node.start_ns >= 1_000_000_000
     assert torques[-1][0] <= sim_ns
+
+
+def test_attitude_setpoint_channel_publishes_its_profile_and_off_topics_nothing(
+        rig, context, namespace):
+    r30 = math.radians(30.0)
+    executor, node, listener = rig(**{
+        'torque_cmd.profile': 'off', 'disturbance.profile': 'off',
+        'attitude_setpoint.profile': 'attitude_steps', 'attitude_setpoint.times': [0.1],
+        'attitude_setpoint.roll': [r30], 'attitude_setpoint.pitch': [0.0],
+        'attitude_setpoint.yaw': [0.0], 'rate': 50.0, 'duration': 0.3})
+    setpoints = []
+    sub = listener.node.create_subscription(QuaternionStamped, 'attitude_setpoint',
+                                            setpoints.append, QOS)
+    assert sub is not None
+    assert spin_until(executor, node.finished.done, timeout_s=10)
+    spin_until(executor, lambda: False, timeout_s=0.2)
+    assert not listener.torque and not listener.disturbance      # off: nothing at all
+    assert len(setpoints) >= 5
+    profile = node.config.attitude_setpoint
+    for msg in setpoints:
+        q = msg.quaternion
+        assert (q.x, q.y, q.z, q.w) == profile((stamp_ns(msg) - node.start_ns) * 1e-9)
+        assert msg.header.frame_id == 'world'
+    assert setpoints[0].quaternion.w == 1.0 and setpoints[-1].quaternion.x > 0.25
+
+
+@pytest.mark.parametrize('values, name, words', [
+    ({'attitude_setpoint.profile': 'gust'}, 'attitude_setpoint.profile',
+     ['unknown profile', 'off, attitude_steps']),
+    ({'torque_cmd.profile': 'attitude_steps'}, 'torque_cmd.profile', ['unknown profile']),
+    ({'torque_cmd.profile': 'off', 'torque_cmd.torque': [0.1, 0.0, 0.0]}, 'torque_cmd.torque',
+     ["profile 'off'"]),
+    ({'world_frame_id': 3}, 'world_frame_id', ['string']),
+])
+def test_bad_channel_configuration_names_the_parameter(values, name, words):
+    with pytest.raises(ParameterError) as raised:
+        scenario.configure(values)
+    assert raised.value.name == name
+    assert all(w in str(raised.value) for w in words), str(raised.value)
+
+
+def test_closed_loop_scenario_config_is_the_studys_setpoint_schedule():
+    from quad_attitude_sim.tools import study
+    here = os.path.join(os.path.dirname(os.path.dirname(__file__)), 'config',
+                        'scenario_closed_loop.yaml')
+    installed = os.path.join(get_package_share_directory(PACKAGE), 'config',
+                             'scenario_closed_loop.yaml')
+    with open(here) as a, open(installed) as b:
+        assert a.read() == b.read()
+    c = scenario.read_params_file(here)
+    assert c.torque_cmd is None and c.disturbance is None
+    assert c.attitude_setpoint == study.closed_loop_setpoint()
+    assert c.duration == study.DURATIONS['closed-loop']
+    # An unquoted off, as YAML reads it, is off too.
+    assert scenario.configure({'torque_cmd.profile': False}).torque_cmd is None
 
 
 def test_parameters_are_read_only_after_start(rig):

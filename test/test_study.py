@@ -198,11 +198,15 @@ def test_installed_study_all_writes_every_figure_and_index(tmp_path):
                            'sensitivity.png', 'disturbance.png',
                            'timeseries_angular_velocity.png', 'timeseries_torque.png',
                            'timeseries_angular_acceleration.png',
-                           'timeseries_kinetic_energy.png'])
+                           'timeseries_kinetic_energy.png', 'closed_loop_attitude.png',
+                           'closed_loop_rates.png', 'closed_loop_torque.png',
+                           'closed_loop_bandwidth.png', 'rejection_gust.png',
+                           'rejection_constant.png', 'rejection_integral.png'])
     index = (out / 'index.html').read_text()
     assert all(f'src="{p}"' in index for p in pngs)
     assert 'fitted slope' in done.stdout and 'permanent change' in done.stdout
     assert 'largest h with error below 0.001 rad/s: 0.0125 s' in done.stdout
+    assert 'closed-loop bandwidth' in done.stdout and 'peak deviation' in done.stdout
     # The long reference run reports its progress.
     assert '100 %' in done.stderr
 
@@ -248,3 +252,150 @@ def test_module_entry_point_runs():
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0
     assert all(n in done.stdout for n in study.STUDIES)
+
+
+# The closed-loop studies -----------------------------------------------------------
+
+def linear_loop_gain(axis, frequencies, sim, c):
+    """
+    |T(e^{j 2 pi f h})| of the linearised sampled loop, derived apart from the code.
+
+    One axis about rest: J theta'' = u with u held over each step (RK4 is exact for
+    this polynomial motion); at sample k the controller sees theta_k, omega_k:
+    e = Ka (r - theta) - omega, I_k = I_{k-1} + Ki h e, u = Kp e + I_k - Kd (omega_k -
+    omega_{k-1}) / h. State [theta_k, omega_k, I_{k-1}, omega_{k-1}], input r_k.
+    """
+    J, h = sim.inertia[axis], sim.step_size
+    ka, kp = c.attitude_gain[axis], c.rate_gain[axis]
+    ki, kd = c.rate_integral_gain[axis], c.rate_derivative_gain[axis]
+    # u = kp e + (I + ki h e) - kd/h (omega - omega_prev), e = ka r - ka theta - omega
+    g = kp + ki * h                    # gain of u on e
+    u = np.array([-g * ka, -g - kd / h, 1.0, kd / h])   # u on the state
+    ur = g * ka                                          # u on r
+    A = np.array([[1.0, h, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
+                  [0.0, 1.0, 0.0, 0.0]])
+    B = np.zeros(4)
+    A[0] += h * h / (2 * J) * u
+    B[0] = h * h / (2 * J) * ur
+    A[1] += h / J * u
+    B[1] = h / J * ur
+    e_state = np.array([-ka, -1.0, 0.0, 0.0])             # I_k = I_{k-1} + ki h e
+    A[2] += ki * h * e_state
+    B[2] = ki * h * ka
+    gains = []
+    for f in frequencies:
+        z = np.exp(2j * np.pi * f * h)
+        x = np.linalg.solve(z * np.eye(4) - A, B)
+        gains.append(abs(x[0]))
+    return np.array(gains)
+
+
+def test_closed_loop_study_writes_its_figures_and_its_numbers_are_the_loops(tmp_path):
+    from quad_attitude_sim.core import params, quaternion
+    from quad_attitude_sim.core.closed_loop import run_closed_loop, step_response
+    r = study.closed_loop(setup(tmp_path))
+    assert files(r) == ['closed_loop_attitude.png', 'closed_loop_rates.png',
+                        'closed_loop_torque.png', 'closed_loop_bandwidth.png',
+                        'closed_loop.csv', 'closed_loop_metrics.csv', 'closed_loop_bandwidth.csv']
+    header, data = read_csv(tmp_path / 'closed_loop.csv')
+    assert header[:7] == ['t [s]', 'roll [rad]', 'pitch [rad]', 'yaw [rad]',
+                          'roll_setpoint [rad]', 'pitch_setpoint [rad]', 'yaw_setpoint [rad]']
+    assert 'torque_cmd_x [N m]' in header and 'saturated_z [0/1]' in header
+    sim, c = params.defaults(), params.controller_defaults()
+    assert len(data) == 401 and data[1, 0] == sim.step_size
+    # The study's trajectory is the offline loop's, to the bit (CSV keeps repr precision).
+    run = run_closed_loop(sim, c, 400, attitude_setpoint=study.closed_loop_setpoint())
+    euler = quaternion.to_euler_array(run.orientation)
+    assert np.array_equal(data[:, 1:4], euler)
+    assert np.array_equal(data[:, header.index('torque_cmd_x [N m]')], run.torque_cmd[:, 0])
+    # Its figures are step_response's of that trajectory, per axis in its window.
+    ends = list(study.STEP_TIMES[1:]) + [5.0]
+    for i, row in enumerate(r.numbers['metrics']):
+        expected = step_response(run.time, euler[:, i], study.STEP_TIMES[i], ends[i],
+                                 study.STEP_ANGLE)
+        assert row['rise_time'] == expected.rise_time and row['overshoot'] == expected.overshoot
+        assert row['settling_time'] == expected.settling_time
+        window = (run.time >= study.STEP_TIMES[i]) & (run.time < ends[i])
+        assert row['time_in_saturation'] == pytest.approx(
+            run.saturated[window, i].sum() * sim.step_size, rel=EPS * 10)
+        # Torque-limited: no loop turns 30 degrees faster than bang-bang at max_torque /
+        # J, which takes T = 2 sqrt(angle J / max_torque) and passes 10 % and 90 % at
+        # t / T = sqrt(0.05) and 1 - sqrt(0.05).
+        bang_bang = 2 * math.sqrt(study.STEP_ANGLE * sim.inertia[i] / sim.max_torque[i])
+        assert row['rise_time'] >= (1 - 2 * math.sqrt(0.05)) * bang_bang
+        assert row['settling_time'] < ends[i] - study.STEP_TIMES[i]
+        assert row['time_in_saturation'] > 0.0
+    header, metrics = read_metrics(tmp_path / 'closed_loop_metrics.csv')
+    assert header[0] == 'axis' and header[-1] == 'bandwidth_3dB [Hz]'
+    assert list(metrics) == ['roll', 'pitch', 'yaw']
+    assert metrics['yaw'][-1] == r.numbers['bandwidth_hz'][2]
+    report = r.report()
+    assert 'roll (step at 0.5 s): rise time (10-90 %)' in report and 'bandwidth' in report
+
+
+def test_closed_loop_bandwidth_is_the_linearised_sampled_loops(tmp_path):
+    from quad_attitude_sim.core import params
+    sim, c = params.defaults(), params.controller_defaults()
+    f = np.array(study.SWEEP_FREQUENCIES)
+    fine = np.logspace(-1, 1, 20001)
+    for axis in (0, 2):
+        gains, f3 = study.bandwidth(sim, c, axis)
+        linear = linear_loop_gain(axis, f, sim, c)
+        # Small signal (1 degree: no limit acts) and a single-axis rotation, so the loop
+        # is the linear one; what is left is the transient that the fit after 1.5 s of
+        # settling still sees (the slowest closed-loop pole, about 4 1/s, leaves e^-6).
+        assert np.allclose(gains, linear, rtol=0.01, atol=0.003)
+        exact = fine[np.nonzero(linear_loop_gain(axis, fine, sim, c) < 2 ** -0.5)[0][0]]
+        # Interpolated on a grid 10^0.05 apart: well within 2 %.
+        assert f3 == pytest.approx(exact, rel=0.02)
+
+
+def test_rejection_study_cancels_the_constant_disturbance_and_recovers_from_the_gust(tmp_path):
+    from quad_attitude_sim.core import params
+    r = study.rejection(setup(tmp_path))
+    assert files(r) == ['rejection_gust.png', 'rejection_constant.png',
+                        'rejection_integral.png', 'rejection.csv']
+    n = r.numbers
+    # The integral ends up as -d: cancelled to the residue of its slowest mode at 4 s.
+    assert np.allclose(n['cancellation'], 1.0, atol=1e-4)
+    assert n['constant_final_deg'] < 1e-3
+    # Without it the P loops hold the torque with a standing error d / (Kp Ka) (exact in
+    # steady state, omega = 0, with the rotation vector of the error).
+    assert np.allclose(n['standing_error_without_integral'], n['predicted_standing_error'],
+                       rtol=1e-6)
+    # The gust's whole impulse, 0.1 N m x 0.1 s on J_y, is 5 rad/s: even if the loop did
+    # nothing for its 0.1 s (0.25 rad) and then braked at max torque (5 rad/s at 50
+    # rad/s^2: 0.25 rad more), the deviation could not pass 0.5 rad.
+    sim = params.defaults()
+    assert 0.0 < n['gust_peak_deg'] < math.degrees(0.5)
+    assert 0.6 <= n['gust_peak_time'] <= 1.0
+    assert 0.0 < n['gust_recovery_s'] < 4.0 - 0.6
+    assert sim.inertia[1] == 0.002
+    header, data = read_csv(tmp_path / 'rejection.csv')
+    assert header[:3] == ['t [s]', 'gust_y [N m]', 'deviation_gust [rad]']
+    assert math.degrees(data[:, 2].max()) == n['gust_peak_deg']
+    # The gust as the loop held it: 8 steps of 0.1 N m, the study's impulse exactly.
+    assert data[:, 1].sum() * sim.step_size == pytest.approx(0.01, rel=1e-12)
+
+
+def test_controller_file_sets_the_gains(tmp_path):
+    config = tmp_path / 'controller.yaml'
+    config.write_text('attitude_controller:\n  ros__parameters:\n'
+                      '    attitude_gain: [5.0, 5.0, 2.5]\n')
+    assert study.main(['closed-loop', '--controller', str(config), '--quiet', '--duration',
+                       '2.0', '--out', str(tmp_path / 'a')]) == 0
+    header, data = read_metrics(tmp_path / 'a' / 'closed_loop_metrics.csv')
+    rise = header.index('rise_time_10_90 [s]') - 1
+    slow = data['roll'][rise]
+    assert study.main(['closed-loop', '--quiet', '--duration', '2.0',
+                       '--out', str(tmp_path / 'b')]) == 0
+    _, data = read_metrics(tmp_path / 'b' / 'closed_loop_metrics.csv')
+    assert slow > data['roll'][rise]
+    # A step beyond the run's end is reported as such, not measured.
+    assert math.isnan(data['yaw'][rise])
+
+
+def read_metrics(path):
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    return rows[0], {row[0]: [float(v) for v in row[1:]] for row in rows[1:]}

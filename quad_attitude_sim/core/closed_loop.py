@@ -14,6 +14,7 @@ disturbance at t_k held over the step to t_{k+1}. The last sample's torque is
 the answer to the final state, as the DDS loop also computes it.
 """
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -22,7 +23,7 @@ from . import dynamics
 from .control import AttitudeController
 from .simulator import Simulator
 
-__all__ = ['ClosedLoopRun', 'run_closed_loop']
+__all__ = ['ClosedLoopRun', 'run_closed_loop', 'sine_gain', 'step_response', 'StepResponse']
 
 
 class ClosedLoopRun(NamedTuple):
@@ -122,3 +123,82 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         sim.step()
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
                          external, integral, saturated)
+
+
+class StepResponse(NamedTuple):
+    """Figures of one step response; times in s, from the step; NaN when not reached."""
+
+    rise_time: float           # 10 % to 90 % of the step, linearly interpolated
+    overshoot: float           # largest excursion past the target, % of the step
+    settling_time: float       # from the step until it stays within +-2 % of the step
+    steady_state_error: float  # mean of (value - target) over the last 10 % of the window
+    peak_time: float           # time of the largest value in the step's direction
+
+
+def _crossing(t, y, level, direction):
+    """Return the first time y reaches level (going in direction), interpolated; NaN if never."""
+    reached = np.nonzero((y - level) * direction >= 0.0)[0]
+    if len(reached) == 0:
+        return math.nan
+    i = reached[0]
+    if i == 0:
+        return t[0]
+    return t[i - 1] + (level - y[i - 1]) / (y[i] - y[i - 1]) * (t[i] - t[i - 1])
+
+
+def step_response(t, y, start, end, target, band=0.02):
+    """
+    Return the :class:`StepResponse` of samples y(t) to a step at start towards target.
+
+    The window is start <= t < end; the step is from y's value at start to target.
+    Rise time is 10 % to 90 % of the step (linear interpolation between samples);
+    overshoot the largest excursion past target in % of the step; settling time
+    the time from start after which |y - target| stays within band (2 %) of the
+    step until the window ends (NaN if it never does, or only at its last
+    sample); steady-state error the mean of y - target over the window's last
+    10 %.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    inside = (t >= start) & (t < end)
+    t, y = t[inside], y[inside]
+    step = target - y[0]
+    if step == 0.0 or len(t) < 2:
+        return StepResponse(math.nan, math.nan, math.nan, math.nan, math.nan)
+    direction = 1.0 if step > 0.0 else -1.0
+    rise = (_crossing(t, y, y[0] + 0.9 * step, direction)
+            - _crossing(t, y, y[0] + 0.1 * step, direction))
+    excursion = (y - target) * direction
+    overshoot = max(0.0, float(excursion.max()) / abs(step) * 100.0)
+    outside = np.nonzero(np.abs(y - target) > band * abs(step))[0]
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] + 1 < len(t) - 1:
+        settling = float(t[outside[-1] + 1] - start)
+    else:
+        settling = math.nan
+    tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
+    steady = float(np.mean(y[tail] - target))
+    peak = float(t[int(np.argmax(y * direction))] - start)
+    return StepResponse(float(rise), overshoot, settling, steady, peak)
+
+
+def sine_gain(t, y, frequency, settle):
+    """
+    Return the gain |Y| of y(t) at frequency (Hz), fitted over whole periods after settle s.
+
+    A least-squares fit of a + b sin(2 pi f t) + c cos(2 pi f t) over the
+    largest whole number of periods after t = settle; returns (sqrt(b^2 + c^2),
+    phase in rad of b sin + c cos against sin).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    period = 1.0 / frequency
+    periods = math.floor((t[-1] - settle) / period + 1e-9)
+    if periods < 1:
+        raise ValueError(f'no whole period of {frequency:g} Hz after {settle:g} s')
+    use = (t >= t[-1] - periods * period - 1e-12)
+    w = 2.0 * math.pi * frequency * t[use]
+    basis = np.column_stack([np.ones_like(w), np.sin(w), np.cos(w)])
+    (_, b, c), *_ = np.linalg.lstsq(basis, y[use], rcond=None)
+    return math.hypot(b, c), math.atan2(c, b)

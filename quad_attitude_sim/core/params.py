@@ -94,7 +94,7 @@ PARAMETERS = (
         'lockstep_handshake', False,
         'With lockstep: publish the state that awaits a command (at start once imu has a '
         'matched subscriber, after ~/reset, on resume) and step only on a torque_cmd whose '
-        'stamp is that state\'s stamp, as a controller answering imu sends it; any other '
+        "stamp is that state's stamp, as a controller answering imu sends it; any other "
         'torque_cmd is ignored and counted as stale. Every step is published. Read-only.',
         read_only=True),
     ParameterSpec(

@@ -29,6 +29,14 @@ Kinds (keys and defaults in :data:`KINDS`):
 * ``gust``: ``torque`` on the window start <= t < end, zero outside; the
   defaults are the study's gust, [0, 0.1, 0] N m from 0.5 s to 0.6 s.
 
+Attitude setpoint kinds (for ``attitude_setpoint``, a quaternion [x, y, z, w]
+as a function of t, body relative to world; :data:`ATTITUDE_KINDS`):
+
+* ``attitude_steps``: level (the identity) before ``times[0]``, then from
+  ``times[i]`` on (t >= times[i]) the attitude of ``roll[i]``, ``pitch[i]``,
+  ``yaw[i]`` (rad, about the fixed x, y, z axes, REP 103). The lists have one
+  entry per step; times strictly increase.
+
 Why the gust's window is half-open although the study writes 0.5 <= t <= 0.6:
 RK4 samples the torque at stage times, and the step that ends at t = end and
 the step that starts there both sample that instant. On a step grid through
@@ -47,8 +55,10 @@ from numbers import Real
 import numpy as np
 
 from .params import ParameterError
+from .quaternion import from_euler
 
-__all__ = ['KINDS', 'Profile', 'from_dict', 'from_yaml', 'describe_vector']
+__all__ = ['ATTITUDE_KINDS', 'KINDS', 'Profile', 'TORQUE_KINDS', 'from_dict', 'from_yaml',
+           'describe_vector']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -61,6 +71,7 @@ class Key:
     unit: str
     rule: str          # the rule as the error message states it
     vector: bool       # 3 numbers [x, y, z] or one number
+    sequence: bool = False  # a list of one or more numbers, one per step
 
 
 def _finite(v):
@@ -92,7 +103,17 @@ KINDS = {
         'start': Key(0.5, 's', 'finite', False),
         'end': Key(0.6, 's', 'finite', False),
     },
+    'attitude_steps': {
+        'times': Key([0.0], 's', 'finite', False, sequence=True),
+        'roll': Key([0.0], 'rad', 'finite', False, sequence=True),
+        'pitch': Key([0.0], 'rad', 'finite', False, sequence=True),
+        'yaw': Key([0.0], 'rad', 'finite', False, sequence=True),
+    },
 }
+# What each kind's value is: a torque (N m, 3 values) or an attitude (quaternion, 4).
+ATTITUDE_KINDS = ('attitude_steps',)
+TORQUE_KINDS = tuple(kind for kind in KINDS if kind not in ATTITUDE_KINDS)
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 def _is_number(value):
@@ -100,8 +121,18 @@ def _is_number(value):
 
 
 def _check(name, key, value):
-    """Return value as a float or a tuple of 3 floats, or raise naming the rule."""
+    """Return value as a float or a tuple of floats, or raise naming the rule."""
     check = _RULES[key.rule]
+    if key.sequence:
+        if (isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not value
+                or not all(_is_number(v) for v in value)):
+            raise ParameterError(name, value if not hasattr(value, '__len__') else list(value),
+                                 f'must be a list of one or more numbers ({key.unit})')
+        result = tuple(float(v) for v in value)
+        if not all(check(v) for v in result):
+            raise ParameterError(name, list(value),
+                                 f'each element must be {key.rule} ({key.unit})')
+        return result
     if key.vector:
         if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
             raise ParameterError(name, value, f'must be a list of 3 numbers ({key.unit})')
@@ -143,8 +174,13 @@ class Profile:
             self._at = self._sinusoid
         elif kind == 'step':
             self._at = self._step
-        else:
+        elif kind == 'gust':
             self._at = self._gust
+        else:
+            self._attitudes = tuple(from_euler(r, p, y) for r, p, y in
+                                    zip(v['roll'], v['pitch'], v['yaw']))
+            self._at = self._attitude_steps
+        self.width = 4 if kind in ATTITUDE_KINDS else 3
 
     def _zero(self, t):
         return ZERO
@@ -166,14 +202,33 @@ class Profile:
         v = self.values
         return v['torque'] if v['start'] <= t < v['end'] else ZERO
 
+    def _attitude_steps(self, t):
+        attitude = IDENTITY
+        for start, q in zip(self.values['times'], self._attitudes):
+            if t < start:
+                break
+            attitude = q
+        return attitude
+
     def __call__(self, t):
-        """Return the torque at time t (s) as a tuple of 3 floats in N m."""
+        """Return the value at time t (s): a torque (3 floats, N m) or a quaternion (4)."""
         return self._at(float(t))
 
     def sample(self, times):
-        """Return the torque at each of the given times (s) as an array of shape (n, 3)."""
+        """Return the value at each of the given times (s) as an array of shape (n, width)."""
         return np.array([self._at(float(t)) for t in np.asarray(times, dtype=float).ravel()],
-                        dtype=float).reshape(-1, 3)
+                        dtype=float).reshape(-1, self.width)
+
+    def step_times(self):
+        """Return the times (s) at which the value jumps: steps, gust edges; else ()."""
+        v = self.values
+        if self.kind == 'attitude_steps':
+            return v['times']
+        if self.kind == 'step':
+            return (v['time'],)
+        if self.kind == 'gust':
+            return (v['start'], v['end'])
+        return ()
 
     def as_dict(self):
         """Return the describing mapping (``profile`` and every value, lists for vectors)."""
@@ -193,6 +248,11 @@ class Profile:
         if self.kind == 'gust':
             return (f'gust {describe_vector(v["torque"])} N m on '
                     f'{v["start"]:g} <= t < {v["end"]:g} s')
+        if self.kind == 'attitude_steps':
+            return 'attitude steps (roll, pitch, yaw in degrees) ' + ', '.join(
+                f'at {t:g} s to ({math.degrees(r):.4g}, {math.degrees(p):.4g}, '
+                f'{math.degrees(y):.4g})'
+                for t, r, p, y in zip(v['times'], v['roll'], v['pitch'], v['yaw']))
         return (f'sinusoid A = {_same_or_list(v["amplitude"])} N m, '
                 f'f = {_same_or_list(v["frequency"])} Hz, '
                 f'phases {", ".join(_phase(p) for p in v["phase"])}')
@@ -227,23 +287,25 @@ def _phase(p):
     return top if den == 1 else f'{top}/{den}'
 
 
-def from_dict(description, prefix=''):
+def from_dict(description, prefix='', kinds=None):
     """
     Validate a profile description and return a :class:`Profile`.
 
-    description: a mapping with ``profile`` (a kind of :data:`KINDS`) and that
-    kind's values; a missing value takes its default. prefix is put before
-    each key in error messages (e.g. ``'torque_cmd.'`` in the scenario node).
-    Raises :class:`~.params.ParameterError` for an unknown kind, an unknown
-    key or a value that breaks its rule.
+    description: a mapping with ``profile`` (a kind of :data:`KINDS`, or of
+    kinds when given, e.g. :data:`TORQUE_KINDS`) and that kind's values; a
+    missing value takes its default. prefix is put before each key in error
+    messages (e.g. ``'torque_cmd.'`` in the scenario node). Raises
+    :class:`~.params.ParameterError` for an unknown kind, an unknown key or a
+    value that breaks its rule.
     """
     if not hasattr(description, 'get'):
         raise ParameterError(prefix.rstrip('.') or 'profile', description,
                              'must be a mapping with a "profile" key')
     kind = description.get('profile', None)
-    if kind not in KINDS:
+    known = tuple(KINDS) if kinds is None else tuple(kinds)
+    if kind not in known:
         raise ParameterError(prefix + 'profile', kind,
-                             f'unknown profile; known: {", ".join(KINDS)}')
+                             f'unknown profile; known: {", ".join(known)}')
     keys = KINDS[kind]
     for name in description:
         if name != 'profile' and name not in keys:
@@ -256,6 +318,14 @@ def from_dict(description, prefix=''):
     if kind == 'gust' and not values['end'] > values['start']:
         raise ParameterError(prefix + 'end', values['end'],
                              f'must be > start ({values["start"]!r} s)')
+    if kind == 'attitude_steps':
+        times = values['times']
+        for name in ('roll', 'pitch', 'yaw'):
+            if len(values[name]) != len(times):
+                raise ParameterError(prefix + name, list(values[name]),
+                                     f'must have one value per entry of times ({len(times)})')
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise ParameterError(prefix + 'times', list(times), 'must strictly increase (s)')
     return Profile(kind, values)
 
 

@@ -1,14 +1,17 @@
 """
-The scenario node: publishes torque_cmd and disturbance from profiles over time.
+The scenario node: publishes torque_cmd, disturbance and attitude_setpoint from profiles.
 
-Each of the two topics gets a profile from :mod:`.profiles`, chosen by
-parameters under the topic's name (``torque_cmd.profile``,
-``torque_cmd.amplitude``, ..., ``disturbance.profile``, ...). Every 1 / rate s of
+Each topic gets a profile from :mod:`.profiles`, chosen by parameters under the
+topic's name (``torque_cmd.profile``, ``torque_cmd.amplitude``, ...,
+``disturbance.profile``, ..., ``attitude_setpoint.profile``, ...); the
+profile ``off`` publishes nothing on that topic (attitude_setpoint's default,
+so the study's time series is unchanged). Every 1 / rate s of
 the node's clock (ROS time, so with ``use_sim_time:=true`` it follows
 ``/clock``) it publishes each profile's value at t, the time since it started.
-It starts once each topic has ``wait_for_subscribers`` subscribers (so the
-first command is not lost to discovery), and after ``duration`` s it publishes
-a zero torque and a zero wrench and ends by itself, exit status 0. Ctrl-C and
+It starts once each topic that is on has ``wait_for_subscribers`` subscribers
+(so the first command is not lost to discovery), and after ``duration`` s it
+publishes a zero torque and a zero wrench (on the torque topics that are on;
+the attitude setpoint stays where it is) and ends by itself, exit status 0. Ctrl-C and
 SIGTERM end it the same way, zeros first, so no disturbance is left held in
 the simulator. A bad parameter ends it at start-up with one line naming the
 parameter, its value and the rule, and a non-zero exit status.
@@ -19,7 +22,7 @@ import math
 from numbers import Integral, Real
 import sys
 
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
@@ -37,13 +40,18 @@ __all__ = ['CHANNELS', 'Scenario', 'ScenarioConfig', 'configure', 'flatten', 'ma
 NODE_NAME = 'scenario'
 
 # Topic -> the profile it runs unless told otherwise: the study's time series.
-CHANNELS = {'torque_cmd': 'sinusoid', 'disturbance': 'zero'}
+CHANNELS = {'torque_cmd': 'sinusoid', 'disturbance': 'zero', 'attitude_setpoint': 'off'}
+# The profile kinds each topic takes (besides OFF).
+CHANNEL_KINDS = {'torque_cmd': profiles.TORQUE_KINDS, 'disturbance': profiles.TORQUE_KINDS,
+                 'attitude_setpoint': profiles.ATTITUDE_KINDS}
+OFF = 'off'
 RATE_MAX = 1000.0   # Hz; an rclpy timer manages about 6.7 kHz at most
 SETTINGS = {
     'rate': 100.0,
     'duration': 10.0,
     'frame_id': 'base_link',
     'wait_for_subscribers': 1,
+    'world_frame_id': 'world',
 }
 # Parameters every rclpy node declares by itself.
 _BUILTIN = ('use_sim_time', 'start_type_description_service')
@@ -56,9 +64,12 @@ class ScenarioConfig:
     """
     A validated scenario.
 
-    torque_cmd, disturbance: :class:`~.profiles.Profile` (N m over s); rate in
-    Hz; duration in s (0.0: until stopped); frame_id stamped on every message;
-    wait_for_subscribers: subscribers each topic needs before t = 0.
+    torque_cmd, disturbance: :class:`~.profiles.Profile` (N m over s), or None
+    when off; attitude_setpoint: an attitude profile (quaternion over s) or None
+    (off); rate in Hz; duration in s (0.0: until stopped); frame_id stamped on
+    the torque messages (the body frame); wait_for_subscribers: subscribers
+    each topic needs before t = 0; world_frame_id stamped on attitude_setpoint
+    (the frame the attitude is relative to).
     """
 
     torque_cmd: profiles.Profile
@@ -67,6 +78,13 @@ class ScenarioConfig:
     duration: float
     frame_id: str
     wait_for_subscribers: int
+    attitude_setpoint: profiles.Profile = None
+    world_frame_id: str = 'world'
+
+    def channels(self):
+        """Return {topic: profile} of the topics that are on."""
+        return {topic: getattr(self, topic) for topic in CHANNELS
+                if getattr(self, topic) is not None}
 
 
 def _is_number(value):
@@ -77,9 +95,10 @@ def configure(values):
     """
     Validate flat parameter values by name and return a :class:`ScenarioConfig`.
 
-    Names are ``rate``, ``duration``, ``frame_id``, ``wait_for_subscribers``
-    and ``<topic>.profile`` / ``<topic>.<value>`` for topic in torque_cmd and
-    disturbance; missing ones take their defaults. Raises
+    Names are ``rate``, ``duration``, ``frame_id``, ``wait_for_subscribers``,
+    ``world_frame_id`` and ``<topic>.profile`` / ``<topic>.<value>`` for topic
+    in torque_cmd, disturbance and attitude_setpoint (``<topic>.profile: off``
+    turns a topic off); missing ones take their defaults. Raises
     :class:`~.params.ParameterError` naming the first bad parameter.
     """
     blocks = {topic: {'profile': kind} for topic, kind in CHANNELS.items()}
@@ -93,8 +112,20 @@ def configure(values):
         else:
             raise ParameterError(name, value, 'unknown parameter; known: ' + ', '.join(
                 list(SETTINGS) + [f'{t}.profile, {t}.<value>' for t in CHANNELS]))
-    made = {topic: profiles.from_dict(block, prefix=f'{topic}.')
-            for topic, block in blocks.items()}
+    made = {}
+    for topic, block in blocks.items():
+        # YAML 1.1 (ROS parameter files, -p values) reads an unquoted off as false.
+        if block['profile'] is False:
+            block['profile'] = OFF
+        if block['profile'] == OFF:
+            extra = sorted(set(block) - {'profile'})
+            if extra:
+                raise ParameterError(f'{topic}.{extra[0]}', block[extra[0]],
+                                     f"not a value of profile '{OFF}'; it takes no values")
+            made[topic] = None
+        else:
+            made[topic] = profiles.from_dict(block, prefix=f'{topic}.',
+                                             kinds=(OFF,) + CHANNEL_KINDS[topic])
     rate = settings['rate']
     if not (_is_number(rate) and math.isfinite(rate) and 0.0 < rate <= RATE_MAX):
         raise ParameterError('rate', rate, f'must be a number, finite, > 0 and <= {RATE_MAX:g} '
@@ -103,20 +134,24 @@ def configure(values):
     if not (_is_number(duration) and math.isfinite(duration) and duration >= 0.0):
         raise ParameterError('duration', duration,
                              'must be a number, finite and >= 0 (s; 0.0 runs until stopped)')
-    if not isinstance(settings['frame_id'], str):
-        raise ParameterError('frame_id', settings['frame_id'], 'must be a string')
+    for name in ('frame_id', 'world_frame_id'):
+        if not isinstance(settings[name], str):
+            raise ParameterError(name, settings[name], 'must be a string')
     count = settings['wait_for_subscribers']
     if not (isinstance(count, Integral) and not isinstance(count, bool) and count >= 0):
         raise ParameterError('wait_for_subscribers', count, 'must be an integer >= 0')
     return ScenarioConfig(made['torque_cmd'], made['disturbance'], float(rate),
-                          float(duration), settings['frame_id'], int(count))
+                          float(duration), settings['frame_id'], int(count),
+                          made['attitude_setpoint'], settings['world_frame_id'])
 
 
 def parameter_values(config):
     """Return every parameter of a config by name, as the node declares them."""
     out = {name: getattr(config, name) for name in SETTINGS}
     for topic in CHANNELS:
-        for key, value in getattr(config, topic).as_dict().items():
+        profile = getattr(config, topic)
+        for key, value in (profile.as_dict() if profile is not None else
+                           {'profile': OFF}).items():
             out[f'{topic}.{key}'] = value
     return out
 
@@ -158,8 +193,29 @@ def _set(vector, values):
     vector.x, vector.y, vector.z = values
 
 
+def _set_torque(msg, values):
+    _set(msg.vector, values)
+
+
+def _set_wrench(msg, values):
+    _set(msg.wrench.torque, values)
+
+
+def _set_quaternion(msg, values):
+    q = msg.quaternion
+    q.x, q.y, q.z, q.w = values
+
+
+# Topic -> (message type, how a profile's value goes into it, zero it sends when stopping).
+_MESSAGES = {
+    'torque_cmd': (Vector3Stamped, _set_torque, (0.0, 0.0, 0.0)),
+    'disturbance': (WrenchStamped, _set_wrench, (0.0, 0.0, 0.0)),
+    'attitude_setpoint': (QuaternionStamped, _set_quaternion, None),
+}
+
+
 class Scenario(Node):
-    """Publish torque_cmd and disturbance from their profiles, in the node's clock."""
+    """Publish each topic that is on from its profile, in the node's clock."""
 
     def __init__(self, **node_kwargs):
         # Overrides are declared as given, so every name can be checked: a typo is an
@@ -180,22 +236,26 @@ class Scenario(Node):
         self.add_on_set_parameters_callback(self._refuse_changes)
 
         c = self.config
-        self._torque_pub = self.create_publisher(Vector3Stamped, 'torque_cmd', QOS)
-        self._disturbance_pub = self.create_publisher(WrenchStamped, 'disturbance', QOS)
-        self._torque_msg = Vector3Stamped()
-        self._disturbance_msg = WrenchStamped()
-        self._torque_msg.header.frame_id = c.frame_id
-        self._disturbance_msg.header.frame_id = c.frame_id
+        # (publisher, reusable message, setter, profile, zero to send when stopping)
+        self._channels = []
+        for topic, profile in c.channels().items():
+            kind, setter, zero = _MESSAGES[topic]
+            msg = kind()
+            msg.header.frame_id = c.world_frame_id if topic == 'attitude_setpoint' else \
+                c.frame_id
+            self._channels.append((self.create_publisher(kind, topic, QOS), msg, setter,
+                                   profile, zero))
         self.start_ns = None
         self.finished = Future()
         self._timer = self.create_timer(1.0 / c.rate, self._tick)
         self.get_logger().info(
-            f'torque_cmd: {c.torque_cmd.describe()}; disturbance: {c.disturbance.describe()}; '
-            f'{c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'until stopped'))
+            '; '.join(f'{topic}: {profile.describe() if profile is not None else OFF}'
+                      for topic in CHANNELS for profile in [getattr(c, topic)])
+            + f'; {c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'until stopped'))
         if c.wait_for_subscribers:
             self.get_logger().info(
-                f'waiting for {c.wait_for_subscribers} subscriber(s) on torque_cmd and '
-                'disturbance')
+                f'waiting for {c.wait_for_subscribers} subscriber(s) on '
+                + ' and '.join(c.channels()))
 
     def _refuse_changes(self, parameters):
         return SetParametersResult(
@@ -205,8 +265,7 @@ class Scenario(Node):
         if now_ns <= 0:
             return False   # simulated time and no /clock yet
         need = self.config.wait_for_subscribers
-        return (self._torque_pub.get_subscription_count() >= need
-                and self._disturbance_pub.get_subscription_count() >= need)
+        return all(pub.get_subscription_count() >= need for pub, *_ in self._channels)
 
     def _tick(self):
         now = self.get_clock().now()
@@ -220,21 +279,21 @@ class Scenario(Node):
             self.stop()
             self.get_logger().info(f'done after {t:.3f} s; published zero torque and wrench')
             return
-        self._publish(now.to_msg(), self.config.torque_cmd(t), self.config.disturbance(t))
-
-    def _publish(self, stamp, torque, disturbance):
-        self._torque_msg.header.stamp = stamp
-        _set(self._torque_msg.vector, torque)
-        self._torque_pub.publish(self._torque_msg)
-        self._disturbance_msg.header.stamp = stamp
-        _set(self._disturbance_msg.wrench.torque, disturbance)
-        self._disturbance_pub.publish(self._disturbance_msg)
+        stamp = now.to_msg()
+        for pub, msg, setter, profile, _ in self._channels:
+            msg.header.stamp = stamp
+            setter(msg, profile(t))
+            pub.publish(msg)
 
     def stop(self):
         """Publish a zero torque and a zero wrench, stop the timer, and mark finished."""
         self._timer.cancel()
-        zero = (0.0, 0.0, 0.0)
-        self._publish(self.get_clock().now().to_msg(), zero, zero)
+        stamp = self.get_clock().now().to_msg()
+        for pub, msg, setter, _, zero in self._channels:
+            if zero is not None:    # an attitude setpoint has no zero: it stays
+                msg.header.stamp = stamp
+                setter(msg, zero)
+                pub.publish(msg)
         if not self.finished.done():
             self.finished.set_result(True)
 
@@ -242,8 +301,7 @@ class Scenario(Node):
         """Wait (at most timeout_s) for every subscriber to acknowledge what was sent."""
         from rclpy.duration import Duration
         timeout = Duration(nanoseconds=int(timeout_s * 1e9))
-        return (self._torque_pub.wait_for_all_acked(timeout)
-                and self._disturbance_pub.wait_for_all_acked(timeout))
+        return all(pub.wait_for_all_acked(timeout) for pub, *_ in self._channels)
 
 
 def _spin(node):

@@ -12,8 +12,10 @@ import textwrap
 import matplotlib
 matplotlib.use('Agg')  # noqa: E402 no display on a build machine or in CI
 from matplotlib import pyplot as plt, ticker  # noqa: E402
+import numpy as np  # noqa: E402
 
-__all__ = ['AXES', 'line_plot', 'timeseries_figures', 'TIMESERIES_FILES']
+__all__ = ['AXES', 'CLOSED_LOOP_FILES', 'closed_loop_figures', 'line_plot', 'timeseries_figures',
+           'TIMESERIES_FILES']
 
 AXES = ('x', 'y', 'z')
 # Matplotlib's first three default colours, so axis x, y, z look the same everywhere.
@@ -30,7 +32,7 @@ TIMESERIES_FILES = {
 
 
 def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
-              loglog=False, legend_loc='best', xticks=None):
+              loglog=False, legend_loc='best', xticks=None, logx=False):
     """
     Write one figure of line series to path (PNG) and return path.
 
@@ -40,6 +42,7 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
     (x_from, x_to, label) span drawn in grey (e.g. a disturbance window).
     legend_loc 'below' puts the legend under the axes, clear of the curves.
     xticks: values to mark (and label) on the x axis instead of the defaults.
+    logx: a logarithmic x axis only (a frequency response in dB).
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     try:
@@ -48,9 +51,10 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
             ax.plot(s['x'], s['y'], label=s['label'], **style)
         if shade is not None:
             ax.axvspan(shade[0], shade[1], color='grey', alpha=0.3, label=shade[2])
-        if loglog:
+        if loglog or logx:
             ax.set_xscale('log')
-            ax.set_yscale('log')
+            if loglog:
+                ax.set_yscale('log')
             ax.grid(True, which='both')
         else:
             ax.grid(True)
@@ -136,4 +140,67 @@ def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torqu
             xlabel, 'Kinetic energy (J)',
             'Fig. 5 Rotational kinetic energy over time' + energy_note, setup,
             legend_loc='below')
+    return written
+
+
+# File names of the closed-loop step-response figures, written by the study and the demo.
+CLOSED_LOOP_FILES = {
+    'attitude': 'closed_loop_attitude.png',
+    'rates': 'closed_loop_rates.png',
+    'torque': 'closed_loop_torque.png',
+}
+EULER = ('roll', 'pitch', 'yaw')
+
+
+def closed_loop_figures(out_dir, setup, t, euler, euler_setpoint=None, rates=None,
+                        rate_command=None, torque=None, max_torque=None,
+                        xlabel='Time (s)'):
+    """
+    Write the closed-loop step-response figures into out_dir; return {name: path} written.
+
+    t in s; euler (n, 3) roll, pitch, yaw in rad, with euler_setpoint (m, 3) on
+    the same or its own time axis (a (t, values) pair); rates (n, 3) in rad/s
+    with rate_command (the rate setpoint the rate loop followed, rad/s; a
+    (t, values) pair or values on t); torque (a (t, values) pair, N m) with
+    max_torque (3 limits, N m) drawn as dotted lines. Angles are plotted in
+    degrees. A figure whose data is None is not written.
+    """
+    written = {}
+    path = {k: os.path.join(out_dir, v) for k, v in CLOSED_LOOP_FILES.items()}
+
+    def pair(values):
+        return values if isinstance(values, tuple) else (t, values)
+    series = [{'x': t, 'y': np.degrees(euler[:, i]), 'label': EULER[i],
+               'color': AXIS_COLOURS[i]} for i in range(3)]
+    if euler_setpoint is not None:
+        ts, sp = pair(euler_setpoint)
+        series += [{'x': ts, 'y': np.degrees(sp[:, i]), 'label': f'{EULER[i]} setpoint',
+                    'color': AXIS_COLOURS[i], 'linestyle': '--', 'drawstyle': 'steps-post'}
+                   for i in range(3)]
+    written['attitude'] = line_plot(path['attitude'], series, xlabel, 'Euler angle (deg)',
+                                    'Closed loop: attitude against its setpoint', setup,
+                                    legend_loc='center right')
+    if rates is not None:
+        series = _axes_series(t, rates, r'\omega')
+        if rate_command is not None:
+            tr, cmd = pair(rate_command)
+            series += _axes_series(tr, cmd, r'\omega', ' setpoint', linestyle='--')
+        written['rates'] = line_plot(path['rates'], series, xlabel, 'Angular velocity (rad/s)',
+                                     'Closed loop: body rates and the rate setpoints', setup,
+                                     legend_loc='upper right')
+    if torque is not None:
+        tt, tau = pair(torque)
+        # Each command is held over its step (zero-order hold): drawn as steps.
+        series = _axes_series(tt, tau, r'\tau', drawstyle='steps-post')
+        if max_torque is not None:
+            ends = [tt[0], tt[-1]]
+            for i, limit in enumerate(max_torque):
+                for sign in (1.0, -1.0):
+                    series.append({'x': ends, 'y': [sign * limit] * 2,
+                                   'color': AXIS_COLOURS[i], 'linestyle': ':',
+                                   'label': (f'$\\pm$max_torque$_{AXES[i]}$' if sign > 0
+                                             else '_nolegend_')})
+        written['torque'] = line_plot(path['torque'], series, xlabel, 'Torque command (N m)',
+                                      'Closed loop: torques and their saturation limits',
+                                      setup, legend_loc='upper right')
     return written

@@ -13,6 +13,12 @@ writes PNG figures and a CSV of the plotted data per study into ``--out``
 * ``disturbance``: the gust on omega_y; its permanent change.
 * ``timeseries``: the study's Figs. 2-5 (omega, torque, angular acceleration,
   kinetic energy) under the phase-shifted sinusoid from only omega_z != 0.
+* ``closed-loop``: attitude_controller's law closing the loop on the node's
+  vehicle (h = 0.0125 s, the rate clamp, 0.1 N m): 30 degree steps of roll,
+  pitch and yaw from rest, their step-response figures per axis, and the
+  closed-loop bandwidth from a small-signal sine sweep.
+* ``rejection``: the same loop holding level against the study's gust and
+  against a constant disturbance torque, with and without the integral.
 * ``all``: every study above, plus ``index.html`` showing them all.
 
 Set-ups are the study notebook's (omega0 = [1, -2, 0.5] rad/s, J = [0.002,
@@ -22,7 +28,10 @@ inertia, step_size and max_angular_velocity from an attitude_sim parameter
 file; flags override both. ``--clamp`` turns on the node's per-axis rate clamp
 (max_angular_velocity, +-30 rad/s by default) after every step; it is off by
 default because the study's own runs reach 30.5 and 200 rad/s. Parameter
-sweeps run as one batch call of :func:`.dynamics.simulate`.
+sweeps run as one batch call of :func:`.dynamics.simulate`. The closed-loop
+studies run :func:`.closed_loop.run_closed_loop`, the offline twin of the
+attitude_sim + attitude_controller pair; ``--controller FILE`` takes the
+controller's parameters from an attitude_controller parameter file.
 """
 
 import argparse
@@ -37,7 +46,8 @@ import time
 import numpy as np
 
 from . import figures
-from ..core import dynamics, params, profiles
+from ..core import dynamics, params, profiles, quaternion
+from ..core.closed_loop import run_closed_loop, sine_gain, step_response
 
 __all__ = ['Setup', 'Result', 'STUDIES', 'main', 'run']
 
@@ -65,7 +75,22 @@ DURATIONS = {                              # s
     'sensitivity': 2.0,
     'disturbance': 2.0,
     'timeseries': 10.0,
+    'closed-loop': 5.0,
+    'rejection': 4.0,
 }
+# Closed loop: 30 degree steps of roll, then pitch, then yaw, 1.5 s each, from rest.
+STEP_ANGLE = math.radians(30.0)            # rad
+STEP_TIMES = (0.5, 2.0, 3.5)               # s
+# The small-signal sweep for the bandwidth: a 1 degree sine on one axis's setpoint.
+SWEEP_AMPLITUDE = math.radians(1.0)        # rad
+SWEEP_FREQUENCIES = tuple(float(f) for f in np.round(np.logspace(-1.0, 1.0, 41), 6))  # Hz
+SWEEP_SETTLE = 1.5                         # s before the fit, for the transient to die out
+SWEEP_PERIODS = 3                          # whole periods fitted (at least 1 s of them)
+# Rejection: a constant disturbance torque from 0.5 s on (N m; about a fifth of the
+# torque authority on x and y, a tenth on z).
+REJECTION_CONSTANT = (0.02, -0.02, 0.01)
+REJECTION_START = 0.5                      # s
+RECOVERY_BAND = math.radians(1.0)          # rad
 # Steps (times bodies) above which a run reports its progress.
 PROGRESS_STEPS = 20_000
 
@@ -98,6 +123,8 @@ class Setup:
     profile: object = None
     gust: object = None
     progress: object = None   # a stream for progress lines, or None for quiet
+    node_params: object = None   # closed loop: attitude_sim's SimParams (None: defaults)
+    controller: object = None    # closed loop: ControllerParams (None: the defaults)
 
 
 @dataclass
@@ -527,6 +554,322 @@ def timeseries(setup):
     return result
 
 
+# The closed loop -----------------------------------------------------------------
+
+def closed_loop_setpoint():
+    """Return the closed-loop study's setpoint profile: 30 degree steps of roll, pitch, yaw."""
+    a = STEP_ANGLE
+    return profiles.from_dict({'profile': 'attitude_steps', 'times': list(STEP_TIMES),
+                               'roll': [a, 0.0, 0.0], 'pitch': [0.0, a, 0.0],
+                               'yaw': [0.0, 0.0, a]})
+
+
+def loop_params(setup):
+    """
+    Return (SimParams, ControllerParams) of the closed-loop studies.
+
+    The vehicle is attitude_sim's (its defaults, or --params), with the set-up's
+    inertia and --step-size; the controller's defaults, or --controller.
+    """
+    base = setup.node_params or params.defaults()
+    sim = base.with_changes(inertia=list(setup.inertia))
+    return sim, setup.controller or params.controller_defaults()
+
+
+def _controller_line(c):
+    return (f'gains: attitude {_vec(c.attitude_gain)} 1/s, rate P {_vec(c.rate_gain)} N m s/rad,'
+            f' I {_vec(c.rate_integral_gain)} N m/rad, D {_vec(c.rate_derivative_gain)} '
+            f'N m s$^2$/rad')
+
+
+def _loop_line(sim, controller, extra=''):
+    return (f'J = {_vec(sim.inertia)} kg m$^2$, RK4 h = {sim.step_size:g} s, max torque '
+            f'{_vec(sim.max_torque)} N m, rate clamp +-{_vec(sim.max_angular_velocity)} rad/s'
+            f'{extra}\n{_controller_line(controller)}')
+
+
+def step_metrics(t, euler, saturated, step, times=STEP_TIMES, end=None):
+    """
+    Return one row per axis of the step-response figures of a closed-loop run.
+
+    t (s), euler (n, 3) roll, pitch, yaw in rad, saturated (n, 3) bool (or
+    None); axis i steps by `step` rad at times[i], and its window ends at the
+    next step (or at end). Each row: axis, step time, the
+    :class:`~.closed_loop.StepResponse` figures (steady-state error in rad),
+    and the time in saturation (s) on that axis within the window.
+    """
+    t = np.asarray(t, dtype=float)
+    h = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    stop = t[-1] + h if end is None else end
+    rows = []
+    for i, name in enumerate(figures.EULER):
+        start = times[i]
+        window_end = times[i + 1] if i + 1 < len(times) else stop
+        if start >= t[-1]:
+            rows.append({'axis': name, 'step_time': start, 'reached': False})
+            continue
+        response = step_response(t, euler[:, i], start, window_end, step)
+        inside = (t >= start) & (t < window_end)
+        saturation = (float(np.count_nonzero(saturated[inside, i])) * h
+                      if saturated is not None else math.nan)
+        rows.append({'axis': name, 'step_time': start, 'reached': True,
+                     **response._asdict(), 'time_in_saturation': saturation})
+    return rows
+
+
+def _metric_text(row):
+    if not row['reached']:
+        return f'{row["axis"]}: the step at {row["step_time"]:g} s is after the run\'s end'
+
+    def s(v, unit='s', scale=1.0, digits=3):
+        return 'not within the run' if not math.isfinite(v) else f'{v * scale:.{digits}f} {unit}'
+    return (f'{row["axis"]} (step at {row["step_time"]:g} s): rise time (10-90 %) '
+            f'{s(row["rise_time"])}, overshoot {row["overshoot"]:.2f} %, settling (2 %) '
+            f'{s(row["settling_time"])}, steady-state error '
+            f'{s(row["steady_state_error"], "deg", 180.0 / math.pi, 4)}, in saturation '
+            f'{s(row["time_in_saturation"])}')
+
+
+def bandwidth(sim, controller, axis, frequencies=SWEEP_FREQUENCIES,
+              amplitude=SWEEP_AMPLITUDE):
+    """
+    Return (gains, -3 dB frequency in Hz) of one axis of the closed attitude loop.
+
+    Small signal: a sine of amplitude rad on the axis's Euler angle setpoint, from
+    rest at level; the gain is the fitted amplitude of that Euler angle over
+    amplitude, after SWEEP_SETTLE s, over whole periods. The -3 dB frequency is
+    where the gain first falls below 1 / sqrt(2), interpolated in log frequency
+    (NaN when it does not within the sweep).
+    """
+    h = sim.step_size
+    gains = []
+    for f in frequencies:
+        duration = SWEEP_SETTLE + max(SWEEP_PERIODS / f, 1.0)
+        steps = math.ceil(duration / h)
+        angles = [0.0, 0.0, 0.0]
+
+        def setpoint(t, f=f):
+            angles[axis] = amplitude * math.sin(2.0 * math.pi * f * t)
+            return quaternion.from_euler(*angles)
+        run = run_closed_loop(sim, controller, steps, attitude_setpoint=setpoint)
+        euler = quaternion.to_euler_array(run.orientation)[:, axis]
+        gain, _ = sine_gain(run.time, euler, f, SWEEP_SETTLE)
+        gains.append(gain / amplitude)
+    gains = np.array(gains)
+    below = np.nonzero(gains < 1.0 / math.sqrt(2.0))[0]
+    if len(below) == 0 or below[0] == 0:
+        return gains, math.nan
+    i = below[0]
+    target = -10.0 * math.log10(2.0)
+    g0, g1 = 20.0 * np.log10(gains[i - 1]), 20.0 * np.log10(gains[i])
+    f0, f1 = math.log10(frequencies[i - 1]), math.log10(frequencies[i])
+    return gains, 10.0 ** (f0 + (target - g0) / (g1 - g0) * (f1 - f0))
+
+
+def closed_loop(setup):
+    """
+    Close the loop on the node's vehicle: 30 degree steps of roll, pitch and yaw.
+
+    From rest at level, the setpoint steps to 30 degrees of roll at 0.5 s, to 30
+    of pitch (roll back to 0) at 2.0 s and to 30 of yaw (pitch back) at 3.5 s;
+    5 s in all, with the controller's defaults (or --controller). Prints and
+    writes per axis the rise time (10-90 %), overshoot, 2 % settling time,
+    steady-state error and time in saturation, and the -3 dB bandwidth of each
+    axis from a small-signal (1 degree) sine sweep.
+    """
+    sim, controller = loop_params(setup)
+    duration = setup.duration or DURATIONS['closed-loop']
+    h = sim.step_size
+    n = _steps(duration, h)
+    setpoint = closed_loop_setpoint()
+    run = run_closed_loop(sim, controller, n, attitude_setpoint=setpoint)
+    t = run.time
+    euler = quaternion.to_euler_array(run.orientation)
+    euler_sp = quaternion.to_euler_array(run.attitude_setpoint)
+    rows = step_metrics(t, euler, run.saturated, STEP_ANGLE)
+
+    result = Result('closed-loop', f'{setpoint.describe()}, from rest at level, {duration:g} s, '
+                    "attitude_controller's law on attitude_sim's vehicle")
+    result.summary = [_metric_text(row) for row in rows]
+    bandwidths = []
+    sweep = {}
+    for axis, name in enumerate(figures.EULER):
+        gains, f3 = bandwidth(sim, controller, axis)
+        sweep[name] = gains
+        bandwidths.append(f3)
+        peak = 20.0 * math.log10(gains.max())
+        result.summary.append(
+            f'{name}: closed-loop bandwidth (-3 dB, {math.degrees(SWEEP_AMPLITUDE):g} degree '
+            f'sine sweep) {f3:.3g} Hz ({2 * math.pi * f3:.3g} rad/s); peak gain {peak:+.2f} dB')
+    result.summary.append(f'largest |torque command| {np.abs(run.torque_cmd).max():.4g} N m '
+                          f'(limit {_vec(controller.max_torque)} N m)')
+    result.numbers = {'metrics': rows, 'bandwidth_hz': bandwidths,
+                      'final_error_deg': math.degrees(quaternion.rotation_angle(
+                          tuple(run.orientation[-1]), tuple(run.attitude_setpoint[-1])))}
+    line = _loop_line(sim, controller) + f'\nsetpoint: {setpoint.describe()}'
+    written = figures.closed_loop_figures(
+        setup.out, line, t, euler, euler_setpoint=euler_sp, rates=run.angular_velocity,
+        rate_command=run.rate_command, torque=run.torque_cmd, max_torque=controller.max_torque)
+    result.figures.extend(written.values())
+    f = np.array(SWEEP_FREQUENCIES)
+    result.figures.append(figures.line_plot(
+        _out(setup, 'closed_loop_bandwidth.png'),
+        [{'x': f, 'y': 20.0 * np.log10(sweep[name]), 'label': f'{name} (-3 dB at {b:.3g} Hz)',
+          'color': figures.AXIS_COLOURS[i], 'marker': '.'}
+         for i, (name, b) in enumerate(zip(figures.EULER, bandwidths))]
+        + [{'x': [f[0], f[-1]], 'y': [-10.0 * math.log10(2.0)] * 2, 'label': '-3 dB',
+            'color': 'grey', 'linestyle': ':'}],
+        'Setpoint frequency (Hz)', 'Closed-loop gain (dB)',
+        'Closed loop: small-signal attitude response (1 degree sine on one axis)',
+        _loop_line(sim, controller), legend_loc='lower left', logx=True))
+    result.csv.append(_write_csv(_out(setup, 'closed_loop.csv'), [
+        ('t [s]', t),
+        *[(f'{name} [rad]', euler[:, i]) for i, name in enumerate(figures.EULER)],
+        *[(f'{name}_setpoint [rad]', euler_sp[:, i]) for i, name in enumerate(figures.EULER)],
+        *_omega_columns(run.angular_velocity),
+        *[(f'rate_setpoint_{a} [rad/s]', run.rate_command[:, i])
+          for i, a in enumerate(figures.AXES)],
+        *[(f'torque_cmd_{a} [N m]', run.torque_cmd[:, i]) for i, a in enumerate(figures.AXES)],
+        *[(f'integral_{a} [N m]', run.integral[:, i]) for i, a in enumerate(figures.AXES)],
+        *[(f'saturated_{a} [0/1]', run.saturated[:, i]) for i, a in enumerate(figures.AXES)]]))
+    result.csv.append(write_metrics_csv(_out(setup, 'closed_loop_metrics.csv'), rows,
+                                        bandwidths))
+    result.csv.append(_write_csv(_out(setup, 'closed_loop_bandwidth.csv'), [
+        ('frequency [Hz]', f),
+        *[(f'gain_{name} [1]', sweep[name]) for name in figures.EULER]]))
+    return result
+
+
+def write_metrics_csv(path, rows, bandwidths=None):
+    """Write the per-axis step-response figures (and bandwidths, Hz) to path; return it."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    columns = ['axis', 'step_time [s]', 'rise_time_10_90 [s]', 'overshoot [%]',
+               'settling_time_2pc [s]', 'steady_state_error [rad]', 'time_in_saturation [s]']
+    keys = ['step_time', 'rise_time', 'overshoot', 'settling_time', 'steady_state_error',
+            'time_in_saturation']
+    if bandwidths is not None:
+        columns.append('bandwidth_3dB [Hz]')
+    with open(path, 'w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for i, row in enumerate(rows):
+            values = [repr(float(row.get(k, math.nan))) for k in keys]
+            if bandwidths is not None:
+                values.append(repr(float(bandwidths[i])))
+            writer.writerow([row['axis'], *values])
+    return path
+
+
+def rejection(setup):
+    """
+    Hold level against the study's gust, then against a constant disturbance torque.
+
+    Gust: [0, 0.1, 0] N m on 0.5 <= t < 0.6 s (--gust), from rest; prints the
+    peak attitude deviation and the time from the gust's end until the
+    deviation stays within 1 degree. Constant: [0.02, -0.02, 0.01] N m from 0.5
+    s on; prints how far the integral cancels it at the end (integral / -d per
+    axis), and the standing error without the integral, which the P loops
+    leave at d / (rate_gain attitude_gain) per axis.
+    """
+    sim, controller = loop_params(setup)
+    duration = setup.duration or DURATIONS['rejection']
+    h = sim.step_size
+    n = _steps(duration, h)
+    gust = setup.gust or profiles.from_dict({'profile': 'gust'})
+    if gust.kind != 'gust':
+        raise SetupError(f"the rejection study needs a 'gust' profile, got '{gust.kind}'")
+    constant = profiles.from_dict({'profile': 'step', 'torque': list(REJECTION_CONSTANT),
+                                   'time': REJECTION_START})
+    level = quaternion.IDENTITY
+    gusty = run_closed_loop(sim, controller, n, disturbance=gust)
+    steady = run_closed_loop(sim, controller, n, disturbance=constant)
+    plain_controller = controller.with_changes(rate_integral_gain=[0.0, 0.0, 0.0])
+    plain = run_closed_loop(sim, plain_controller, n, disturbance=constant)
+    t = gusty.time
+
+    def deviation(run):
+        return np.array([quaternion.rotation_angle(tuple(q), level) for q in run.orientation])
+    dev_gust, dev_steady, dev_plain = deviation(gusty), deviation(steady), deviation(plain)
+    k = int(np.argmax(dev_gust))
+    end = gust.values['end']
+    outside = np.nonzero((dev_gust > RECOVERY_BAND) & (t >= gust.values['start']))[0]
+    if len(outside) == 0:
+        recovery = 0.0
+    elif outside[-1] + 1 < len(t):
+        recovery = float(t[outside[-1] + 1] - end)
+    else:
+        recovery = math.nan
+    d = np.array(REJECTION_CONSTANT)
+    cancellation = -steady.integral[-1] / d
+    predicted = d / (np.array(plain_controller.rate_gain) * plain_controller.attitude_gain)
+    standing = np.array(quaternion.rotation_vector(quaternion.multiply(
+        quaternion.conjugate(tuple(plain.orientation[-1])), level)))
+
+    result = Result('rejection', f'holding level: {gust.describe()}; constant '
+                    f'{_vec(REJECTION_CONSTANT)} N m from {REJECTION_START:g} s; {duration:g} s')
+    impulse_rate = gust.values['torque'][1] * (end - gust.values['start']) / sim.inertia[1]
+    integral = _vec(np.round(steady.integral[-1], 6))
+    result.summary = [
+        f'gust: peak deviation {math.degrees(dev_gust[k]):.3f} deg at t = {t[k]:.3f} s; back '
+        'within 1 deg ' + (f'{recovery:.3f} s after the gust ended' if math.isfinite(recovery)
+                           else 'not within the run'),
+        f'gust: largest |torque command| {np.abs(gusty.torque_cmd).max():.4g} N m (limit '
+        f'{_vec(controller.max_torque)} N m); without control the gust leaves the body '
+        f'turning at {impulse_rate:.3g} rad/s (the disturbance study)',
+        f'constant: peak deviation {math.degrees(dev_steady.max()):.3f} deg; at t = {t[-1]:g} s '
+        f'{math.degrees(dev_steady[-1]):.2e} deg, the integral {integral} N m cancels '
+        f'{_vec(np.round(cancellation, 6))} of -d',
+        'constant without the integral: standing error '
+        f'{_vec(np.round(np.degrees(standing), 4))} deg (the P loops predict d / (Kp Ka) = '
+        f'{_vec(np.round(np.degrees(-predicted), 4))} deg)',
+    ]
+    result.numbers = {'gust_peak_deg': math.degrees(dev_gust[k]), 'gust_peak_time': float(t[k]),
+                      'gust_recovery_s': recovery,
+                      'constant_peak_deg': math.degrees(dev_steady.max()),
+                      'constant_final_deg': math.degrees(dev_steady[-1]),
+                      'integral_final': steady.integral[-1].tolist(),
+                      'cancellation': cancellation.tolist(),
+                      'standing_error_without_integral': standing.tolist(),
+                      'predicted_standing_error': (-predicted).tolist()}
+    line = _loop_line(sim, controller)
+    result.figures.append(figures.line_plot(
+        _out(setup, 'rejection_gust.png'),
+        [{'x': t, 'y': np.degrees(dev_gust), 'label': 'deviation from level (closed loop)',
+          'color': 'tab:orange'},
+         {'x': [t[0], t[-1]], 'y': [1.0, 1.0], 'label': '1 degree', 'color': 'grey',
+          'linestyle': ':'}],
+        'Time (s)', 'Attitude deviation (deg)', 'Closed loop: rejection of the gust',
+        line + f'\n{gust.describe()}', shade=(gust.values['start'], end, 'Gust'),
+        legend_loc='upper right'))
+    result.figures.append(figures.line_plot(
+        _out(setup, 'rejection_constant.png'),
+        [{'x': t, 'y': np.degrees(dev_steady), 'label': 'with the rate integral',
+          'color': 'tab:blue'},
+         {'x': t, 'y': np.degrees(dev_plain), 'label': 'without (rate_integral_gain = 0)',
+          'color': 'tab:red', 'linestyle': '--'}],
+        'Time (s)', 'Attitude deviation (deg)',
+        'Closed loop: a constant disturbance, with and without the integral',
+        line + f'\nconstant {_vec(REJECTION_CONSTANT)} N m from t = {REJECTION_START:g} s',
+        legend_loc='center right'))
+    result.figures.append(figures.line_plot(
+        _out(setup, 'rejection_integral.png'),
+        [{'x': t, 'y': steady.integral[:, i], 'label': f'integral$_{a}$',
+          'color': figures.AXIS_COLOURS[i]} for i, a in enumerate(figures.AXES)]
+        + [{'x': [t[0], t[-1]], 'y': [-d[i]] * 2, 'label': f'$-d_{a}$', 'linestyle': ':',
+            'color': figures.AXIS_COLOURS[i]} for i, a in enumerate(figures.AXES)],
+        'Time (s)', 'Rate integral term (N m)',
+        'Closed loop: the integral learns the constant disturbance', line,
+        legend_loc='below'))
+    result.csv.append(_write_csv(_out(setup, 'rejection.csv'), [
+        ('t [s]', t), ('gust_y [N m]', gusty.disturbance[:, 1]),
+        ('deviation_gust [rad]', dev_gust), ('deviation_constant [rad]', dev_steady),
+        ('deviation_constant_without_integral [rad]', dev_plain),
+        *[(f'integral_{a} [N m]', steady.integral[:, i]) for i, a in enumerate(figures.AXES)],
+        *[(f'torque_cmd_gust_{a} [N m]', gusty.torque_cmd[:, i])
+          for i, a in enumerate(figures.AXES)]]))
+    return result
+
+
 STUDIES = {
     'convergence': convergence,
     'stability': stability,
@@ -534,6 +877,8 @@ STUDIES = {
     'sensitivity': sensitivity,
     'disturbance': disturbance,
     'timeseries': timeseries,
+    'closed-loop': closed_loop,
+    'rejection': rejection,
 }
 
 
@@ -582,22 +927,22 @@ def run(name, setup, stream=sys.stdout):
 
 # Command line ------------------------------------------------------------------
 
-def read_node_params(path):
-    """Return the validated attitude_sim parameters of a --params-file style YAML file."""
+def read_node_params(path, node='attitude_sim', validate=params.validate, option='--params'):
+    """Return the validated parameters of node in a --params-file style YAML file."""
     import yaml
     try:
         with open(path) as f:
             document = yaml.safe_load(f)
     except OSError as error:
-        raise SetupError(f'cannot read --params {path}: {error.strerror}') from None
+        raise SetupError(f'cannot read {option} {path}: {error.strerror}') from None
     except yaml.YAMLError as error:
-        raise SetupError(f'--params {path} is not valid YAML: '
+        raise SetupError(f'{option} {path} is not valid YAML: '
                          f'{str(error).splitlines()[0]}') from None
-    for node in ('attitude_sim', '/attitude_sim', '/**'):
-        section = (document or {}).get(node) if isinstance(document, dict) else None
+    for name in (node, '/' + node, '/**'):
+        section = (document or {}).get(name) if isinstance(document, dict) else None
         if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            return params.validate(section['ros__parameters'])
-    raise SetupError(f'--params {path} has no attitude_sim: ros__parameters: section')
+            return validate(section['ros__parameters'])
+    raise SetupError(f'{option} {path} has no {node}: ros__parameters: section')
 
 
 def _parser():
@@ -634,6 +979,10 @@ def _parser():
                         help='disturbance: gust profile as a YAML block or file, applied on '
                              'start <= t < end (default: "{profile: gust, torque: [0, 0.1, 0], '
                              'start: 0.5, end: 0.6}")')
+    common.add_argument('--controller', metavar='FILE',
+                        help='closed-loop, rejection: attitude_controller parameter file (e.g. '
+                             'config/attitude_controller.yaml) for the gains (default: the '
+                             "controller's defaults)")
     common.add_argument('--quiet', action='store_true', help='no progress lines')
     parser = argparse.ArgumentParser(
         prog=PROG, description='Reproduce the reference study: figures, CSVs, summaries.')
@@ -644,6 +993,8 @@ def _parser():
              'sensitivity': 'omega_x for several J_x under tau = [0.1, 0, 0]',
              'disturbance': 'the gust on omega_y and the change it leaves',
              'timeseries': 'Figs. 2-5 under the phase-shifted sinusoid',
+             'closed-loop': 'the controller on the vehicle: 30 degree steps, bandwidth',
+             'rejection': 'the closed loop against the gust and a constant disturbance',
              'all': 'every study, plus index.html'}
     for name, text in helps.items():
         sub.add_parser(name, parents=[common], help=text, description=text)
@@ -661,15 +1012,24 @@ def setup_from_args(args):
     """Build a :class:`Setup` from parsed arguments: study defaults < --params < flags."""
     setup = Setup(out=args.out, progress=None if args.quiet else sys.stderr)
     clamp = params.defaults().max_angular_velocity
+    node_params = None
     if args.params:
         p = read_node_params(args.params)
         setup = replace(setup, inertia=p.inertia, step_size=p.step_size)
         clamp = p.max_angular_velocity
+        node_params = p
     overrides = {}
+    if args.controller:
+        overrides['controller'] = read_node_params(
+            args.controller, 'attitude_controller', params.validate_controller, '--controller')
     if args.inertia:
         overrides['inertia'] = params.validate({'inertia': args.inertia}).inertia
     if args.step_size is not None:
         overrides['step_size'] = params.validate({'step_size': args.step_size}).step_size
+        node_params = (node_params or params.defaults()).with_changes(
+            step_size=overrides['step_size'])
+    if node_params is not None:
+        overrides['node_params'] = node_params
     if args.omega0:
         overrides['omega0'] = params.validate(
             {'initial_angular_velocity': args.omega0}).initial_angular_velocity
