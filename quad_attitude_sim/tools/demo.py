@@ -13,6 +13,15 @@ it stops both processes with SIGINT, writes the study's Figs. 2-5 from what the
 topics carried into ``--out`` (default ``out/demo``) and prints where they are.
 Nothing is computed in place of a topic that never arrived: the summary says
 so and the figure shows what exists.
+
+``demo --closed-loop`` runs the closed loop instead: attitude_sim (real time,
+from rest at level), attitude_controller (``config/attitude_controller.yaml``)
+and scenario with ``config/scenario_closed_loop.yaml``, which publishes the
+closed-loop study's attitude steps on attitude_setpoint and nothing on the
+torque topics. From the recorded imu, torque_cmd and attitude_setpoint it
+writes the closed-loop study's step-response figures and per-axis figures
+(``--out``, default ``out/demo-closed-loop``), next to the offline study's
+numbers for the same set-up.
 """
 
 import argparse
@@ -25,19 +34,21 @@ import time
 
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          PackageNotFoundError)
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from . import figures
+from . import figures, study
 from .study import read_node_params, TIMESERIES_OMEGA0
-from ..core import profiles
+from ..core import params as core_params, profiles, quaternion
+from ..core.closed_loop import run_closed_loop
 from ..nodes.attitude_sim import QOS
-from ..nodes.scenario import read_params_file
+from ..nodes.scenario import parameter_values, read_params_file
 
 __all__ = ['Recorder', 'main']
 
@@ -71,19 +82,35 @@ class DemoError(Exception):
     """The demo could not run; printed as one line."""
 
 
+# The closed-loop run's topics: topic -> (message type, how to read it, unit).
+CLOSED_LOOP_TOPICS = {
+    'imu': (Imu, lambda m: (m.orientation.x, m.orientation.y, m.orientation.z,
+                            m.orientation.w, m.angular_velocity.x, m.angular_velocity.y,
+                            m.angular_velocity.z), 'quaternion [x, y, z, w], rad/s'),
+    'torque_cmd': TOPICS['torque_cmd'],
+    'applied_torque': TOPICS['applied_torque'],
+    'attitude_setpoint': (QuaternionStamped, lambda m: (m.quaternion.x, m.quaternion.y,
+                                                        m.quaternion.z, m.quaternion.w),
+                          'quaternion [x, y, z, w]'),
+}
+# Subscribers the closed-loop scenario waits for on attitude_setpoint: controller, recorder.
+CLOSED_LOOP_SUBSCRIBERS = 2
+
+
 class Recorder:
     """
-    A node that records every message of TOPICS with its arrival time.
+    A node that records every message of its topics (TOPICS) with its arrival time.
 
     For each topic, ``samples[topic]`` is a list of (arrival ns on the
     recorder's clock, header stamp ns or None, values tuple).
     """
 
-    def __init__(self, context, namespace=''):
+    def __init__(self, context, namespace='', topics=None):
         self.node = rclpy.create_node('demo_recorder', namespace=namespace or None,
                                       context=context)
-        self.samples = {topic: [] for topic in TOPICS}
-        for topic, (kind, read, _) in TOPICS.items():
+        self.topics = TOPICS if topics is None else topics
+        self.samples = {topic: [] for topic in self.topics}
+        for topic, (kind, read, _) in self.topics.items():
             self.node.create_subscription(kind, topic, self._callback(topic, read), QOS)
 
     def _callback(self, topic, read):
@@ -127,6 +154,21 @@ def _config(name):
 
 def _vector_arg(values):
     return '[' + ','.join(repr(float(v)) for v in values) + ']'
+
+
+def _parameter_args(values):
+    """Return ['-p', 'name:=value', ...] with each value written as YAML reads it back."""
+    def text(value):
+        if isinstance(value, str):
+            return f"'{value}'"       # quoted, so that off stays a string
+        if isinstance(value, bool):
+            return 'true' if value else 'false'
+        if isinstance(value, float):
+            return repr(value)
+        if isinstance(value, (list, tuple)):
+            return '[' + ','.join(text(v) for v in value) + ']'
+        return str(value)
+    return [arg for name, value in values.items() for arg in ('-p', f'{name}:={text(value)}')]
 
 
 def _start(name, args, log_dir):
@@ -214,13 +256,20 @@ class _ProgressLine:
 
 
 def _write_csv(path, recorder, topic, origin_ns):
-    unit = TOPICS[topic][2]
+    unit = recorder.topics[topic][2]
     rows = recorder.samples[topic]
     names = ['data'] if topic == 'kinetic_energy' else [f'{topic}_{a}' for a in figures.AXES]
+    if topic == 'imu':
+        names = [f'orientation_{a}' for a in 'xyzw'] + [f'angular_velocity_{a}'
+                                                        for a in figures.AXES]
+        unit = None
+    elif topic == 'attitude_setpoint':
+        names, unit = [f'quaternion_{a}' for a in 'xyzw'], None
     with open(path, 'w', newline='') as f:
         writer = csv.writer(f)
         # Stamps stay integer nanoseconds: a float of seconds since 1970 keeps only 0.2 us.
-        writer.writerow(['t [s]', 'stamp [ns]'] + [f'{n} [{unit}]' for n in names])
+        writer.writerow(['t [s]', 'stamp [ns]'] + [
+            f'{n} [{unit or ("rad/s" if "angular_velocity" in n else "1")}]' for n in names])
         for arrival, stamp, values in rows:
             writer.writerow([repr((arrival - origin_ns) * 1e-9),
                              '' if stamp is None else str(stamp),
@@ -327,29 +376,159 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
     return summary, written, codes
 
 
+def _stamped_series(recorder, topic, origin_ns):
+    """Return (t in s of the header stamps since origin_ns, values (n, k)), or None."""
+    rows = sorted({stamp: values for _, stamp, values in recorder.samples[topic]}.items())
+    if not rows:
+        return None
+    t = (np.array([s for s, _ in rows], dtype=np.int64) - origin_ns) * 1e-9
+    return t, np.array([v for _, v in rows], dtype=float)
+
+
+def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
+    """
+    Run attitude_sim, attitude_controller and scenario (attitude steps) for duration s.
+
+    Records imu, torque_cmd, applied_torque and attitude_setpoint, writes the
+    closed-loop step-response figures and per-axis figures from them, and
+    returns (summary lines, {figure name: path}, exit status of the children).
+    """
+    os.makedirs(out, exist_ok=True)
+    node_params = _config('params.yaml')
+    controller_params = _config('attitude_controller.yaml')
+    scenario_params = _config('scenario_closed_loop.yaml')
+    scenario = read_params_file(scenario_params, duration=duration)
+    sim_params = read_node_params(node_params)
+    controller = read_node_params(controller_params, 'attitude_controller',
+                                  core_params.validate_controller, 'config')
+    remap = ['-r', f'__ns:={namespace}'] if namespace else []
+
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    recorder = Recorder(context, namespace, CLOSED_LOOP_TOPICS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(recorder.node)
+    processes = {}
+    try:
+        processes['attitude_sim'] = sim = _start(
+            'attitude_sim', ['--params-file', node_params, *remap], out)
+        processes['attitude_controller'] = control = _start(
+            'attitude_controller', ['--params-file', controller_params, *remap], out)
+        print(f'started attitude_sim (pid {sim.pid}) and attitude_controller (pid '
+              f'{control.pid}), waiting for the loop to close', file=stream, flush=True)
+
+        def alive():
+            return all(p.poll() is None for p in processes.values())
+        # The loop is closed once the controller answers imu (torque_cmd arrives).
+        if not _spin_until(executor, lambda: recorder.count('torque_cmd') > 0 or not alive(),
+                           START_TIMEOUT_S) or not alive():
+            raise DemoError('the loop did not close: ' + _log_tail(sim) + ' / '
+                            + _log_tail(control))
+        # Every value as -p too: a params file's node key (scenario:) matches no node in a
+        # namespace, and the schedule must reach scenario wherever it runs.
+        values = dict(parameter_values(scenario), wait_for_subscribers=CLOSED_LOOP_SUBSCRIBERS)
+        processes['scenario'] = scen = _start(
+            'scenario', ['--params-file', scenario_params, *_parameter_args(values), *remap],
+            out)
+        print(f'started scenario (pid {scen.pid}): {scenario.attitude_setpoint.describe()} on '
+              f'attitude_setpoint at {scenario.rate:g} Hz for {duration:g} s', file=stream,
+              flush=True)
+        ended = _spin_until(executor, lambda: scen.poll() is not None or sim.poll() is not None
+                            or control.poll() is not None, START_TIMEOUT_S + duration)
+        if not ended or scen.poll() is None:
+            raise DemoError('scenario did not end by itself: ' + _log_tail(scen))
+        _spin_until(executor, lambda: False, TAIL_S)
+    finally:
+        codes = {name: _stop(p, STOP_TIMEOUT_S if name == 'scenario' else 0.0)
+                 for name, p in reversed(list(processes.items()))}
+        executor.shutdown()
+        recorder.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    for name, code in codes.items():
+        if code != 0:
+            raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
+    if not recorder.count('attitude_setpoint'):
+        raise DemoError('no attitude_setpoint message arrived from scenario')
+    # t = 0 is scenario's start: its first message carries that instant as its stamp.
+    origin = min(stamp for _, stamp, _ in recorder.samples['attitude_setpoint'])
+    summary = [f'{name} exited cleanly (status 0)' for name in codes]
+    for topic in CLOSED_LOOP_TOPICS:
+        n = recorder.count(topic)
+        if n:
+            path = _write_csv(os.path.join(out, topic + '.csv'), recorder, topic, origin)
+            summary.append(f'{topic}: {n} messages, written to {path}')
+        else:
+            summary.append(f'{topic}: no message arrived')
+
+    imu = _stamped_series(recorder, 'imu', origin)
+    setpoints = _stamped_series(recorder, 'attitude_setpoint', origin)
+    torques = _stamped_series(recorder, 'torque_cmd', origin)
+    t, values = imu
+    euler = quaternion.to_euler_array(values[:, :4])
+    saturated = None
+    if torques is not None:
+        # One torque_cmd per imu, stamped with its stamp: saturated where it is at the limit.
+        limit = np.array(controller.max_torque)
+        at_limit = {round(ts * 1e9): np.abs(v) >= limit for ts, v in zip(*torques)}
+        saturated = np.array([at_limit.get(round(ti * 1e9), np.zeros(3, dtype=bool))
+                              for ti in t])
+    line = (f'live over DDS: attitude_sim (real time, RK4 h = {sim_params.step_size:g} s) and '
+            f'attitude_controller, {study._controller_line(controller)}\nscenario: '
+            f'{scenario.attitude_setpoint.describe()}; t = 0 at its start')
+    written = figures.closed_loop_figures(
+        out, line, t, euler,
+        euler_setpoint=None if setpoints is None else (
+            setpoints[0], quaternion.to_euler_array(setpoints[1])),
+        rates=values[:, 4:7], torque=torques, max_torque=controller.max_torque,
+        xlabel='Time since scenario started (s)')
+    times = scenario.attitude_setpoint.step_times()
+    rows = study.step_metrics(t, euler, saturated, study.STEP_ANGLE, times, end=duration)
+    written['metrics'] = study.write_metrics_csv(os.path.join(out, 'closed_loop_metrics.csv'),
+                                                 rows)
+    # The same set-up offline, for comparison: the study's figures of the same steps.
+    offline = run_closed_loop(sim_params, controller, round(duration / sim_params.step_size),
+                              attitude_setpoint=scenario.attitude_setpoint)
+    offline_rows = study.step_metrics(offline.time, quaternion.to_euler_array(
+        offline.orientation), offline.saturated, study.STEP_ANGLE, times, end=duration)
+    for live, ideal in zip(rows, offline_rows):
+        summary.append('live    ' + study._metric_text(live))
+        summary.append('offline ' + study._metric_text(ideal))
+    return summary, written, codes
+
+
 def main(argv=None):
     """Run the demo; return the exit status."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Run attitude_sim and scenario over DDS, record the topics, '
                                "and plot the study's Figs. 2-5 from them.")
-    parser.add_argument('--duration', type=float, default=10.0, metavar='S',
-                        help='seconds of the scenario to record (default: 10)')
-    parser.add_argument('--out', default=os.path.join('out', 'demo'), metavar='DIR',
-                        help='folder for figures, CSVs and logs (default: out/demo)')
+    parser.add_argument('--closed-loop', action='store_true',
+                        help='run attitude_sim with attitude_controller and the attitude steps '
+                             'of the closed-loop study instead, and plot the step responses')
+    parser.add_argument('--duration', type=float, metavar='S',
+                        help='seconds of the scenario to record (default: 10; with '
+                             f"--closed-loop {study.DURATIONS['closed-loop']:g})")
+    parser.add_argument('--out', metavar='DIR',
+                        help='folder for figures, CSVs and logs (default: out/demo, with '
+                             '--closed-loop out/demo-closed-loop)')
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='ROS namespace for both nodes and their topics (default: none)')
     args = parser.parse_args(argv)
+    if args.duration is None:
+        args.duration = study.DURATIONS['closed-loop'] if args.closed_loop else 10.0
+    if args.out is None:
+        args.out = os.path.join('out', 'demo-closed-loop' if args.closed_loop else 'demo')
     if not (args.duration > 0 and args.duration < float('inf')):
         print(f'{PROG}: error: --duration must be finite and > 0 (s), got {args.duration}',
               file=sys.stderr)
         return 2
     try:
-        summary, written, _ = record(args.duration, args.out, args.namespace)
+        run = record_closed_loop if args.closed_loop else record
+        summary, written, _ = run(args.duration, args.out, args.namespace)
     except DemoError as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f'{PROG}: interrupted; both nodes stopped', file=sys.stderr)
+        print(f'{PROG}: interrupted; the nodes were stopped', file=sys.stderr)
         return 130
     for line in summary:
         print(line)
