@@ -3,6 +3,8 @@
 import json
 import math
 
+import pytest
+
 from quad_attitude_sim.tools import bench
 
 
@@ -36,6 +38,13 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert report['raw']['rk4']['same_bits']
     assert all(row['same_bits'] for row in report['raw']['batch'])
     assert 'rk4_step project' in capsys.readouterr().out
+    # Issue 9: the lockstep closed loop, its DDS floor and their ratio.
+    from quad_attitude_sim.tools import bench_closed_loop as cl
+    assert positive(report['ratios'][cl.RATE_KEY])
+    assert positive(report['floors'][cl.FLOOR_KEY])
+    assert report['ratios'][cl.RATIO_KEY] == pytest.approx(
+        report['ratios'][cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
+    assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
 
 
 def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():

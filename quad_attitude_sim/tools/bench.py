@@ -60,6 +60,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bench_closed_loop
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -82,6 +83,7 @@ TARGETS = (
     ('node real-time CPU %', '<=', 3.0, '<= 3 % of one core'),
     ('timer jitter p99 ms', '<=', 2.0, 'p99 <= 2 ms'),
     ('latency p99 ms', '<=', H * 1e3 + 2.0, f'p99 <= step_size + 2 ms = {H * 1e3 + 2.0:g} ms'),
+    bench_closed_loop.TARGET,
 )
 
 FULL = {
@@ -90,6 +92,7 @@ FULL = {
     'batch_repeats': 5,
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
     'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 10.0,
+    'closed_loop': bench_closed_loop.FULL,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
@@ -97,6 +100,7 @@ SMOKE = {
     'batch_sizes': (10, 300), 'batch_body_steps': 3_000, 'batch_repeats': 2,
     'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
     'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 0.5,
+    'closed_loop': bench_closed_loop.SMOKE,
 }
 
 
@@ -622,6 +626,8 @@ def _figures(raw):
         floor = raw['timer_floor']['cpu_percent']
         out['rclpy_timer_floor_cpu_percent'] = floor
         ratios['node real-time CPU / rclpy timer floor'] = r['cpu_percent'] / floor
+    bench_closed_loop.figures(raw, out, ratios)
+    values.update(ratios)
     targets = []
     for name, relation, limit, text in TARGETS:
         if name in values:
@@ -685,7 +691,8 @@ def table(raw, figures):
                           r['latency_p99_windows'], 'ms',
                           f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
                           f'{r["commands_sent"]} commands'))
-    lines += ['', 'targets (issue 5):']
+    lines += bench_closed_loop.table_lines(raw, _row)
+    lines += ['', 'targets (issue 5, issue 9):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
@@ -720,7 +727,7 @@ def profile(directory, domain):
 
 def run(config, domain, only=None):
     """Run the benchmarks named in only (all by default) and return their raw results."""
-    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime'))
+    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime', 'closed_loop'))
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
@@ -735,6 +742,9 @@ def run(config, domain, only=None):
                                               config['rt_windows'], config['rt_window_s'])
         raw['timer_floor'] = bench_timer_floor(domain, config['rt_warmup_s'],
                                                config['floor_s'])
+    if 'closed_loop' in wanted:
+        raw['closed_loop'] = bench_closed_loop.run(domain, config['closed_loop'], stats,
+                                                   _machine_load)
     raw['load_at_end'] = _machine_load()
     return raw
 
@@ -746,7 +756,8 @@ def main(argv=None):
     parser.add_argument('--out', default='out/bench.json', help='JSON report to write')
     parser.add_argument('--smoke', action='store_true',
                         help='a moment of each benchmark (for the test suite), no figures')
-    parser.add_argument('--only', nargs='+', choices=('rk4', 'batch', 'free_run', 'realtime'),
+    parser.add_argument('--only', nargs='+',
+                        choices=('rk4', 'batch', 'free_run', 'realtime', 'closed_loop'),
                         help='run only these benchmarks')
     parser.add_argument('--domain', type=int,
                         help='ROS_DOMAIN_ID to use (default: claim a free one with a lock file)')

@@ -1,0 +1,251 @@
+"""
+The closed-loop benchmark of ``make bench``: the lockstep loop against its DDS floor.
+
+* ``closed_loop_lockstep_steps_per_s``: the installed attitude_sim (lockstep,
+  lockstep_handshake) and the installed attitude_controller, two processes on
+  a ROS domain of the run's own, the controller's torque the only input. Steps
+  per second from attitude_sim's own step count in its ``/diagnostics`` (about
+  once a second), so no observer takes part in the loop.
+* ``vector3_bounce_round_trips_per_s``, the floor: two bare rclpy processes
+  (one node, one subscription, one publisher each, spun by ``rclpy.spin``)
+  bouncing one Vector3Stamped back and forth with the same QoS, counted by the
+  first one. Both start the way the loop does (the first message once the
+  writers have matched), so there is exactly one message in flight.
+* The ratio of the two: the loop costs a simulator step, a control update and
+  four more publishes per round trip on top of DDS. Target >= 0.8.
+
+The loop and the floor run alternately, ``repeats`` times each, so load on
+the machine falls on both alike; each figure is the median over its windows.
+``bench.py`` calls :func:`run`, :func:`figures` and :func:`table_lines`.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+__all__ = ['BOUNCE_PROGRAM', 'FULL', 'SMOKE', 'figures', 'run', 'table_lines', 'TARGET']
+
+PACKAGE = 'quad_attitude_sim'
+FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
+SMOKE = {'repeats': 1, 'warmup_s': 0.5, 'windows': 2}
+RATE_KEY = 'closed_loop_lockstep_steps_per_s'
+FLOOR_KEY = 'vector3_bounce_round_trips_per_s'
+RATIO_KEY = 'closed_loop lockstep / vector3 bounce floor'
+TARGET = (RATIO_KEY, '>=', 0.8, 'closed-loop steps/s >= 0.8 x bounce round trips/s')
+START_TIMEOUT_S = 30.0
+REPORT_PERIOD_S = 1.0
+
+# The floor: 'ping' sends the first message once its writer matched a reader; each side
+# answers every message it takes, holding the answer until its own writer has matched
+# (as attitude_controller does), and 'ping' prints its count about once a second.
+BOUNCE_PROGRAM = f"""
+import sys, time
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+role = sys.argv[1]
+rclpy.init(args=sys.argv)
+node = rclpy.create_node('bench_bounce_' + role)
+qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                 depth=10)
+state = {{'matched': 0, 'held': None, 'count': 0, 'kicked': False}}
+def on_matched(info):
+    state['matched'] = info.current_count
+    if not info.current_count:
+        return
+    if role == 'ping' and not state['kicked']:
+        state['kicked'] = True
+        pub.publish(Vector3Stamped())
+    elif state['held'] is not None:
+        pub.publish(state['held'])
+        state['held'] = None
+out_topic, in_topic = ('ping', 'pong') if role == 'ping' else ('pong', 'ping')
+pub = node.create_publisher(Vector3Stamped, out_topic, qos,
+                            event_callbacks=PublisherEventCallbacks(matched=on_matched))
+def on_message(msg):
+    state['count'] += 1
+    if state['matched']:
+        pub.publish(msg)
+    else:
+        state['held'] = msg
+node.create_subscription(Vector3Stamped, in_topic, on_message, qos)
+if role == 'ping':
+    node.create_timer({REPORT_PERIOD_S!r}, lambda: print(
+        'count', time.monotonic_ns(), state['count'], flush=True),
+        clock=Clock(clock_type=ClockType.STEADY_TIME))
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    rclpy.try_shutdown()
+"""
+
+
+class _Process:
+    """A subprocess on the benchmark's domain with localhost discovery; its output in a file."""
+
+    def __init__(self, domain, command):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        handle, self.log_path = tempfile.mkstemp(prefix='quad_attitude_sim_bench_cl_',
+                                                 suffix='.log')
+        os.close(handle)
+        with open(self.log_path, 'ab') as log:
+            self.process = subprocess.Popen(command, env=env, stdout=log,
+                                            stderr=subprocess.STDOUT)
+
+    def output(self):
+        with open(self.log_path, errors='replace') as log:
+            return log.read()
+
+    def stop(self):
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        os.unlink(self.log_path)
+
+
+def _installed(name):
+    return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
+
+
+def _config(name):
+    return os.path.join(get_package_share_directory(PACKAGE), 'config', name)
+
+
+def _rates(marks):
+    """Return the rate of each window between consecutive (wall ns, count) marks."""
+    return [(c1 - c0) / ((t1 - t0) / 1e9) for (t0, c0), (t1, c1) in zip(marks, marks[1:])
+            if t1 > t0]
+
+
+def _wait(predicate, timeout_s, what, processes, spin=None):
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline or any(p.process.poll() is not None for p in processes):
+            logs = '\n'.join(p.output()[-2000:] for p in processes)
+            raise RuntimeError(f'closed-loop benchmark: no {what} within {timeout_s} s:\n{logs}')
+        if spin is None:
+            time.sleep(0.05)
+        else:
+            spin()
+
+
+def bench_lockstep(domain, warmup_s, windows, index=0):
+    """Return steps per second of the lockstep pair, from attitude_sim's diagnostics."""
+    namespace = f'/bench_cl_{os.getpid()}_{index}'
+    marks = []                       # (arrival ns, steps)
+    name = f'{namespace}/attitude_sim: simulation'
+
+    def on_diagnostics(msg):
+        for status in msg.status:
+            if status.name == name:
+                steps = next(int(kv.value) for kv in status.values if kv.key == 'steps')
+                marks.append((time.monotonic_ns(), steps))
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('bench_closed_loop_probe', context=context)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    remap = ['-r', f'__ns:={namespace}']
+    sim = _Process(domain, [_installed('attitude_sim'), '--ros-args', '--params-file',
+                            _config('params.yaml'), '-p', 'lockstep:=true',
+                            '-p', 'lockstep_handshake:=true', *remap])
+    controller = _Process(domain, [_installed('attitude_controller'), '--ros-args',
+                                   '--params-file', _config('attitude_controller.yaml'), *remap])
+    try:
+        processes = (sim, controller)
+
+        def spin():
+            executor.spin_once(timeout_sec=0.05)
+        _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, START_TIMEOUT_S,
+              'steps in attitude_sim diagnostics', processes, spin)
+        deadline = time.monotonic() + warmup_s
+        while time.monotonic() < deadline:
+            spin()
+        first = len(marks)
+        _wait(lambda: len(marks) >= first + windows + 1, START_TIMEOUT_S + windows * 2,
+              'diagnostics', processes, spin)
+        return _rates(marks[first:first + windows + 1])
+    finally:
+        controller.stop()
+        sim.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def bench_bounce(domain, warmup_s, windows):
+    """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
+    def start(role):
+        return _Process(domain, [sys.executable, '-c', BOUNCE_PROGRAM, role])
+    pong = start('pong')
+    ping = start('ping')
+    try:
+        def marks():
+            return [(int(t), int(c)) for t, c in
+                    re.findall(r'^count (\d+) (\d+)$', ping.output(), re.MULTILINE)]
+        _wait(lambda: any(c > 0 for _, c in marks()), START_TIMEOUT_S, 'round trips',
+              (ping, pong))
+        time.sleep(warmup_s)
+        first = len(marks())
+        _wait(lambda: len(marks()) >= first + windows + 1, START_TIMEOUT_S + windows * 2,
+              'count reports', (ping, pong))
+        return _rates(marks()[first:first + windows + 1])
+    finally:
+        ping.stop()
+        pong.stop()
+
+
+def run(domain, config, stats, load):
+    """Run the loop and the floor alternately; return the raw results (stats: median etc.)."""
+    loop, floor = [], []
+    for i in range(config['repeats']):
+        floor += bench_bounce(domain, config['warmup_s'], config['windows'])
+        loop += bench_lockstep(domain, config['warmup_s'], config['windows'], i)
+    return {'lockstep_steps_per_s': stats(loop), 'bounce_round_trips_per_s': stats(floor),
+            'windows': config['windows'], 'repeats': config['repeats'], 'load_at_end': load()}
+
+
+def figures(raw, out, ratios):
+    """Put the closed-loop rate and ratio into ratios and the floor into out['floors']."""
+    if 'closed_loop' not in raw:
+        return
+    r = raw['closed_loop']
+    rate = r['lockstep_steps_per_s']['median']
+    floor = r['bounce_round_trips_per_s']['median']
+    out.setdefault('floors', {})[FLOOR_KEY] = floor
+    ratios[RATE_KEY] = rate
+    ratios[RATIO_KEY] = rate / floor
+
+
+def table_lines(raw, row):
+    """Return the table lines of the closed-loop benchmark (row formats one figure)."""
+    if 'closed_loop' not in raw:
+        return []
+    r = raw['closed_loop']
+    ratio = r['lockstep_steps_per_s']['median'] / r['bounce_round_trips_per_s']['median']
+    return [row('closed loop lockstep (sim + controller)', r['lockstep_steps_per_s'],
+                'steps/s', f'{ratio:.3f} x the bounce floor'),
+            row('vector3 bounce, 2 bare rclpy processes', r['bounce_round_trips_per_s'],
+                'round trips/s', f'floor; {r["repeats"]} x {r["windows"]} windows each')]
