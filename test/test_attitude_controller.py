@@ -142,6 +142,20 @@ def test_non_finite_imu_is_rejected_counted_and_unanswered_and_leaves_the_integr
     assert vector(r.torques[-1]) == expected
 
 
+def test_a_repeated_stamp_gets_the_same_command_and_is_counted(controller_rig):
+    r = controller_rig(mode='rate', initial_rate_setpoint=[1.0, 0.0, 0.0])
+    r.send_imu(0)
+    r.wait(lambda: len(r.torques) == 1)
+    r.send_imu(1, omega=(0.2, 0.0, 0.0))
+    r.wait(lambda: len(r.torques) == 2)
+    integral = r.node.controller.integral
+    r.send_imu(1, omega=(0.9, 0.9, 0.9))        # the same stamp: a repeat, whatever it says
+    r.wait(lambda: len(r.torques) == 3)
+    assert vector(r.torques[2]) == vector(r.torques[1])
+    assert stamp_ns(r.torques[2]) == stamp_ns(r.torques[1])
+    assert r.node.repeated_stamps == 1 and r.node.controller.integral == integral
+
+
 def test_bad_setpoints_are_rejected_counted_and_the_setpoint_stays(controller_rig):
     r = controller_rig()
     good = quaternion.from_euler(0.5, 0.0, 0.0)
@@ -304,9 +318,13 @@ def test_executable_answers_imu_over_dds_and_exits_cleanly(context, namespace, s
         kp = params.controller_defaults().rate_gain[0]
         assert vector(torques[0])[0] == pytest.approx(-kp * 1.0, rel=1e-12)
         assert stamp_ns(torques[0]) == 7_000_000_000
+        # Every repeat of the stamp is answered alike (the same update offered again).
+        assert spin_until(executor, lambda: (imu_pub.publish(msg), len(torques) >= 3)[1], 10)
+        assert len({vector(m) for m in torques}) == 1
     finally:
         code, output, _ = node.finish(signum)
         executor.shutdown()
         probe.destroy_node()
     assert code == 0, output
     assert 'Traceback' not in output
+    assert 'repeats the previous one' in output

@@ -272,7 +272,7 @@ def test_reset_of_attitude_sim_and_controller_gives_the_same_trajectory_again(
             # Drained: the controller has answered the last state offered (its answer
             # waits, held, in the paused simulator), so nothing of this run is in flight.
             assert spin_until(pair.executor, lambda: sim._answered_while_paused
-                              and pair.controller.controller._last_time_ns == sim._awaited_ns)
+                              and pair.controller.controller.last_time_ns == sim._awaited_ns)
             anchor = sim._anchor_ns
             runs.append({(stamp_ns(m) - anchor) // STEP_NS: state(m) for m in pair.imu
                          if stamp_ns(m) >= anchor})

@@ -101,6 +101,11 @@ class AttitudeController:
         self._params = params
 
     @property
+    def last_time_ns(self):
+        """Return the time (ns) of the last update, or None before the first one."""
+        return self._last_time_ns
+
+    @property
     def attitude_setpoint(self):
         """Return the attitude setpoint, a unit quaternion [x, y, z, w]."""
         return self._attitude_setpoint

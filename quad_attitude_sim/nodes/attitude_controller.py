@@ -61,6 +61,7 @@ class AttitudeControllerNode(Node):
         self.accepted = {'imu': 0, 'attitude_setpoint': 0, 'rate_setpoint': 0}
         self.published = 0
         self.saturated_updates = 0
+        self.repeated_stamps = 0
         self._matched = 0
         self._held = False
 
@@ -124,8 +125,17 @@ class AttitudeControllerNode(Node):
                          f"'{self._params.frame_id}' nor empty")
             return
         stamp = header.stamp
-        torque = self.controller.update(stamp.sec * _NS + stamp.nanosec, (qx, qy, qz, qw),
-                                        (wx, wy, wz))
+        stamp_ns = stamp.sec * _NS + stamp.nanosec
+        if stamp_ns == self.controller.last_time_ns:
+            # A lockstep state offered again, or an imu source that does not stamp: the
+            # same command again (see control.py); say so, as an unstamped source would
+            # freeze the command.
+            self.repeated_stamps += 1
+            self.get_logger().warning(
+                f'imu stamp {stamp.sec}.{stamp.nanosec:09d} repeats the previous one: answered '
+                f'with the same command ({self.repeated_stamps} so far)',
+                throttle_duration_sec=WARN_THROTTLE_S)
+        torque = self.controller.update(stamp_ns, (qx, qy, qz, qw), (wx, wy, wz))
         self.accepted['imu'] += 1
         self.saturated_updates += any(self.controller.saturated)
         out = self._torque
@@ -194,6 +204,7 @@ class AttitudeControllerNode(Node):
             'update rate (Hz)': f'{rate:.4g}',
             'published torque_cmd': self.published,
             'saturated updates': self.saturated_updates,
+            'repeated imu stamps': self.repeated_stamps,
             'torque subscribers': self._matched,
             **{f'accepted {topic}': n for topic, n in self.accepted.items()},
             **{f'rejected {kind}': n for kind, n in self.rejected_counts.items()},
