@@ -328,3 +328,23 @@ def test_executable_answers_imu_over_dds_and_exits_cleanly(context, namespace, s
     assert code == 0, output
     assert 'Traceback' not in output
     assert 'repeats the previous one' in output
+
+
+def test_an_incompatible_imu_publisher_is_reported(context, namespace):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    node = NodeProcess(namespace=namespace, name='attitude_controller')
+    probe = rclpy.create_node('probe', namespace=namespace, context=context)
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    probe.create_publisher(Imu, 'imu', best_effort)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        assert spin_until(executor, lambda: 'cannot take' in node.output(), timeout_s=20), \
+            node.output()
+    finally:
+        code, output, _ = node.finish(signal.SIGINT)
+        executor.shutdown()
+        probe.destroy_node()
+    assert code == 0, output
+    [line] = [x for x in output.splitlines() if 'cannot take' in x]
+    assert 'RELIABILITY' in line and 'imu' in line

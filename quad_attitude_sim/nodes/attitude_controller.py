@@ -10,6 +10,13 @@ store; the control law is computed in the core, never here.
 Until the ``torque_cmd`` publisher has matched a subscriber, the latest
 answer is held and sent when one matches: in a lockstep loop the first answer
 must not be lost to discovery.
+
+Every QoS event handler is one more entity that rclpy's executor walks at
+every wake-up, and the controller wakes once per step: so it keeps only the
+two it needs (the match of ``torque_cmd`` and an incompatible-QoS warning on
+``imu``, the input a third-party source is most likely to offer best-effort)
+instead of rclpy's defaults on every endpoint (measured here: 12 handlers cost
+about four times the wake-up of 2).
 """
 
 import math
@@ -19,7 +26,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.event_handler import (PublisherEventCallbacks, qos_policy_name_from_kind,
+                                 SubscriptionEventCallbacks)
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -68,14 +76,21 @@ class AttitudeControllerNode(Node):
         self._torque = Vector3Stamped()
         self._torque.header.frame_id = p.frame_id
         self._torque_pub = self.create_publisher(
-            Vector3Stamped, 'torque_cmd', QOS,
-            event_callbacks=PublisherEventCallbacks(matched=self._on_torque_matched))
-        self.create_subscription(Imu, 'imu', self._on_imu, QOS)
+            Vector3Stamped, 'torque_cmd', QOS, event_callbacks=PublisherEventCallbacks(
+                matched=self._on_torque_matched, use_default_callbacks=False))
+        self.create_subscription(Imu, 'imu', self._on_imu, QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(
+                                     incompatible_qos=self._on_incompatible_imu,
+                                     use_default_callbacks=False))
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         self.create_subscription(QuaternionStamped, 'attitude_setpoint', self._on_attitude,
-                                 QOS)
-        self.create_subscription(Vector3Stamped, 'rate_setpoint', self._on_rate, QOS)
+                                 QOS, event_callbacks=quiet)
+        self.create_subscription(Vector3Stamped, 'rate_setpoint', self._on_rate, QOS,
+                                 event_callbacks=quiet)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, '/diagnostics', QOS,
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
         self._mark = (time.monotonic_ns(), 0, 0)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -147,6 +162,12 @@ class AttitudeControllerNode(Node):
             self.published += 1
         else:
             self._held = True
+
+    def _on_incompatible_imu(self, info):
+        self.get_logger().warning(
+            f'imu: a publisher offers a QoS this subscription cannot take (policy '
+            f'{qos_policy_name_from_kind(info.last_policy_kind)}); it needs reliable, '
+            'keep-last; no imu, no torque_cmd')
 
     def _on_torque_matched(self, info):
         self._matched = info.current_count
