@@ -6,7 +6,8 @@
   <description>
     Quadrotor attitude dynamics simulator: Euler's rotational equations integrated with
     classical RK4, as a ROS 2 node driven by torque commands, with the reference study's
-    convergence, stability, control-authority, sensitivity and disturbance studies.
+    convergence, stability, control-authority, sensitivity and disturbance studies, and a
+    reference attitude controller node (attitude P, rate PID) for closed-loop runs.
   </description>
   <maintainer email="maintainers@quad-attitude-sim.example.com">quad_attitude_sim maintainers</maintainer>
   <license>Apache-2.0</license>

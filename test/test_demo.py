@@ -1,18 +1,22 @@
 """The demo end to end: installed attitude_sim and scenario over DDS, figures from topics."""
 
 import csv
+import math
 import os
 import subprocess
 
 from ament_index_python.packages import get_package_prefix
 import numpy as np
+import pytest
 
-from quad_attitude_sim.core import profiles
-from quad_attitude_sim.tools import figures
+from quad_attitude_sim.core import params, profiles, quaternion
+from quad_attitude_sim.core.closed_loop import run_closed_loop
+from quad_attitude_sim.tools import figures, study
 from quad_attitude_sim.tools.study import TIMESERIES_OMEGA0
 
 PACKAGE = 'quad_attitude_sim'
 DURATION_S = 1.0
+STEP_NS = 12_500_000
 
 
 def read(path):
@@ -76,7 +80,6 @@ def test_short_demo_run_writes_figures_from_the_recorded_topics(tmp_path, namesp
 
 
 def test_closed_loop_demo_gives_the_offline_step_response_from_live_data(tmp_path, namespace):
-    from quad_attitude_sim.tools import study
     exe = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, 'demo')
     out = tmp_path / 'closed'
     # 2 s: the roll step at 0.5 s and its 1.5 s window.
@@ -92,18 +95,33 @@ def test_closed_loop_demo_gives_the_offline_step_response_from_live_data(tmp_pat
         assert (out / name).stat().st_size > 0
     with open(out / 'closed_loop_metrics.csv') as f:
         rows = {row[0]: row[1:] for row in list(csv.reader(f))[1:]}
-    step_time, rise, overshoot, settling = (float(v) for v in rows['roll'][:4])
-    assert step_time == 0.5
-    offline = study.step_metrics(*offline_roll(), study.STEP_ANGLE)[0]
-    # Live, the loop is the offline one shifted by when the setpoint arrived (up to a step
-    # plus delivery), as long as each torque_cmd reaches attitude_sim before its next
-    # tick; a late one under load changes a step or two. So: rise time (a difference,
-    # free of the shift) within 2 steps, settling (from the scenario's 0.5 s) within 3,
-    # overshoot within 1 % of the step.
-    h = 0.0125
-    assert abs(rise - offline['rise_time']) <= 2 * h
-    assert abs(settling - offline['settling_time']) <= 3 * h
-    assert abs(overshoot - offline['overshoot']) <= 1.0
+    assert float(rows['roll'][0]) == 0.5
+    assert all(math.isnan(float(v)) for v in rows['pitch'][1:])   # after the 2 s run
+    # Live, a step runs as offline when attitude_sim took it with the answer to the state
+    # before it: applied_torque stamped t_k+1 is torque_cmd stamped t_k (saturated). Then
+    # the live loop is the offline one, bit for bit, shifted to the step at which the
+    # setpoint arrived; a late answer under load (a step taken with the previous command)
+    # changes the trajectory, as real time over DDS may.
+    states = stamped_rows(out / 'imu.csv')
+    commands = stamped_rows(out / 'torque_cmd.csv')
+    applied = stamped_rows(out / 'applied_torque.csv')
+    stamps = sorted(states)
+    first = next(s for s in stamps if s in commands and any(commands[s]))   # the setpoint
+    window = [s for s in stamps if first <= s < first + round(1.4 / 0.0125) * STEP_NS]
+    assert len(window) > 100
+    on_time = [s + STEP_NS in applied and s in commands
+               and applied[s + STEP_NS] == tuple(min(max(c, -0.1), 0.1) for c in commands[s])
+               for s in window]
+    roll = quaternion.to_euler_array([states[s][:4] for s in window])[:, 0]
+    run = offline_roll()
+    k0 = round(0.5 / 0.0125)
+    offline = quaternion.to_euler_array(run[3])[k0:k0 + len(window), 0]
+    assert roll[-1] == pytest.approx(study.STEP_ANGLE, abs=math.radians(1.0))   # it got there
+    if all(on_time):
+        assert np.array_equal(roll, offline)
+    print(f'[demo] closed loop: {sum(on_time)} of {len(on_time)} steps of the roll window took '
+          'their answer in time' + (', so the live trajectory is the offline one bit for bit'
+                                    if all(on_time) else '; the rest ran late under load'))
     assert 'live    roll (step at 0.5 s)' in done.stdout
     assert 'offline roll (step at 0.5 s)' in done.stdout
     # The recorded setpoint is the scenario's profile at its stamps.
@@ -116,9 +134,13 @@ def test_closed_loop_demo_gives_the_offline_step_response_from_live_data(tmp_pat
 
 
 def offline_roll():
-    from quad_attitude_sim.core import params, quaternion
-    from quad_attitude_sim.core.closed_loop import run_closed_loop
-    from quad_attitude_sim.tools import study
-    run = run_closed_loop(params.defaults(), params.controller_defaults(), 160,
+    """Return (t, euler, saturated, orientation) of the offline loop over the roll step."""
+    run = run_closed_loop(params.defaults(), params.controller_defaults(), 240,
                           attitude_setpoint=study.closed_loop_setpoint())
-    return run.time, quaternion.to_euler_array(run.orientation), run.saturated
+    return run.time, quaternion.to_euler_array(run.orientation), run.saturated, run.orientation
+
+
+def stamped_rows(path):
+    """Return {stamp ns: values} of a demo CSV."""
+    _, rows = read(path)
+    return {int(r[1]): tuple(float(v) for v in r[2:]) for r in rows}

@@ -605,7 +605,7 @@ def step_metrics(t, euler, saturated, step, times=STEP_TIMES, end=None):
     for i, name in enumerate(figures.EULER):
         start = times[i]
         window_end = times[i + 1] if i + 1 < len(times) else stop
-        if start >= t[-1]:
+        if start >= t[-1] or start >= stop:
             rows.append({'axis': name, 'step_time': start, 'reached': False})
             continue
         response = step_response(t, euler[:, i], start, window_end, step)
