@@ -14,6 +14,11 @@ Every function takes either one body or a batch of N bodies:
 * a batch: numpy arrays of shape (N, 3) (any of omega, inertia and torque may be
   (3,) and is broadcast); results are arrays of shape (N, 3).
 
+The non-ideal plant (a full inertia tensor, a first-order actuator lag) has
+single-body functions only (:func:`rk4_step_model`, :func:`rk4_step_lagged` and
+their helpers), on plain floats, written so that a compiled kernel can repeat
+their arithmetic exactly; their docstrings give the order of every operation.
+
 Both paths run the very same component-wise arithmetic (the private functions
 below take one value per axis, each a float or an array of N values), so a
 batch gives bit for bit the numbers of N single-body runs. The batch loop of
@@ -23,18 +28,26 @@ array per operation.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 __all__ = [
+    'InertiaTensor',
+    'PrincipalInertia',
     'angular_acceleration',
+    'angular_acceleration_model',
     'angular_momentum',
+    'angular_momentum_tensor',
     'clamp',
     'is_finite',
     'kinetic_energy',
+    'kinetic_energy_tensor',
     'normalize_quaternion',
     'rk4_step',
     'rk4_step_attitude',
+    'rk4_step_lagged',
+    'rk4_step_model',
     'rk4_step_timed',
     'simulate',
 ]
@@ -141,6 +154,297 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     jx, jy, jz = inertia
     new_omega, q = _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h, orientation)
     return new_omega, normalize_quaternion(q)
+
+
+# Plant fidelity: full inertia tensor and actuator lag (one body, plain floats) ------------
+#
+# These functions are the single-body arithmetic of the non-ideal plant. Like _rk4 they
+# work on plain floats, component by component, with no numpy call in the per-step path,
+# so that a compiled kernel can repeat them bit for bit: every docstring states the
+# operations and their order. Python evaluates ``a + b * c + d * e`` as
+# ``(a + (b * c)) + (d * e)``, left to right, and never fuses a multiply and an add.
+# With zero products of inertia and no lag the simulator does not come here at all: it
+# keeps the ideal plant's own path (_rk4 through rk4_step_attitude), and its bits.
+
+
+class PrincipalInertia(NamedTuple):
+    """
+    Principal moments (kg m^2) and the coupling coefficients of Euler's equations.
+
+    cx = jy - jz, cy = jz - jx, cz = jx - jy, taken once (as _rk4 takes them). Build it
+    with :meth:`of`.
+    """
+
+    jx: float
+    jy: float
+    jz: float
+    cx: float
+    cy: float
+    cz: float
+
+    @classmethod
+    def of(cls, inertia):
+        """Return the model of principal moments [J_x, J_y, J_z] in kg m^2."""
+        jx, jy, jz = (float(v) for v in inertia)
+        return cls(jx, jy, jz, jy - jz, jz - jx, jx - jy)
+
+
+class InertiaTensor(NamedTuple):
+    """
+    A symmetric inertia tensor J (kg m^2) and its LDL^T factorisation, made once.
+
+    jxx, jyy, jzz are the diagonal (the ``inertia`` parameter), jxy, jxz, jyz the
+    off-diagonal elements (``inertia_products``): the tensor's own entries, so
+    J = [[jxx, jxy, jxz], [jxy, jyy, jyz], [jxz, jyz, jzz]] (not the product
+    integrals of x y dm, which enter the tensor with a minus sign). J = L D L^T
+    with L unit lower triangular (below the diagonal lyx, lzx, lzy) and
+    D = diag(dx, dy, dz). :meth:`of` computes, in this order::
+
+        dx  = jxx
+        lyx = jxy / dx
+        lzx = jxz / dx
+        dy  = jyy - lyx * jxy
+        ezy = jyz - lzx * jxy
+        lzy = ezy / dy
+        dz  = (jzz - lzx * jxz) - lzy * ezy
+
+    J is positive definite exactly when dx, dy and dz are > 0 (Sylvester); :meth:`of`
+    raises ValueError otherwise. Every step then solves against this factor
+    (:func:`_tensor_rhs`); J is never inverted.
+    """
+
+    jxx: float
+    jyy: float
+    jzz: float
+    jxy: float
+    jxz: float
+    jyz: float
+    dx: float
+    dy: float
+    dz: float
+    lyx: float
+    lzx: float
+    lzy: float
+
+    @classmethod
+    def of(cls, inertia, products):
+        """Factorise J from its diagonal [J_xx, J_yy, J_zz] and [J_xy, J_xz, J_yz] (kg m^2)."""
+        jxx, jyy, jzz = (float(v) for v in inertia)
+        jxy, jxz, jyz = (float(v) for v in products)
+        dx = jxx
+        if not dx > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_x = {dx!r}')
+        lyx = jxy / dx
+        lzx = jxz / dx
+        dy = jyy - lyx * jxy
+        if not dy > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_y = {dy!r}')
+        ezy = jyz - lzx * jxy
+        lzy = ezy / dy
+        dz = jzz - lzx * jxz - lzy * ezy
+        if not dz > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_z = {dz!r}')
+        return cls(jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy)
+
+    def matrix(self):
+        """Return J as 3 rows of 3 floats, kg m^2."""
+        return ((self.jxx, self.jxy, self.jxz),
+                (self.jxy, self.jyy, self.jyz),
+                (self.jxz, self.jyz, self.jzz))
+
+
+def _principal_rhs(wx, wy, wz, tx, ty, tz, model):
+    """
+    Euler's equations about principal axes: the arithmetic of _rk4's stages.
+
+    a_x = (t_x + cx * w_y * w_z) / j_x, and cyclically; (t + (c * w) * w) / j.
+    """
+    jx, jy, jz, cx, cy, cz = model
+    return ((tx + cx * wy * wz) / jx,
+            (ty + cy * wz * wx) / jy,
+            (tz + cz * wx * wy) / jz)
+
+
+def _tensor_rhs(wx, wy, wz, tx, ty, tz, model):
+    """
+    Euler's equations in general form, J omega' = tau - omega x (J omega), one solve.
+
+    model is an :class:`InertiaTensor`. In this order::
+
+        hx = (jxx * wx + jxy * wy) + jxz * wz          # h = J omega, row by row
+        hy = (jxy * wx + jyy * wy) + jyz * wz
+        hz = (jxz * wx + jyz * wy) + jzz * wz
+        rx = tx - (wy * hz - wz * hy)                  # r = tau - omega x h
+        ry = ty - (wz * hx - wx * hz)
+        rz = tz - (wx * hy - wy * hx)
+        ry = ry - lyx * rx                             # L y = r (y_x = r_x)
+        rz = (rz - lzx * rx) - lzy * ry
+        az = rz / dz                                   # D z = y, then L^T a = z
+        ay = ry / dy - lzy * az
+        ax = (rx / dx - lyx * ay) - lzx * az
+
+    and (ax, ay, az) is returned, in rad/s^2.
+    """
+    jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy = model
+    hx = jxx * wx + jxy * wy + jxz * wz
+    hy = jxy * wx + jyy * wy + jyz * wz
+    hz = jxz * wx + jyz * wy + jzz * wz
+    rx = tx - (wy * hz - wz * hy)
+    ry = ty - (wz * hx - wx * hz)
+    rz = tz - (wx * hy - wy * hx)
+    ry = ry - lyx * rx
+    rz = rz - lzx * rx - lzy * ry
+    az = rz / dz
+    ay = ry / dy - lzy * az
+    ax = rx / dx - lyx * ay - lzx * az
+    return ax, ay, az
+
+
+def _model_rhs(model):
+    return _tensor_rhs if isinstance(model, InertiaTensor) else _principal_rhs
+
+
+def _quaternion_rk4(q, w1, w2, w3, w4, h):
+    """
+    Advance q = [x, y, z, w] by one RK4 step from omega's four stage values.
+
+    The quaternion part of _rk4, the same operations in the same order: b_i =
+    _quaternion_rate at (q + c_i b_{i-1}, w_i) with c = h/2, h/2, h, then
+    q + (h / 6) (b1 + 2 b2 + 2 b3 + b4), summed left to right. Not normalised.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    qx, qy, qz, qw = q
+    b1 = _quaternion_rate(qx, qy, qz, qw, *w1)
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], *w2)
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], *w3)
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], *w4)
+    return (qx + sixth * (b1[0] + 2.0 * b2[0] + 2.0 * b3[0] + b4[0]),
+            qy + sixth * (b1[1] + 2.0 * b2[1] + 2.0 * b3[1] + b4[1]),
+            qz + sixth * (b1[2] + 2.0 * b2[2] + 2.0 * b3[2] + b4[2]),
+            qw + sixth * (b1[3] + 2.0 * b2[3] + 2.0 * b3[3] + b4[3]))
+
+
+def rk4_step_model(omega, orientation, model, torque, h):
+    """
+    Advance omega (rad/s) and the attitude by one zero-order-hold RK4 step of h s.
+
+    model: an :class:`InertiaTensor` (the full-inertia plant) or a
+    :class:`PrincipalInertia`; torque in N m, held over the step. The stages are
+    those of _rk4 with the model's right-hand side (:func:`_tensor_rhs` or
+    :func:`_principal_rhs`)::
+
+        a1 = f(w);  w2 = w + (h/2) a1;  a2 = f(w2);  w3 = w + (h/2) a2;  a3 = f(w3)
+        w4 = w + h a3;  a4 = f(w4);  w' = w + (h/6) (((a1 + 2 a2) + 2 a3) + a4)
+
+    with h/2 = 0.5 * h and h/6 = h / 6.0 computed once, 2 a as 2.0 * a, and the
+    quaternion advanced from the same stage values by :func:`_quaternion_rk4`,
+    then renormalised. Returns (omega, orientation). With a PrincipalInertia
+    the result is bit for bit :func:`rk4_step_attitude`'s.
+    """
+    rhs = _model_rhs(model)
+    wx, wy, wz = omega
+    tx, ty, tz = torque
+    half = 0.5 * h
+    a1x, a1y, a1z = rhs(wx, wy, wz, tx, ty, tz, model)
+    w2 = (wx + half * a1x, wy + half * a1y, wz + half * a1z)
+    a2x, a2y, a2z = rhs(*w2, tx, ty, tz, model)
+    w3 = (wx + half * a2x, wy + half * a2y, wz + half * a2z)
+    a3x, a3y, a3z = rhs(*w3, tx, ty, tz, model)
+    w4 = (wx + h * a3x, wy + h * a3y, wz + h * a3z)
+    a4x, a4y, a4z = rhs(*w4, tx, ty, tz, model)
+    sixth = h / 6.0
+    new_omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+                 wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+                 wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    q = _quaternion_rk4(orientation, omega, w2, w3, w4, h)
+    return new_omega, normalize_quaternion(q)
+
+
+def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturbance,
+                    time_constant, h):
+    """
+    Advance omega, the attitude and the lagged actuator torque by one RK4 step of h s.
+
+    The extended state is (omega, tau_a): omega' = f(omega, tau_a + tau_d) by the
+    model's Euler equations (:func:`_tensor_rhs` or :func:`_principal_rhs`) and
+    tau_a' = (tau_sat - tau_a) / T, with command = tau_sat (N m, already saturated)
+    and disturbance = tau_d (N m, not lagged) held over the step, T =
+    time_constant > 0 in s. One RK4 step of the whole state, so it stays fourth
+    order. Per axis, in this order (u = tau_a, s = tau_sat, d = tau_d)::
+
+        g1 = (s - u) / T;              a1 = f(w, u + d)
+        u2 = u + (h/2) g1;             w2 = w + (h/2) a1
+        g2 = (s - u2) / T;             a2 = f(w2, u2 + d)
+        u3 = u + (h/2) g2;             w3 = w + (h/2) a2
+        g3 = (s - u3) / T;             a3 = f(w3, u3 + d)
+        u4 = u + h g3;                 w4 = w + h a3
+        g4 = (s - u4) / T;             a4 = f(w4, u4 + d)
+        w' = w + (h/6) (((a1 + 2 a2) + 2 a3) + a4)
+        u' = u + (h/6) (((g1 + 2 g2) + 2 g3) + g4)
+
+    (a division by T, never a multiplication by 1/T; h/2 = 0.5 * h and h/6 =
+    h / 6.0 once; 2 x as 2.0 * x.) The quaternion follows from w, w2, w3, w4 by
+    :func:`_quaternion_rk4` and is renormalised. Returns (omega, orientation,
+    actuator_torque).
+    """
+    rhs = _model_rhs(model)
+    wx, wy, wz = omega
+    ux, uy, uz = actuator_torque
+    sx, sy, sz = command
+    dx, dy, dz = disturbance
+    T = time_constant
+    half = 0.5 * h
+    g1x, g1y, g1z = (sx - ux) / T, (sy - uy) / T, (sz - uz) / T
+    a1x, a1y, a1z = rhs(wx, wy, wz, ux + dx, uy + dy, uz + dz, model)
+    u2x, u2y, u2z = ux + half * g1x, uy + half * g1y, uz + half * g1z
+    w2 = (wx + half * a1x, wy + half * a1y, wz + half * a1z)
+    g2x, g2y, g2z = (sx - u2x) / T, (sy - u2y) / T, (sz - u2z) / T
+    a2x, a2y, a2z = rhs(*w2, u2x + dx, u2y + dy, u2z + dz, model)
+    u3x, u3y, u3z = ux + half * g2x, uy + half * g2y, uz + half * g2z
+    w3 = (wx + half * a2x, wy + half * a2y, wz + half * a2z)
+    g3x, g3y, g3z = (sx - u3x) / T, (sy - u3y) / T, (sz - u3z) / T
+    a3x, a3y, a3z = rhs(*w3, u3x + dx, u3y + dy, u3z + dz, model)
+    u4x, u4y, u4z = ux + h * g3x, uy + h * g3y, uz + h * g3z
+    w4 = (wx + h * a3x, wy + h * a3y, wz + h * a3z)
+    g4x, g4y, g4z = (sx - u4x) / T, (sy - u4y) / T, (sz - u4z) / T
+    a4x, a4y, a4z = rhs(*w4, u4x + dx, u4y + dy, u4z + dz, model)
+    sixth = h / 6.0
+    new_omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+                 wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+                 wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    new_torque = (ux + sixth * (g1x + 2.0 * g2x + 2.0 * g3x + g4x),
+                  uy + sixth * (g1y + 2.0 * g2y + 2.0 * g3y + g4y),
+                  uz + sixth * (g1z + 2.0 * g2z + 2.0 * g3z + g4z))
+    q = _quaternion_rk4(orientation, omega, w2, w3, w4, h)
+    return new_omega, normalize_quaternion(q), new_torque
+
+
+def angular_acceleration_model(omega, model, torque):
+    """Return d(omega)/dt in rad/s^2 for one body under the model's Euler equations."""
+    return _model_rhs(model)(*omega, *torque, model)
+
+
+def angular_momentum_tensor(omega, tensor):
+    """
+    Return the body-frame angular momentum J omega in N m s for a full tensor.
+
+    tensor: an :class:`InertiaTensor`; the rows as in :func:`_tensor_rhs`.
+    """
+    wx, wy, wz = omega
+    t = tensor
+    return (t.jxx * wx + t.jxy * wy + t.jxz * wz,
+            t.jxy * wx + t.jyy * wy + t.jyz * wz,
+            t.jxz * wx + t.jyz * wy + t.jzz * wz)
+
+
+def kinetic_energy_tensor(omega, tensor):
+    """Return the kinetic energy 0.5 omega . (J omega) in J for a full tensor."""
+    wx, wy, wz = omega
+    hx, hy, hz = angular_momentum_tensor(omega, tensor)
+    return 0.5 * (wx * hx + wy * hy + wz * hz)
 
 
 def _is_batch(*values):

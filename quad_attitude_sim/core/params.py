@@ -7,8 +7,11 @@ imports rclpy.
 """
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 import math
-from numbers import Real
+from numbers import Integral, Real
+
+from . import dynamics
 
 __all__ = ['PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams', 'validate']
 
@@ -94,6 +97,37 @@ PARAMETERS = (
         'frame_id', 'base_link',
         'Body frame id stamped on published messages; incoming messages must carry it or '
         'an empty frame_id. Non-empty.'),
+    # Plant and sensor fidelity: each is off at its default, which keeps the ideal plant.
+    ParameterSpec(
+        'inertia_products', [0.0, 0.0, 0.0],
+        'Off-diagonal elements [J_xy, J_xz, J_yz] of the body-frame inertia tensor in kg m^2 '
+        '(the diagonal is inertia). Each finite; the tensor must be positive definite and its '
+        'principal moments must satisfy the triangle inequality. [0, 0, 0]: principal axes.'),
+    ParameterSpec(
+        'actuator_time_constant', 0.0,
+        'Time constant T in s of the first-order lag of the applied control torque, '
+        "tau_a' = (tau_sat - tau_a) / T; the disturbance is not lagged. 0.0: the saturated "
+        'command acts at once. Finite, and 0.0 or >= step_size / 2.',
+        bounds=(0.0, 1.0e3)),
+    ParameterSpec(
+        'gyro_noise_density', 0.0,
+        'White noise density N of the gyro on imu.angular_velocity in rad/s/sqrt(Hz): '
+        'standard deviation N / sqrt(dt) per sample, dt the publish period. Finite and >= 0.',
+        bounds=(0.0, 1.0)),
+    ParameterSpec(
+        'gyro_bias_random_walk', 0.0,
+        'Gyro bias random walk B in rad/s^2/sqrt(Hz) (rad/s/sqrt(s)): the bias moves by '
+        'B sqrt(dt) times a standard normal per sample. Finite and >= 0.',
+        bounds=(0.0, 1.0)),
+    ParameterSpec(
+        'gyro_bias', [0.0, 0.0, 0.0],
+        'Gyro bias in rad/s at start and after reset, added to imu.angular_velocity. '
+        'Each finite.'),
+    ParameterSpec(
+        'noise_seed', 0,
+        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset. '
+        'Integer >= 0.',
+        bounds=(0, 2**63 - 1)),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -143,11 +177,49 @@ class SimParams:
     lockstep: bool
     publish_decimation: int
     frame_id: str
+    inertia_products: tuple
+    actuator_time_constant: float
+    gyro_noise_density: float
+    gyro_bias_random_walk: float
+    gyro_bias: tuple
+    noise_seed: int
 
     @property
     def step_ns(self):
         """Return the step in integer nanoseconds, the unit of simulated time."""
         return round(self.step_size * 1e9)
+
+    @cached_property
+    def inertia_model(self):
+        """
+        Return the plant's inertia: None for principal axes (the ideal plant's own path).
+
+        With a non-zero product of inertia it is the factorised
+        :class:`~.dynamics.InertiaTensor`, made once per parameter set.
+        """
+        if not any(self.inertia_products):
+            return None
+        return dynamics.InertiaTensor.of(self.inertia, self.inertia_products)
+
+    def models(self):
+        """Return which fidelity models are on, by name, as short texts with units."""
+        products = self.inertia_products
+        lag = self.actuator_time_constant
+        return {
+            'inertia': (f'full tensor, products {list(products)} kg m^2' if any(products)
+                        else 'principal axes'),
+            'actuator lag': f'T = {lag:g} s' if lag > 0.0 else 'off',
+            'gyro noise': (f'N = {self.gyro_noise_density:g} rad/s/sqrt(Hz), '
+                           f'B = {self.gyro_bias_random_walk:g} rad/s^2/sqrt(Hz), '
+                           f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
+                           if self.gyro_active else 'off'),
+        }
+
+    @property
+    def gyro_active(self):
+        """Return True when imu.angular_velocity differs from the truth (noise or bias)."""
+        return (self.gyro_noise_density > 0.0 or self.gyro_bias_random_walk > 0.0
+                or any(self.gyro_bias))
 
     def as_dict(self):
         """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
@@ -212,6 +284,17 @@ def _check_frame_id(value):
     return value
 
 
+def _check_seed(value):
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+        raise ParameterError('noise_seed', value, 'must be an integer >= 0')
+    return int(value)
+
+
+def _non_negative(name, unit):
+    return lambda v: _scalar(name, v, 'finite and >= 0',
+                             lambda x: math.isfinite(x) and x >= 0, unit)
+
+
 _CHECKS = {
     'inertia': _check_inertia,
     'max_torque': lambda v: _vector3(
@@ -232,7 +315,50 @@ _CHECKS = {
     'lockstep': _check_bool('lockstep'),
     'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
+    'inertia_products': lambda v: _vector3(
+        'inertia_products', v, 'finite', math.isfinite, 'kg m^2'),
+    'actuator_time_constant': _non_negative('actuator_time_constant', 's'),
+    'gyro_noise_density': _non_negative('gyro_noise_density', 'rad/s/sqrt(Hz)'),
+    'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
+    'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
+    'noise_seed': _check_seed,
 }
+
+
+def _check_inertia_tensor(p):
+    """Check the tensor of inertia and inertia_products: positive definite, a rigid body."""
+    try:
+        tensor = p.inertia_model
+    except ValueError:
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the inertia tensor is not positive '
+            'definite (kg m^2)') from None
+    if tensor is None:
+        return
+    # numpy's symmetric eigensolver, once per parameter set; never in the step.
+    import numpy as np
+    moments = sorted(float(v) for v in np.linalg.eigvalsh(np.array(tensor.matrix())))
+    small, middle, large = moments
+    if small + middle < large * (1.0 - _TRIANGLE_SLACK):
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the principal moments {moments} kg m^2 violate '
+            f'the triangle inequality of a rigid body ({small!r} + {middle!r} < {large!r})')
+
+
+def _check_time_constant(p):
+    """RK4 on the lag is stable and monotone for step_size / T <= 2 (its limit is 2.785)."""
+    lag, h = p.actuator_time_constant, p.step_size
+    if lag != 0.0 and lag < 0.5 * h:
+        raise ParameterError(
+            'actuator_time_constant', lag,
+            f'must be 0.0 or >= step_size / 2 = {0.5 * h!r} s (RK4 on the lag is stable and '
+            'monotone only up to step_size / T = 2; a lag shorter than half a step is 0.0)')
+
+
+# Rules between parameters, checked after every value passed its own rule.
+_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant)
 
 
 def validate(values):
@@ -249,7 +375,10 @@ def validate(values):
     checked = {}
     for spec in PARAMETERS:
         checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
-    return SimParams(**checked)
+    result = SimParams(**checked)
+    for check in _CROSS_CHECKS:
+        check(result)
+    return result
 
 
 def defaults():

@@ -7,12 +7,20 @@ nanoseconds). Each :meth:`Simulator.step` advances exactly one zero-order-hold
 RK4 step and returns one :class:`StepResult`, from which every published topic
 of that step is made. The same parameters and the same calls give the same
 bits.
+
+The plant is the ideal one of the study unless a fidelity parameter turns a
+model on (see :meth:`~.params.SimParams.models`): a full inertia tensor
+(:func:`.dynamics.rk4_step_model`), a first-order actuator lag whose torque
+tau_a is part of the integrated state (:func:`.dynamics.rk4_step_lagged`), and
+a gyro (:class:`.sensors.Gyro`) whose reading is ``measured_angular_velocity``;
+``angular_velocity`` is always the truth. The ideal plant keeps its own path,
+so its bits do not change.
 """
 
 import math
 from typing import NamedTuple, Optional
 
-from . import dynamics
+from . import dynamics, sensors
 
 __all__ = ['Simulator', 'StepResult']
 
@@ -26,7 +34,8 @@ class StepResult(NamedTuple):
     time_ns: int                # simulated time at the end of the step, ns
     angular_velocity: tuple     # rad/s, after the rate clamp
     orientation: tuple          # unit quaternion [x, y, z, w], body relative to world
-    applied_torque: tuple       # N m, the saturated control torque used over the step
+    applied_torque: tuple       # N m, the control torque: saturated command, or tau_a
+    #                             after the step when actuator_time_constant > 0
     disturbance_torque: tuple   # N m, the external torque used over the step
     angular_acceleration: tuple  # rad/s^2 at the new state with the step's torques
     kinetic_energy: float       # J
@@ -36,13 +45,19 @@ class StepResult(NamedTuple):
     diverged: bool              # the state is held at its last finite value
     energy_drift: Optional[float]    # relative, over the current torque-free stretch
     momentum_drift: Optional[float]  # relative |J omega| drift, same stretch
+    # The gyro's latest sample (rad/s), taken on published steps (every
+    # publish_decimation-th); the truth itself while the gyro model is off.
+    measured_angular_velocity: tuple = ZERO
+    gyro_variance: float = 0.0  # (rad/s)^2, white-noise variance N^2 / dt of that sample
 
 
 def _finite(values):
     return all(math.isfinite(v) for v in values)
 
 
-def _momentum(omega, inertia):
+def _momentum(omega, inertia, tensor=None):
+    if tensor is not None:
+        return math.hypot(*dynamics.angular_momentum_tensor(omega, tensor))
     return math.hypot(*dynamics.angular_momentum(omega, inertia))
 
 
@@ -55,7 +70,33 @@ class Simulator:
 
     def __init__(self, params):
         self._params = params
+        self._gyro = sensors.Gyro()
+        self._gyro_on = False
+        self.time_ns = self.step_count = self._last_sample_ns = 0
+        self._configure()
         self.reset()
+
+    def _configure(self):
+        """Choose the plant's step for the current parameters; make the gyro follow them."""
+        p = self._params
+        tensor = p.inertia_model
+        self._tensor = tensor
+        # None: the ideal plant, today's path. Otherwise the model of the inertia that the
+        # fidelity steps take (the tensor's factor was made once, when p was validated).
+        self._model = None
+        if tensor is not None or p.actuator_time_constant > 0.0:
+            self._model = tensor if tensor is not None else dynamics.PrincipalInertia.of(
+                p.inertia)
+        gyro = self._gyro
+        gyro.noise_density = p.gyro_noise_density
+        gyro.bias_random_walk = p.gyro_bias_random_walk
+        # Seed and initial bias are initial conditions: they act at the next reset.
+        gyro.seed, gyro.initial_bias = p.noise_seed, p.gyro_bias
+        was_on, self._gyro_on = self._gyro_on, gyro.active
+        if self._gyro_on and not was_on:
+            # Switched on at runtime: the first interval starts at the last published step.
+            self._last_sample_ns = self.time_ns - (
+                self.step_count % p.publish_decimation) * p.step_ns
 
     @property
     def params(self):
@@ -67,6 +108,7 @@ class Simulator:
         # Takes effect at the next step; the state is untouched. New inertia changes the
         # invariants, so a torque-free stretch restarts its reference.
         self._params = params
+        self._configure()
         self._invariant_reference = None
 
     def reset(self):
@@ -77,6 +119,13 @@ class Simulator:
         self.command = ZERO
         self.command_time_ns = None
         self.disturbance = ZERO
+        # The lagged control torque tau_a (N m), a state when actuator_time_constant > 0.
+        self.actuator_torque = ZERO
+        self._gyro.reset()
+        self._gyro_on = self._gyro.active
+        self._measured = self.angular_velocity
+        self._gyro_variance = 0.0
+        self._last_sample_ns = 0
         self.step_count = 0
         self.time_ns = 0
         self.diverged = False
@@ -85,8 +134,28 @@ class Simulator:
         # The latest drift seen in a torque-free stretch: (energy, momentum), relative.
         self.last_drift = None
         # Outputs of the last finite step, held while diverged: (acceleration, energy).
-        self._held = (dynamics.angular_acceleration(self.angular_velocity, p.inertia, ZERO),
-                      dynamics.kinetic_energy(self.angular_velocity, p.inertia))
+        self._held = (self._acceleration(self.angular_velocity, ZERO),
+                      self._energy(self.angular_velocity))
+
+    def _acceleration(self, omega, torque):
+        if self._model is None:
+            return dynamics.angular_acceleration(omega, self._params.inertia, torque)
+        return dynamics.angular_acceleration_model(omega, self._model, torque)
+
+    def _energy(self, omega):
+        if self._tensor is None:
+            return dynamics.kinetic_energy(omega, self._params.inertia)
+        return dynamics.kinetic_energy_tensor(omega, self._tensor)
+
+    @property
+    def measured_angular_velocity(self):
+        """Return the gyro's latest reading in rad/s (the truth while the gyro is off)."""
+        return self._measured
+
+    @property
+    def gyro_bias(self):
+        """Return the gyro's current bias in rad/s."""
+        return self._gyro.bias
 
     def command_torque(self, torque):
         """Hold a control torque command (N m, unsaturated) from the current simulated time."""
@@ -124,6 +193,8 @@ class Simulator:
         self.time_ns += step_ns
 
         before = self.angular_velocity
+        if self._model is not None:
+            return self._step_model(p, applied, expired, before)
         if not self.diverged:
             free, orientation = dynamics.rk4_step_attitude(
                 before, self.orientation, p.inertia, total, step_ns / 1e9)
@@ -144,8 +215,67 @@ class Simulator:
         drift = self._track_invariants(before, omega, energy, total == ZERO and not clamped)
         return self._result(applied, expired, applied != self.command, clamped, drift)
 
+    def _step_model(self, p, applied, expired, before):
+        """Take the step of a non-ideal plant: a full inertia tensor, an actuator lag, or both."""
+        lag = p.actuator_time_constant
+        actuator = self.actuator_torque
+        disturbance = self.disturbance
+        h = p.step_ns / 1e9
+        if not self.diverged:
+            if lag > 0.0:
+                free, orientation, actuator = dynamics.rk4_step_lagged(
+                    before, self.orientation, actuator, self._model, applied, disturbance,
+                    lag, h)
+                # Torque-free only if tau_a was zero and stays zero over the whole step.
+                torque_free = (self.actuator_torque == ZERO and applied == ZERO
+                               and disturbance == ZERO)
+            else:
+                total = (applied[0] + disturbance[0], applied[1] + disturbance[1],
+                         applied[2] + disturbance[2])
+                free, orientation = dynamics.rk4_step_model(
+                    before, self.orientation, self._model, total, h)
+                actuator = applied
+                torque_free = total == ZERO
+            omega = dynamics.clamp(free, p.max_angular_velocity)
+            acceleration = self._acceleration(omega, (
+                actuator[0] + disturbance[0], actuator[1] + disturbance[1],
+                actuator[2] + disturbance[2]))
+            energy = self._energy(omega)
+            if _finite(omega + orientation + actuator + acceleration + (energy,)):
+                self.angular_velocity, self.orientation = omega, orientation
+                self.actuator_torque = actuator
+                self._held = (acceleration, energy)
+            else:
+                self.diverged = True
+        if self.diverged:
+            return self._result(self._applied(applied), expired,
+                                saturated=applied != self.command, clamped=False,
+                                drift=(None, None))
+        clamped = omega != free
+        drift = self._track_invariants(before, omega, energy, torque_free and not clamped)
+        return self._result(self._applied(applied), expired, applied != self.command, clamped,
+                            drift)
+
+    def _applied(self, saturated):
+        # The control torque acting at the end of the step: tau_a when lagged.
+        return self.actuator_torque if self._params.actuator_time_constant > 0.0 else saturated
+
+    def _sample_gyro(self):
+        """Take a gyro sample on published steps (every publish_decimation-th)."""
+        if self.step_count % self._params.publish_decimation:
+            return
+        dt = (self.time_ns - self._last_sample_ns) / 1e9
+        self._last_sample_ns = self.time_ns
+        self._measured = self._gyro.measure(self.angular_velocity, dt)
+        self._gyro_variance = self._gyro.variance(dt)
+
     def _result(self, applied, expired, saturated, clamped, drift):
         acceleration, energy = self._held
+        if self._gyro_on:
+            self._sample_gyro()
+        else:
+            # Gyro off: the reading is the truth, at no cost.
+            self._measured = self.angular_velocity
         return StepResult(
             step=self.step_count,
             time_ns=self.time_ns,
@@ -161,6 +291,8 @@ class Simulator:
             diverged=self.diverged,
             energy_drift=drift[0],
             momentum_drift=drift[1],
+            measured_angular_velocity=self._measured,
+            gyro_variance=self._gyro_variance,
         )
 
     def _track_invariants(self, before, after, energy_after, torque_free):
@@ -168,11 +300,10 @@ class Simulator:
         if not torque_free:
             self._invariant_reference = None
             return (None, None)
-        inertia = self._params.inertia
+        inertia, tensor = self._params.inertia, self._tensor
         if self._invariant_reference is None:
-            self._invariant_reference = (dynamics.kinetic_energy(before, inertia),
-                                         _momentum(before, inertia))
+            self._invariant_reference = (self._energy(before), _momentum(before, inertia, tensor))
         energy0, momentum0 = self._invariant_reference
         self.last_drift = (_relative(energy_after, energy0),
-                           _relative(_momentum(after, inertia), momentum0))
+                           _relative(_momentum(after, inertia, tensor), momentum0))
         return self.last_drift

@@ -1,0 +1,93 @@
+"""
+The gyro model behind ``imu.angular_velocity``: white noise and a bias random walk.
+
+Free of ROS. Units: rates in rad/s, the white-noise density N in rad/s/sqrt(Hz),
+the bias random walk B in rad/s^2/sqrt(Hz) (the same as rad/s/sqrt(s)), sample
+intervals dt in s.
+
+Each sample of interval dt (the time since the previous sample), per axis, in
+this order::
+
+    bias     = bias + B sqrt(dt) n_b           # the random walk moves first
+    measured = (omega + bias) + (N / sqrt(dt)) n_w
+
+with n_b, n_w independent standard normals. This is the discretisation of the
+Gazebo IMU plugins (RotorS, PX4 SITL: sigma_g_d = N / sqrt(dt), and a bias of
+infinite correlation time, whose step is B sqrt(dt)), bias first as there. The
+white noise's variance N^2 / dt is what ``angular_velocity_covariance``
+carries (REP 145).
+
+The normals come from one numpy Generator seeded with ``seed``, six per sample
+(n_w x, y, z, then n_b x, y, z), drawn in blocks so that a sample costs no numpy
+call; the stream is the same whichever of N and B are on, so turning one on
+never changes the other's draws. :meth:`Gyro.reset` re-seeds the stream and
+restores the initial bias, so a seeded run repeats bit for bit.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ['Gyro']
+
+# Samples per block of normals drawn at once (6 normals each).
+_BLOCK = 1024
+
+
+class Gyro:
+    """A rate gyro: truth + bias (a random walk) + white noise, one sample per call."""
+
+    def __init__(self, noise_density=0.0, bias_random_walk=0.0, initial_bias=(0.0, 0.0, 0.0),
+                 seed=0):
+        self.noise_density = float(noise_density)
+        self.bias_random_walk = float(bias_random_walk)
+        self.initial_bias = tuple(float(b) for b in initial_bias)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self):
+        """Restart the random stream from the seed and the bias from its initial value."""
+        self._rng = np.random.default_rng(self.seed)
+        self._normals = iter(())
+        self.bias = self.initial_bias
+        self.samples = 0
+
+    @property
+    def active(self):
+        """Return True when a measurement can differ from the truth."""
+        return (self.noise_density > 0.0 or self.bias_random_walk > 0.0
+                or self.bias != (0.0, 0.0, 0.0))
+
+    def variance(self, dt):
+        """Return the white noise's variance N^2 / dt in (rad/s)^2 for samples dt s apart."""
+        return self.noise_density * self.noise_density / dt
+
+    def _draw(self):
+        # Six standard normals, taken from a block drawn in one numpy call.
+        row = next(self._normals, None)
+        if row is None:
+            self._normals = iter(self._rng.standard_normal((_BLOCK, 6)).tolist())
+            row = next(self._normals)
+        return row
+
+    def measure(self, omega, dt):
+        """
+        Return the measured rate (rad/s, 3 floats) of true rate omega, dt s after the last.
+
+        The bias walks first, then white noise is added (see the module docstring).
+        With N = B = 0 and a zero bias no normals are drawn and omega comes back as is.
+        """
+        if not self.active:
+            return tuple(omega)
+        wx, wy, wz, bx, by, bz = self._draw()
+        self.samples += 1
+        root = math.sqrt(dt)
+        walk = self.bias_random_walk * root
+        b = self.bias
+        if walk > 0.0:
+            b = (b[0] + walk * bx, b[1] + walk * by, b[2] + walk * bz)
+            self.bias = b
+        white = self.noise_density / root
+        return (omega[0] + b[0] + white * wx,
+                omega[1] + b[1] + white * wy,
+                omega[2] + b[2] + white * wz)
