@@ -162,3 +162,78 @@ def test_describe_states_values_and_units():
     assert make(profile='gust').describe() == 'gust [0, 0.1, 0] N m on 0.5 <= t < 0.6 s'
     assert make(profile='step', torque=[0.1, 0, 0], time=2).describe() == (
         'step to [0.1, 0, 0] N m at t = 2 s')
+
+
+def turbulence(**values):
+    return make(profile='turbulence', **values)
+
+
+def autocorrelation(x, lag):
+    d = x - x.mean()
+    return float(np.dot(d[:-lag], d[lag:]) / np.dot(d, d))
+
+
+@pytest.mark.parametrize('sample_time', [0.005, 0.025])
+def test_turbulence_has_its_stationary_sigma_and_correlation_at_any_sample_time(sample_time):
+    # The exact discretisation gives every sample the law N(0, sigma^2) and correlation
+    # exp(-lag / tau_c) at every lag, whatever sample_time is. Over a record of length L the
+    # sample standard deviation of an OU process spreads by sqrt(tau_c / (2 L)) (relative,
+    # one sigma) and the lag-k autocorrelation by Bartlett's formula for an AR(1) process,
+    # at most 0.0055 here (tau_c = 0.2 s, k = 40 samples of 0.005 s). L = 4000 s = 20,000
+    # tau_c makes 5 % at least 10 and 0.05 at least 9 standard deviations: a correct
+    # process fails with probability below 1e-15.
+    sigma, tau_c = (0.01, 0.02, 0.005), (0.05, 0.1, 0.2)
+    p = turbulence(sigma=list(sigma), correlation_time=list(tau_c), sample_time=sample_time,
+                   seed=12)
+    n = round(4000.0 / sample_time)
+    x = p.sample(np.arange(n) * sample_time)
+    for axis in range(3):
+        assert x[:, axis].std() == pytest.approx(sigma[axis], rel=0.05)
+        lag = round(tau_c[axis] / sample_time)
+        assert abs(autocorrelation(x[:, axis], lag) - math.exp(-1.0)) <= 0.05
+
+
+def test_turbulence_is_a_function_of_time_reproducible_by_seed():
+    times = np.linspace(0.0, 200.0, 4001)
+    a = turbulence(seed=1).sample(times)
+    assert np.array_equal(turbulence(seed=1).sample(times), a)
+    assert np.all(turbulence(seed=2).sample(times) != a)
+    # Asked backwards, or twice, or at the stage times in between: the same path.
+    p = turbulence(seed=1)
+    assert np.array_equal(p.sample(times[::-1])[::-1], a)
+    assert np.array_equal(p.sample(times), a)
+    # Held over each sample_time: k * 0.01 s computed with rounding still lands on sample k.
+    assert p(0.01 * 3) == p(0.035) == p(0.0399999) != p(0.04)
+    assert p(-1.0) == p(0.0)
+
+
+def test_turbulence_drives_a_batch_as_it_drives_single_bodies():
+    p = turbulence(sigma=[0.02, 0.02, 0.02], seed=4)
+    omega0 = np.array([[0.0, 0.0, 0.5], [1.0, -2.0, 0.5]])
+    _, batch = dynamics.simulate(omega0, J, p, 0.01, 300)
+    for i, w0 in enumerate(omega0):
+        _, single = dynamics.simulate(w0, J, p, 0.01, 300)
+        assert np.array_equal(batch[:, i], single)
+
+
+@pytest.mark.parametrize('values, name, words', [
+    ({'sigma': [-0.1, 0.0, 0.0]}, 'sigma', ['>= 0', 'N m']),
+    ({'correlation_time': [0.0, 1.0, 1.0]}, 'correlation_time', ['> 0', '(s)']),
+    ({'sample_time': 0.0}, 'sample_time', ['> 0']),
+    ({'sample_time': math.inf}, 'sample_time', ['finite']),
+    ({'seed': -1}, 'seed', ['integer >= 0']),
+    ({'seed': 1.5}, 'seed', ['integer >= 0']),
+    ({'seed': True}, 'seed', ['integer >= 0']),
+])
+def test_bad_turbulence_values_name_key_value_and_rule(values, name, words):
+    with pytest.raises(ParameterError) as raised:
+        profiles.from_dict({'profile': 'turbulence', **values}, prefix='disturbance.')
+    assert raised.value.name == 'disturbance.' + name
+    assert all(w in str(raised.value) for w in words), str(raised.value)
+
+
+def test_turbulence_round_trips_and_describes_itself():
+    p = turbulence(sigma=[0.01, 0.02, 0.03], seed=5)
+    assert profiles.from_dict(p.as_dict()) == p
+    assert p.describe() == ('turbulence sigma = [0.01, 0.02, 0.03] N m, correlation time '
+                            '0.2 s, sampled every 0.01 s, seed 5')

@@ -29,6 +29,19 @@ Kinds (keys and defaults in :data:`KINDS`):
 * ``gust``: ``torque`` on the window start <= t < end, zero outside; the
   defaults are the study's gust, [0, 0.1, 0] N m from 0.5 s to 0.6 s.
 
+* ``turbulence``: a first-order Gauss-Markov (Ornstein-Uhlenbeck) torque per
+  axis, x' = -x / tau_c + sigma sqrt(2 / tau_c) w(t): stationary standard
+  deviation ``sigma`` (N m), ``correlation_time`` tau_c (s), autocorrelation
+  exp(-|lag| / tau_c). It is sampled every ``sample_time`` s with the exact
+  discretisation x_{k+1} = phi x_k + sigma sqrt(1 - phi^2) n_k, phi =
+  exp(-sample_time / tau_c), n_k standard normals from a numpy Generator seeded
+  with ``seed``, and x_0 drawn from the stationary law; the torque at t is
+  x_k for k = floor(t / sample_time) (held in between). The exact recursion
+  keeps sigma and the autocorrelation at every sample time chosen, with no
+  discretisation error. A profile is a function of t alone (the same t gives
+  the same torque, whatever was asked before), so RK4 stage times, a batch and
+  a scenario node at any rate all see one realisation per seed.
+
 Why the gust's window is half-open although the study writes 0.5 <= t <= 0.6:
 RK4 samples the torque at stage times, and the step that ends at t = end and
 the step that starts there both sample that instant. On a step grid through
@@ -42,7 +55,7 @@ the same convention (torque from ``time`` on, t >= time).
 
 from dataclasses import dataclass
 import math
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -71,7 +84,13 @@ def _non_negative(v):
     return math.isfinite(v) and v >= 0.0
 
 
-_RULES = {'finite': _finite, 'finite and >= 0': _non_negative}
+def _positive(v):
+    return math.isfinite(v) and v > 0.0
+
+
+_RULES = {'finite': _finite, 'finite and >= 0': _non_negative, 'finite and > 0': _positive}
+# Values that are integers, not floats (a seed).
+_INTEGER = 'an integer >= 0'
 
 KINDS = {
     'zero': {},
@@ -92,6 +111,12 @@ KINDS = {
         'start': Key(0.5, 's', 'finite', False),
         'end': Key(0.6, 's', 'finite', False),
     },
+    'turbulence': {
+        'sigma': Key([0.01, 0.01, 0.01], 'N m', 'finite and >= 0', True),
+        'correlation_time': Key([0.2, 0.2, 0.2], 's', 'finite and > 0', True),
+        'sample_time': Key(0.01, 's', 'finite and > 0', False),
+        'seed': Key(0, '', _INTEGER, False),
+    },
 }
 
 
@@ -101,6 +126,10 @@ def _is_number(value):
 
 def _check(name, key, value):
     """Return value as a float or a tuple of 3 floats, or raise naming the rule."""
+    if key.rule == _INTEGER:
+        if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+            raise ParameterError(name, value, f'must be {_INTEGER}')
+        return int(value)
     check = _RULES[key.rule]
     if key.vector:
         if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
@@ -143,8 +172,11 @@ class Profile:
             self._at = self._sinusoid
         elif kind == 'step':
             self._at = self._step
-        else:
+        elif kind == 'gust':
             self._at = self._gust
+        else:
+            self._at = _GaussMarkov(v['sigma'], v['correlation_time'], v['sample_time'],
+                                    v['seed']).at
 
     def _zero(self, t):
         return ZERO
@@ -193,6 +225,10 @@ class Profile:
         if self.kind == 'gust':
             return (f'gust {describe_vector(v["torque"])} N m on '
                     f'{v["start"]:g} <= t < {v["end"]:g} s')
+        if self.kind == 'turbulence':
+            return (f'turbulence sigma = {_same_or_list(v["sigma"])} N m, correlation time '
+                    f'{_same_or_list(v["correlation_time"])} s, sampled every '
+                    f'{v["sample_time"]:g} s, seed {v["seed"]}')
         return (f'sinusoid A = {_same_or_list(v["amplitude"])} N m, '
                 f'f = {_same_or_list(v["frequency"])} Hz, '
                 f'phases {", ".join(_phase(p) for p in v["phase"])}')
@@ -202,6 +238,56 @@ class Profile:
 
     def __repr__(self):
         return f'Profile({self.as_dict()!r})'
+
+
+class _GaussMarkov:
+    """
+    An Ornstein-Uhlenbeck path per axis on the grid k * sample_time, as a function of t.
+
+    The path is made in chunks of _CHUNK samples, in order, from one seeded
+    Generator; only the current chunk is kept. A time before the current chunk
+    starts the path again from the seed, so the value at t never depends on the
+    order of the calls.
+    """
+
+    _CHUNK = 4096
+    # Slack so that t = k * sample_time computed in floating point (a hair below the
+    # grid point) still counts as sample k.
+    _SLACK = 1e-6
+
+    def __init__(self, sigma, correlation_time, sample_time, seed):
+        self._sigma = sigma
+        self._dt = sample_time
+        self._seed = seed
+        self._phi = tuple(math.exp(-sample_time / tc) for tc in correlation_time)
+        # sigma sqrt(1 - phi^2), with expm1 so a short sample_time keeps its digits.
+        self._kick = tuple(s * math.sqrt(-math.expm1(-2.0 * sample_time / tc))
+                           for s, tc in zip(sigma, correlation_time))
+        self._restart()
+
+    def _restart(self):
+        self._rng = np.random.default_rng(self._seed)
+        n = self._rng.standard_normal(3)
+        self._first = 0
+        self._values = [tuple(float(s * z) for s, z in zip(self._sigma, n))]
+
+    def _extend(self):
+        (px, py, pz), (kx, ky, kz) = self._phi, self._kick
+        x, y, z = self._values[-1]
+        values = [(x, y, z)]
+        for nx, ny, nz in self._rng.standard_normal((self._CHUNK, 3)).tolist():
+            x, y, z = px * x + kx * nx, py * y + ky * ny, pz * z + kz * nz
+            values.append((x, y, z))
+        self._first += len(self._values) - 1
+        self._values = values
+
+    def at(self, t):
+        k = max(0, math.floor(t / self._dt + self._SLACK))
+        if k < self._first:
+            self._restart()
+        while k >= self._first + len(self._values):
+            self._extend()
+        return self._values[k - self._first]
 
 
 def describe_vector(vector):
