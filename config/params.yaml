@@ -13,3 +13,10 @@ attitude_sim:
     lockstep: false                           # one step per torque_cmd, no timer (read-only)
     publish_decimation: 1                     # publish every n-th step
     frame_id: base_link                       # body frame of all messages
+    # Plant and sensor fidelity, all off: the study's ideal plant (README "Fidelity").
+    inertia_products: [0.0, 0.0, 0.0]         # kg m^2, [J_xy, J_xz, J_yz] of the tensor
+    actuator_time_constant: 0.0               # s, first-order torque lag; 0.0 = none
+    gyro_noise_density: 0.0                   # rad/s/sqrt(Hz), white noise on imu
+    gyro_bias_random_walk: 0.0                # rad/s^2/sqrt(Hz), bias random walk on imu
+    gyro_bias: [0.0, 0.0, 0.0]                # rad/s, gyro bias at start and after reset
+    noise_seed: 0                             # seed of the gyro noise stream

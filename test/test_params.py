@@ -97,3 +97,89 @@ def test_with_changes_validates_and_never_modifies_the_original():
     with pytest.raises(ParameterError):
         p.with_changes(max_torque=[0.05, 0.05, 0.05], inertia=[1.0, 1.0, 3.0])
     assert p == params.defaults()
+
+
+def test_fidelity_defaults_keep_the_ideal_plant():
+    p = params.defaults()
+    assert p.inertia_products == (0.0, 0.0, 0.0) and p.inertia_model is None
+    assert p.actuator_time_constant == 0.0
+    assert (p.gyro_noise_density, p.gyro_bias_random_walk, p.gyro_bias, p.noise_seed) == (
+        0.0, 0.0, (0.0, 0.0, 0.0), 0)
+    assert not p.gyro_active
+    assert p.models() == {'inertia': 'principal axes', 'actuator lag': 'off',
+                          'gyro noise': 'off'}
+
+
+@pytest.mark.parametrize('changes', [
+    # The study's body is planar (J_x + J_y = J_z): all its mass lies in the x-y plane, so
+    # only J_xy can be non-zero; a general body can take all three.
+    {'inertia_products': [0.0005, 0.0, 0.0]},
+    {'inertia': [0.002, 0.003, 0.004], 'inertia_products': [0.0005, -0.0003, 0.0002]},
+    # |J_xy| -> J_x on the planar body: principal moments (0.0001, 0.0039, 0.004), the
+    # triangle inequality's equality case.
+    {'inertia_products': [0.0019, 0.0, 0.0]},
+    {'inertia': [1.0, 1.0, 1.0], 'inertia_products': [0.4, 0.0, 0.0]},
+    {'actuator_time_constant': 0.00625},      # step_size / 2 exactly
+    {'actuator_time_constant': 0.02},
+    {'gyro_noise_density': 8.7e-5, 'gyro_bias_random_walk': 3.9e-5},
+    {'gyro_bias': [0.01, -0.02, 0.0]},
+    {'noise_seed': 2**40},
+])
+def test_valid_fidelity_values_are_accepted(changes):
+    p = validate(changes)
+    for name, value in changes.items():
+        got = getattr(p, name)
+        assert got == (tuple(value) if isinstance(value, list) else value)
+
+
+@pytest.mark.parametrize('changes, name, rule', [
+    ({'inertia_products': [math.nan, 0.0, 0.0]}, 'inertia_products', 'finite'),
+    ({'inertia_products': [0.0, 0.0]}, 'inertia_products', 'exactly 3 elements'),
+    ({'inertia_products': 'tilted'}, 'inertia_products', 'list of 3 numbers'),
+    ({'inertia_products': [0.0021, 0.0, 0.0]}, 'inertia_products', 'not positive definite'),
+    ({'inertia': [1.0, 1.0, 1.0], 'inertia_products': [0.5, 0.5, -0.5]}, 'inertia_products',
+     'not positive definite'),          # singular: an eigenvalue of exactly zero
+    # Positive definite, and its diagonal passes, but its principal moments (0.00159,
+    # 0.002, 0.00441) do not: 0.00159 + 0.002 < 0.00441 (a planar body has no J_xz).
+    ({'inertia_products': [0.0, 0.001, 0.0]}, 'inertia_products', 'triangle inequality'),
+    ({'inertia': [0.002, 0.003, 0.004], 'inertia_products': [0.0, 0.0016, 0.0]},
+     'inertia_products', 'triangle inequality'),
+    ({'actuator_time_constant': -0.01}, 'actuator_time_constant', '>= 0'),
+    ({'actuator_time_constant': math.inf}, 'actuator_time_constant', 'finite'),
+    ({'actuator_time_constant': 0.006}, 'actuator_time_constant', '>= step_size / 2'),
+    ({'actuator_time_constant': 0.01, 'step_size': 0.05}, 'actuator_time_constant',
+     '>= step_size / 2'),
+    ({'gyro_noise_density': -1e-4}, 'gyro_noise_density', '>= 0'),
+    ({'gyro_noise_density': math.nan}, 'gyro_noise_density', 'finite'),
+    ({'gyro_bias_random_walk': -1e-5}, 'gyro_bias_random_walk', '>= 0'),
+    ({'gyro_bias_random_walk': '1e-5'}, 'gyro_bias_random_walk', 'must be a number'),
+    ({'gyro_bias': [0.0, math.inf, 0.0]}, 'gyro_bias', 'finite'),
+    ({'noise_seed': -1}, 'noise_seed', 'integer >= 0'),
+    ({'noise_seed': 1.0}, 'noise_seed', 'integer >= 0'),
+    ({'noise_seed': True}, 'noise_seed', 'integer >= 0'),
+])
+def test_invalid_fidelity_values_name_parameter_value_and_rule(changes, name, rule):
+    with pytest.raises(ParameterError) as caught:
+        validate(changes)
+    error = caught.value
+    assert error.name == name
+    assert f"'{name}'" in str(error) and rule in str(error)
+    assert repr(changes[name]) in str(error)
+
+
+def test_tensor_factor_is_made_once_per_parameter_set():
+    p = validate({'inertia_products': [0.0005, 0.0, 0.0]})
+    assert p.inertia_model is p.inertia_model
+    q = p.with_changes(max_torque=[0.05, 0.05, 0.05])
+    assert q.inertia_model == p.inertia_model and q.inertia_model is not p.inertia_model
+    assert q.with_changes(inertia_products=[0.0, 0.0, 0.0]).inertia_model is None
+
+
+def test_models_name_each_active_model_with_units():
+    p = validate({'inertia_products': [0.0005, 0.0, 0.0], 'actuator_time_constant': 0.02,
+                  'gyro_noise_density': 8.7e-5, 'noise_seed': 3})
+    models = p.models()
+    assert models['inertia'] == 'full tensor, products [0.0005, 0.0, 0.0] kg m^2'
+    assert models['actuator lag'] == 'T = 0.02 s'
+    assert 'N = 8.7e-05 rad/s/sqrt(Hz)' in models['gyro noise'] and 'seed 3' in models[
+        'gyro noise']

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from quad_attitude_sim.core import dynamics, params
 from quad_attitude_sim.core.simulator import Simulator
 
@@ -159,3 +161,83 @@ def test_drift_matches_its_definition():
     momentum = math.hypot(*dynamics.angular_momentum(r.angular_velocity, (0.002, 0.003, 0.004)))
     assert r.energy_drift == abs(r.kinetic_energy - energy0) / energy0
     assert r.momentum_drift == abs(momentum - momentum0) / momentum0
+
+
+def test_zero_products_and_zero_lag_take_the_ideal_path_bit_for_bit():
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0,
+               inertia_products=[0.0, 0.0, 0.0], actuator_time_constant=0.0)
+    assert sim._model is None
+    sim.command_torque((0.05, -0.02, 0.01))
+    sim.apply_disturbance((0.0, 0.01, 0.0))
+    omega, q = (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+    for _ in range(40):
+        result = sim.step()
+        omega, q = dynamics.rk4_step_attitude(omega, q, J, (0.05, -0.01, 0.01), 0.0125)
+        omega = dynamics.clamp(omega, (30.0, 30.0, 30.0))
+        assert (result.angular_velocity, result.orientation) == (omega, q)
+        assert result.applied_torque == (0.05, -0.02, 0.01)
+
+
+def test_lagged_actuator_is_integrated_published_and_reset():
+    sim = make(command_timeout=0.0, actuator_time_constant=0.02)
+    sim.command_torque((0.5, 0.0, -0.05))        # x saturates to 0.1 N m
+    sim.apply_disturbance((0.0, 0.02, 0.0))
+    model = dynamics.PrincipalInertia.of(J)
+    omega, q, tau_a = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    for _ in range(30):
+        result = sim.step()
+        omega, q, tau_a = dynamics.rk4_step_lagged(omega, q, tau_a, model, (0.1, 0.0, -0.05),
+                                                   (0.0, 0.02, 0.0), 0.02, 0.0125)
+        assert (result.angular_velocity, result.orientation) == (omega, q)
+        assert result.applied_torque == tau_a == sim.actuator_torque
+        assert result.saturated
+        assert result.angular_acceleration == dynamics.angular_acceleration_model(
+            omega, model, (tau_a[0], tau_a[1] + 0.02, tau_a[2]))
+    # After 30 steps (0.375 s = 18.75 T) tau_a is the saturated command to 1e-8.
+    assert result.applied_torque == pytest.approx((0.1, 0.0, -0.05), abs=1e-9)
+    sim.reset()
+    assert sim.actuator_torque == (0.0, 0.0, 0.0)
+    assert sim.step().applied_torque == (0.0, 0.0, 0.0)    # the command was cleared too
+
+
+def test_tensor_plant_steps_reports_its_energy_and_drift():
+    products = [0.0005, 0.0003, -0.0002]
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], inertia=[0.002, 0.003, 0.004],
+               inertia_products=products, command_timeout=0.0)
+    model = sim.params.inertia_model
+    omega, q = (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+    for _ in range(400):
+        result = sim.step()
+        omega, q = dynamics.rk4_step_model(omega, q, model, (0.0, 0.0, 0.0), 0.0125)
+        assert result.angular_velocity == omega
+        assert result.kinetic_energy == dynamics.kinetic_energy_tensor(omega, model)
+    energy0 = dynamics.kinetic_energy_tensor((1.0, -2.0, 0.5), model)
+    momentum0 = math.hypot(*dynamics.angular_momentum_tensor((1.0, -2.0, 0.5), model))
+    assert result.energy_drift == abs(result.kinetic_energy - energy0) / energy0
+    momentum = math.hypot(*dynamics.angular_momentum_tensor(omega, model))
+    assert result.momentum_drift == abs(momentum - momentum0) / momentum0
+    assert 0.0 < result.energy_drift < 1e-9 and result.momentum_drift < 1e-9
+
+
+def test_lag_counts_as_torque_until_the_lagged_torque_is_zero():
+    sim = make(command_timeout=0.0, actuator_time_constant=0.02,
+               initial_angular_velocity=[1.0, -2.0, 0.5])
+    assert sim.step().energy_drift is not None           # tau_a = 0 and no command
+    sim.command_torque((0.01, 0.0, 0.0))
+    sim.step()
+    sim.command_torque((0.0, 0.0, 0.0))
+    # The command is zero again but tau_a is still decaying: not torque-free.
+    assert sim.step().energy_drift is None and sim.actuator_torque[0] > 0.0
+
+
+def test_runtime_switch_between_ideal_and_fidelity_plants_keeps_the_state():
+    sim = make(command_timeout=0.0, initial_angular_velocity=[1.0, -2.0, 0.5])
+    first = sim.step()
+    sim.params = sim.params.with_changes(inertia_products=[0.0004, 0.0, 0.0])
+    assert sim._model is not None and sim.angular_velocity == first.angular_velocity
+    second = sim.step()
+    assert second.angular_velocity == dynamics.rk4_step_model(
+        first.angular_velocity, first.orientation, sim.params.inertia_model,
+        (0.0, 0.0, 0.0), 0.0125)[0]
+    sim.params = sim.params.with_changes(inertia_products=[0.0, 0.0, 0.0])
+    assert sim._model is None

@@ -107,27 +107,23 @@ PARAMETERS = (
         'actuator_time_constant', 0.0,
         'Time constant T in s of the first-order lag of the applied control torque, '
         "tau_a' = (tau_sat - tau_a) / T; the disturbance is not lagged. 0.0: the saturated "
-        'command acts at once. Finite, and 0.0 or >= step_size / 2.',
-        bounds=(0.0, 1.0e3)),
+        'command acts at once. Finite, and 0.0 or >= step_size / 2.'),
     ParameterSpec(
         'gyro_noise_density', 0.0,
         'White noise density N of the gyro on imu.angular_velocity in rad/s/sqrt(Hz): '
-        'standard deviation N / sqrt(dt) per sample, dt the publish period. Finite and >= 0.',
-        bounds=(0.0, 1.0)),
+        'standard deviation N / sqrt(dt) per sample, dt the publish period. Finite and >= 0.'),
     ParameterSpec(
         'gyro_bias_random_walk', 0.0,
         'Gyro bias random walk B in rad/s^2/sqrt(Hz) (rad/s/sqrt(s)): the bias moves by '
-        'B sqrt(dt) times a standard normal per sample. Finite and >= 0.',
-        bounds=(0.0, 1.0)),
+        'B sqrt(dt) times a standard normal per sample. Finite and >= 0.'),
     ParameterSpec(
         'gyro_bias', [0.0, 0.0, 0.0],
         'Gyro bias in rad/s at start and after reset, added to imu.angular_velocity. '
         'Each finite.'),
     ParameterSpec(
         'noise_seed', 0,
-        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset. '
-        'Integer >= 0.',
-        bounds=(0, 2**63 - 1)),
+        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
+        'an integer >= 0.'),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}

@@ -150,6 +150,10 @@ class AttitudeSim(Node):
         self.get_logger().info(
             f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
             f'{list(p.max_torque)} N m, max_angular_velocity {list(p.max_angular_velocity)} rad/s')
+        models = p.models()
+        if models != sim_params.defaults().models():
+            self.get_logger().info(
+                'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
 
     # Parameters -----------------------------------------------------------
 
@@ -354,9 +358,11 @@ class AttitudeSim(Node):
             'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
         }
         imu = outputs['imu'][1]
-        # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
-        # orientation and rate carry zero covariance (exact, from the simulator).
+        # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
+        # orientation carries zero covariance, the rate its gyro's white-noise variance
+        # (zero while the gyro model is off).
         imu.linear_acceleration_covariance[0] = -1.0
+        self._gyro_variance = 0.0
         return outputs
 
     def _publish_clock(self, stamp):
@@ -381,7 +387,12 @@ class AttitudeSim(Node):
         o = imu.orientation
         o.x, o.y, o.z, o.w = result.orientation
         w = imu.angular_velocity
-        w.x, w.y, w.z = result.angular_velocity
+        # The gyro's reading (the truth while its model is off); angular_velocity is truth.
+        w.x, w.y, w.z = result.measured_angular_velocity
+        if result.gyro_variance != self._gyro_variance:
+            self._gyro_variance = variance = result.gyro_variance
+            covariance = imu.angular_velocity_covariance
+            covariance[0] = covariance[4] = covariance[8] = variance
         pub.publish(imu)
         pub, energy = out['kinetic_energy']
         energy.data = result.kinetic_energy
@@ -438,7 +449,12 @@ class AttitudeSim(Node):
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
             'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
+            **{f'model: {name}': text for name, text in p.models().items()},
         }
+        if p.actuator_time_constant > 0.0:
+            values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
+        if p.gyro_active:
+            values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
         status = DiagnosticStatus(
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',
             message=message, hardware_id=p.frame_id,
