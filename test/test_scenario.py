@@ -141,6 +141,27 @@ def test_messages_carry_each_profile_at_its_time_then_zeros(rig):
     assert listener.torque[-1].header.frame_id == 'base_link'
 
 
+def test_turbulence_on_disturbance_is_the_seeded_profile_at_each_stamp(rig):
+    executor, node, listener = rig(**{
+        'torque_cmd.profile': 'zero', 'disturbance.profile': 'turbulence',
+        'disturbance.sigma': [0.01, 0.02, 0.005], 'disturbance.correlation_time':
+        [0.1, 0.1, 0.1], 'disturbance.sample_time': 0.01, 'disturbance.seed': 7,
+        'rate': 100.0, 'duration': 0.3})
+    assert spin_until(executor, node.finished.done, timeout_s=10)
+    assert spin_until(executor, lambda: listener.disturbance
+                      and listener.wrenches()[-1][1] == ZERO)
+    expected = profiles.from_dict({'profile': 'turbulence', 'sigma': [0.01, 0.02, 0.005],
+                                   'correlation_time': [0.1, 0.1, 0.1], 'sample_time': 0.01,
+                                   'seed': 7})
+    assert node.config.disturbance == expected
+    wrenches = listener.wrenches()[:-1]
+    assert len(wrenches) >= 10
+    for stamp, value, force in wrenches:
+        assert value == expected((stamp - node.start_ns) * 1e-9)
+        assert value != ZERO and force == ZERO
+    assert len({v for _, v, _ in wrenches}) > len(wrenches) // 2
+
+
 def test_waits_for_subscribers_before_t_zero(rig, context, namespace):
     executor, node, listener = rig(wait_for_subscribers=2, duration=0.2)
     time.sleep(0.3)
