@@ -116,7 +116,7 @@ def test_an_idle_gyro_returns_the_truth_and_draws_nothing():
 
 
 def sim(**changes):
-    base = dict(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0)
+    base = {'initial_angular_velocity': [1.0, -2.0, 0.5], 'command_timeout': 0.0}
     base.update(changes)
     return Simulator(params.defaults().with_changes(**base))
 

@@ -198,7 +198,8 @@ def test_installed_study_all_writes_every_figure_and_index(tmp_path):
                            'sensitivity.png', 'disturbance.png',
                            'timeseries_angular_velocity.png', 'timeseries_torque.png',
                            'timeseries_angular_acceleration.png',
-                           'timeseries_kinetic_energy.png'])
+                           'timeseries_kinetic_energy.png', 'fidelity_attitude_error.png',
+                           'fidelity_torque.png', 'allan_deviation.png'])
     index = (out / 'index.html').read_text()
     assert all(f'src="{p}"' in index for p in pngs)
     assert 'fitted slope' in done.stdout and 'permanent change' in done.stdout
@@ -228,6 +229,8 @@ def test_params_file_sets_the_step_and_flags_override_it(tmp_path):
     (['timeseries', '--profile', '{profile: ramp}'], ['unknown profile']),
     (['convergence', '--duration', '1.3'], ['whole number']),
     (['disturbance', '--gust', '{profile: step}'], ["needs a 'gust' profile"]),
+    (['allan', '--gyro', '-0.0001', '0.0'], ["'gyro_noise_density'", '>= 0']),
+    (['fidelity', '--gyro', '1e-4', 'nan'], ["'gyro_bias_random_walk'", 'finite']),
 ])
 def test_bad_set_up_is_one_clear_line_and_exit_2(tmp_path, capsys, args, words):
     assert study.main([*args, '--out', str(tmp_path)]) == 2
@@ -248,3 +251,67 @@ def test_module_entry_point_runs():
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0
     assert all(n in done.stdout for n in study.STUDIES)
+
+
+def test_fidelity_runs_the_plant_ideal_against_each_model(tmp_path):
+    r = study.fidelity(setup(tmp_path))
+    assert files(r) == ['fidelity_attitude_error.png', 'fidelity_torque.png', 'fidelity.csv']
+    header, data = read_csv(r.csv[0])
+    assert header[0] == 't [s]' and 'attitude_error_1 [rad]' in header
+    assert 'gyro_attitude_error_2 [rad]' in header and 'torque_x_4 [N m]' in header
+    ideal, lag, gyro, turbulence, every = r.numbers['cases']
+    assert ideal['rate_rms'] == 0.0 and ideal['torque_rms'] == 0.0
+    # The gyro never moves the plant: the truth is the ideal run's, bit for bit.
+    assert gyro['rate_rms'] == 0.0 and gyro['torque_rms'] == 0.0
+    assert gyro['attitude_rms_deg'] < 1e-12
+    # Its error: white noise N / sqrt(h) on 3 axes plus the bias walk's B^2 t on average;
+    # 3000 samples put the RMS within 1.3 % (one sigma) of that, so 10 % is 7 sigma.
+    n_density, b_walk = study.MPU6000_NOISE_DENSITY, study.ROTORS_BIAS_RANDOM_WALK
+    h, duration = 0.01, 10.0
+    expected = math.sqrt(3 * (n_density ** 2 / h + b_walk ** 2 * duration / 2))
+    assert gyro['gyro_rms'] == pytest.approx(expected, rel=0.10)
+    # One seed, one stream: the same noise on another truth, up to rounding.
+    assert every['gyro_rms'] == pytest.approx(gyro['gyro_rms'], rel=1e-9)
+    for case in (lag, turbulence, every):
+        assert case['rate_rms'] > 0.0 and case['torque_rms'] > 0.0
+    assert turbulence['gyro_rms'] == 0.0 and 'gyro_attitude_rms_deg' not in turbulence
+    # Reproducible: the same seeds give the same numbers.
+    assert study.fidelity(setup(tmp_path / 'again')).numbers == r.numbers
+    assert 'attitude from the gyro alone' in r.report()
+
+
+def test_fidelity_plant_is_the_simulator_step_for_step(tmp_path):
+    from quad_attitude_sim.core import params
+    from quad_attitude_sim.core.simulator import Simulator
+    p = params.defaults().with_changes(actuator_time_constant=0.02, step_size=0.01,
+                                       initial_angular_velocity=[0.0, 0.0, 0.5],
+                                       command_timeout=0.0)
+    profile = profiles.from_dict({'profile': 'sinusoid'})
+    run = study.run_plant(p, study.open_loop_command(profile), 50)
+    sim = Simulator(p)
+    for k in range(50):
+        sim.command_torque(profile(k * 0.01))
+        result = sim.step()
+        assert tuple(run['omega'][k + 1]) == result.angular_velocity
+        assert tuple(run['applied'][k + 1]) == result.applied_torque
+
+
+def test_allan_study_matches_the_gyro_model_and_an_independent_estimator(tmp_path):
+    from test_sensors import allan_deviation
+    r = study.allan(setup(tmp_path, duration=2000.0))
+    assert files(r) == ['allan_deviation.png', 'allan_deviation.csv']
+    header, data = read_csv(r.csv[0])
+    assert header == ['tau [s]', 'adev_x [rad/s]', 'adev_y [rad/s]', 'adev_z [rad/s]',
+                      'n_over_sqrt_tau [rad/s]', 'b_sqrt_tau_over_3 [rad/s]']
+    n_density = study.MPU6000_NOISE_DENSITY
+    # 200,000 samples: within 5 % of N / sqrt(h) at tau = h (test_sensors: 26 sigma).
+    np.testing.assert_allclose(r.numbers['adev_at_h'], n_density / math.sqrt(0.01), rtol=0.05)
+    np.testing.assert_allclose(r.numbers['slope_white'], -0.5, atol=0.05)
+    assert data[0, 0] == 0.01 and data[-1, 0] <= 2000.0 / study.ALLAN_MIN_CLUSTERS
+    # The tool's estimator is the test's own, on the same record.
+    from quad_attitude_sim.core.sensors import Gyro
+    gyro = Gyro(n_density, study.ROTORS_BIAS_RANDOM_WALK, (0.0, 0.0, 0.0), study.FIDELITY_SEED)
+    record = np.array([gyro.measure((0.0, 0.0, 0.0), 0.01) for _ in range(200_000)])
+    for row in data[::5]:
+        m = round(row[0] / 0.01)
+        assert row[1] == pytest.approx(allan_deviation(record[:, 0], m), rel=1e-9)

@@ -30,7 +30,7 @@ TIMESERIES_FILES = {
 
 
 def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
-              loglog=False, legend_loc='best', xticks=None):
+              loglog=False, legend_loc='best', xticks=None, logy=False):
     """
     Write one figure of line series to path (PNG) and return path.
 
@@ -40,6 +40,7 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
     (x_from, x_to, label) span drawn in grey (e.g. a disturbance window).
     legend_loc 'below' puts the legend under the axes, clear of the curves.
     xticks: values to mark (and label) on the x axis instead of the defaults.
+    logy: a logarithmic y axis only.
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     try:
@@ -48,8 +49,9 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
             ax.plot(s['x'], s['y'], label=s['label'], **style)
         if shade is not None:
             ax.axvspan(shade[0], shade[1], color='grey', alpha=0.3, label=shade[2])
-        if loglog:
-            ax.set_xscale('log')
+        if loglog or logy:
+            if loglog:
+                ax.set_xscale('log')
             ax.set_yscale('log')
             ax.grid(True, which='both')
         else:

@@ -13,6 +13,11 @@ writes PNG figures and a CSV of the plotted data per study into ``--out``
 * ``disturbance``: the gust on omega_y; its permanent change.
 * ``timeseries``: the study's Figs. 2-5 (omega, torque, angular acceleration,
   kinetic energy) under the phase-shifted sinusoid from only omega_z != 0.
+* ``fidelity``: the time series' open-loop set-up run through the simulator's
+  plant, ideal against each fidelity model in turn (actuator lag, gyro noise,
+  turbulence) and all three: attitude error and torque, RMS figures.
+* ``allan``: the Allan deviation of the simulated gyro at zero rate against
+  the configured white-noise and bias-random-walk lines.
 * ``all``: every study above, plus ``index.html`` showing them all.
 
 Set-ups are the study notebook's (omega0 = [1, -2, 0.5] rad/s, J = [0.002,
@@ -37,7 +42,8 @@ import time
 import numpy as np
 
 from . import figures
-from ..core import dynamics, params, profiles
+from ..core import dynamics, params, profiles, sensors
+from ..core.simulator import Simulator
 
 __all__ = ['Setup', 'Result', 'STUDIES', 'main', 'run']
 
@@ -65,7 +71,24 @@ DURATIONS = {                              # s
     'sensitivity': 2.0,
     'disturbance': 2.0,
     'timeseries': 10.0,
+    'fidelity': 10.0,
+    'allan': 20000.0,
 }
+# The fidelity models as the fidelity and allan studies set them. The gyro: an MPU-6000's
+# rate noise spectral density, 0.005 deg/s/sqrt(Hz) (InvenSense MPU-6000 datasheet), and
+# the bias random walk of the RotorS / PX4 SITL Gazebo IMU plugin's default (ADIS16448),
+# 2 * 4 deg/h/sqrt(h) = 3.88e-5 rad/s^2/sqrt(Hz). The lag: a small quadrotor motor and
+# propeller's time constant. Turbulence: 10 % of the torque limit, correlated over 0.2 s.
+FIDELITY_LAG = 0.02                                     # s
+MPU6000_NOISE_DENSITY = math.radians(0.005)             # rad/s/sqrt(Hz)
+ROTORS_BIAS_RANDOM_WALK = 2.0 * math.radians(4.0) / 3600.0   # rad/s^2/sqrt(Hz)
+FIDELITY_TURBULENCE = {'profile': 'turbulence', 'sigma': [0.01, 0.01, 0.01],
+                       'correlation_time': [0.2, 0.2, 0.2], 'seed': 1}   # N m, s
+FIDELITY_SEED = 1
+FIDELITY_TORQUE_WINDOW = 2.0                            # s shown in the torque figure
+# Allan deviation: cluster sizes, log-spaced, up to a twentieth of the record (20 clusters).
+ALLAN_POINTS_PER_DECADE = 8
+ALLAN_MIN_CLUSTERS = 20
 # Steps (times bodies) above which a run reports its progress.
 PROGRESS_STEPS = 20_000
 
@@ -98,6 +121,8 @@ class Setup:
     profile: object = None
     gust: object = None
     progress: object = None   # a stream for progress lines, or None for quiet
+    # Gyro (N in rad/s/sqrt(Hz), B in rad/s^2/sqrt(Hz)) for the fidelity and allan studies.
+    gyro: tuple = (MPU6000_NOISE_DENSITY, ROTORS_BIAS_RANDOM_WALK)
 
 
 @dataclass
@@ -527,6 +552,304 @@ def timeseries(setup):
     return result
 
 
+# Fidelity ---------------------------------------------------------------------
+
+def open_loop_command(profile):
+    """
+    Return command(t, result) -> torque (N m): the profile at the step's start time t (s).
+
+    The open-loop source of :func:`run_plant`; it ignores the step result. A
+    closed-loop controller takes the same place, reading the last result's
+    measured rate (``measured_angular_velocity``) and attitude.
+    """
+    def command(t, result):
+        return profile(t)
+    return command
+
+
+def run_plant(sim_params, command, steps, disturbance=None):
+    """
+    Drive :class:`~.simulator.Simulator` for steps, the way attitude_sim does (ZOH per step).
+
+    Before each step, command(t, last result or None) gives the torque command
+    (N m, saturated by the simulator) and disturbance(t), if given, the external
+    torque (N m), both at the step's start time t (s). Returns a dict of arrays
+    over the steps 0..steps: ``t`` (s), ``omega`` (truth, rad/s),
+    ``measured`` (the gyro, rad/s), ``orientation`` ([x, y, z, w]),
+    ``applied`` (control torque, tau_a when lagged, N m) and ``disturbance``
+    (N m); row 0 is the initial state.
+    """
+    sim = Simulator(sim_params)
+    h = sim_params.step_size
+    rows = {'omega': [sim.angular_velocity], 'measured': [sim.angular_velocity],
+            'orientation': [sim.orientation], 'applied': [(0.0, 0.0, 0.0)],
+            'disturbance': [(0.0, 0.0, 0.0)]}
+    result = None
+    for k in range(steps):
+        t = k * h
+        sim.command_torque(command(t, result))
+        if disturbance is not None:
+            sim.apply_disturbance(disturbance(t))
+        result = sim.step()
+        rows['omega'].append(result.angular_velocity)
+        rows['measured'].append(result.measured_angular_velocity)
+        rows['orientation'].append(result.orientation)
+        rows['applied'].append(result.applied_torque)
+        rows['disturbance'].append(result.disturbance_torque)
+    out = {name: np.array(values) for name, values in rows.items()}
+    out['t'] = h * np.arange(steps + 1)
+    return out
+
+
+def _quaternion_product(a, b):
+    """Hamilton product a (x) b of arrays of quaternions [x, y, z, w] (..., 4)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def attitude_error(q, reference):
+    """Return the rotation angle (rad) from reference to q, row by row ((n, 4) each)."""
+    conj = reference * np.array([-1.0, -1.0, -1.0, 1.0])
+    e = _quaternion_product(conj, q)
+    return 2.0 * np.arctan2(np.linalg.norm(e[:, :3], axis=1), np.abs(e[:, 3]))
+
+
+def integrate_rates(q0, rates, h):
+    """
+    Return the attitude (n + 1, 4) from q0 by holding each body rate (rad/s) for h s.
+
+    What an estimator that integrates the gyro alone computes: each step turns
+    by the exact rotation exp(omega h) of the held rate.
+    """
+    out = [np.asarray(q0, dtype=float)]
+    for w in rates:
+        angle = float(np.linalg.norm(w)) * h
+        if angle == 0.0:
+            turn = np.array([0.0, 0.0, 0.0, 1.0])
+        else:
+            axis = np.asarray(w) / np.linalg.norm(w)
+            turn = np.append(math.sin(0.5 * angle) * axis, math.cos(0.5 * angle))
+        q = _quaternion_product(out[-1], turn)
+        out.append(q / np.linalg.norm(q))
+    return np.array(out)
+
+
+def _rms(values):
+    values = np.asarray(values, dtype=float)
+    return float(np.sqrt(np.mean(values * values)))
+
+
+def fidelity(setup):
+    """
+    Run the open-loop time series through the plant: ideal, then each model, then all.
+
+    The set-up of ``timeseries`` (the study's phase-shifted sinusoid from omega0 =
+    [0, 0, 0.5] rad/s), stepped by the simulator as attitude_sim steps it (each
+    command held over a step, saturated at 0.1 N m): ideal; the actuator lag
+    T = 0.02 s; the gyro (MPU-6000 density; the bias walk of ``--gyro``); the
+    turbulence profile on the disturbance; all three. Open loop, the attitude
+    error is the angle between a case's attitude and the ideal run's; the gyro
+    does not move the plant, so for it the error is that of the attitude an
+    estimator integrating the gyro alone would compute. When a closed-loop
+    controller is given in place of :func:`open_loop_command`, the same cases
+    and figures apply with the error to its set-point.
+    """
+    omega0 = setup.omega0 or TIMESERIES_OMEGA0
+    duration = setup.duration or DURATIONS['fidelity']
+    h = setup.step_size
+    n = _steps(duration, h)
+    profile = setup.profile or profiles.from_dict({'profile': 'sinusoid'})
+    noise, walk = setup.gyro
+    turbulence = profiles.from_dict(dict(FIDELITY_TURBULENCE, sample_time=h))
+    clamp = setup.max_angular_velocity or (1e300,) * 3
+    base = params.defaults().with_changes(
+        inertia=list(setup.inertia), step_size=h, initial_angular_velocity=list(omega0),
+        command_timeout=0.0, max_angular_velocity=list(clamp))
+    gyro = {'gyro_noise_density': noise, 'gyro_bias_random_walk': walk,
+            'noise_seed': FIDELITY_SEED}
+    lag = {'actuator_time_constant': FIDELITY_LAG}
+    gyro_text = f'gyro N = {noise:.3g} rad/s/sqrt(Hz), B = {walk:.3g} rad/s^2/sqrt(Hz)'
+    # (legend, description, parameter changes, disturbance profile)
+    cases = [('ideal', 'ideal plant', {}, None),
+             ('lag', f'actuator lag T = {FIDELITY_LAG:g} s', lag, None),
+             ('gyro', gyro_text, gyro, None),
+             ('turbulence', f'{turbulence.describe()} on the disturbance', {},
+              turbulence),
+             ('all three', 'lag, gyro and turbulence', {**lag, **gyro}, turbulence)]
+    command = open_loop_command(profile)
+    runs = [run_plant(base.with_changes(**changes), command, n, disturbance)
+            for _, _, changes, disturbance in cases]
+    ideal = runs[0]
+    t = ideal['t']
+    result = Result('fidelity', f'{profile.describe()} from omega0 = {_vec(omega0)} rad/s over '
+                    f'{duration:g} s through the plant, ideal against each fidelity model')
+    series_error, series_torque, columns = [], [], [('t [s]', t)]
+    result.numbers = {'cases': []}
+    styles = ('-', '--', '-.', ':', '-')
+    colours = ('black', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple')
+    for i, ((label, description, changes, disturbance), run) in enumerate(zip(cases, runs)):
+        deviation = attitude_error(run['orientation'], ideal['orientation'])
+        rate_error = np.linalg.norm(run['omega'] - ideal['omega'], axis=1)
+        torque = run['applied'] + run['disturbance']
+        torque_error = np.linalg.norm(torque - ideal['applied'], axis=1)
+        gyro_error = np.linalg.norm(run['measured'] - run['omega'], axis=1)
+        numbers = {'label': description, 'attitude_rms_deg': math.degrees(_rms(deviation)),
+                   'attitude_final_deg': math.degrees(float(deviation[-1])),
+                   'rate_rms': _rms(rate_error), 'torque_rms': _rms(torque_error),
+                   'gyro_rms': _rms(gyro_error)}
+        line = (f'{i} {label}: attitude vs ideal RMS {numbers["attitude_rms_deg"]:.3g} deg '
+                f'({numbers["attitude_final_deg"]:.3g} deg at {t[-1]:g} s), rate RMS '
+                f'{numbers["rate_rms"]:.3g} rad/s, torque RMS {numbers["torque_rms"]:.3g} N m')
+        error, what = deviation, 'vs ideal'
+        if changes.get('gyro_noise_density'):
+            estimate = integrate_rates(run['orientation'][0], run['measured'][1:], h)
+            reference = integrate_rates(run['orientation'][0], run['omega'][1:], h)
+            estimated = attitude_error(estimate, reference)
+            numbers['gyro_attitude_rms_deg'] = math.degrees(_rms(estimated))
+            numbers['gyro_attitude_final_deg'] = math.degrees(float(estimated[-1]))
+            line += (f'; gyro error RMS {numbers["gyro_rms"]:.3g} rad/s, attitude from the '
+                     f'gyro alone RMS {numbers["gyro_attitude_rms_deg"]:.3g} deg '
+                     f'({numbers["gyro_attitude_final_deg"]:.3g} deg at {t[-1]:g} s)')
+            if not disturbance and not changes.get('actuator_time_constant'):
+                error, what = estimated, 'from the gyro alone'
+            columns.append((f'gyro_attitude_error_{i} [rad]', estimated))
+        result.summary.append(line)
+        result.numbers['cases'].append(numbers)
+        if i > 0:   # the ideal run is the reference, its error zero
+            series_error.append({'x': t[1:], 'y': np.degrees(error[1:]),
+                                 'label': f'{label} ({what})', 'linestyle': styles[i],
+                                 'color': colours[i]})
+        window = t <= FIDELITY_TORQUE_WINDOW
+        series_torque.append({'x': t[window], 'y': torque[window, 0], 'label': label,
+                              'linestyle': styles[i], 'color': colours[i]})
+        columns += [(f'attitude_error_{i} [rad]', deviation),
+                    *[(f'torque_{a}_{i} [N m]', torque[:, j])
+                      for j, a in enumerate(figures.AXES)],
+                    *[(f'measured_omega_{a}_{i} [rad/s]', run['measured'][:, j])
+                      for j, a in enumerate(figures.AXES)]]
+    result.summary.insert(0, 'cases (column suffix in fidelity.csv): ' + '; '.join(
+        f'{i} {c[0]} = {c[1]}' for i, c in enumerate(cases)))
+    setup_line = (_setup_line(setup, omega0) + f'\nopen loop: {profile.describe()}, held over '
+                  'each step, saturated at 0.1 N m')
+    result.figures.append(figures.line_plot(
+        _out(setup, 'fidelity_attitude_error.png'), series_error, 'Time (s)',
+        'Attitude error (deg)', 'Fidelity: attitude error against the ideal plant',
+        setup_line, legend_loc='lower right', logy=True))
+    result.figures.append(figures.line_plot(
+        _out(setup, 'fidelity_torque.png'), series_torque, 'Time (s)',
+        r'$\tau_x$ acting: control + disturbance (N m)',
+        f'Fidelity: torque on x, the first {FIDELITY_TORQUE_WINDOW:g} s', setup_line,
+        legend_loc='lower left'))
+    result.csv.append(_write_csv(_out(setup, 'fidelity.csv'), columns))
+    return result
+
+
+def _cluster_sizes(n):
+    """Log-spaced cluster sizes 1 ... n // ALLAN_MIN_CLUSTERS, 8 per decade."""
+    top = max(1, n // ALLAN_MIN_CLUSTERS)
+    sizes = np.unique(np.round(np.logspace(
+        0, math.log10(top), max(2, round(ALLAN_POINTS_PER_DECADE * math.log10(top)) + 1)
+    )).astype(int))
+    return sizes[sizes >= 1]
+
+
+def allan_deviation(samples, dt, sizes):
+    """
+    Return (tau, adev): the overlapping Allan deviation (IEEE 952) of each column.
+
+    samples: (n, k) readings dt s apart; sizes: samples per cluster m, so
+    tau = m dt. adev has shape (len(sizes), k) in the samples' unit.
+    """
+    samples = np.asarray(samples, dtype=float)
+    cumulative = np.concatenate([np.zeros((1,) + samples.shape[1:]),
+                                 np.cumsum(samples, axis=0)])
+    out = []
+    for m in sizes:
+        means = (cumulative[m:] - cumulative[:-m]) / m
+        d = means[m:] - means[:-m]
+        out.append(np.sqrt(0.5 * np.mean(d * d, axis=0)))
+    return np.asarray(sizes) * dt, np.array(out)
+
+
+def allan(setup):
+    """
+    Plot the Allan deviation of the simulated gyro at zero rate against its N and B lines.
+
+    The gyro of core/sensors.py (the model behind attitude_sim's imu) sampled
+    every step_size for the duration (default 20,000 s) at zero true rate, with
+    the study's N (MPU-6000) and B (RotorS default), or those of ``--gyro``.
+    White noise gives N / sqrt(tau), the bias random walk B sqrt(tau / 3).
+    Prints the deviation at tau = h against N / sqrt(h), the fitted slopes of
+    the two regions, and where they cross.
+    """
+    duration = setup.duration or DURATIONS['allan']
+    h = setup.step_size
+    n = _steps(duration, h)
+    noise, walk = setup.gyro
+    gyro = sensors.Gyro(noise, walk, (0.0, 0.0, 0.0), FIDELITY_SEED)
+    zero = (0.0, 0.0, 0.0)
+    samples = np.array([gyro.measure(zero, h) for _ in range(n)])
+    sizes = _cluster_sizes(n)
+    tau, adev = allan_deviation(samples, h, sizes)
+    white, rw = noise / np.sqrt(tau), walk * np.sqrt(tau / 3.0)
+    crossing = math.sqrt(3.0) * noise / walk if noise > 0.0 and walk > 0.0 else None
+    result = Result('allan', f'Allan deviation of the simulated gyro at zero rate, {n} samples '
+                    f'{h:g} s apart ({duration:g} s)')
+    result.summary.append(
+        f'N = {noise:.4g} rad/s/sqrt(Hz), B = {walk:.4g} rad/s^2/sqrt(Hz); at tau = h = {h:g} s '
+        f'the deviation is {_vec(np.round(adev[0], 9))} rad/s, N / sqrt(h) = '
+        f'{noise / math.sqrt(h):.6g} rad/s')
+    result.numbers = {'tau': tau.tolist(), 'adev': adev.tolist(), 'noise_density': noise,
+                      'bias_random_walk': walk, 'adev_at_h': adev[0].tolist()}
+    if crossing is not None:
+        # The regions a decade either side of the crossing; the random walk's fit stops
+        # where fewer than 200 clusters remain, beyond which single estimates scatter by
+        # more than 10 %.
+        low = tau <= crossing / 10
+        high = (tau >= crossing * 10) & (tau <= n * h / 200)
+        for name, region in (('white', low), ('random_walk', high)):
+            if region.sum() >= 2:
+                fitted = [float(np.polyfit(np.log(tau[region]), np.log(adev[region, a]), 1)[0])
+                          for a in range(3)]
+                result.numbers[f'slope_{name}'] = fitted
+                result.summary.append(
+                    f'slope for tau {"<=" if name == "white" else ">="} '
+                    f'{(crossing / 10 if name == "white" else crossing * 10):.3g} s: '
+                    f'{", ".join(f"{v:+.3f}" for v in fitted)} (expected '
+                    f'{"-0.5" if name == "white" else "+0.5"})')
+        result.summary.append(f'the N and B lines cross at tau = sqrt(3) N / B = '
+                              f'{crossing:.3g} s')
+        result.numbers['crossing_tau'] = crossing
+    series = [{'x': tau, 'y': adev[:, a], 'label': f'gyro {axis}', 'marker': '.',
+               'linestyle': 'none', 'color': figures.AXIS_COLOURS[a]}
+              for a, axis in enumerate(figures.AXES)]
+    if noise > 0.0:
+        series.append({'x': tau, 'y': white, 'label': r'$N/\sqrt{\tau}$', 'color': 'black',
+                       'linestyle': '--'})
+    if walk > 0.0:
+        series.append({'x': tau, 'y': rw, 'label': r'$B\sqrt{\tau/3}$', 'color': 'grey',
+                       'linestyle': '--'})
+    if noise > 0.0 and walk > 0.0:
+        series.append({'x': tau, 'y': np.sqrt(white ** 2 + rw ** 2),
+                       'label': r'$\sqrt{N^2/\tau + B^2\tau/3}$', 'color': 'black',
+                       'linestyle': ':'})
+    result.figures.append(figures.line_plot(
+        _out(setup, 'allan_deviation.png'), series, r'Cluster time $\tau$ (s)',
+        'Allan deviation (rad/s)', 'Allan deviation of the simulated gyro',
+        f'zero true rate, {n} samples every {h:g} s, N = {noise:.3g} rad/s/sqrt(Hz) '
+        f'(MPU-6000 class), B = {walk:.3g} rad/s^2/sqrt(Hz), seed {FIDELITY_SEED}',
+        loglog=True, legend_loc='lower left'))
+    result.csv.append(_write_csv(_out(setup, 'allan_deviation.csv'), [
+        ('tau [s]', tau), *[(f'adev_{a} [rad/s]', adev[:, i])
+                            for i, a in enumerate(figures.AXES)],
+        ('n_over_sqrt_tau [rad/s]', white), ('b_sqrt_tau_over_3 [rad/s]', rw)]))
+    return result
+
+
 STUDIES = {
     'convergence': convergence,
     'stability': stability,
@@ -534,6 +857,8 @@ STUDIES = {
     'sensitivity': sensitivity,
     'disturbance': disturbance,
     'timeseries': timeseries,
+    'fidelity': fidelity,
+    'allan': allan,
 }
 
 
@@ -634,6 +959,10 @@ def _parser():
                         help='disturbance: gust profile as a YAML block or file, applied on '
                              'start <= t < end (default: "{profile: gust, torque: [0, 0.1, 0], '
                              'start: 0.5, end: 0.6}")')
+    common.add_argument('--gyro', nargs=2, type=float, metavar=('N', 'B'),
+                        help='fidelity, allan: gyro white-noise density N in rad/s/sqrt(Hz) '
+                             'and bias random walk B in rad/s^2/sqrt(Hz) (default: '
+                             f'{MPU6000_NOISE_DENSITY:.4g} {ROTORS_BIAS_RANDOM_WALK:.4g})')
     common.add_argument('--quiet', action='store_true', help='no progress lines')
     parser = argparse.ArgumentParser(
         prog=PROG, description='Reproduce the reference study: figures, CSVs, summaries.')
@@ -644,6 +973,8 @@ def _parser():
              'sensitivity': 'omega_x for several J_x under tau = [0.1, 0, 0]',
              'disturbance': 'the gust on omega_y and the change it leaves',
              'timeseries': 'Figs. 2-5 under the phase-shifted sinusoid',
+             'fidelity': 'the plant, ideal against actuator lag, gyro noise, turbulence',
+             'allan': 'Allan deviation of the simulated gyro',
              'all': 'every study, plus index.html'}
     for name, text in helps.items():
         sub.add_parser(name, parents=[common], help=text, description=text)
@@ -689,6 +1020,10 @@ def setup_from_args(args):
         overrides['gust'] = _profile_arg(args.gust, 'gust')
     if args.clamp:
         overrides['max_angular_velocity'] = clamp
+    if args.gyro:
+        checked = params.validate({'gyro_noise_density': args.gyro[0],
+                                   'gyro_bias_random_walk': args.gyro[1]})
+        overrides['gyro'] = (checked.gyro_noise_density, checked.gyro_bias_random_walk)
     return replace(setup, **overrides)
 
 
