@@ -241,3 +241,15 @@ def test_runtime_switch_between_ideal_and_fidelity_plants_keeps_the_state():
         (0.0, 0.0, 0.0), 0.0125)[0]
     sim.params = sim.params.with_changes(inertia_products=[0.0, 0.0, 0.0])
     assert sim._model is None
+
+
+def test_lag_switched_on_at_runtime_starts_from_the_torque_acting_now():
+    sim = make(command_timeout=0.0)
+    sim.command_torque((0.3, -0.02, 0.0))
+    assert sim.step().applied_torque == (0.1, -0.02, 0.0)
+    sim.params = sim.params.with_changes(actuator_time_constant=0.02)
+    assert sim.actuator_torque == (0.1, -0.02, 0.0)
+    # The command has not changed, so tau_a stays where it is: continuous, no jump to zero.
+    assert sim.step().applied_torque == (0.1, -0.02, 0.0)
+    sim.command_torque((0.0, 0.0, 0.0))
+    assert 0.0 < sim.step().applied_torque[0] < 0.1

@@ -71,8 +71,9 @@ class Simulator:
     def __init__(self, params):
         self._params = params
         self._gyro = sensors.Gyro()
-        self._gyro_on = False
+        self._gyro_on = self._lag_on = False
         self.time_ns = self.step_count = self._last_sample_ns = 0
+        self.command = self.actuator_torque = ZERO
         self._configure()
         self.reset()
 
@@ -87,6 +88,11 @@ class Simulator:
         if tensor is not None or p.actuator_time_constant > 0.0:
             self._model = tensor if tensor is not None else dynamics.PrincipalInertia.of(
                 p.inertia)
+        lag_was_on, self._lag_on = self._lag_on, p.actuator_time_constant > 0.0
+        if self._lag_on and not lag_was_on:
+            # Switched on at runtime: the lag starts from the torque acting now, so the
+            # applied torque stays continuous (at start and reset the command is zero).
+            self.actuator_torque = dynamics.clamp(self.command, p.max_torque)
         gyro = self._gyro
         gyro.noise_density = p.gyro_noise_density
         gyro.bias_random_walk = p.gyro_bias_random_walk

@@ -789,6 +789,8 @@ def allan(setup):
     duration = setup.duration or DURATIONS['allan']
     h = setup.step_size
     n = _steps(duration, h)
+    if n < 3:
+        raise SetupError(f'the allan study needs at least 3 samples, got {n} of {h:g} s')
     noise, walk = setup.gyro
     gyro = sensors.Gyro(noise, walk, (0.0, 0.0, 0.0), FIDELITY_SEED)
     zero = (0.0, 0.0, 0.0)
