@@ -56,14 +56,19 @@ def run_model(omega0, model, torque, h, steps, orientation=IDENTITY):
 def test_factor_solves_the_general_euler_equations():
     model = InertiaTensor.of((0.002, 0.003, 0.004), (0.0005, 0.0003, -0.0002))
     j = np.array(model.matrix())
+    eigenvalues = np.linalg.eigvalsh(j)
+    condition = eigenvalues.max() / eigenvalues.min()
     rng = np.random.default_rng(5)
     for _ in range(50):
         omega, torque = rng.uniform(-20, 20, 3), rng.uniform(-0.1, 0.1, 3)
         expected = np.linalg.solve(j, torque - np.cross(omega, j @ omega))
         got = dynamics.angular_acceleration_model(tuple(omega), model, tuple(torque))
-        # A backward-stable solve of a system with condition number < 3: a few ulps.
-        scale = np.linalg.norm(torque) + np.linalg.norm(omega) ** 2 * np.abs(j).max()
-        assert np.linalg.norm(np.array(got) - expected) <= 64 * EPS * scale / 0.0015
+        # r = tau - omega x (J omega) is rounded to a few eps of |tau| + 2 |omega| |J omega|,
+        # and a triangular solve is backward stable: with both, and numpy's own rounding,
+        # |a - a_numpy| <= 16 eps cond(J) (|tau| + 2 |omega| |J omega|) / lambda_min.
+        size = np.linalg.norm(torque) + 2 * np.linalg.norm(omega) * np.linalg.norm(j @ omega)
+        bound = 16 * EPS * condition * size / eigenvalues.min()
+        assert np.linalg.norm(np.array(got) - expected) <= bound
     l_matrix = np.array([[1, 0, 0], [model.lyx, 1, 0], [model.lzx, model.lzy, 1]])
     rebuilt = l_matrix @ np.diag([model.dx, model.dy, model.dz]) @ l_matrix.T
     np.testing.assert_allclose(rebuilt, j, rtol=0, atol=4 * EPS * j.max())
