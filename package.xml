@@ -27,6 +27,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
+  <!-- The compiled batch kernel (core/kernels.py) and the Gymnasium environments (envs/);
+       the nodes import neither. -->
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-gymnasium-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

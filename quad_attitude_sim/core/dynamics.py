@@ -12,14 +12,16 @@ Every function takes either one body or a batch of N bodies:
   single step costs a few microseconds rather than numpy's per-call overhead
   on 3-vectors.
 * a batch: numpy arrays of shape (N, 3) (any of omega, inertia and torque may be
-  (3,) and is broadcast); results are arrays of shape (N, 3).
+  (3,) and is broadcast; quaternions (N, 4) or (4,)); results are arrays of
+  shape (N, 3) (and (N, 4)).
 
-Both paths run the very same component-wise arithmetic (the private functions
-below take one value per axis, each a float or an array of N values), so a
-batch gives bit for bit the numbers of N single-body runs. The batch loop of
-:func:`simulate` runs that arithmetic in place on preallocated buffers: the
-same operations in the same order, so the same bits, without a temporary
-array per operation.
+Every batch RK4 step (:func:`simulate` on N bodies, :func:`rk4_step`,
+:func:`rk4_step_timed` and :func:`rk4_step_attitude` on arrays) runs in the one
+compiled kernel, :func:`.kernels.rk4_rows`: the component-wise arithmetic of the
+single-body path, the same IEEE operations in the same order, so a batch gives
+bit for bit the numbers of N single-body runs (tests compare the paths). The
+kernel is imported on the first batch call, so importing this module, and
+stepping one body, never loads numba.
 """
 
 import math
@@ -40,9 +42,9 @@ __all__ = [
 ]
 
 
-# Bodies per vectorised chunk in a batch run. Measured on the development machine (1 MB
-# of L2 per core): 16384 beat 8192 and 4096 and matched 32768; the chunk's 14 buffer rows
-# (1.8 MB) still come from cache, and numpy's cost per call is spread over more bodies.
+# Bodies per chunk of the compiled batch kernel (kernels.CHUNK is this value; it lives
+# here so that the tests can name it without importing numba): a multi-step run takes
+# every step of one chunk before the next, so the chunk's rows stay in the L2 cache.
 _CHUNK = 16384
 
 _ndarray = np.ndarray
@@ -135,8 +137,12 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     orientation is [x, y, z, w], the body frame's rotation relative to the world
     frame; it follows q' = 0.5 q (x) (0, omega) in the same RK4 step as omega and
     is renormalised after it. Returns (omega, orientation); omega is exactly
-    what :func:`rk4_step` gives. One body.
+    what :func:`rk4_step` gives. A batch ((N, 3) omega, (N, 4) orientation)
+    runs in the compiled kernel and returns arrays.
     """
+    if (isinstance(omega, _ndarray) or isinstance(orientation, _ndarray)) and _is_batch(
+            omega, orientation, inertia, torque):
+        return _batch_step(omega, inertia, torque, torque, torque, h, orientation)
     wx, wy, wz = omega
     jx, jy, jz = inertia
     new_omega, q = _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h, orientation)
@@ -148,6 +154,59 @@ def _is_batch(*values):
         if isinstance(v, _ndarray) and v.ndim > 1:
             return True
     return False
+
+
+def _kernels():
+    # Imported on first use: loading numba costs about half a second, which nothing
+    # that steps one body (the node above all) should pay.
+    from . import kernels
+    return kernels
+
+
+_NO_ORIENTATION = np.empty((4, 0))
+
+
+def _rows(value, shape):
+    """Return value broadcast to shape (M, k) as C-contiguous (k, M) rows, a new array."""
+    # Always a writable copy: never the caller's array, and one array type for the kernel.
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), shape).T, order='C')
+
+
+def _batch_step(omega, inertia, start, mid, end, h, orientation=None):
+    """One RK4 step of a batch in the kernel; torques (N m) at t, t + h/2, t + h."""
+    held = mid is start and end is start
+    values = [np.asarray(v, dtype=float)
+              for v in ((omega, inertia, start) if held else (omega, inertia, start, mid, end))]
+    for v in values:
+        if v.shape[-1:] != (3,):
+            raise ValueError(f'expected 3 components on the last axis, got shape {v.shape}')
+    lead = np.broadcast_shapes(*(v.shape[:-1] for v in values))
+    q = None
+    if orientation is not None:
+        q = np.asarray(orientation, dtype=float)
+        if q.shape[-1:] != (4,):
+            raise ValueError(f'expected 4 quaternion components, got shape {q.shape}')
+        lead = np.broadcast_shapes(lead, q.shape[:-1])
+    n = math.prod(lead)
+
+    def rows(value, k):
+        return _rows(np.broadcast_to(value, lead + (k,)).reshape(n, k), (n, k))
+
+    w, j, t1, *rest = (rows(v, 3) for v in values)
+    t2, t4 = rest if rest else (t1, t1)
+    rows_q = _NO_ORIENTATION if q is None else rows(q, 4)
+    _kernels().rk4_rows(w, rows_q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n))
+    new_omega = np.ascontiguousarray(w.T).reshape(lead + (3,))
+    if q is None:
+        return new_omega
+    return new_omega, np.ascontiguousarray(rows_q.T).reshape(lead + (4,))
+
+
+_NO_LIMIT = np.full(3, np.inf)
+
+
+def _no_record(n):
+    return np.empty((0, n, 3))
 
 
 def _columns(value):
@@ -180,8 +239,7 @@ def rk4_step(omega, inertia, torque, h):
     """
     if (isinstance(omega, _ndarray) or isinstance(inertia, _ndarray)
             or isinstance(torque, _ndarray)) and _is_batch(omega, inertia, torque):
-        tau = _columns(torque)
-        return _stack(_rk4(*_columns(omega), *_columns(inertia), tau, tau, tau, h))
+        return _batch_step(omega, inertia, torque, torque, torque, h)
     # The omega part of _rk4 once more, for one torque and without the call: the hot path
     # of a single-body loop. Same operations in the same order; the tests compare the two.
     wx, wy, wz = omega
@@ -219,8 +277,7 @@ def rk4_step_timed(omega, inertia, torque_of_t, t, h):
     """
     start, mid, end = torque_of_t(t), torque_of_t(t + 0.5 * h), torque_of_t(t + h)
     if _is_batch(omega, inertia, start, mid, end):
-        return _stack(_rk4(*_columns(omega), *_columns(inertia),
-                           _columns(start), _columns(mid), _columns(end), h))
+        return _batch_step(omega, inertia, start, mid, end, h)
     return _rk4(*omega, *inertia, tuple(start), tuple(mid), tuple(end), h)
 
 
@@ -289,10 +346,9 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     record=False only the final state is kept: t is the final time and omega
     has shape (3,) or (N, 3).
 
-    A batch runs on contiguous per-axis arrays, converted once, in chunks of
-    bodies small enough for the cache, with buffers allocated once, so a sweep
-    costs a few dozen numpy calls per time step and chunk rather than a Python
-    loop over bodies or a fresh temporary per operation.
+    A batch runs in the compiled kernel (:mod:`.kernels`) on per-axis rows,
+    converted once: a zero-order hold is one call for all steps, a callable
+    torque one call per step.
     """
     omega0 = np.asarray(omega0, dtype=float)
     inertia = np.asarray(inertia, dtype=float)
@@ -340,100 +396,37 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
 
 def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape):
     """
-    Run :func:`simulate` for N bodies: the arithmetic of :func:`_rk4`, in place.
+    Run :func:`simulate` for N bodies in the compiled kernel.
 
-    Every quantity is held as a (3, N) array, one contiguous row per axis, or a
-    (3, 1) column when all bodies share it. Each stage is then a handful of
-    numpy calls writing into buffers allocated once, instead of dozens of calls
-    that allocate a temporary each; per element the operations, their order
-    and their operand order are exactly those of :func:`_rk4`, so the bits are
-    those of N single-body runs. omega and the stage state are kept in 5 rows,
-    x y z x y, so the cyclic products (omega_y omega_z, omega_z omega_x,
-    omega_x omega_y) are one call on two shifted views. Bodies go in chunks of
-    _CHUNK, so the buffers stay in cache; every view is made once.
+    The state is held as (3, N) rows for the kernel. A zero-order hold is one
+    kernel call for all steps (chunk by chunk, so the rows stay in cache); a
+    callable torque is evaluated here at the stage times of every step, as the
+    single-body loop does, and each step is one kernel call.
     """
+    kernels = _kernels()
     n = shape[0]
-
-    def rows(value):
-        # (3, n) rows, or (3, 1) when shared; always a copy, never the caller's array.
-        array = np.asarray(value, dtype=float)
-        if array.ndim == 1:
-            return array.reshape(3, 1).copy()
-        return np.array(np.broadcast_to(array, shape).T, order='C')
-
-    timed = callable(torque)
-    omega = np.empty((5, n))
-    omega[0:3] = np.broadcast_to(omega0, shape).T
-    omega[3:5] = omega[0:2]
-    j = rows(inertia)
-    # Taken once: the same subtraction _rk4 makes at every stage.
-    c = np.stack([j[1] - j[2], j[2] - j[0], j[0] - j[1]])
-    bound = None if limit is None else np.array(limit).reshape(3, 1)
-
-    m = max(1, min(n, _CHUNK))
-    stage = np.empty((5, m))
-    product, rate, total = np.empty((3, m)), np.empty((3, m)), np.empty((3, m))
-
-    def part(array, s):
-        return array if array.shape[1] == 1 else array[:, s]
-
-    chunks = []
-    for first in range(0, n, m):
-        s = slice(first, first + m)
-        size = min(m, n - first)
-        chunks.append((s, omega[:, s], part(j, s), part(c, s), stage[:, :size],
-                       product[:, :size], rate[:, :size], total[:, :size]))
-    held = None if timed else rows(torque)
-    held = [(part(held, s),) * 3 for s, *_ in chunks] if held is not None else None
-
-    mul, add, div, copy = np.multiply, np.add, np.divide, np.copyto
-    half, sixth = 0.5 * h, h / 6.0
+    omega = _rows(omega0, shape)
+    j = _rows(inertia, shape)
+    bound = _NO_LIMIT if limit is None else np.array(limit, dtype=float)
+    h = float(h)
     out = np.empty((steps + 1,) + shape) if record else None
     if record:
-        out[0] = omega[0:3].T
-    for k in range(steps):
-        if timed:
+        out[0] = omega.T
+    if not callable(torque):
+        tau = _rows(torque, shape)
+        kernels.rk4_rows(omega, _NO_ORIENTATION, j, tau, tau, tau, h, steps, bound,
+                         out if record else _no_record(n))
+    else:
+        nothing = _no_record(n)
+        for k in range(steps):
             t = t0 + k * h
-            start, mid, end = rows(torque(t)), rows(torque(t + 0.5 * h)), rows(torque(t + h))
-            torques = [(part(start, s), part(mid, s), part(end, s)) for s, *_ in chunks]
-        else:
-            torques = held
-        for (_, w, js, cs, e, p, r, acc), (t1, t2, t4) in zip(chunks, torques):
-            w0, w1, w2 = w[0:3], w[1:4], w[2:5]
-            e0, e1, e2 = e[0:3], e[1:4], e[2:5]
-            # k1 at omega, into acc: (tau + c * omega_next * omega_after) / J.
-            mul(cs, w1, out=p)
-            mul(p, w2, out=p)
-            add(t1, p, out=acc)
-            div(acc, js, out=acc)
-            # k2 at omega + h/2 k1, k3 at omega + h/2 k2, k4 at omega + h k3, each into r
-            # and summed into acc as k1 + 2 k2 + 2 k3 + k4, left to right.
-            previous = acc
-            for coefficient, stage_torque, doubled in ((half, t2, True), (half, t2, True),
-                                                       (h, t4, False)):
-                mul(coefficient, previous, out=p)
-                add(w0, p, out=e0)
-                copy(e[3:5], e[0:2])
-                mul(cs, e1, out=p)
-                mul(p, e2, out=p)
-                add(stage_torque, p, out=r)
-                div(r, js, out=r)
-                if doubled:
-                    mul(2.0, r, out=p)
-                    add(acc, p, out=acc)
-                else:
-                    add(acc, r, out=acc)
-                previous = r
-            # omega + h/6 (k1 + 2 k2 + 2 k3 + k4), then the clamp.
-            mul(sixth, acc, out=acc)
-            add(w0, acc, out=w0)
-            if bound is not None:
-                np.clip(w0, -bound, bound, out=w0)
-            copy(w[3:5], w[0:2])
-        if record:
-            out[k + 1] = omega[0:3].T
+            kernels.rk4_rows(omega, _NO_ORIENTATION, j, _rows(torque(t), shape),
+                             _rows(torque(t + 0.5 * h), shape), _rows(torque(t + h), shape),
+                             h, 1, bound, nothing)
+            if record:
+                out[k + 1] = omega.T
     if not record:
-        return t0 + steps * h, np.ascontiguousarray(omega[0:3].T)
+        return t0 + steps * h, np.ascontiguousarray(omega.T)
     return t0 + h * np.arange(steps + 1), out
 
 

@@ -1,0 +1,372 @@
+"""
+The compiled batch kernel: classical RK4 for N rigid bodies as one fused loop (numba).
+
+This is the only module of the package that imports numba. :mod:`.dynamics` imports it
+lazily, on the first batch call, so that code which never runs a batch (the
+attitude_sim node above all) never loads numba.
+
+Layout: every per-body quantity is a C-contiguous float64 array with one row per
+component and one column per body ("rows"): omega (3, N) in rad/s, the
+quaternion (4, N) as rows x, y, z, w, inertia (3, N) in kg m^2, torque (3, N) in
+N m. A row is contiguous, so the loop over bodies reads each component with unit
+stride and LLVM vectorises it.
+
+Bits: the arithmetic per body is that of the single-body plain-float path of
+:mod:`.dynamics` (``_rk4``, ``rk4_step``, ``rk4_step_attitude``, ``clamp``), the
+same IEEE operations in the same order. The functions are compiled with
+``error_model='numpy'`` (a division is the IEEE division, no zero check, which lets
+the loop vectorise) and without ``fastmath``, so LLVM neither reassociates nor
+contracts a multiply and an add into an FMA: every result rounds as in CPython,
+and a batch gives bit for bit the numbers of N single-body runs (tests compare
+them). The quaternion's renormalisation reproduces CPython's ``math.hypot`` of
+four values (the correctly rounded vector norm of ``Modules/mathmodule.c``, with
+Dekker's exact product in place of ``fma``), so it too is bit-identical.
+
+Cache: ``cache=True``. numba stores the machine code beside this file, in
+``__pycache__`` of the installed package, and when that is not writable (a
+read-only install tree) in its user-wide cache directory,
+``$XDG_CACHE_HOME/numba`` or ``~/.cache/numba``; ``NUMBA_CACHE_DIR`` overrides
+both. :func:`cache_dir` says which is in use. The first call ever compiles (about
+a second per function); later processes load the cached code.
+
+Extending (the fidelity models): the state is a set of rows and each stage a
+function of one body's values, so a model adds rows and a branch, not a new
+loop. A full inertia tensor passes its pre-factorised J (per body, e.g. rows of
+the Cholesky factor) and replaces :func:`_omega_rate` by the solve; first-order
+actuator lag adds the applied torque as three more state rows integrated in the
+same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with tau_a of each stage as the
+torque of :func:`_omega_rate`.
+"""
+
+import math
+import sys
+import time
+
+import llvmlite.ir
+import numba
+import numba.extending
+import numpy as np
+
+from .dynamics import _CHUNK
+
+__all__ = ['CHUNK', 'cache_dir', 'compile_all', 'normalize_rows', 'rk4_rows']
+
+# Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
+# chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
+# 8 bytes) stay in the core's L2 cache across steps instead of streaming from memory.
+# Its one home is dynamics, which names it without loading numba.
+CHUNK = _CHUNK
+
+# Loops index with unsigned integers: a signed index carries numba's negative-index
+# wrap-around, which LLVM cannot rule out for a loop not starting at 0, and which then
+# keeps it from vectorising (measured 3x slower).
+# No fastmath (no reassociation, no FMA contraction): CPython's rounding, bit for bit.
+# error_model='numpy': IEEE division without a zero check, so the loops vectorise.
+_JIT = {'cache': True, 'error_model': 'numpy', 'nogil': True}
+
+_DBL_MIN = 2.2250738585072014e-308
+# CPython before 3.12 takes another road for an all-subnormal vector.
+_LEGACY_SUBNORMAL = sys.version_info < (3, 12)
+# Veltkamp's splitter for binary64: 2^27 + 1.
+_SPLITTER = 134217729.0
+
+
+@numba.njit(inline='always', **_JIT)
+def _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz, tx, ty, tz):
+    """Euler's equations (study eq. 1), c = (J_y - J_z, J_z - J_x, J_x - J_y)."""
+    return ((tx + cx * wy * wz) / jx,
+            (ty + cy * wz * wx) / jy,
+            (tz + cz * wx * wy) / jz)
+
+
+@numba.njit(inline='always', **_JIT)
+def _quaternion_rate(qx, qy, qz, qw, wx, wy, wz):
+    """Return q' = 0.5 q (x) (0, omega), q = [x, y, z, w], omega in the body frame."""
+    return (0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            -0.5 * (qx * wx + qy * wy + qz * wz))
+
+
+@numba.njit(inline='always', **_JIT)
+def _two_square(x):
+    """Return (x * x, its exact rounding error) by Dekker's product (no FMA needed)."""
+    z = x * x
+    t = _SPLITTER * x
+    hi = t - (t - x)
+    lo = x - hi
+    return z, (((hi * hi - z) + hi * lo) + lo * hi) + lo * lo
+
+
+@numba.njit(inline='always', **_JIT)
+def _fast_two_sum(a, b):
+    x = a + b
+    return x, (a - x) + b
+
+
+@numba.extending.intrinsic
+def _bits_of(typingctx, x):
+    """Reinterpret a float64 as its int64 bit pattern (one LLVM bitcast, vectorisable)."""
+    if x != numba.types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvmlite.ir.IntType(64))
+    return numba.types.int64(numba.types.float64), codegen
+
+
+@numba.extending.intrinsic
+def _float_of(typingctx, x):
+    """Reinterpret an int64 bit pattern as a float64."""
+    if x != numba.types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvmlite.ir.DoubleType())
+    return numba.types.float64(numba.types.int64), codegen
+
+
+@numba.njit(inline='always', **_JIT)
+def _norm4_scaled(ax, ay, az, aw, scale):
+    """CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for a in (ax, ay, az, aw):
+        hi, lo = _two_square(a * scale)
+        csum, carry = _fast_two_sum(csum, hi)
+        frac1 += lo
+        frac2 += carry
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_square(h)
+    csum, carry = _fast_two_sum(csum, -hi)
+    frac1 += -lo
+    frac2 += carry
+    x = csum - 1.0 + (frac1 + frac2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@numba.njit(**_JIT)
+def _norm4(x, y, z, w):
+    """
+    Return math.hypot(x, y, z, w), bit for bit, for every input.
+
+    CPython's vector_norm for 4 values: scaled by a power of two so the largest
+    |component| is in [0.5, 1), squared exactly, summed with compensation from
+    1.0, then one differential correction of the square root (correctly rounded
+    in practice, CPython's own claim); all-subnormal inputs as the running
+    CPython handles them (3.10 and 3.11 divide by the largest instead).
+    """
+    ax, ay, az, aw = abs(x), abs(y), abs(z), abs(w)
+    largest = 0.0
+    found_nan = False
+    for a in (ax, ay, az, aw):
+        found_nan |= a != a
+        if a > largest:
+            largest = a
+    if largest == math.inf:
+        return largest
+    if found_nan:
+        return math.nan
+    if largest == 0.0:
+        return largest
+    exponent = math.frexp(largest)[1]
+    if exponent >= -1023:
+        return _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
+    if _LEGACY_SUBNORMAL:
+        csum, frac = 1.0, 0.0
+        for a in (ax, ay, az, aw):
+            a = a / largest
+            a = a * a
+            before = csum
+            csum += a
+            frac += (before - csum) + a
+        return largest * math.sqrt(csum - 1.0 + frac)
+    # Scaling by 2^-exponent would overflow: lift the subnormals to normals first.
+    ax, ay, az, aw = ax / _DBL_MIN, ay / _DBL_MIN, az / _DBL_MIN, aw / _DBL_MIN
+    largest = largest / _DBL_MIN
+    return _DBL_MIN * _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -math.frexp(largest)[1]))
+
+
+@numba.njit(inline='always', **_JIT)
+def _normalize(qx, qy, qz, qw):
+    """Return q scaled to unit length, NaNs when zero or not finite (dynamics' rule)."""
+    norm = _norm4(qx, qy, qz, qw)
+    if not 0.0 < norm < math.inf:
+        return math.nan, math.nan, math.nan, math.nan
+    return qx / norm, qy / norm, qz / norm, qw / norm
+
+
+@numba.njit(inline='always', **_JIT)
+def _ordinary_scale(ax, ay, az, aw):
+    """
+    Return (2^-frexp(largest)[1], True) for magnitudes far from under- and overflow.
+
+    Computed from the bits, without a call, so the loop over bodies vectorises;
+    (1.0, False) for anything else (zero, subnormal, huge, NaN, infinite), which
+    the exact scalar path then takes.
+    """
+    largest = max(max(ax, ay), max(az, aw))
+    biased = (_bits_of(largest) >> 52) & 0x7FF
+    ordinary = ((ax == ax) & (ay == ay) & (az == az) & (aw == aw)
+                & (biased >= 64) & (biased <= 1980))
+    if ordinary:
+        return _float_of((2045 - biased) << 52), True
+    return 1.0, False
+
+
+@numba.njit(inline='always', **_JIT)
+def _normalize_chunk(q, first, last):
+    """Normalise the quaternions of bodies first..last in place, bit for bit; vectorised."""
+    rare = 0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+        ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
+        scale, ordinary = _ordinary_scale(ax, ay, az, aw)
+        norm = _norm4_scaled(ax, ay, az, aw, scale)
+        if ordinary:
+            q[0, i], q[1, i], q[2, i], q[3, i] = qx / norm, qy / norm, qz / norm, qw / norm
+        else:
+            rare += 1
+    if rare:
+        for i in range(first, last):
+            qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+            if not _ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
+                q[0, i], q[1, i], q[2, i], q[3, i] = _normalize(qx, qy, qz, qw)
+
+
+@numba.njit(inline='always', **_JIT)
+def _clip(value, bound):
+    # Comparisons keep NaN as NaN; an infinite bound is no clamp, bit for bit.
+    if value > bound:
+        return bound
+    if value < -bound:
+        return -bound
+    return value
+
+
+@numba.njit(**_JIT)
+def normalize_rows(q):
+    """Normalise quaternions (4, N) in place, each exactly as dynamics.normalize_quaternion."""
+    _normalize_chunk(q, 0, q.shape[1])
+
+
+@numba.njit(inline='always', **_JIT)
+def _step_omega(w, j, t1, t2, t4, i, h, half, sixth):
+    """One RK4 step of body i's omega; returns omega and the stage states 2, 3, 4."""
+    wx, wy, wz = w[0, i], w[1, i], w[2, i]
+    jx, jy, jz = j[0, i], j[1, i], j[2, i]
+    cx, cy, cz = jy - jz, jz - jx, jx - jy
+    a1x, a1y, a1z = _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz,
+                                t1[0, i], t1[1, i], t1[2, i])
+    w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
+    tx, ty, tz = t2[0, i], t2[1, i], t2[2, i]
+    a2x, a2y, a2z = _omega_rate(w2x, w2y, w2z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
+    a3x, a3y, a3z = _omega_rate(w3x, w3y, w3z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
+    a4x, a4y, a4z = _omega_rate(w4x, w4y, w4z, jx, jy, jz, cx, cy, cz,
+                                t4[0, i], t4[1, i], t4[2, i])
+    return ((wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+             wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+             wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)),
+            (wx, wy, wz), (w2x, w2y, w2z), (w3x, w3y, w3z), (w4x, w4y, w4z))
+
+
+@numba.njit(inline='always', **_JIT)
+def _step_quaternion(q, i, s1, s2, s3, s4, h, half, sixth):
+    """One RK4 step of body i's quaternion from omega's stage states; not normalised."""
+    qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+    b1 = _quaternion_rate(qx, qy, qz, qw, s1[0], s1[1], s1[2])
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], s2[0], s2[1], s2[2])
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], s3[0], s3[1], s3[2])
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], s4[0], s4[1], s4[2])
+    return (qx + sixth * (b1[0] + 2.0 * b2[0] + 2.0 * b3[0] + b4[0]),
+            qy + sixth * (b1[1] + 2.0 * b2[1] + 2.0 * b3[1] + b4[1]),
+            qz + sixth * (b1[2] + 2.0 * b2[2] + 2.0 * b3[2] + b4[2]),
+            qw + sixth * (b1[3] + 2.0 * b2[3] + 2.0 * b3[3] + b4[3]))
+
+
+@numba.njit(inline='always', **_JIT)
+def _omega_chunk(omega, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        new = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)[0]
+        omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
+                                                 _clip(new[2], lz))
+
+
+@numba.njit(inline='always', **_JIT)
+def _attitude_chunk(omega, q, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        new, s1, s2, s3, s4 = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)
+        q[0, i], q[1, i], q[2, i], q[3, i] = _step_quaternion(q, i, s1, s2, s3, s4, h, half,
+                                                              sixth)
+        omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
+                                                 _clip(new[2], lz))
+    _normalize_chunk(q, first, last)
+
+
+@numba.njit(**_JIT)
+def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+             limit, record):
+    """
+    Advance N bodies by steps RK4 steps of h seconds, in place.
+
+    omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
+    quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
+    after every step (as dynamics.rk4_step_attitude), or a (4, 0) array for no
+    attitude. inertia: (3, N) principal moments, kg m^2. torque_start,
+    torque_mid, torque_end: (3, N) N m at t, t + h/2, t + h of every step; pass
+    one array three times for a zero-order hold (with steps > 1 the torque is
+    held for all of them). limit: (3,) rad/s, the per-axis rate clamp after
+    every step (np.inf for none: the same bits as no clamp). record: a
+    (steps + 1, N, 3) array whose rows 1..steps receive omega after each step
+    (row 0 is the caller's), or a (0, N, 3) array to keep only the final state.
+
+    Bodies go in chunks of CHUNK, all steps of a chunk at once, so each chunk's
+    rows stay in cache.
+    """
+    n = omega.shape[1]
+    attitude = orientation.shape[1] == n and n > 0
+    keep = record.shape[0] > 0
+    lx, ly, lz = limit[0], limit[1], limit[2]
+    for first in range(0, n, CHUNK):
+        last = min(first + CHUNK, n)
+        for k in range(steps):
+            if attitude:
+                _attitude_chunk(omega, orientation, inertia, torque_start, torque_mid,
+                                torque_end, first, last, h, lx, ly, lz)
+            else:
+                _omega_chunk(omega, inertia, torque_start, torque_mid, torque_end, first,
+                             last, h, lx, ly, lz)
+            if keep:
+                for j in range(first, last):
+                    i = numba.uint64(j)
+                    record[k + 1, i, 0] = omega[0, i]
+                    record[k + 1, i, 1] = omega[1, i]
+                    record[k + 1, i, 2] = omega[2, i]
+
+
+def compile_all():
+    """Compile (or load from the cache) every kernel signature the package uses; return s."""
+    start = time.perf_counter()
+    omega = np.zeros((3, 1))
+    q = np.zeros((4, 1))
+    q[3] = 1.0
+    inertia = np.ones((3, 1))
+    rk4_rows(omega, q, inertia, omega, omega, omega, 0.01, 1, np.full(3, np.inf),
+             np.zeros((0, 1, 3)))
+    normalize_rows(q)
+    return time.perf_counter() - start
+
+
+def cache_dir():
+    """Return the directory holding this module's compiled kernels (numba's locator)."""
+    return rk4_rows._cache._cache_path
