@@ -49,7 +49,8 @@ import numpy as np
 
 from .dynamics import _CHUNK
 
-__all__ = ['CHUNK', 'cache_dir', 'compile_all', 'normalize_rows', 'rk4_rows']
+__all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'cache_dir', 'compile_all',
+           'normalize_rows', 'rk4_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
@@ -352,6 +353,128 @@ def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, 
                     record[k + 1, i, 0] = omega[0, i]
                     record[k + 1, i, 1] = omega[1, i]
                     record[k + 1, i, 2] = omega[2, i]
+
+
+@numba.njit(inline='always', **_JIT)
+def _attitude_error(q, r, i):
+    """
+    Return e = 2 sign(w) vec(r^-1 (x) q) of body i: the rotation from setpoint r to q.
+
+    vec is the vector part of the quaternion product, sign(w) of its scalar part
+    (+1 at 0), so e is the shorter rotation; |e| = 2 sin(angle / 2) <= 2, and e
+    is the rotation vector in rad to second order in the angle.
+    """
+    qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+    rx, ry, rz, rw = -r[0, i], -r[1, i], -r[2, i], r[3, i]
+    ex = rw * qx + qw * rx + (ry * qz - rz * qy)
+    ey = rw * qy + qw * ry + (rz * qx - rx * qz)
+    ez = rw * qz + qw * rz + (rx * qy - ry * qx)
+    ew = rw * qw - (rx * qx + ry * qy + rz * qz)
+    sign = -2.0 if ew < 0.0 else 2.0
+    return sign * ex, sign * ey, sign * ez
+
+
+@numba.njit(inline='always', **_JIT)
+def _command(action, active, i, a):
+    """Return the action of vehicle i on axis a clipped to [-1, 1] (NaN stays), 0 if idle."""
+    if not active[i]:
+        return 0.0
+    u = action[i, a]
+    if u > 1.0:
+        return 1.0
+    if u < -1.0:
+        return -1.0
+    return u
+
+
+@numba.njit(**_JIT)
+def attitude_task_step(omega, orientation, setpoint, inertia, action, active, max_torque,
+                       limit, weights, penalty, h, max_steps, steps, torque, saved, obs,
+                       reward, terminated, truncated):
+    """
+    One step of the attitude-tracking task for N vehicles: torque, RK4, observation, reward.
+
+    omega (3, N) rad/s and orientation (4, N) [x, y, z, w] are advanced in place by
+    the RK4 of :func:`rk4_rows` (zero-order hold, rate clamp at limit (3,) rad/s)
+    with torque = clip(action, -1, 1) * max_torque (N m), action (N, 3), held
+    over the step; inertia (3, N) kg m^2; setpoint (4, N). Bodies whose
+    active[i] is False (NEXT_STEP auto-reset: their state was just reset) are not
+    advanced, get action 0, reward 0 and no termination. torque (3, N) and saved
+    (7, N) are scratch rows.
+
+    Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
+    :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
+    |omega|^2 + weights[2] |action|^2), and -penalty more on termination;
+    terminated (N,): the state is not finite, or the rate clamp holds an axis
+    (|omega_k| >= limit_k: the vehicle left its rate envelope); steps (N,) counts
+    each vehicle's steps and truncated (N,) is steps >= max_steps.
+    """
+    n = omega.shape[1]
+    idle = 0
+    for k in range(n):
+        i = numba.uint64(k)
+        # The saturated command plus a zero disturbance, as Simulator.step forms it.
+        for a in range(3):
+            torque[a, i] = _clip(_command(action, active, i, a) * max_torque[a],
+                                 max_torque[a]) + 0.0
+        if not active[i]:
+            idle += 1
+    if idle:
+        for k in range(n):
+            i = numba.uint64(k)
+            if not active[i]:
+                for a in range(3):
+                    saved[a, i] = omega[a, i]
+                for a in range(4):
+                    saved[3 + a, i] = orientation[a, i]
+    _attitude_chunk(omega, orientation, inertia, torque, torque, torque, 0, n, h, limit[0],
+                    limit[1], limit[2])
+    if idle:
+        for k in range(n):
+            i = numba.uint64(k)
+            if not active[i]:
+                for a in range(3):
+                    omega[a, i] = saved[a, i]
+                for a in range(4):
+                    orientation[a, i] = saved[3 + a, i]
+    for k in range(n):
+        i = numba.uint64(k)
+        ex, ey, ez = _attitude_error(orientation, setpoint, i)
+        wx, wy, wz = omega[0, i], omega[1, i], omega[2, i]
+        ux, uy, uz = (_command(action, active, i, 0), _command(action, active, i, 1),
+                      _command(action, active, i, 2))
+        finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz)
+        if not finite:
+            # Nothing non-finite leaves: the observation of a diverged vehicle is zero.
+            ex, ey, ez, wx, wy, wz, ux, uy, uz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = wx, wy, wz
+        obs[i, 6], obs[i, 7], obs[i, 8] = ux, uy, uz
+        if not active[i]:
+            reward[i] = 0.0
+            terminated[i] = False
+            truncated[i] = steps[i] >= max_steps
+            continue
+        steps[i] += 1
+        out = not finite or (abs(wx) >= limit[0]) or (abs(wy) >= limit[1]) or (
+            abs(wz) >= limit[2])
+        cost = (weights[0] * (ex * ex + ey * ey + ez * ez)
+                + weights[1] * (wx * wx + wy * wy + wz * wz)
+                + weights[2] * (ux * ux + uy * uy + uz * uz))
+        reward[i] = -cost - penalty if out else -cost
+        terminated[i] = out
+        truncated[i] = steps[i] >= max_steps
+
+
+@numba.njit(**_JIT)
+def attitude_task_observe(omega, orientation, setpoint, obs):
+    """Write the task's observation (N, 9) of vehicles at rest on their actions (reset)."""
+    for k in range(omega.shape[1]):
+        i = numba.uint64(k)
+        ex, ey, ez = _attitude_error(orientation, setpoint, i)
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = omega[0, i], omega[1, i], omega[2, i]
+        obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
 
 
 def compile_all():

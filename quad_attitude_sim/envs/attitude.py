@@ -1,0 +1,437 @@
+"""
+The attitude-tracking task as Gymnasium environments: one vehicle, and N as one batch.
+
+Physics: the simulator's own core. Each step is one zero-order-hold RK4 step of
+Euler's equations and the attitude quaternion with the torque saturated to
+``max_torque`` and the rate clamp at ``max_angular_velocity``, computed by the
+compiled kernel (:mod:`quad_attitude_sim.core.kernels`) with the arithmetic of
+``Simulator.step``, so the states are bit for bit the node's (a test compares
+them). Physics in float64; observations float32.
+
+Task (the controller issue's job: hold a commanded attitude):
+
+* observation, float32, shape (9,): ``[e_x, e_y, e_z, omega_x, omega_y, omega_z,
+  u_x, u_y, u_z]``. e = 2 sign(w) vec(q_ref^-1 (x) q) is the attitude error
+  (body q relative to the setpoint q_ref, the shorter way round; |e| =
+  2 sin(angle/2), about the rotation vector in rad for small errors), omega the
+  body rates in rad/s, u the previous (applied) action in [-1, 1].
+* action: Box [-1, 1]^3 (float32; any float is accepted and clipped), the
+  torque command as a fraction of ``max_torque`` per axis, held over the step.
+* reward: -(attitude_weight |e|^2 + rate_weight |omega|^2 + effort_weight |u|^2)
+  per step, and -termination_penalty on the step that terminates.
+* terminated: the state diverged (not finite) or the rate clamp holds an axis
+  (|omega_i| >= max_angular_velocity_i: the vehicle left its rate envelope).
+* truncated: after ``duration`` simulated seconds (default 5 s, 400 steps at
+  h = 0.0125 s).
+
+Each reset draws a setpoint (a rotation by an angle in [0, setpoint_angle] about
+a random axis), the initial attitude (the setpoint turned by an angle in [0,
+initial_angle] about a random axis), initial rates (uniform in +-initial_rate
+per axis) and the inertia (domain randomisation: uniform per axis in
+``inertia_range``, if given, times a common factor uniform in ``inertia_scale``),
+all from the generator seeded by ``reset(seed=...)``.
+
+The vector env auto-resets in Gymnasium's ``AutoresetMode.NEXT_STEP`` (the
+default of Gymnasium's own vector envs, stated in ``metadata["autoreset_mode"]``):
+the step after a vehicle's episode ended resets that vehicle, ignores its
+action and returns its first observation with reward 0 and neither flag set.
+"""
+
+from dataclasses import dataclass
+import math
+
+import gymnasium
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+import numpy as np
+
+from ..core import params as sim_params
+from ..core.params import ParameterError
+
+__all__ = ['AttitudeEnv', 'AttitudeVectorEnv', 'TaskConfig']
+
+OBSERVATION_SIZE = 9
+RENDER_FPS = 20
+
+
+def _number(name, value, rule, check, unit):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not check(value):
+        raise ParameterError(name, value, f'must be {rule} ({unit})')
+    return float(value)
+
+
+def _pair(name, value, check, rule):
+    if (not hasattr(value, '__len__') or len(value) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       for v in value)):
+        raise ParameterError(name, value, 'must be a pair [low, high]')
+    low, high = float(value[0]), float(value[1])
+    if not (check(low) and check(high) and low <= high):
+        raise ParameterError(name, list(value), rule)
+    return (low, high)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The validated options of the task (``gymnasium.make`` keyword arguments)."""
+
+    sim: sim_params.SimParams
+    duration: float = 5.0
+    initial_angle: float = 1.0
+    initial_rate: float = 1.0
+    setpoint_angle: float = math.pi
+    inertia_range: tuple = None
+    inertia_scale: tuple = (1.0, 1.0)
+    attitude_weight: float = 1.0
+    rate_weight: float = 0.01
+    effort_weight: float = 0.01
+    termination_penalty: float = 100.0
+
+    # Options that are simulator parameters, checked by core/params' own rules.
+    SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size')
+
+    @classmethod
+    def from_options(cls, **options):
+        """Validate keyword options; raise ParameterError naming the first bad one."""
+        sim = sim_params.defaults().with_changes(
+            **{k: options.pop(k) for k in cls.SIM_OPTIONS if k in options})
+        finite_positive = ('finite and > 0', lambda v: math.isfinite(v) and v > 0)
+        finite_non_negative = ('finite and >= 0', lambda v: math.isfinite(v) and v >= 0)
+        rules = {
+            'duration': (*finite_positive, 's'),
+            'initial_angle': ('in [0, pi]', lambda v: 0 <= v <= math.pi, 'rad'),
+            'initial_rate': (*finite_non_negative, 'rad/s'),
+            'setpoint_angle': ('in [0, pi]', lambda v: 0 <= v <= math.pi, 'rad'),
+            'attitude_weight': (*finite_non_negative, '1/rad^2'),
+            'rate_weight': (*finite_non_negative, 's^2/rad^2'),
+            'effort_weight': (*finite_non_negative, 'per unit action^2'),
+            'termination_penalty': (*finite_non_negative, 'reward units'),
+        }
+        values = {}
+        for name, (rule, check, unit) in rules.items():
+            if name in options:
+                values[name] = _number(name, options.pop(name), rule, check, unit)
+        if 'inertia_scale' in options:
+            values['inertia_scale'] = _pair(
+                'inertia_scale', options.pop('inertia_scale'),
+                lambda v: math.isfinite(v) and v > 0, 'must be finite, > 0 and low <= high')
+        if options.get('inertia_range') is not None:
+            values['inertia_range'] = _inertia_range(options.pop('inertia_range'))
+        options.pop('inertia_range', None)
+        if options:
+            name = sorted(options)[0]
+            raise ParameterError(name, options[name], 'unknown option; known: ' + ', '.join(
+                cls.SIM_OPTIONS + tuple(rules) + ('inertia_scale', 'inertia_range')))
+        config = cls(sim=sim, **values)
+        if round(config.duration / sim.step_size) < 1:
+            raise ParameterError('duration', config.duration, 'must be at least one step_size')
+        return config
+
+    @property
+    def max_steps(self):
+        """Return the episode length in steps (duration / step_size, rounded)."""
+        return round(self.duration / self.sim.step_size)
+
+
+def _inertia_range(value):
+    """Check [[low_x, low_y, low_z], [high_x, high_y, high_z]] kg m^2; every draw a rigid body."""
+    if not hasattr(value, '__len__') or len(value) != 2:
+        raise ParameterError('inertia_range', value, 'must be [low (3 values), high (3 values)]')
+    low, high = (sim_params.validate({'inertia': v}).inertia for v in value)
+    if any(lo > hi for lo, hi in zip(low, high)):
+        raise ParameterError('inertia_range', [list(low), list(high)], 'needs low <= high')
+    # The triangle inequalities are linear, so the box holds only rigid bodies when all
+    # of its corners are rigid bodies.
+    for corner in range(8):
+        sim_params.validate({'inertia': [high[a] if corner >> a & 1 else low[a]
+                                         for a in range(3)]})
+    return (low, high)
+
+
+def _rotations(rng, count, max_angle):
+    """Return (count, 4) quaternions [x, y, z, w]: random axes, angles uniform in [0, max]."""
+    axis = rng.normal(size=(count, 3))
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
+    half = 0.5 * rng.uniform(0.0, max_angle, size=(count, 1))
+    return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
+
+
+def _multiply(p, q):
+    """Hamilton products of (count, 4) quaternions [x, y, z, w]."""
+    px, py, pz, pw = p.T
+    qx, qy, qz, qw = q.T
+    return np.stack([pw * qx + qw * px + py * qz - pz * qy,
+                     pw * qy + qw * py + pz * qx - px * qz,
+                     pw * qz + qw * pz + px * qy - py * qx,
+                     pw * qw - px * qx - py * qy - pz * qz], axis=1)
+
+
+def _observation_space(config):
+    limit = np.array(config.sim.max_angular_velocity)
+    high = np.concatenate([[2.0] * 3, limit, [1.0] * 3]).astype(np.float32)
+    return spaces.Box(-high, high, dtype=np.float32)
+
+
+class _Fleet:
+    """The state of N vehicles as kernel rows, and one task step through the kernel."""
+
+    def __init__(self, config, n):
+        from ..core import kernels    # numba: loaded by the environments only
+        self.kernels = kernels
+        self.config = config
+        self.n = n
+        sim = config.sim
+        self.omega = np.zeros((3, n))
+        self.orientation = np.zeros((4, n))
+        self.orientation[3] = 1.0
+        self.setpoint = self.orientation.copy()
+        self.inertia = np.array(np.broadcast_to(np.array(sim.inertia)[:, None], (3, n)))
+        self.action = np.zeros((n, 3))
+        self.active = np.ones(n, dtype=np.bool_)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.torque = np.zeros((3, n))
+        self.saved = np.zeros((7, n))
+        self.obs = np.zeros((n, OBSERVATION_SIZE), dtype=np.float32)
+        self.reward = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=np.bool_)
+        self.truncated = np.zeros(n, dtype=np.bool_)
+        self.max_torque = np.array(sim.max_torque)
+        self.limit = np.array(sim.max_angular_velocity)
+        self.weights = np.array([config.attitude_weight, config.rate_weight,
+                                 config.effort_weight])
+
+    def draw(self, rng, index):
+        """Draw new episodes for the vehicles at index (an integer array) from rng."""
+        c = self.config
+        count = len(index)
+        setpoint = _rotations(rng, count, c.setpoint_angle)
+        start = _multiply(setpoint, _rotations(rng, count, c.initial_angle))
+        omega = rng.uniform(-c.initial_rate, c.initial_rate, size=(count, 3))
+        if c.inertia_range is None:
+            inertia = np.broadcast_to(np.array(c.sim.inertia), (count, 3))
+        else:
+            inertia = rng.uniform(c.inertia_range[0], c.inertia_range[1], size=(count, 3))
+        inertia = inertia * rng.uniform(*c.inertia_scale, size=(count, 1))
+        self.place(index, omega, start, setpoint, inertia)
+
+    def place(self, index, omega, orientation, setpoint, inertia):
+        """Set vehicles' state: (k, 3) rad/s, (k, 4) quaternions (normalised here), kg m^2."""
+        q = np.array(np.asarray(orientation, dtype=float).T, order='C')
+        r = np.array(np.asarray(setpoint, dtype=float).T, order='C')
+        self.kernels.normalize_rows(q)
+        self.kernels.normalize_rows(r)
+        self.omega[:, index] = np.asarray(omega, dtype=float).T
+        self.orientation[:, index] = q
+        self.setpoint[:, index] = r
+        self.inertia[:, index] = np.asarray(inertia, dtype=float).T
+        self.steps[index] = 0
+
+    def observe(self):
+        self.kernels.attitude_task_observe(self.omega, self.orientation, self.setpoint,
+                                           self.obs)
+        return self.obs
+
+    def step(self, actions):
+        np.copyto(self.action, actions)
+        c = self.config
+        self.kernels.attitude_task_step(
+            self.omega, self.orientation, self.setpoint, self.inertia, self.action,
+            self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
+            c.sim.step_size, c.max_steps, self.steps, self.torque, self.saved, self.obs,
+            self.reward, self.terminated, self.truncated)
+
+
+def _explicit_state(options, fleet_count):
+    """Return (omega, orientation, setpoint, inertia) from reset options, or None."""
+    keys = ('angular_velocity', 'orientation', 'setpoint', 'inertia')
+    if not options or not any(k in options for k in keys):
+        return None
+    unknown = sorted(set(options) - set(keys))
+    if unknown:
+        raise ParameterError(unknown[0], options[unknown[0]],
+                             'unknown reset option; known: ' + ', '.join(keys))
+    defaults = {'angular_velocity': (0.0, 0.0, 0.0), 'orientation': (0.0, 0.0, 0.0, 1.0),
+                'setpoint': (0.0, 0.0, 0.0, 1.0), 'inertia': None}
+    state = []
+    for key in keys:
+        value = options.get(key, defaults[key])
+        if key == 'inertia' and value is None:
+            state.append(None)
+            continue
+        size = 4 if key in ('orientation', 'setpoint') else 3
+        array = np.asarray(value, dtype=float)
+        if array.shape[-1:] != (size,) or not np.all(np.isfinite(array)):
+            raise ParameterError(key, value, f'must be {size} finite values per vehicle')
+        state.append(np.broadcast_to(array, (fleet_count, size)))
+    return state
+
+
+class _Renderer:
+    """Draws the body axes (solid) and the setpoint's axes (dashed) with matplotlib (Agg)."""
+
+    def __init__(self, size_px=320):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        self.figure = Figure(figsize=(size_px / 80, size_px / 80), dpi=80)
+        self.canvas = FigureCanvasAgg(self.figure)
+        axes = self.figure.add_axes((0, 0, 1, 1))
+        axes.set_xlim(-1.3, 1.3)
+        axes.set_ylim(-1.3, 1.3)
+        axes.set_aspect('equal')
+        axes.axis('off')
+        colours = ('tab:red', 'tab:green', 'tab:blue')
+        self.body = [axes.plot([], [], color=c, lw=3)[0] for c in colours]
+        self.target = [axes.plot([], [], color=c, lw=1.5, ls='--', alpha=0.6)[0]
+                       for c in colours]
+        self.text = axes.text(-1.25, -1.25, '', fontsize=8)
+
+    @staticmethod
+    def _project(points):
+        # An isometric view of world x, y, z (z up) onto the image plane.
+        x, y, z = points
+        return (x - y) * math.sqrt(0.5), z - (x + y) * 0.4
+
+    @staticmethod
+    def _axes_of(q):
+        x, y, z, w = q
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)],
+            [2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)],
+            [2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)]])
+
+    def draw(self, orientation, setpoint, caption):
+        for lines, q in ((self.body, orientation), (self.target, setpoint)):
+            for line, axis in zip(lines, self._axes_of(q)):
+                u, v = self._project(axis)
+                line.set_data([0.0, u], [0.0, v])
+        self.text.set_text(caption)
+        self.canvas.draw()
+        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+
+def _frame(renderer, fleet, i, step_size):
+    q, r = fleet.orientation[:, i], fleet.setpoint[:, i]
+    error = np.linalg.norm(fleet.obs[i, :3].astype(float))
+    angle = 2.0 * math.asin(min(1.0, error / 2.0))
+    return renderer.draw(q, r, f't = {fleet.steps[i] * step_size:.3f} s, '
+                               f'error {math.degrees(angle):.1f} deg')
+
+
+class AttitudeEnv(gymnasium.Env):
+    """One vehicle holding a commanded attitude (see the module documentation)."""
+
+    metadata = {'render_modes': ['rgb_array'], 'render_fps': RENDER_FPS}
+
+    def __init__(self, render_mode=None, **options):
+        if render_mode not in (None, 'rgb_array'):
+            raise ParameterError('render_mode', render_mode, "must be None or 'rgb_array'")
+        self.config = TaskConfig.from_options(**options)
+        self.render_mode = render_mode
+        self.observation_space = _observation_space(self.config)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self._fleet = _Fleet(self.config, 1)
+        self._renderer = None
+
+    def reset(self, *, seed=None, options=None):
+        """Start an episode: drawn from np_random, or the state given in options."""
+        super().reset(seed=seed)
+        explicit = _explicit_state(options, 1)
+        index = np.arange(1)
+        if explicit is None:
+            self._fleet.draw(self.np_random, index)
+        else:
+            omega, q, r, inertia = explicit
+            if inertia is None:
+                inertia = np.array([self.config.sim.inertia])
+            self._fleet.place(index, omega, q, r, inertia)
+        return self._fleet.observe()[0].copy(), {}
+
+    def step(self, action):
+        """Apply action (3 values in [-1, 1]) for one step; return the Gymnasium 5-tuple."""
+        fleet = self._fleet
+        fleet.step(np.reshape(action, (1, 3)))
+        return (fleet.obs[0].copy(), float(fleet.reward[0]), bool(fleet.terminated[0]),
+                bool(fleet.truncated[0]), {})
+
+    @property
+    def state(self):
+        """Return the float64 physics state: omega (rad/s), orientation, setpoint, inertia."""
+        f = self._fleet
+        return {'angular_velocity': tuple(f.omega[:, 0]),
+                'orientation': tuple(f.orientation[:, 0]),
+                'setpoint': tuple(f.setpoint[:, 0]), 'inertia': tuple(f.inertia[:, 0])}
+
+    def render(self):
+        """Return an RGB image (H, W, 3) uint8 of the body and setpoint axes, or None."""
+        if self.render_mode != 'rgb_array':
+            return None
+        if self._renderer is None:
+            self._renderer = _Renderer()
+        return _frame(self._renderer, self._fleet, 0, self.config.sim.step_size)
+
+
+class AttitudeVectorEnv(VectorEnv):
+    """
+    N vehicles of the task stepped as one batch in the compiled kernel.
+
+    Auto-reset: ``AutoresetMode.NEXT_STEP``. ``render()`` returns a tuple of
+    frames of the first ``render_envs`` vehicles (default 1).
+    """
+
+    metadata = {'autoreset_mode': AutoresetMode.NEXT_STEP, 'render_modes': ['rgb_array'],
+                'render_fps': RENDER_FPS}
+
+    def __init__(self, num_envs=1, render_mode=None, render_envs=1, **options):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ParameterError('num_envs', num_envs, 'must be an integer >= 1')
+        if render_mode not in (None, 'rgb_array'):
+            raise ParameterError('render_mode', render_mode, "must be None or 'rgb_array'")
+        self.config = TaskConfig.from_options(**options)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.render_envs = min(int(render_envs), num_envs)
+        self.single_observation_space = _observation_space(self.config)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._fleet = _Fleet(self.config, num_envs)
+        self._everyone = np.arange(num_envs)
+        self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._renderers = None
+
+    def reset(self, *, seed=None, options=None):
+        """Start every vehicle's episode; seed seeds the generator of all draws."""
+        if seed is not None:
+            self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
+        explicit = _explicit_state(options, self.num_envs)
+        if explicit is None:
+            self._fleet.draw(self.np_random, self._everyone)
+        else:
+            omega, q, r, inertia = explicit
+            if inertia is None:
+                inertia = np.broadcast_to(np.array(self.config.sim.inertia), (self.num_envs, 3))
+            self._fleet.place(self._everyone, omega, q, r, inertia)
+        self._autoreset[:] = False
+        return self._fleet.observe().copy(), {}
+
+    def step(self, actions):
+        """Step every vehicle; those whose episode ended last step are reset instead."""
+        fleet = self._fleet
+        ended = self._autoreset
+        if ended.any():
+            fleet.draw(self.np_random, np.flatnonzero(ended))
+        np.logical_not(ended, out=fleet.active)
+        fleet.step(actions)
+        np.logical_or(fleet.terminated, fleet.truncated, out=self._autoreset)
+        return (fleet.obs.copy(), fleet.reward.copy(), fleet.terminated.copy(),
+                fleet.truncated.copy(), {})
+
+    def render(self):
+        """Return a tuple of RGB frames of the first render_envs vehicles, or None."""
+        if self.render_mode != 'rgb_array':
+            return None
+        if self._renderers is None:
+            self._renderers = [_Renderer() for _ in range(self.render_envs)]
+        return tuple(_frame(r, self._fleet, i, self.config.sim.step_size)
+                     for i, r in enumerate(self._renderers))
