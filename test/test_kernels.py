@@ -213,8 +213,8 @@ def test_the_installed_node_never_imports_numba_or_gymnasium(context, namespace,
     # The listing holds what the node's modules import (the entry point's own module is
     # loaded by importlib.import_module, which the listing leaves out).
     assert 'quad_attitude_sim.core.simulator' in imported and 'numpy' in imported
-    loaded = sorted(m for m in imported if m.split('.')[0] in ('numba', 'llvmlite', 'gymnasium',
-                                                                 'quad_attitude_sim'))
+    watched = ('numba', 'llvmlite', 'gymnasium', 'quad_attitude_sim')
+    loaded = sorted(m for m in imported if m.split('.')[0] in watched)
     assert not [m for m in loaded if m.split('.')[0] != 'quad_attitude_sim'], loaded
     assert 'quad_attitude_sim.core.kernels' not in loaded
     assert not any(m.startswith('quad_attitude_sim.envs') for m in loaded)

@@ -6,7 +6,7 @@ from ament_pep257.main import main
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PATHS = [os.path.join(ROOT, p) for p in ('quad_attitude_sim', 'test')]
+PATHS = [os.path.join(ROOT, p) for p in ('quad_attitude_sim', 'test', 'examples')]
 
 
 @pytest.mark.linter

@@ -129,7 +129,7 @@ def _float_of(typingctx, x):
 
 @numba.njit(inline='always', **_JIT)
 def _norm4_scaled(ax, ay, az, aw, scale):
-    """CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
+    """Return CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
     csum, frac1, frac2 = 1.0, 0.0, 0.0
     for a in (ax, ay, az, aw):
         hi, lo = _two_square(a * scale)
@@ -404,7 +404,8 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
 
     Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
     :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
-    |omega|^2 + weights[2] |action|^2), and -penalty more on termination;
+    |omega|^2 + weights[2] |action|^2), and on termination penalty (per step)
+    times the steps left to max_steps more, so that ending early never pays;
     terminated (N,): the state is not finite, or the rate clamp holds an axis
     (|omega_k| >= limit_k: the vehicle left its rate envelope); steps (N,) counts
     each vehicle's steps and truncated (N,) is steps >= max_steps.
@@ -461,7 +462,7 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
         cost = (weights[0] * (ex * ex + ey * ey + ez * ez)
                 + weights[1] * (wx * wx + wy * wy + wz * wz)
                 + weights[2] * (ux * ux + uy * uy + uz * uz))
-        reward[i] = -cost - penalty if out else -cost
+        reward[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
         terminated[i] = out
         truncated[i] = steps[i] >= max_steps
 

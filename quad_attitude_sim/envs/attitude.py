@@ -18,7 +18,10 @@ Task (the controller issue's job: hold a commanded attitude):
 * action: Box [-1, 1]^3 (float32; any float is accepted and clipped), the
   torque command as a fraction of ``max_torque`` per axis, held over the step.
 * reward: -(attitude_weight |e|^2 + rate_weight |omega|^2 + effort_weight |u|^2)
-  per step, and -termination_penalty on the step that terminates.
+  per step. The step that terminates also costs termination_penalty for every
+  step left until the time limit; by default that is the largest cost a step
+  can have (attitude_weight 4 + rate_weight |max_angular_velocity|^2 +
+  effort_weight 3), so ending an episode early never beats flying it out.
 * terminated: the state diverged (not finite) or the rate clamp holds an axis
   (|omega_i| >= max_angular_velocity_i: the vehicle left its rate envelope).
 * truncated: after ``duration`` simulated seconds (default 5 s, 400 steps at
@@ -37,6 +40,7 @@ the step after a vehicle's episode ended resets that vehicle, ignores its
 action and returns its first observation with reward 0 and neither flag set.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -86,7 +90,7 @@ class TaskConfig:
     attitude_weight: float = 1.0
     rate_weight: float = 0.01
     effort_weight: float = 0.01
-    termination_penalty: float = 100.0
+    termination_penalty: float = None
 
     # Options that are simulator parameters, checked by core/params' own rules.
     SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size')
@@ -106,7 +110,7 @@ class TaskConfig:
             'attitude_weight': (*finite_non_negative, '1/rad^2'),
             'rate_weight': (*finite_non_negative, 's^2/rad^2'),
             'effort_weight': (*finite_non_negative, 'per unit action^2'),
-            'termination_penalty': (*finite_non_negative, 'reward units'),
+            'termination_penalty': (*finite_non_negative, 'reward units per step left'),
         }
         values = {}
         for name, (rule, check, unit) in rules.items():
@@ -124,9 +128,17 @@ class TaskConfig:
             raise ParameterError(name, options[name], 'unknown option; known: ' + ', '.join(
                 cls.SIM_OPTIONS + tuple(rules) + ('inertia_scale', 'inertia_range')))
         config = cls(sim=sim, **values)
+        if config.termination_penalty is None:
+            config = dataclasses.replace(config, termination_penalty=config.worst_step_cost)
         if round(config.duration / sim.step_size) < 1:
             raise ParameterError('duration', config.duration, 'must be at least one step_size')
         return config
+
+    @property
+    def worst_step_cost(self):
+        """Return the largest cost one step can have (|e| <= 2, |u_i| <= 1, clamped rates)."""
+        rates = sum(v * v for v in self.sim.max_angular_velocity)
+        return 4.0 * self.attitude_weight + rates * self.rate_weight + 3.0 * self.effort_weight
 
     @property
     def max_steps(self):
@@ -358,9 +370,9 @@ class AttitudeEnv(gymnasium.Env):
     def state(self):
         """Return the float64 physics state: omega (rad/s), orientation, setpoint, inertia."""
         f = self._fleet
-        return {'angular_velocity': tuple(f.omega[:, 0]),
-                'orientation': tuple(f.orientation[:, 0]),
-                'setpoint': tuple(f.setpoint[:, 0]), 'inertia': tuple(f.inertia[:, 0])}
+        return {name: tuple(map(float, rows[:, 0])) for name, rows in (
+            ('angular_velocity', f.omega), ('orientation', f.orientation),
+            ('setpoint', f.setpoint), ('inertia', f.inertia))}
 
     def render(self):
         """Return an RGB image (H, W, 3) uint8 of the body and setpoint axes, or None."""

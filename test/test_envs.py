@@ -1,0 +1,266 @@
+"""The Gymnasium environments: conformance, seeding, the node's physics to the bit, the example."""
+
+import importlib.util
+import math
+import os
+
+import gymnasium
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+import numpy as np
+import pytest
+from quad_attitude_sim.core import dynamics, params
+from quad_attitude_sim.core.params import ParameterError
+from quad_attitude_sim.core.simulator import Simulator
+import quad_attitude_sim.envs as envs
+
+ENV_ID = envs.ENV_ID
+
+
+def make_vec(n, **options):
+    return gymnasium.make_vec(ENV_ID, num_envs=n, vectorization_mode='vector_entry_point',
+                              **options)
+
+
+def test_check_env_passes_and_the_spaces_are_float32():
+    env = gymnasium.make(ENV_ID)
+    check_env(env.unwrapped)
+    assert env.observation_space.dtype == np.float32 and env.observation_space.shape == (9,)
+    assert env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    # Physics in float64 inside.
+    assert all(isinstance(v, float) for v in env.unwrapped.state['angular_velocity'])
+    env.close()
+
+
+def test_make_vec_builds_the_native_vector_env_in_the_documented_autoreset_mode():
+    venv = make_vec(8)
+    assert isinstance(venv, envs.AttitudeVectorEnv)
+    assert venv.metadata['autoreset_mode'] is AutoresetMode.NEXT_STEP
+    obs, _ = venv.reset(seed=1)
+    assert obs.shape == (8, 9) and obs.dtype == np.float32
+    assert venv.observation_space.contains(obs)
+    obs, reward, terminated, truncated, info = venv.step(venv.action_space.sample())
+    assert reward.shape == (8,) and reward.dtype == np.float64
+    assert terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+    assert venv.observation_space.contains(obs)
+
+
+def run(env, actions, seed):
+    obs, _ = env.reset(seed=seed)
+    trail = [obs]
+    for a in actions:
+        trail.append(env.step(a))
+    return trail
+
+
+def test_seeded_runs_repeat_exactly_and_seeds_differ():
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1, 1, (50, 3)).astype(np.float32)
+    first = run(gymnasium.make(ENV_ID), actions, 7)
+    again = run(gymnasium.make(ENV_ID), actions, 7)
+    other = run(gymnasium.make(ENV_ID), actions, 8)
+    assert repr(first) == repr(again)
+    assert repr(first) != repr(other)
+    vector_actions = rng.uniform(-1, 1, (30, 16, 3)).astype(np.float32)
+    a = run(make_vec(16, duration=0.1), vector_actions, 3)
+    b = run(make_vec(16, duration=0.1), vector_actions, 3)
+    assert repr(a) == repr(b)   # including the auto-resets every 8 steps
+
+
+def test_attitude_env_steps_the_simulator_bit_for_bit():
+    # The node's stepper and the environment, from one state with the same torques:
+    # omega and the quaternion agree to the bit at every step, with saturation (actions
+    # beyond [-1, 1]) and the rate clamp acting.
+    inertia, max_torque = (0.002, 0.0025, 0.004), (0.1, 0.08, 0.05)
+    omega0, q0 = (25.0, -3.0, 1.0), (0.1, -0.3, 0.2, 0.9)
+    sim = Simulator(params.validate({'inertia': list(inertia), 'max_torque': list(max_torque),
+                                     'initial_angular_velocity': list(omega0),
+                                     'initial_orientation': list(q0)}))
+    env = gymnasium.make(ENV_ID, inertia=list(inertia), max_torque=list(max_torque))
+    env.reset(options={'angular_velocity': omega0, 'orientation': q0,
+                       'setpoint': (0.0, 0.0, 0.0, 1.0)})
+    state = env.unwrapped.state
+    assert state['orientation'] == sim.orientation
+    rng = np.random.default_rng(4)
+    clamped = 0
+    for _ in range(200):
+        # Biased on x, so that the rate clamp at 30 rad/s acts now and then.
+        action = rng.uniform([-0.3, -1.3, -1.3], 1.3).astype(np.float32)
+        torque = [float(min(1.0, max(-1.0, a))) * m for a, m in zip(action, max_torque)]
+        sim.command_torque(torque)
+        result = sim.step()
+        obs, reward, terminated, *_ = env.step(action)
+        state = env.unwrapped.state
+        assert state['angular_velocity'] == result.angular_velocity
+        assert state['orientation'] == result.orientation
+        clamped += result.clamped
+        assert terminated == result.clamped
+        # The observation is the float32 of the documented quantities.
+        assert tuple(obs[3:6]) == tuple(np.float32(result.angular_velocity))
+        assert np.allclose(obs[6:], np.clip(action, -1, 1))
+        # A terminated episode is stepped on (the env does not refuse): the physics goes on.
+    assert clamped > 0
+
+
+def test_reward_and_observation_are_the_documented_formulas():
+    env = gymnasium.make(ENV_ID, attitude_weight=2.0, rate_weight=0.5, effort_weight=0.25)
+    angle = 0.4
+    setpoint = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
+    # Body = setpoint turned by angle about its x axis.
+    turn = (math.sin(angle / 2), 0.0, 0.0, math.cos(angle / 2))
+    x, y, z, w = setpoint
+    a, b, c, d = turn
+    body = (w * a + d * x + y * c - z * b, w * b + d * y + z * a - x * c,
+            w * c + d * z + x * b - y * a, w * d - x * a - y * b - z * c)
+    obs, _ = env.reset(options={'orientation': body, 'setpoint': setpoint,
+                                'angular_velocity': (0.0, 0.0, 0.0)})
+    np.testing.assert_allclose(obs[:3], [2 * math.sin(angle / 2), 0.0, 0.0], atol=1e-7)
+    obs, reward, *_ = env.step(np.array([0.5, -0.5, 0.0], dtype=np.float32))
+    e, omega, u = obs[:3].astype(float), obs[3:6].astype(float), obs[6:].astype(float)
+    expected = -(2.0 * e @ e + 0.5 * omega @ omega + 0.25 * u @ u)
+    assert reward == pytest.approx(expected, rel=1e-6)
+    assert omega @ omega > 0.0
+
+
+def test_termination_on_leaving_the_rate_envelope_costs_at_least_flying_it_out():
+    env = gymnasium.make(ENV_ID, max_angular_velocity=[5.0, 5.0, 5.0])
+    env.reset(options={'angular_velocity': (4.9, 0.0, 0.0)})
+    config = env.unwrapped.config
+    _, reward, terminated, truncated, _ = env.step(np.array([1.0, 0.0, 0.0], np.float32))
+    assert terminated and not truncated
+    # The penalty covers every step left at the largest cost a step can have.
+    assert reward <= -(config.max_steps - 1) * config.worst_step_cost
+    assert config.worst_step_cost == 4.0 + 0.01 * 75.0 + 0.03
+
+
+def test_next_step_autoreset_ignores_the_action_and_restarts_the_episode():
+    venv = make_vec(4, duration=3 * 0.0125)
+    obs, _ = venv.reset(seed=5)
+    ones = np.ones((4, 3), dtype=np.float32)
+    for step in range(1, 4):
+        obs, reward, terminated, truncated, _ = venv.step(ones)
+        assert np.all(truncated == (step == 3)) and not terminated.any()
+    before = venv.unwrapped._fleet.setpoint.copy()
+    obs, reward, terminated, truncated, _ = venv.step(ones)
+    assert np.all(reward == 0.0) and not terminated.any() and not truncated.any()
+    assert np.all(obs[:, 6:] == 0.0)                                  # the action was ignored
+    assert not np.array_equal(venv.unwrapped._fleet.setpoint, before)  # new episodes drawn
+    assert np.all(venv.unwrapped._fleet.steps == 0)
+    obs, reward, *_ = venv.step(ones)
+    assert np.all(reward < 0.0) and np.all(obs[:, 6:] == 1.0)
+
+
+def test_vector_env_gives_the_bits_of_single_envs():
+    n = 5
+    rng = np.random.default_rng(6)
+    omega = rng.uniform(-2, 2, (n, 3))
+    q = rng.normal(size=(n, 4))
+    r = rng.normal(size=(n, 4))
+    inertia = np.array([[0.002, 0.002, 0.004]] * n) * rng.uniform(0.8, 1.2, (n, 1))
+    venv = make_vec(n)
+    venv.reset(options={'angular_velocity': omega, 'orientation': q, 'setpoint': r,
+                        'inertia': inertia})
+    singles = [gymnasium.make(ENV_ID) for _ in range(n)]
+    for i, env in enumerate(singles):
+        env.reset(options={'angular_velocity': omega[i], 'orientation': q[i],
+                           'setpoint': r[i], 'inertia': inertia[i]})
+    for _ in range(40):
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        obs, reward, *_ = venv.step(actions)
+        for i, env in enumerate(singles):
+            o, rw, *_ = env.step(actions[i])
+            assert np.array_equal(o, obs[i]) and rw == reward[i]
+
+
+def test_domain_randomisation_draws_within_its_ranges_from_the_seed():
+    low, high = [0.0018, 0.0018, 0.0030], [0.0022, 0.0022, 0.0036]
+    venv = make_vec(500, inertia_range=[low, high], inertia_scale=[0.5, 2.0],
+                    initial_rate=3.0, initial_angle=0.2)
+    venv.reset(seed=11)
+    fleet = venv.unwrapped._fleet
+    inertia = fleet.inertia.T
+    assert np.all(inertia >= 0.5 * np.array(low)) and np.all(inertia <= 2.0 * np.array(high))
+    assert np.ptp(inertia[:, 0]) > 0.001   # the scale factor is drawn, not fixed
+    assert np.all(np.abs(fleet.omega) <= 3.0) and np.abs(fleet.omega).max() > 2.5
+    obs = venv.reset(seed=11)[0]
+    error_angle = 2 * np.arcsin(np.minimum(1, np.linalg.norm(obs[:, :3], axis=1) / 2))
+    assert error_angle.max() <= 0.2 + 1e-6
+    # Each drawn body is rigid (the triangle inequalities hold for every corner).
+    j = inertia
+    assert np.all(j[:, 0] + j[:, 1] >= j[:, 2]) and np.all(j[:, 1] + j[:, 2] >= j[:, 0])
+
+
+@pytest.mark.parametrize('options, name', [
+    ({'step_size': 0.5}, 'step_size'),
+    ({'max_torque': [0.1, -0.1, 0.1]}, 'max_torque'),
+    ({'duration': 0.0}, 'duration'),
+    ({'initial_angle': 4.0}, 'initial_angle'),
+    ({'inertia_scale': [2.0, 1.0]}, 'inertia_scale'),
+    ({'inertia_range': [[0.001, 0.001, 0.001], [0.001, 0.001, 0.003]]}, 'inertia'),
+    ({'wind': 1.0}, 'wind'),
+])
+def test_bad_options_are_refused_naming_the_option(options, name):
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        gymnasium.make(ENV_ID, **options)
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        make_vec(2, **options)
+
+
+def test_step_size_and_limits_are_options():
+    env = gymnasium.make(ENV_ID, step_size=0.005, duration=1.0,
+                         max_angular_velocity=[10.0, 10.0, 10.0])
+    assert env.unwrapped.config.max_steps == 200
+    assert env.observation_space.high[3] == 10.0
+    env.reset(options={'angular_velocity': (1.0, 0.0, 0.0)})
+    env.step(np.zeros(3, np.float32))
+    # One torque-free step about a principal axis: omega unchanged, the attitude turns by h.
+    assert env.unwrapped.state['angular_velocity'] == (1.0, 0.0, 0.0)
+    assert env.unwrapped.state['orientation'][0] == pytest.approx(math.sin(0.005 / 2))
+
+
+def test_rgb_array_render_draws_the_attitude():
+    env = gymnasium.make(ENV_ID, render_mode='rgb_array')
+    env.reset(options={'orientation': (0.0, 0.0, 0.0, 1.0)})
+    level = env.render()
+    env.reset(options={'orientation': (math.sin(0.5), 0.0, 0.0, math.cos(0.5))})
+    tilted = env.render()
+    assert level.shape == tilted.shape and level.shape[2] == 3 and level.dtype == np.uint8
+    assert np.mean(level != tilted) > 0.001
+    venv = make_vec(3, render_mode='rgb_array', render_envs=2)
+    venv.reset(seed=0)
+    frames = venv.render()
+    assert len(frames) == 2 and frames[0].shape == level.shape
+    plain = gymnasium.make(ENV_ID)
+    plain.reset(seed=0)
+    assert plain.render() is None
+
+
+def test_the_example_training_loop_beats_the_zero_action_policy(tmp_path):
+    path = os.path.join(os.path.dirname(os.path.dirname(__file__)), 'examples',
+                        'cem_attitude.py')
+    spec = importlib.util.spec_from_file_location('cem_attitude', path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    lines = []
+    result = example.train(generations=6, population=24, episodes=4, seed=3, log=lines.append)
+    assert len(result['curve']) == 6 and len(lines) == 8
+    # The learnt linear policy beats doing nothing on the same evaluation episodes by far.
+    assert result['curve'][-1] > 0.1 * result['zero']
+    assert result['pd'] is None and any('pending' in line for line in lines)
+    example.plot(result, tmp_path / 'curve.png')
+    assert (tmp_path / 'curve.png').stat().st_size > 1000
+
+
+def test_the_node_stepper_and_dynamics_agree_on_what_a_command_does():
+    # The physics behind both: the env's step is the dynamics' attitude step and clamp.
+    env = gymnasium.make(ENV_ID)
+    env.reset(options={'angular_velocity': (1.0, -2.0, 0.5), 'orientation': (0, 0, 0, 1.0)})
+    env.step(np.array([0.3, 0.0, -0.2], np.float32))
+    torque = (float(np.float32(0.3)) * 0.1, 0.0, float(np.float32(-0.2)) * 0.1)
+    omega, q = dynamics.rk4_step_attitude((1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 1.0),
+                                          (0.002, 0.002, 0.004), torque, 0.0125)
+    assert env.unwrapped.state['angular_velocity'] == omega
+    assert env.unwrapped.state['orientation'] == q
