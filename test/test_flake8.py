@@ -6,7 +6,8 @@ from ament_flake8.main import main_with_errors
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PATHS = [os.path.join(ROOT, p) for p in ('quad_attitude_sim', 'test', 'launch', 'examples', 'setup.py')]
+PATHS = [os.path.join(ROOT, p)
+         for p in ('quad_attitude_sim', 'test', 'launch', 'examples', 'setup.py')]
 
 
 @pytest.mark.flake8
