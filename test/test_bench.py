@@ -3,7 +3,7 @@
 import json
 import math
 
-from quad_attitude_sim.tools import bench
+from quad_attitude_sim.tools import bench, bench_kernel
 
 
 def positive(value):
@@ -29,13 +29,43 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
         # A spacing can equal step_size to the nanosecond; a latency cannot be zero.
         assert all(math.isfinite(v) and v >= 0 for v in report[key].values())
     assert all(positive(v) for v in report['latency_ms'].values())
-    # Every target of the issue was evaluated (batch N = 1e5 is not among the smoke sizes).
-    assert len(report['targets']) == len(bench.TARGETS) - 1
+    # Every target of issue 5 was evaluated (batch N = 1e5 is not among the smoke sizes).
+    issue5 = {name for name, *_ in bench.TARGETS}
+    assert len([t for t in report['targets'] if t['figure'] in issue5]) == len(bench.TARGETS) - 1
     assert all(isinstance(t['met'], bool) for t in report['targets'])
     # The three single-body variants and the two batch variants compute the same numbers.
     assert report['raw']['rk4']['same_bits']
     assert all(row['same_bits'] for row in report['raw']['batch'])
-    assert 'rk4_step project' in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert 'rk4_step project' in printed
+
+    # Issue 11: the kernel against both numpy baselines, compile and cached load, the single
+    # body, the environments and the node's start-up with and without the kernel.
+    rows = report['kernel_ns_per_body_step']
+    assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
+    assert all(positive(row[k]) for row in rows
+               for k in ('project', 'numpy_naive', 'numpy_inplace'))
+    assert all(row['same_bits'] for row in report['raw']['kernel'])
+    assert all(positive(v) for v in report['kernel_compile_s'].values())
+    assert report['raw']['kernel_compile']['cached_run']['cache_misses'] == 0
+    assert all(positive(v) for v in report['single_body_us'].values())
+    assert report['raw']['single_body']['same_bits']
+    env = report['vector_env']
+    assert all(positive(v) for v in env['step_us'].values())
+    assert all(positive(v) for v in env['env_steps_per_s'].values())
+    assert all(positive(v) for v in env['single_us'].values())
+    startup = report['node_startup_s']
+    assert positive(startup['installed']) and positive(startup['kernel_loaded'])
+    assert math.isfinite(startup['growth_s'])
+    assert set(report['single_body_switch']) == {'compiled_call_faster',
+                                                 'startup_growth_below_0_5_s', 'switch'}
+    for name, *_ in bench_kernel.TARGETS:
+        if name in report['ratios']:
+            assert positive(report['ratios'][name])
+    evaluated = {t['figure'] for t in report['targets']}
+    assert {'vector_env step / bare kernel', 'vector_env steps/s / numpy vector env',
+            'AttitudeEnv make step / rk4_step_attitude'} <= evaluated
+    assert 'single-body switch' in printed
 
 
 def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():

@@ -60,6 +60,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bench_kernel
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -603,6 +604,7 @@ def _figures(raw):
         for row in raw['batch']:
             ratios[f'batch N={row["N"]} project / numpy_naive'] = (
                 row['project']['median'] / row['numpy_naive']['median'])
+    bench_kernel.add_figures(raw, out, ratios)
     values = dict(ratios)
     if 'free_run' in raw:
         r = raw['free_run']
@@ -623,7 +625,7 @@ def _figures(raw):
         out['rclpy_timer_floor_cpu_percent'] = floor
         ratios['node real-time CPU / rclpy timer floor'] = r['cpu_percent'] / floor
     targets = []
-    for name, relation, limit, text in TARGETS:
+    for name, relation, limit, text in TARGETS + bench_kernel.TARGETS:
         if name in values:
             value = values[name]
             met = value <= limit if relation == '<=' else value >= limit
@@ -685,10 +687,12 @@ def table(raw, figures):
                           r['latency_p99_windows'], 'ms',
                           f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
                           f'{r["commands_sent"]} commands'))
-    lines += ['', 'targets (issue 5):']
+    lines += bench_kernel.table(raw, ratios)
+    lines += ['', 'targets (issues 5 and 11):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
+    lines.append(bench_kernel.switch_verdict(figures))
     return '\n'.join(lines)
 
 
@@ -720,7 +724,7 @@ def profile(directory, domain):
 
 def run(config, domain, only=None):
     """Run the benchmarks named in only (all by default) and return their raw results."""
-    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime'))
+    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime') + bench_kernel.NAMES)
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
@@ -735,6 +739,8 @@ def run(config, domain, only=None):
                                               config['rt_windows'], config['rt_window_s'])
         raw['timer_floor'] = bench_timer_floor(domain, config['rt_warmup_s'],
                                                config['floor_s'])
+    raw.update(bench_kernel.run(bench_kernel.CONFIG['smoke' if config is SMOKE else 'full'],
+                                domain, wanted))
     raw['load_at_end'] = _machine_load()
     return raw
 
@@ -746,7 +752,8 @@ def main(argv=None):
     parser.add_argument('--out', default='out/bench.json', help='JSON report to write')
     parser.add_argument('--smoke', action='store_true',
                         help='a moment of each benchmark (for the test suite), no figures')
-    parser.add_argument('--only', nargs='+', choices=('rk4', 'batch', 'free_run', 'realtime'),
+    parser.add_argument('--only', nargs='+',
+                        choices=('rk4', 'batch', 'free_run', 'realtime') + bench_kernel.NAMES,
                         help='run only these benchmarks')
     parser.add_argument('--domain', type=int,
                         help='ROS_DOMAIN_ID to use (default: claim a free one with a lock file)')
