@@ -478,8 +478,12 @@ def attitude_task_observe(omega, orientation, setpoint, obs):
         obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
 
 
-def compile_all():
-    """Compile (or load from the cache) every kernel signature the package uses; return s."""
+def compile_all(task=True):
+    """
+    Compile, or load from the cache, every kernel signature the package uses; return seconds.
+
+    task=False leaves out the learning task's kernels (what a single-body user would load).
+    """
     start = time.perf_counter()
     omega = np.zeros((3, 1))
     q = np.zeros((4, 1))
@@ -488,6 +492,14 @@ def compile_all():
     rk4_rows(omega, q, inertia, omega, omega, omega, 0.01, 1, np.full(3, np.inf),
              np.zeros((0, 1, 3)))
     normalize_rows(q)
+    if task:
+        flags = np.ones(1, dtype=np.bool_)
+        obs = np.zeros((1, 9), dtype=np.float32)
+        attitude_task_step(omega, q, q.copy(), inertia, np.zeros((1, 3)), flags, np.ones(3),
+                           np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
+                           np.zeros(1, dtype=np.int64), np.zeros((3, 1)), np.zeros((7, 1)), obs,
+                           np.zeros(1), flags.copy(), flags.copy())
+        attitude_task_observe(omega, q, q.copy(), obs)
     return time.perf_counter() - start
 
 

@@ -39,12 +39,12 @@ from ..core import dynamics
 ENV_ID = 'quad_attitude_sim/Attitude-v0'
 
 CONFIG = {
-    'full': {'sizes': (1_000, 100_000, 1_000_000), 'body_steps': 8_000_000, 'repeats': 5,
+    'full': {'sizes': (1_000, 100_000, 1_000_000), 'body_steps': 8_000_000, 'repeats': 3,
              'single_steps': 20_000, 'startup_repeats': 5, 'env_n': 4096, 'env_steps': 200,
-             'env_repeats': 5, 'single_env_steps': 20_000},
+             'env_repeats': 5, 'single_env_steps': 20_000, 'single_repeats': 5},
     'smoke': {'sizes': (10, 300), 'body_steps': 3_000, 'repeats': 2, 'single_steps': 300,
               'startup_repeats': 1, 'env_n': 64, 'env_steps': 5, 'env_repeats': 2,
-              'single_env_steps': 200},
+              'single_env_steps': 200, 'single_repeats': 2},
 }
 
 # Issue 11's targets: (ratio, relation, limit, what it says).
@@ -283,7 +283,7 @@ def bench_single_body(steps, repeats):
 KERNEL_NODE_PROGRAM = """
 import sys
 from quad_attitude_sim.core import kernels
-kernels.compile_all()
+kernels.compile_all(task=False)
 from quad_attitude_sim.nodes.attitude_sim import main
 sys.exit(main())
 """
@@ -497,7 +497,7 @@ def run(config, domain, wanted):
     if 'kernel' in wanted:
         raw['kernel'] = bench_kernel(config['sizes'], config['body_steps'], config['repeats'])
         raw['kernel_compile'] = bench_compile()
-        raw['single_body'] = bench_single_body(config['single_steps'], config['repeats'])
+        raw['single_body'] = bench_single_body(config['single_steps'], config['single_repeats'])
     if 'envs' in wanted:
         raw['envs'] = bench_envs(config['env_n'], config['env_steps'], config['env_repeats'],
                                  config['single_env_steps'])
