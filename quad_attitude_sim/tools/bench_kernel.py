@@ -175,11 +175,14 @@ import numba
 imported = time.perf_counter()
 from quad_attitude_sim.core import kernels
 loaded = time.perf_counter()
+kernels.compile_all(task=False)
+physics = time.perf_counter()
 kernels.compile_all()
 done = time.perf_counter()
 s = kernels.rk4_rows.stats
 print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded - imported,
-                  'kernels_s': done - loaded, 'cache_hits': sum(s.cache_hits.values()),
+                  'physics_s': physics - loaded, 'kernels_s': done - loaded,
+                  'cache_hits': sum(s.cache_hits.values()),
                   'cache_misses': sum(s.cache_misses.values())}))
 """
 
@@ -195,6 +198,7 @@ def bench_compile():
             runs.append(json.loads(out.strip().splitlines()[-1]))
     first, cached = runs
     return {'first_call_compile_s': first['kernels_s'], 'cached_load_s': cached['kernels_s'],
+            'cached_load_physics_s': cached['physics_s'],
             'numba_import_s': cached['numba_import_s'], 'first_run': first,
             'cached_run': cached}
 
@@ -519,6 +523,7 @@ def add_figures(raw, out, ratios):
                     row[base]['median'] / row['project']['median'])
         c = raw['kernel_compile']
         out['kernel_compile_s'] = {k: c[k] for k in ('first_call_compile_s', 'cached_load_s',
+                                                     'cached_load_physics_s',
                                                      'numba_import_s')}
         s = raw['single_body']
         out['single_body_us'] = {k: v['median'] for k, v in s.items() if isinstance(v, dict)}
@@ -578,7 +583,8 @@ def table(raw, ratios):
         c = raw['kernel_compile']
         lines.append(f'{"kernel compile (first call, empty cache)":<44} '
                      f'{c["first_call_compile_s"]:>12.3f} s; cached load '
-                     f'{c["cached_load_s"]:.3f} s; numba import {c["numba_import_s"]:.3f} s')
+                     f'{c["cached_load_s"]:.3f} s (RK4 alone {c["cached_load_physics_s"]:.3f}); '
+                     f'numba import {c["numba_import_s"]:.3f} s')
     if 'single_body' in raw:
         s = raw['single_body']
         for name in ('plain_float_rk4_step', 'compiled_rows', 'compiled_tuple_in_out',
