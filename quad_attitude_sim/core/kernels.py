@@ -20,14 +20,21 @@ contracts a multiply and an add into an FMA: every result rounds as in CPython,
 and a batch gives bit for bit the numbers of N single-body runs (tests compare
 them). The quaternion's renormalisation reproduces CPython's ``math.hypot`` of
 four values (the correctly rounded vector norm of ``Modules/mathmodule.c``, with
-Dekker's exact product in place of ``fma``), so it too is bit-identical.
+Dekker's exact product in place of ``fma``), so it too is bit-identical: a
+vectorised form for the ordinary magnitudes (its power-of-two scale taken from the
+bits), and the exact scalar form for the rest (zero, subnormal, huge, NaN, inf).
 
 Cache: ``cache=True``. numba stores the machine code beside this file, in
 ``__pycache__`` of the installed package, and when that is not writable (a
 read-only install tree) in its user-wide cache directory,
 ``$XDG_CACHE_HOME/numba`` or ``~/.cache/numba``; ``NUMBA_CACHE_DIR`` overrides
-both. :func:`cache_dir` says which is in use. The first call ever compiles (about
-a second per function); later processes load the cached code.
+both. :func:`cache_dir` says which is in use. The first call ever compiles (several
+seconds for all of them, :func:`compile_all`); later processes load the cached code.
+
+Besides the RK4 (:func:`rk4_rows`, :func:`normalize_rows`) the module holds the
+per-vehicle arithmetic of the learning task (:func:`attitude_task_step`,
+:func:`attitude_task_observe`), which drives the same RK4 in the same compiled call,
+so that the Gymnasium vector env takes one call per step.
 
 Extending (the fidelity models): the state is a set of rows and each stage a
 function of one body's values, so a model adds rows and a branch, not a new

@@ -308,6 +308,7 @@ def bench_node_startup(domain, repeats):
     subprocess.run([sys.executable, '-c', 'from quad_attitude_sim.core import kernels; '
                     'kernels.compile_all()'], check=True)
     seconds = {'installed': [], 'kernel_loaded': []}
+    cpu = {'installed': [], 'kernel_loaded': []}
     for k in range(repeats):
         for name in seconds:
             namespace = _namespace(f'startup_{name}_{k}')
@@ -321,10 +322,16 @@ def bench_node_startup(domain, repeats):
                 start = time.monotonic()
                 with NodeProcess(domain, namespace, args, program=program) as node:
                     probe.spin_until(lambda: arrived, 60.0, 'angular_velocity', node)
+                    # CPU seconds of the node so far: its start-up work, which other load on
+                    # the machine stretches in wall time but does not add to.
+                    cpu[name].append(node.cpu_seconds())
                 seconds[name].append(arrived[0] - start)
     result = {name: _stats(values) for name, values in seconds.items()}
+    result['cpu_s'] = {name: _stats(values) for name, values in cpu.items()}
     result['samples'] = seconds
     result['growth_s'] = result['kernel_loaded']['median'] - result['installed']['median']
+    result['cpu_growth_s'] = (result['cpu_s']['kernel_loaded']['median']
+                              - result['cpu_s']['installed']['median'])
     return result
 
 
@@ -554,7 +561,10 @@ def add_figures(raw, out, ratios):
         n = raw['node_startup']
         out['node_startup_s'] = {'installed': n['installed']['median'],
                                  'kernel_loaded': n['kernel_loaded']['median'],
-                                 'growth_s': n['growth_s']}
+                                 'growth_s': n['growth_s'],
+                                 'cpu_installed': n['cpu_s']['installed']['median'],
+                                 'cpu_kernel_loaded': n['cpu_s']['kernel_loaded']['median'],
+                                 'cpu_growth_s': n['cpu_growth_s']}
     if 'single_body' in raw and 'node_startup' in raw:
         # The node's step is the attitude step; the fair compiled form keeps its state as
         # kernel rows and reads the StepResult's tuples out (a drop-in tuple API is slower).
@@ -604,8 +614,10 @@ def table(raw, ratios):
     if 'node_startup' in raw:
         n = raw['node_startup']
         for name in ('installed', 'kernel_loaded'):
-            lines.append(_row(f'node start-up to first message, {name}', n[name], 's'))
-        lines.append(f'{"  start-up growth with the kernel loaded":<44} {n["growth_s"]:>12.3f} s')
+            lines.append(_row(f'node start-up to first message, {name}', n[name], 's',
+                              f'CPU {n["cpu_s"][name]["median"]:.3f} s'))
+        lines.append(f'{"  start-up growth with the kernel loaded":<44} {n["growth_s"]:>12.3f} s'
+                     f' (CPU {n["cpu_growth_s"]:.3f} s)')
     return lines
 
 
