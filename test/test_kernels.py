@@ -229,3 +229,24 @@ def test_batch_step_keeps_any_leading_shape(shape):
     flat = omega.reshape(-1, 3)
     assert tuple(step.reshape(-1, 3)[-1]) == dynamics.rk4_step(tuple(flat[-1]), STUDY_J,
                                                                (0.01, 0.0, -0.01), H)
+
+
+def test_checked_entry_point_runs_the_kernel_and_refuses_a_wrong_layout():
+    from quad_attitude_sim.core import kernels
+    omega, inertia, torque, q = bodies(10, 9)
+    w, j, t, qr = (np.ascontiguousarray(a.T) for a in (omega, inertia, torque, q))
+    record = np.empty((4, 10, 3))
+    record[0] = omega
+    kernels.rk4(w, j, t, H, steps=3, orientation=qr, limit=(30.0, 30.0, 30.0), record=record)
+    single, qi = single_run(omega[4], inertia[4], torque[4], 3, (30.0, 30.0, 30.0), tuple(q[4]))
+    assert np.array_equal(record[:, 4], single) and tuple(qr[:, 4]) == qi
+    with pytest.raises(ValueError, match=r'inertia must have shape \(3, 10\)'):
+        kernels.rk4(w, j[:, :9].copy(), t, H)
+    with pytest.raises(ValueError, match='torque_start must be C-contiguous'):
+        kernels.rk4(w, j, np.asfortranarray(np.ones((3, 10))), H)
+    with pytest.raises(ValueError, match='orientation must have shape'):
+        kernels.rk4(w, j, t, H, orientation=np.zeros((3, 10)))
+    with pytest.raises(ValueError, match='record must be'):
+        kernels.rk4(w, j, t, H, steps=2, record=np.empty((2, 10, 3)))
+    with pytest.raises(ValueError, match='omega must be a 2-D'):
+        kernels.rk4(omega[0], j, t, H)

@@ -57,7 +57,7 @@ import numpy as np
 from .dynamics import _CHUNK
 
 __all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'cache_dir', 'compile_all',
-           'normalize_rows', 'rk4_rows']
+           'normalize_rows', 'rk4', 'rk4_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
@@ -483,6 +483,58 @@ def attitude_task_observe(omega, orientation, setpoint, obs):
         obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
         obs[i, 3], obs[i, 4], obs[i, 5] = omega[0, i], omega[1, i], omega[2, i]
         obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
+
+
+def _checked(name, array, rows, n, dtype=np.float64):
+    if not isinstance(array, np.ndarray) or array.dtype != dtype or array.ndim != 2:
+        raise ValueError(f'{name} must be a 2-D {np.dtype(dtype).name} numpy array')
+    if array.shape != (rows, n):
+        raise ValueError(f'{name} must have shape ({rows}, {n}), got {array.shape}')
+    if not array.flags.c_contiguous or not array.flags.writeable:
+        raise ValueError(f'{name} must be C-contiguous and writable')
+    return array
+
+
+def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=None,
+        torque_end=None, limit=None, record=None):
+    """
+    Check the rows and run :func:`rk4_rows`; the entry point for code holding its own rows.
+
+    The raw kernel reads and writes by index without bounds checks, so a
+    mis-shaped row would read or write outside its array; this wrapper refuses
+    anything but the layout of :func:`rk4_rows` with one ValueError line.
+    torque_mid and torque_end default to torque_start (a zero-order hold),
+    orientation to none, limit (3 values, rad/s) to no clamp, record to none.
+    Returns omega (advanced in place).
+    """
+    if not isinstance(omega, np.ndarray) or omega.ndim != 2:
+        raise ValueError('omega must be a 2-D float64 numpy array of shape (3, N)')
+    n = omega.shape[1]
+    _checked('omega', omega, 3, n)
+    _checked('inertia', inertia, 3, n)
+    _checked('torque_start', torque_start, 3, n)
+    mid = torque_start if torque_mid is None else _checked('torque_mid', torque_mid, 3, n)
+    end = torque_start if torque_end is None else _checked('torque_end', torque_end, 3, n)
+    q = _EMPTY_ORIENTATION
+    if orientation is not None:
+        q = _checked('orientation', orientation, 4, n)
+    bound = np.full(3, np.inf) if limit is None else np.array(limit, dtype=float)
+    if bound.shape != (3,):
+        raise ValueError(f'limit must be 3 values (rad/s), got shape {bound.shape}')
+    steps = int(steps)
+    if steps < 0:
+        raise ValueError(f'steps must be >= 0, got {steps}')
+    if record is None:
+        record = np.empty((0, n, 3))
+    elif (not isinstance(record, np.ndarray) or record.dtype != np.float64
+          or record.shape != (steps + 1, n, 3) or not record.flags.c_contiguous):
+        raise ValueError(f'record must be a C-contiguous float64 array of shape '
+                         f'({steps + 1}, {n}, 3)')
+    rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
+    return omega
+
+
+_EMPTY_ORIENTATION = np.empty((4, 0))
 
 
 def compile_all(task=True):
