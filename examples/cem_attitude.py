@@ -58,21 +58,46 @@ def episode_returns(env, gains, seed):
     return total
 
 
-def pd_baseline_return(episodes, seed):
+def pd_baseline_return(env, seed):
     """
-    Return the mean return of the PD controller of issue 9 on this task, or None.
+    Return the PD controller's mean return on the episodes of env and seed, or None.
 
-    The seam for the comparison: it uses ``quad_attitude_sim.core.control`` (the
-    controller issue's control law) once that module exists; until then it
-    returns None and the example says that the comparison is pending. No second
-    controller is written here.
+    The seam for the comparison with issue 9's control law
+    (``quad_attitude_sim.core.control.AttitudeController`` with
+    ``params.controller_defaults()``): one controller per vehicle of the vector env,
+    its setpoint the episode's, fed the float64 state at each step's integer time
+    in ns, its torque sent as the action (torque / max_torque). Until that module
+    is on this branch it returns None and the example says the comparison is
+    pending; no second controller is written here.
     """
     try:
-        from quad_attitude_sim.core import control  # noqa: F401
-    except ImportError:
+        from quad_attitude_sim.core import control, params
+        controller_params = params.controller_defaults()
+    except (ImportError, AttributeError):
         return None
-    raise NotImplementedError('core/control.py has landed: wire AttitudeController into '
-                              'pd_baseline_return (see README, Batch and learning)')
+    env.reset(seed=seed)
+    fleet = env.unwrapped._fleet
+    n = env.num_envs
+    controllers = []
+    for i in range(n):
+        c = control.AttitudeController(controller_params)
+        c.set_attitude_setpoint(tuple(fleet.setpoint[:, i]))
+        controllers.append(c)
+    max_torque = np.array(env.unwrapped.config.sim.max_torque)
+    step_ns = env.unwrapped.config.sim.step_ns
+    total, running = np.zeros(n), np.ones(n, dtype=bool)
+    actions = np.zeros((n, 3))
+    for k in range(env.unwrapped.config.max_steps):
+        for i, c in enumerate(controllers):
+            torque = c.update(k * step_ns, tuple(fleet.orientation[:, i]),
+                              tuple(fleet.omega[:, i]))
+            actions[i] = np.divide(torque, max_torque, out=np.zeros(3), where=max_torque > 0)
+        _, reward, terminated, truncated, _ = env.step(actions)
+        total += np.where(running, reward, 0.0)
+        running &= ~(terminated | truncated)
+        if not running.any():
+            break
+    return float(total.mean())
 
 
 def train(generations=25, population=64, episodes=16, elite=0.2, seed=0, log=print):
@@ -88,7 +113,7 @@ def train(generations=25, population=64, episodes=16, elite=0.2, seed=0, log=pri
                                     vectorization_mode='vector_entry_point')
     zero = float(episode_returns(evaluation, None, seed + 1).mean())
     log(f'zero-action policy: mean return {zero:.1f} over {episodes} episodes')
-    pd_return = pd_baseline_return(episodes, seed + 1)
+    pd_return = pd_baseline_return(evaluation, seed + 1)
     if pd_return is None:
         log('PD controller return: pending (quad_attitude_sim.core.control, issue 9, '
             'not on this branch)')
