@@ -3,7 +3,8 @@ The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 
 Callbacks only check and store inputs; stepping advances the simulator by
 whole steps and publishes every topic of a step from that one step result. No
-physics is computed here.
+physics is computed here. Outputs are published lazily (only while subscribed,
+:class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
 """
 
 import math
@@ -25,7 +26,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import node_main
+from . import endpoints, node_main
 from .node_main import StartupError
 from ..core import params as sim_params
 from ..core.simulator import Simulator
@@ -130,12 +131,20 @@ class AttitudeSim(Node):
         self.add_post_set_parameters_callback(self._post_set_parameters)
 
         self._header = Header(frame_id=p.frame_id)
-        self._outputs = self._make_outputs()
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', QOS) \
+        # Every entry of _make_outputs' dict is published lazily.
+        self._outputs = endpoints.LazyOutputs(self._make_outputs())
+        self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
             if p.publish_clock else None
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self.create_subscription(Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS)
-        self.create_subscription(WrenchStamped, 'disturbance', self._on_disturbance, QOS)
+        self._diagnostics_pub = endpoints.create_publisher(
+            self, DiagnosticArray, '/diagnostics', QOS)
+        inputs = [
+            endpoints.create_subscription(
+                self, Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS),
+            endpoints.create_subscription(
+                self, WrenchStamped, 'disturbance', self._on_disturbance, QOS)]
+        self._qos_peers = endpoints.QosPeers(
+            self, [*self._outputs.publishers(), self._diagnostics_pub] +
+            ([self._clock_pub] if self._clock_pub else []), inputs)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
 
@@ -344,14 +353,15 @@ class AttitudeSim(Node):
         def stamped(msg_type, topic):
             msg = msg_type()
             msg.header = self._header
-            return self.create_publisher(msg_type, topic, QOS), msg
+            return endpoints.create_publisher(self, msg_type, topic, QOS), msg
 
         outputs = {
             'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
             'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
             'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
             'imu': stamped(Imu, 'imu'),
-            'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
+            'kinetic_energy': (endpoints.create_publisher(self, Float64, 'kinetic_energy', QOS),
+                               Float64()),
         }
         imu = outputs['imu'][1]
         # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
@@ -370,22 +380,27 @@ class AttitudeSim(Node):
         self._last_stamp_ns = stamp_ns
         self._publish_clock(stamp)
         out = self._outputs
+        # A subscription matched by now gets this step; the unsubscribed are not even filled.
+        out.refresh()
         for topic, vector in (('angular_velocity', result.angular_velocity),
                               ('angular_acceleration', result.angular_acceleration),
                               ('applied_torque', result.applied_torque)):
             pub, msg = out[topic]
-            v = msg.vector
-            v.x, v.y, v.z = vector
-            pub.publish(msg)
+            if pub.active:
+                v = msg.vector
+                v.x, v.y, v.z = vector
+                pub.publish(msg)
         pub, imu = out['imu']
-        o = imu.orientation
-        o.x, o.y, o.z, o.w = result.orientation
-        w = imu.angular_velocity
-        w.x, w.y, w.z = result.angular_velocity
-        pub.publish(imu)
+        if pub.active:
+            o = imu.orientation
+            o.x, o.y, o.z, o.w = result.orientation
+            w = imu.angular_velocity
+            w.x, w.y, w.z = result.angular_velocity
+            pub.publish(imu)
         pub, energy = out['kinetic_energy']
-        energy.data = result.kinetic_energy
-        pub.publish(energy)
+        if pub.active:
+            energy.data = result.kinetic_energy
+            pub.publish(energy)
 
     def _mark_diagnostics(self):
         # What the next diagnostics period is measured from.
@@ -404,6 +419,7 @@ class AttitudeSim(Node):
         behind = paced and achieved < BEHIND_FRACTION * p.real_time_factor
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
+        incompatible = self._qos_peers.check()
 
         if c.diverged_at is not None:
             level = DiagnosticStatus.ERROR
@@ -411,11 +427,12 @@ class AttitudeSim(Node):
             message = (f'state went non-finite at step {step} (t = {t} s)' +
                        ('; holding the last finite state' if self.simulator.diverged
                         else '; reset since'))
-        elif saturating or clamping or behind:
+        elif saturating or clamping or behind or incompatible:
             level = DiagnosticStatus.WARN
             message = ', '.join(m for m, on in (('saturating torque', saturating),
                                                 ('clamping rates', clamping),
-                                                ('behind real time', behind)) if on)
+                                                ('behind real time', behind),
+                                                ('incompatible QoS peer', incompatible)) if on)
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
@@ -438,6 +455,9 @@ class AttitudeSim(Node):
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
             'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
+            # As of the last published step; /clock and /diagnostics always go out.
+            'published outputs': ', '.join(self._outputs.published()) or 'none',
+            'incompatible QoS peers': '; '.join(incompatible) or 'none',
         }
         status = DiagnosticStatus(
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',

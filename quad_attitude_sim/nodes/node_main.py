@@ -5,8 +5,20 @@ A start-up problem the user must fix is one line on stderr and a non-zero exit
 status (2: rclpy could not start, e.g. a malformed params file; 1: the node
 refused its parameters); Ctrl-C and SIGTERM are a normal end, exit status 0,
 no traceback.
+
+Nodes spin in rclpy's EventsExecutor (``rclpy.experimental``, rclpy >= 7.1.4),
+whose wake-ups cost a fraction of the SingleThreadedExecutor's. In rclpy 7.1.6
+(the Jazzy wheels) it must never be spun without a timeout: ``spin()`` and
+``spin_once()`` without one wait on ``steady_clock::time_point::max()``, which the
+wheel's libstdc++ (built for glibc 2.28, without ``pthread_cond_clockwait``)
+converts to a system-clock deadline that overflows, so the wait returns at once
+and loops with the queue's mutex held: the executor thread burns a core and the
+timer thread can never enqueue a tick (``tools/executor_repro.py`` shows it).
+:func:`spin` therefore spins it in bounded slices. ``QUAD_ATTITUDE_SIM_EXECUTOR=single``
+selects rclpy's SingleThreadedExecutor instead.
 """
 
+import os
 import signal
 import sys
 
@@ -20,6 +32,47 @@ class StartupError(Exception):
     """A start-up problem the user must fix; printed as one line, not a traceback."""
 
 
+# Environment variable choosing the executor: 'events' (default) or 'single'.
+EXECUTOR_ENV = 'QUAD_ATTITUDE_SIM_EXECUTOR'
+EXECUTORS = ('events', 'single')
+# Seconds of one bounded EventsExecutor spin (see the module docstring); the loop
+# around it only re-checks the context, so its length costs nothing measurable.
+EVENTS_SPIN_SLICE_S = 1.0
+
+
+def executor_kind():
+    """Return the executor kind chosen by QUAD_ATTITUDE_SIM_EXECUTOR ('events' by default)."""
+    kind = os.environ.get(EXECUTOR_ENV, 'events') or 'events'
+    if kind not in EXECUTORS:
+        raise StartupError(f'{EXECUTOR_ENV}={kind!r}: must be one of {", ".join(EXECUTORS)}')
+    return kind
+
+
+def spin(node, kind=None):
+    """
+    Spin node until its context shuts down, in the executor of executor_kind().
+
+    The EventsExecutor is spun in slices of EVENTS_SPIN_SLICE_S s through
+    spin_until_future_complete with a future that never completes: the one
+    bounded call of rclpy 7.1.6's EventsExecutor that runs every ready callback
+    (spin_once with a timeout returns after one).
+    """
+    kind = kind or executor_kind()
+    if kind == 'single':
+        rclpy.spin(node)
+        return
+    from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
+    executor = EventsExecutor(context=node.context)
+    try:
+        executor.add_node(node)
+        never = Future()
+        while node.context.ok():
+            executor.spin_until_future_complete(never, timeout_sec=EVENTS_SPIN_SLICE_S)
+    finally:
+        executor.shutdown()
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -28,7 +81,7 @@ def _ignore(signum, frame):
     pass
 
 
-def run(name, make_node, spin=rclpy.spin, on_interrupt=None, args=None):
+def run(name, make_node, spin=spin, on_interrupt=None, args=None):
     """
     Initialise rclpy, make the node, spin it, and return the process exit status.
 

@@ -1,0 +1,165 @@
+"""
+Publishers and subscriptions that cost little per step and per wake-up.
+
+* :func:`create_publisher`, :func:`create_subscription`: endpoints without
+  rclpy's default QoS event handlers. rclpy gives every endpoint two (the
+  incompatible-QoS and incompatible-type warnings), each a Waitable that the
+  SingleThreadedExecutor rebuilds into its wait set at every wake-up.
+* :class:`LazyOutputs`: lazy publishing. Outputs with no matched subscription
+  are neither filled nor published; a subscription that matches is served from
+  the next step on, because the check runs once per step and costs one C call
+  per output (about 0.2 us).
+* :class:`QosPeers`: what the dropped incompatible-QoS warning used to tell,
+  found by polling the ROS graph (once a second, from diagnostics): peers on
+  our topics whose QoS can never match ours, each logged once and listed.
+"""
+
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.qos import qos_check_compatible, QoSCompatibility
+
+__all__ = ['LazyOutputs', 'LazyPublisher', 'QosPeers', 'create_publisher',
+           'create_subscription']
+
+
+def create_publisher(node, msg_type, topic, qos):
+    """Return node's publisher on topic, without rclpy's default QoS event handlers."""
+    return node.create_publisher(
+        msg_type, topic, qos,
+        event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+
+
+def create_subscription(node, msg_type, topic, callback, qos, **kwargs):
+    """Return node's subscription on topic, without rclpy's default QoS event handlers."""
+    return node.create_subscription(
+        msg_type, topic, callback, qos,
+        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), **kwargs)
+
+
+class LazyPublisher:
+    """
+    A publisher that sends only while :attr:`active`, which :meth:`LazyOutputs.refresh` sets.
+
+    ``publish(msg)`` is a no-op while inactive, so code that fills and publishes an
+    output unconditionally is lazy too; code that tests :attr:`active` first also
+    saves the filling.
+    """
+
+    __slots__ = ('name', 'publisher', 'active', '_matched')
+
+    def __init__(self, name, publisher):
+        self.name = name
+        self.publisher = publisher
+        self.active = False
+        # The handle's own count: rclpy's Publisher.get_subscription_count wraps the same
+        # call in a guard against destruction from another thread (0.7 us against 0.16 us
+        # here); outputs live as long as their node and are used from its executor only.
+        self._matched = publisher.handle.get_subscription_count
+
+    def publish(self, msg):
+        """Publish msg if some subscription is matched (as of the last refresh)."""
+        if self.active:
+            self.publisher.publish(msg)
+
+
+class LazyOutputs:
+    """
+    A node's lazily published outputs: ``{name: (LazyPublisher, message)}``.
+
+    Build it from a dict of ``name: (publisher, reusable message)``; every entry of
+    that dict becomes lazy, so an output added later is lazy by being in the dict.
+    Call :meth:`refresh` once per step, before filling the outputs. A fleet node
+    with N vehicles keeps one LazyOutputs per vehicle (or one over all of them).
+    """
+
+    def __init__(self, outputs):
+        self.outputs = {name: (LazyPublisher(name, publisher), msg)
+                        for name, (publisher, msg) in outputs.items()}
+        self._lazy = tuple(pub for pub, _ in self.outputs.values())
+
+    def __getitem__(self, name):
+        return self.outputs[name]
+
+    def __contains__(self, name):
+        return name in self.outputs
+
+    def __iter__(self):
+        return iter(self.outputs)
+
+    def items(self):
+        """Return the (name, (LazyPublisher, message)) pairs."""
+        return self.outputs.items()
+
+    def refresh(self):
+        """Mark each output active when a subscription is matched to it now."""
+        for pub in self._lazy:
+            pub.active = pub._matched() > 0
+
+    def published(self):
+        """Return the names of the active outputs, as of the last refresh."""
+        return [pub.name for pub in self._lazy if pub.active]
+
+    def publishers(self):
+        """Return the underlying rclpy publishers."""
+        return [pub.publisher for pub in self._lazy]
+
+
+def _policy(reason):
+    return reason.strip().rstrip('.') or 'incompatible QoS'
+
+
+class QosPeers:
+    """
+    Find peers whose QoS can never match one of our endpoints, by polling the graph.
+
+    Matching in DDS is request-offered: a publisher must offer at least what a
+    subscription requests (reliability, durability, deadline, liveliness). A
+    BEST_EFFORT subscription is served by our RELIABLE publishers; a BEST_EFFORT
+    publisher never reaches our RELIABLE subscriptions, nor does our VOLATILE
+    publisher reach a TRANSIENT_LOCAL subscription. :meth:`check` costs two C
+    calls per endpoint while every peer in the graph is matched, and reads the
+    endpoints' QoS only when some peer is not.
+    """
+
+    def __init__(self, node, publishers=(), subscriptions=()):
+        self._node = node
+        self._publishers = list(publishers)
+        self._subscriptions = list(subscriptions)
+        self._logged = set()
+        self.incompatible = []      # 'topic: /peer/node (reason)' of the last check
+
+    def check(self):
+        """Return the incompatible peers now, logging each new one once (warning)."""
+        node, found = self._node, []
+        for pub in self._publishers:
+            topic = pub.topic_name
+            if node.count_subscribers(topic) > pub.get_subscription_count():
+                for peer in node.get_subscriptions_info_by_topic(topic):
+                    found += self._incompatible(topic, 'subscription', peer,
+                                                pub.qos_profile, peer.qos_profile)
+        for sub in self._subscriptions:
+            topic = sub.topic_name
+            if node.count_publishers(topic) > sub.get_publisher_count():
+                for peer in node.get_publishers_info_by_topic(topic):
+                    found += self._incompatible(topic, 'publisher', peer,
+                                                peer.qos_profile, sub.qos_profile)
+        self.incompatible = found
+        return found
+
+    def _incompatible(self, topic, kind, peer, offered, requested):
+        compatibility, reason = qos_check_compatible(offered, requested)
+        if compatibility != QoSCompatibility.ERROR:
+            return []
+        who = f'{peer.node_namespace.rstrip("/")}/{peer.node_name}'
+        text = f'{topic}: {kind} of {who} ({_policy(reason)})'
+        key = (topic, tuple(peer.endpoint_gid))
+        if key not in self._logged:
+            self._logged.add(key)
+            self._node.get_logger().warning(
+                f'incompatible QoS on {topic}: the {kind} of {who} can never match this '
+                f'node (ours: {_describe(offered if kind == "subscription" else requested)}; '
+                f'{_policy(reason)})')
+        return [text]
+
+
+def _describe(qos):
+    return f'{qos.reliability.name}, {qos.durability.name}, {qos.history.name} {qos.depth}'
