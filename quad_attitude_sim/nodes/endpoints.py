@@ -104,7 +104,9 @@ class LazyOutputs:
 
 
 def _policy(reason):
-    return reason.strip().rstrip('.') or 'incompatible QoS'
+    # rmw's reason is 'ERROR: <why>;' per policy that fails; the first says enough.
+    first = reason.split(';')[0].strip()
+    return first.split(':', 1)[-1].strip() if first else 'incompatible QoS'
 
 
 class QosPeers:
@@ -133,17 +135,29 @@ class QosPeers:
         for pub in self._publishers:
             topic = pub.topic_name
             if node.count_subscribers(topic) > pub.get_subscription_count():
+                ours = self._own(node.get_publishers_info_by_topic(topic), pub.qos_profile)
                 for peer in node.get_subscriptions_info_by_topic(topic):
                     found += self._incompatible(topic, 'subscription', peer,
-                                                pub.qos_profile, peer.qos_profile)
+                                                ours, peer.qos_profile)
         for sub in self._subscriptions:
             topic = sub.topic_name
             if node.count_publishers(topic) > sub.get_publisher_count():
+                ours = self._own(node.get_subscriptions_info_by_topic(topic), sub.qos_profile)
                 for peer in node.get_publishers_info_by_topic(topic):
                     found += self._incompatible(topic, 'publisher', peer,
-                                                peer.qos_profile, sub.qos_profile)
+                                                peer.qos_profile, ours)
         self.incompatible = found
         return found
+
+    def _own(self, infos, fallback):
+        # Our endpoint as the graph reports it: the profile we created says 0 for an
+        # unset deadline or lease, the graph says infinite, and qos_check_compatible takes
+        # 0 against infinite for a mismatch. Compare like with like.
+        name, namespace = self._node.get_name(), self._node.get_namespace()
+        for info in infos:
+            if info.node_name == name and info.node_namespace == namespace:
+                return info.qos_profile
+        return fallback
 
     def _incompatible(self, topic, kind, peer, offered, requested):
         compatibility, reason = qos_check_compatible(offered, requested)
