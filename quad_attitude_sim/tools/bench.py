@@ -22,17 +22,24 @@ localhost discovery):
   angular_velocity messages it receives (stamps are exact multiples of
   step_size, so a message the probe is too slow to take does not hide a step).
 * ``node_realtime_cpu_percent``, ``timer_jitter_ms``, ``latency_ms``: the
-  default 80 Hz; CPU of the node process (all its threads) from psutil;
+  default 80 Hz (and the same at 1 kHz, step_size 0.001 s, under
+  ``node_realtime_1khz``); CPU of the node process (all its threads) from psutil;
   |spacing - step_size| of consecutive angular_velocity messages by their DDS
   source timestamps, i.e. when the node published them (the same by arrival
   time at the probe is kept as an extra); and the time from publishing a
   torque_cmd to receiving the first angular_velocity of the step that applied
-  it (identified by the applied_torque of the same stamp). The CPU has a
-  baseline too: an rclpy node whose only work is an empty 80 Hz timer.
+  it (identified by the applied_torque of the same stamp).
 
-Prints a table (median, min, max over repeats, ratios to the baselines, the
-targets of issue 5) and writes the figures as JSON. ``--profile DIR`` instead
-runs the same workloads under cProfile and prints where the time goes.
+Floors (``tools/bench_floors.py``): bare rclpy processes spun as the node is
+spun, measured right beside it in the same run: publishing 1 Vector3Stamped, or
+the node's 5 messages, per iteration in the node's free-run slice loop; an empty
+timer at 80 Hz and at 1 kHz. The node's figures divided by them are the ratios
+that the targets (issue 12) are written in; other benchmarks may add their own
+floors and ratios (``report['floors']``, ``report['ratios']``).
+
+Prints a table (median, min, max over repeats, each floor and each ratio, the
+targets) and writes the figures as JSON. ``--profile DIR`` instead runs the same
+workloads under cProfile and prints where the time goes.
 """
 
 import argparse
@@ -60,6 +67,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bench_floors
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -73,16 +81,31 @@ DEFAULTS = params.defaults()
 STEP_NS = DEFAULTS.step_ns
 H = STEP_NS / 1e9
 
-# Issue 5's targets: (figure, relation, limit, what it says).
+# Ratio keys of the node against its floors (report['ratios']).
+FREE_RUN_RATIO = 'node free run / publish floor 1 topic'
+FREE_RUN_ALL_RATIO = 'node free run all outputs / publish floor 5 topics'
+CPU_RATIO = 'node CPU 80 Hz / timer floor 80 Hz'
+CPU_1KHZ_RATIO = 'node CPU 1 kHz / timer floor 1 kHz'
+# Written by the lockstep closed-loop benchmark (issue 9) when it is registered.
+CLOSED_LOOP_RATIO = 'lockstep closed loop / bounce floor'
+
+# Targets (issues 5 and 12): (figure, relation, limit, what it says). The node's are
+# ratios to rclpy floors of the same run; jitter and latency are absolute.
 TARGETS = (
     ('rk4_step project / numpy_baseline', '<=', 0.1, 'project <= numpy_baseline / 10'),
     ('rk4_step project / plain_float', '<=', 2.5, 'project <= 2.5 x plain_float'),
     ('batch N=100000 project / numpy_naive', '<=', 0.5, 'project <= numpy_naive / 2'),
-    ('node free run steps/s', '>=', 10_000.0, '>= 10,000 steps/s'),
-    ('node real-time CPU %', '<=', 3.0, '<= 3 % of one core'),
-    ('timer jitter p99 ms', '<=', 2.0, 'p99 <= 2 ms'),
-    ('latency p99 ms', '<=', H * 1e3 + 2.0, f'p99 <= step_size + 2 ms = {H * 1e3 + 2.0:g} ms'),
+    (FREE_RUN_RATIO, '>=', 0.5, '>= 0.5 x bare node publishing 1 Vector3Stamped'),
+    (FREE_RUN_ALL_RATIO, '>=', 0.7, '>= 0.7 x bare node publishing the same 5'),
+    (CLOSED_LOOP_RATIO, '>=', 0.8, '>= 0.8 x two-process Vector3Stamped bounce'),
+    (CPU_RATIO, '<=', 2.0, '<= 2 x empty 80 Hz timer node'),
+    (CPU_1KHZ_RATIO, '<=', 2.0, '<= 2 x empty 1 kHz timer node'),
+    ('timer jitter p99 ms', '<=', 2.0, 'p99 <= 2 ms (80 Hz)'),
+    ('latency p99 ms', '<=', H * 1e3 + 2.0,
+     f'p99 <= step_size + 2 ms = {H * 1e3 + 2.0:g} ms (80 Hz)'),
 )
+# The 1 kHz real-time run (a PX4 or Crazyflie rate loop's rate).
+STEP_1KHZ = 0.001
 
 FULL = {
     'rk4_steps': 20_000, 'rk4_repeats': 7,
@@ -90,13 +113,16 @@ FULL = {
     'batch_repeats': 5,
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
     'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 10.0,
+    'rt_1khz_windows': 2, 'rt_1khz_window_s': 5.0,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
     'rk4_steps': 300, 'rk4_repeats': 2,
     'batch_sizes': (10, 300), 'batch_body_steps': 3_000, 'batch_repeats': 2,
     'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
-    'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 0.5,
+    # An empty 80 Hz timer uses about 2 % of a core: 2 s are enough CPU ticks to count.
+    'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 2.0,
+    'rt_1khz_windows': 2, 'rt_1khz_window_s': 0.6,
 }
 
 
@@ -436,8 +462,9 @@ def bench_node_free_run(domain, warmup_s, windows, window_s, profile_path=None):
 
 
 def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.1,
-                        profile_path=None):
-    """Measure CPU, timer jitter and command latency of the node at its default 80 Hz."""
+                        profile_path=None, step_size=H):
+    """Measure CPU, timer jitter and command latency of the node in real time (step_size s)."""
+    step_ns = round(step_size * 1e9)
     omega_arrivals = {}        # stamp ns -> arrival ns (probe's monotonic clock)
     omega_sources = {}         # stamp ns -> source timestamp ns (node's clock, at publish)
     applied_first = {}         # applied torque -> first stamp ns that carried it
@@ -453,7 +480,8 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
 
     rng = np.random.default_rng(9)
     namespace = _namespace('realtime')
-    with NodeProcess(domain, namespace, (), profile_path) as node, \
+    ros_args = () if step_size == H else ('-p', f'step_size:={float(step_size)!r}')
+    with NodeProcess(domain, namespace, ros_args, profile_path) as node, \
             Probe(domain, namespace) as probe:
         probe.node.create_subscription(Vector3Stamped, 'angular_velocity', on_omega, QOS)
         probe.node.create_subscription(Vector3Stamped, 'applied_torque', on_applied, QOS)
@@ -480,14 +508,14 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
             marks.append(time.monotonic_ns())
             cpu.append(node.cpu_seconds())
         # Replies to the last commands.
-        probe.spin_for(max(0.3, 3 * H))
+        probe.spin_for(max(0.3, 3 * step_size))
         end_load = _machine_load()
 
     def spacing_error_ms(stamps, times):
         # |spacing - step_size| of messages of consecutive steps.
-        return [abs((t1 - t0) - STEP_NS) / 1e6
+        return [abs((t1 - t0) - step_ns) / 1e6
                 for s0, s1, t0, t1 in zip(stamps, stamps[1:], times, times[1:])
-                if s1 - s0 == STEP_NS]
+                if s1 - s0 == step_ns]
 
     def within(a, b, arrivals=False):
         stamps = sorted(s for s, t in omega_arrivals.items() if a <= t <= b)
@@ -519,44 +547,8 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
         'latency_p99_windows': stats([percentiles(lat)['p99'] for _, lat in per_window if lat]),
         'latency_samples': len(latency),
         'commands_sent': sum(1 for t, _ in sent if marks[0] <= t <= marks[-1]),
-        'load_at_start': load, 'load_at_end': end_load,
+        'load_at_start': load, 'load_at_end': end_load, 'step_size': step_size,
     }
-
-
-# The floor of rclpy for a paced node: a node whose only work is an empty callback of a
-# steady-clock timer at the simulator's rate, spun as attitude_sim is spun.
-TIMER_FLOOR_PROGRAM = f"""
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-rclpy.init()
-node = rclpy.create_node('bench_timer_floor')
-node.create_timer({H!r}, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
-print('ready', flush=True)
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-finally:
-    rclpy.try_shutdown()
-"""
-
-
-def bench_timer_floor(domain, warmup_s, seconds):
-    """Return the CPU percent of an rclpy node doing nothing but an 80 Hz empty timer."""
-    with NodeProcess(domain, _namespace('timer_floor'), program=TIMER_FLOOR_PROGRAM) as node:
-        deadline = time.monotonic() + 30.0
-        while 'ready' not in node.log_tail():
-            if time.monotonic() > deadline or node.process.poll() is not None:
-                raise RuntimeError(f'timer floor node did not start:\n{node.log_tail()}')
-            time.sleep(0.05)
-        time.sleep(warmup_s)
-        start, cpu = time.monotonic(), node.cpu_seconds()
-        time.sleep(seconds)
-        if node.process.poll() is not None:
-            raise RuntimeError(f'timer floor node ended early:\n{node.log_tail()}')
-        return {'cpu_percent': (node.cpu_seconds() - cpu) / (time.monotonic() - start) * 100,
-                'seconds': seconds}
 
 
 def _stamp_ns(msg):
@@ -584,6 +576,11 @@ def machine():
     }
 
 
+def _ratio(value, floor):
+    # A floor too small to measure (CPU counted in 10 ms ticks) gives no ratio.
+    return value / floor if floor > 0 else math.nan
+
+
 def _figures(raw):
     """Return the issue's keys, the baselines' ratios and the targets, from raw results."""
     out = {}
@@ -603,31 +600,50 @@ def _figures(raw):
         for row in raw['batch']:
             ratios[f'batch N={row["N"]} project / numpy_naive'] = (
                 row['project']['median'] / row['numpy_naive']['median'])
-    values = dict(ratios)
+    floors = {}
     if 'free_run' in raw:
         r = raw['free_run']
         out['node_free_run_steps_per_s'] = r['angular_velocity_subscribed']['steps_per_s'][
             'median']
         out['node_free_run_all_topics_subscribed_steps_per_s'] = r['all_topics_subscribed'][
             'steps_per_s']['median']
-        values['node free run steps/s'] = out['node_free_run_steps_per_s']
+        floors['publish_1_topic_iterations_per_s'] = raw['publish_floor_1'][
+            'iterations_per_s']['median']
+        floors['publish_5_topics_iterations_per_s'] = raw['publish_floor_5'][
+            'iterations_per_s']['median']
+        ratios[FREE_RUN_RATIO] = _ratio(out['node_free_run_steps_per_s'],
+                                        floors['publish_1_topic_iterations_per_s'])
+        ratios[FREE_RUN_ALL_RATIO] = _ratio(out['node_free_run_all_topics_subscribed_steps_per_s'],
+                                            floors['publish_5_topics_iterations_per_s'])
+    values = dict(ratios)
     if 'realtime' in raw:
         r = raw['realtime']
         out['node_realtime_cpu_percent'] = r['cpu_percent']
         out['timer_jitter_ms'] = r['jitter_ms']
         out['latency_ms'] = r['latency_ms']
-        values['node real-time CPU %'] = r['cpu_percent']
         values['timer jitter p99 ms'] = r['jitter_ms']['p99']
         values['latency p99 ms'] = r['latency_ms']['p99']
-        floor = raw['timer_floor']['cpu_percent']
-        out['rclpy_timer_floor_cpu_percent'] = floor
-        ratios['node real-time CPU / rclpy timer floor'] = r['cpu_percent'] / floor
+        floors['timer_80hz_cpu_percent'] = raw['timer_floor']['cpu_percent']
+        values[CPU_RATIO] = ratios[CPU_RATIO] = _ratio(r['cpu_percent'],
+                                                       floors['timer_80hz_cpu_percent'])
+        r = raw['realtime_1khz']
+        out['node_realtime_1khz'] = {'cpu_percent': r['cpu_percent'],
+                                     'timer_jitter_ms': r['jitter_ms'],
+                                     'latency_ms': r['latency_ms']}
+        floors['timer_1khz_cpu_percent'] = raw['timer_floor_1khz']['cpu_percent']
+        values[CPU_1KHZ_RATIO] = ratios[CPU_1KHZ_RATIO] = _ratio(
+            r['cpu_percent'], floors['timer_1khz_cpu_percent'])
+    # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
+    floors.update(raw.get('floors', {}))
+    ratios.update(raw.get('ratios', {}))
+    values.update(raw.get('ratios', {}))
     targets = []
     for name, relation, limit, text in TARGETS:
         if name in values:
             value = values[name]
             met = value <= limit if relation == '<=' else value >= limit
             targets.append({'figure': name, 'value': value, 'target': text, 'met': bool(met)})
+    out['floors'] = floors
     out['ratios'] = ratios
     out['targets'] = targets
     return out
@@ -660,32 +676,48 @@ def table(raw, figures):
         lines.append(_row(f'batch N={n} numpy_naive', row['numpy_naive'], 'ns/body-step',
                           f'same bits: {row["same_bits"]}'))
     if 'free_run' in raw:
-        for phase, label in (('angular_velocity_subscribed', 'angular_velocity subscribed'),
-                             ('all_topics_subscribed', 'all 5 topics subscribed')):
+        for phase, label, floor, ratio in (
+                ('angular_velocity_subscribed', 'angular_velocity subscribed',
+                 'publish_floor_1', FREE_RUN_RATIO),
+                ('all_topics_subscribed', 'all 5 topics subscribed', 'publish_floor_5',
+                 FREE_RUN_ALL_RATIO)):
+            f = raw[floor]
+            lines.append(_row(f'floor: bare node, {len(f["topics"])} topic(s) per iteration',
+                              f['iterations_per_s'], 'iterations/s',
+                              f'floor CPU {f["node_cpu_percent"]:.0f} %, '
+                              f'load {f["load_at_start"]["loadavg_1min"]:.2f}'))
             r = raw['free_run'][phase]
             lines.append(_row(f'node free run ({label})', r['steps_per_s'], 'steps/s',
-                              f'node CPU {r["node_cpu_percent"]:.0f} %, probe took '
+                              f'{ratios[ratio]:.3f} x floor; node CPU '
+                              f'{r["node_cpu_percent"]:.0f} %, probe took '
                               f'{r["probe_received_angular_velocity_per_s"]["median"]:.0f}/s, '
                               f'load {r["load_at_start"]["loadavg_1min"]:.2f}'))
     if 'realtime' in raw:
-        r = raw['realtime']
-        lines.append(_row(f'node real-time CPU (whole {r["seconds"]:.0f} s: '
-                          f'{r["cpu_percent"]:.2f})', r['cpu_percent_windows'], '% of a core',
-                          'windows'))
-        floor = raw['timer_floor']
-        lines.append(f'{"rclpy 80 Hz empty-timer node (CPU floor)":<44} '
-                     f'{floor["cpu_percent"]:>12.4g} {"":>12} {"":>12}  {"% of a core":<14} '
-                     f'over {floor["seconds"]:g} s; attitude_sim uses '
-                     f'{ratios["node real-time CPU / rclpy timer floor"]:.2f} x this')
-        lines.append(_row(f'timer jitter p99 (whole run: {r["jitter_ms"]["p99"]:.3f})',
-                          r['jitter_p99_windows'], 'ms',
-                          f'p50 {r["jitter_ms"]["p50"]:.3f} ms, {r["jitter_samples"]} gaps; '
-                          f'at the probe p99 {r["jitter_ms_of_arrival_at_probe"]["p99"]:.3f}'))
-        lines.append(_row(f'latency p99 (whole run: {r["latency_ms"]["p99"]:.3f})',
-                          r['latency_p99_windows'], 'ms',
-                          f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
-                          f'{r["commands_sent"]} commands'))
-    lines += ['', 'targets (issue 5):']
+        for key, floor_key, ratio, rate in (('realtime', 'timer_floor', CPU_RATIO, '80 Hz'),
+                                            ('realtime_1khz', 'timer_floor_1khz',
+                                             CPU_1KHZ_RATIO, '1 kHz')):
+            r, floor = raw[key], raw[floor_key]
+            lines.append(f'{f"floor: empty {rate} timer node CPU":<44} '
+                         f'{floor["cpu_percent"]:>12.4g} {"":>12} {"":>12}  '
+                         f'{"% of a core":<14} over {floor["seconds"]:g} s')
+            lines.append(_row(f'node {rate} CPU (whole {r["seconds"]:.0f} s: '
+                              f'{r["cpu_percent"]:.2f})', r['cpu_percent_windows'],
+                              '% of a core', f'{ratios[ratio]:.2f} x floor (whole run); '
+                              'min/max over windows'))
+            lines.append(_row(f'{rate} jitter p99 (whole run: {r["jitter_ms"]["p99"]:.3f})',
+                              r['jitter_p99_windows'], 'ms',
+                              f'p50 {r["jitter_ms"]["p50"]:.3f} ms, {r["jitter_samples"]} gaps; '
+                              'at the probe p99 '
+                              f'{r["jitter_ms_of_arrival_at_probe"]["p99"]:.3f}'))
+            lines.append(_row(f'{rate} latency p99 (whole run: {r["latency_ms"]["p99"]:.3f})',
+                              r['latency_p99_windows'], 'ms',
+                              f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
+                              f'{r["commands_sent"]} commands'))
+    lines += ['', 'floors (bare rclpy processes, same run):']
+    lines += [f'  {name:<48} {value:>12.4g}' for name, value in figures['floors'].items()]
+    lines += ['', 'ratios:']
+    lines += [f'  {name:<48} {value:>12.4g}' for name, value in ratios.items()]
+    lines += ['', 'targets (issues 5 and 12):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
@@ -728,13 +760,23 @@ def run(config, domain, only=None):
         raw['batch'] = bench_batch(config['batch_sizes'], config['batch_body_steps'],
                                    config['batch_repeats'])
     if 'free_run' in wanted:
-        raw['free_run'] = bench_node_free_run(domain, config['free_warmup_s'],
-                                              config['free_windows'], config['free_window_s'])
+        # Floors right before and right after the node, with the same windows.
+        free = (config['free_warmup_s'], config['free_windows'], config['free_window_s'])
+        raw['publish_floor_1'] = bench_floors.bench_publish_floor(
+            domain, bench_floors.FIVE_TOPICS[:1], *free)
+        raw['free_run'] = bench_node_free_run(domain, *free)
+        raw['publish_floor_5'] = bench_floors.bench_publish_floor(
+            domain, bench_floors.FIVE_TOPICS, *free)
     if 'realtime' in wanted:
         raw['realtime'] = bench_node_realtime(domain, config['rt_warmup_s'],
                                               config['rt_windows'], config['rt_window_s'])
-        raw['timer_floor'] = bench_timer_floor(domain, config['rt_warmup_s'],
-                                               config['floor_s'])
+        raw['timer_floor'] = bench_floors.bench_timer_floor(
+            domain, H, config['rt_warmup_s'], config['floor_s'])
+        raw['realtime_1khz'] = bench_node_realtime(
+            domain, config['rt_warmup_s'], config['rt_1khz_windows'],
+            config['rt_1khz_window_s'], step_size=STEP_1KHZ)
+        raw['timer_floor_1khz'] = bench_floors.bench_timer_floor(
+            domain, STEP_1KHZ, config['rt_warmup_s'], config['floor_s'])
     raw['load_at_end'] = _machine_load()
     return raw
 
