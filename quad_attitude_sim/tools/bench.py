@@ -86,6 +86,9 @@ FREE_RUN_RATIO = 'node free run / publish floor 1 topic'
 FREE_RUN_ALL_RATIO = 'node free run all outputs / publish floor 5 topics'
 CPU_RATIO = 'node CPU 80 Hz / timer floor 80 Hz'
 CPU_1KHZ_RATIO = 'node CPU 1 kHz / timer floor 1 kHz'
+# The rates of the real-time runs, with the keys of their raw results.
+REALTIME_RUNS = (('80 Hz', '80hz', 'realtime', CPU_RATIO),
+                 ('1 kHz', '1khz', 'realtime_1khz', CPU_1KHZ_RATIO))
 # Written by the lockstep closed-loop benchmark (issue 9) when it is registered.
 CLOSED_LOOP_RATIO = 'lockstep closed loop / bounce floor'
 
@@ -112,7 +115,7 @@ FULL = {
     'batch_sizes': (1_000, 100_000, 1_000_000), 'batch_body_steps': 4_000_000,
     'batch_repeats': 5,
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
-    'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 10.0,
+    'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 8.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 5.0,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
@@ -623,16 +626,23 @@ def _figures(raw):
         out['latency_ms'] = r['latency_ms']
         values['timer jitter p99 ms'] = r['jitter_ms']['p99']
         values['latency p99 ms'] = r['latency_ms']['p99']
-        floors['timer_80hz_cpu_percent'] = raw['timer_floor']['cpu_percent']
-        values[CPU_RATIO] = ratios[CPU_RATIO] = _ratio(r['cpu_percent'],
-                                                       floors['timer_80hz_cpu_percent'])
         r = raw['realtime_1khz']
         out['node_realtime_1khz'] = {'cpu_percent': r['cpu_percent'],
                                      'timer_jitter_ms': r['jitter_ms'],
                                      'latency_ms': r['latency_ms']}
-        floors['timer_1khz_cpu_percent'] = raw['timer_floor_1khz']['cpu_percent']
-        values[CPU_1KHZ_RATIO] = ratios[CPU_1KHZ_RATIO] = _ratio(
-            r['cpu_percent'], floors['timer_1khz_cpu_percent'])
+        for rate, tag, key, ratio in REALTIME_RUNS:
+            cpu = raw[key]['cpu_percent']
+            floor = floors[f'timer_{tag}_cpu_percent'] = raw[f'timer_floor_{tag}']['cpu_percent']
+            values[ratio] = ratios[ratio] = _ratio(cpu, floor)
+            # Two more floors for the reading of that ratio (no targets).
+            floors[f'timer_{tag}_single_threaded_cpu_percent'] = raw[
+                f'timer_floor_{tag}_single']['cpu_percent']
+            floors[f'publish_1_topic_{tag}_cpu_percent'] = raw[
+                f'publish_floor_{tag}']['node_cpu_percent']
+            ratios[f'node CPU {rate} / publishing timer floor {rate}'] = _ratio(
+                cpu, floors[f'publish_1_topic_{tag}_cpu_percent'])
+            ratios[f'node CPU {rate} / SingleThreadedExecutor timer floor {rate}'] = _ratio(
+                cpu, floors[f'timer_{tag}_single_threaded_cpu_percent'])
     # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
     floors.update(raw.get('floors', {}))
     ratios.update(raw.get('ratios', {}))
@@ -693,13 +703,15 @@ def table(raw, figures):
                               f'{r["probe_received_angular_velocity_per_s"]["median"]:.0f}/s, '
                               f'load {r["load_at_start"]["loadavg_1min"]:.2f}'))
     if 'realtime' in raw:
-        for key, floor_key, ratio, rate in (('realtime', 'timer_floor', CPU_RATIO, '80 Hz'),
-                                            ('realtime_1khz', 'timer_floor_1khz',
-                                             CPU_1KHZ_RATIO, '1 kHz')):
-            r, floor = raw[key], raw[floor_key]
-            lines.append(f'{f"floor: empty {rate} timer node CPU":<44} '
-                         f'{floor["cpu_percent"]:>12.4g} {"":>12} {"":>12}  '
-                         f'{"% of a core":<14} over {floor["seconds"]:g} s')
+        for rate, tag, key, ratio in REALTIME_RUNS:
+            r = raw[key]
+            for floor_key, what in ((f'timer_floor_{tag}', 'empty timer'),
+                                    (f'timer_floor_{tag}_single', 'empty timer, STE'),
+                                    (f'publish_floor_{tag}', 'timer + 1 publish')):
+                floor = raw[floor_key]
+                cpu = floor.get('cpu_percent', floor.get('node_cpu_percent'))
+                lines.append(f'{f"floor: {rate} {what} node CPU":<44} '
+                             f'{cpu:>12.4g} {"":>12} {"":>12}  {"% of a core":<14}')
             lines.append(_row(f'node {rate} CPU (whole {r["seconds"]:.0f} s: '
                               f'{r["cpu_percent"]:.2f})', r['cpu_percent_windows'],
                               '% of a core', f'{ratios[ratio]:.2f} x floor (whole run); '
@@ -714,9 +726,9 @@ def table(raw, figures):
                               f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
                               f'{r["commands_sent"]} commands'))
     lines += ['', 'floors (bare rclpy processes, same run):']
-    lines += [f'  {name:<48} {value:>12.4g}' for name, value in figures['floors'].items()]
+    lines += [f'  {name:<62} {value:>10.4g}' for name, value in figures['floors'].items()]
     lines += ['', 'ratios:']
-    lines += [f'  {name:<48} {value:>12.4g}' for name, value in ratios.items()]
+    lines += [f'  {name:<62} {value:>10.4g}' for name, value in ratios.items()]
     lines += ['', 'targets (issues 5 and 12):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
@@ -770,13 +782,17 @@ def run(config, domain, only=None):
     if 'realtime' in wanted:
         raw['realtime'] = bench_node_realtime(domain, config['rt_warmup_s'],
                                               config['rt_windows'], config['rt_window_s'])
-        raw['timer_floor'] = bench_floors.bench_timer_floor(
-            domain, H, config['rt_warmup_s'], config['floor_s'])
         raw['realtime_1khz'] = bench_node_realtime(
             domain, config['rt_warmup_s'], config['rt_1khz_windows'],
             config['rt_1khz_window_s'], step_size=STEP_1KHZ)
-        raw['timer_floor_1khz'] = bench_floors.bench_timer_floor(
-            domain, STEP_1KHZ, config['rt_warmup_s'], config['floor_s'])
+        for tag, period in (('80hz', H), ('1khz', STEP_1KHZ)):
+            raw[f'timer_floor_{tag}'] = bench_floors.bench_timer_floor(
+                domain, period, config['rt_warmup_s'], config['floor_s'])
+            raw[f'timer_floor_{tag}_single'] = bench_floors.bench_timer_floor(
+                domain, period, config['rt_warmup_s'], config['floor_s'], executor='single')
+            raw[f'publish_floor_{tag}'] = bench_floors.bench_publish_floor(
+                domain, bench_floors.FIVE_TOPICS[:1], config['rt_warmup_s'], 1,
+                config['floor_s'], period_s=period)
     raw['load_at_end'] = _machine_load()
     return raw
 

@@ -10,9 +10,12 @@ the same executor), on the same ROS domain, measured by the same probe:
   ``FREE_RUN_SLICE_NS`` and then yields), either 1 Vector3Stamped per iteration
   or the node's 5 messages (Vector3Stamped x3, Imu, Float64). Each iteration
   stamps its messages with iteration x step_size, so the probe counts
-  iterations from stamps exactly as it counts the node's steps.
+  iterations from stamps exactly as it counts the node's steps. With a period,
+  one iteration per tick of a steady timer instead: the CPU a paced node needs
+  to publish one message a step to a subscriber in another process.
 * timer floor: a node whose only work is an empty callback of a steady-clock
-  timer at a given period (CPU percent of a core, all threads).
+  timer at a given period (CPU percent of a core, all threads); also in rclpy's
+  SingleThreadedExecutor (``rclpy.spin``), the floor a default rclpy node has.
 
 The node's figure divided by its floor is the ratio that ``bench.py`` prints and
 that the targets of issue 12 are written in.
@@ -43,6 +46,7 @@ from quad_attitude_sim.nodes.attitude_sim import QOS
 TOPICS = %(topics)r
 STEP_NS = %(step_ns)d
 SLICE_NS = %(slice_ns)d
+PERIOD = %(period)r
 TYPES = {'Vector3Stamped': Vector3Stamped, 'Imu': Imu, 'Float64': Float64}
 
 
@@ -53,7 +57,7 @@ class Floor(Node):
                         for topic, kind in TOPICS]
         self.stamped = [msg for _, msg in self.outputs if hasattr(msg, 'header')]
         self.iteration = 0
-        self.create_timer(0.0, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(PERIOD, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         print('ready', flush=True)
 
     def iterate(self):
@@ -67,7 +71,7 @@ class Floor(Node):
     def on_timer(self):
         deadline = time.monotonic_ns() + SLICE_NS
         self.iterate()
-        while time.monotonic_ns() < deadline:
+        while PERIOD == 0.0 and time.monotonic_ns() < deadline:
             self.iterate()
 
 
@@ -88,7 +92,8 @@ def make():
     return node
 
 
-sys.exit(node_main.run('bench_timer_floor', make))
+sys.exit(node_main.run('bench_timer_floor', make,
+                       spin=lambda node: node_main.spin(node, %(executor)r)))
 """
 
 
@@ -100,10 +105,11 @@ def _wait_ready(node, what):
         time.sleep(0.05)
 
 
-def bench_publish_floor(domain, topics, warmup_s, windows, window_s):
+def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0):
     """
     Return iterations per wall second of a bare node publishing topics each iteration.
 
+    period_s 0.0 is the free-run slice loop, else one iteration per timer tick;
     topics is a tuple of (name, message class) of FIVE_TOPICS; the probe
     subscribes to all of them and counts iterations from the first one's stamps.
     """
@@ -122,7 +128,7 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s):
 
     program = PUBLISH_FLOOR_PROGRAM % {
         'topics': tuple((name, cls.__name__) for name, cls in topics),
-        'step_ns': bench.STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS}
+        'step_ns': bench.STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
     namespace = bench._namespace(f'publish_floor_{len(topics)}')
     with bench.NodeProcess(domain, namespace, program=program) as node, \
             bench.Probe(domain, namespace) as probe:
@@ -147,10 +153,14 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s):
                 'load_at_start': load, 'load_at_end': bench._machine_load()}
 
 
-def bench_timer_floor(domain, period_s, warmup_s, seconds):
-    """Return the CPU percent of a bare node doing nothing but an empty timer of period_s."""
+def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
+    """
+    Return the CPU percent of a bare node doing nothing but an empty timer of period_s.
+
+    executor: None spins it as the node is spun; 'single' in the SingleThreadedExecutor.
+    """
     from . import bench
-    program = TIMER_FLOOR_PROGRAM % {'period': period_s}
+    program = TIMER_FLOOR_PROGRAM % {'period': period_s, 'executor': executor}
     with bench.NodeProcess(domain, bench._namespace('timer_floor'), program=program) as node:
         _wait_ready(node, 'timer floor node')
         time.sleep(warmup_s)
@@ -159,4 +169,4 @@ def bench_timer_floor(domain, period_s, warmup_s, seconds):
         if node.process.poll() is not None:
             raise RuntimeError(f'timer floor node ended early:\n{node.log_tail()}')
         return {'cpu_percent': (node.cpu_seconds() - cpu) / (time.monotonic() - start) * 100,
-                'seconds': seconds, 'period_s': period_s}
+                'seconds': seconds, 'period_s': period_s, 'executor': executor or 'as the node'}
