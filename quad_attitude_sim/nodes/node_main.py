@@ -6,16 +6,18 @@ status (2: rclpy could not start, e.g. a malformed params file; 1: the node
 refused its parameters); Ctrl-C and SIGTERM are a normal end, exit status 0,
 no traceback.
 
-Nodes spin in rclpy's EventsExecutor (``rclpy.experimental``, rclpy >= 7.1.4),
-whose wake-ups cost a fraction of the SingleThreadedExecutor's. In rclpy 7.1.6
-(the Jazzy wheels) it must never be spun without a timeout: ``spin()`` and
+Nodes spin in rclpy's SingleThreadedExecutor; ``QUAD_ATTITUDE_SIM_EXECUTOR=events``
+selects rclpy's EventsExecutor (``rclpy.experimental``, rclpy >= 7.1.4), whose
+wake-ups cost a fraction of the SingleThreadedExecutor's, but whose first-in
+first-out event queue lets a flood of messages delay the step timer (the flood
+test of ``test/test_robustness.py`` falls behind real time with it). In rclpy
+7.1.6 (the Jazzy wheels) it must never be spun without a timeout: ``spin()`` and
 ``spin_once()`` without one wait on ``steady_clock::time_point::max()``, which the
 wheel's libstdc++ (built for glibc 2.28, without ``pthread_cond_clockwait``)
 converts to a system-clock deadline that overflows, so the wait returns at once
 and loops with the queue's mutex held: the executor thread burns a core and the
 timer thread can never enqueue a tick (``tools/executor_repro.py`` shows it).
-:func:`spin` therefore spins it in bounded slices. ``QUAD_ATTITUDE_SIM_EXECUTOR=single``
-selects rclpy's SingleThreadedExecutor instead.
+:func:`spin` therefore spins it in bounded slices.
 """
 
 import os
@@ -32,17 +34,17 @@ class StartupError(Exception):
     """A start-up problem the user must fix; printed as one line, not a traceback."""
 
 
-# Environment variable choosing the executor: 'events' (default) or 'single'.
+# Environment variable choosing the executor: 'single' (default) or 'events'.
 EXECUTOR_ENV = 'QUAD_ATTITUDE_SIM_EXECUTOR'
-EXECUTORS = ('events', 'single')
+EXECUTORS = ('single', 'events')
 # Seconds of one bounded EventsExecutor spin (see the module docstring); the loop
 # around it only re-checks the context, so its length costs nothing measurable.
 EVENTS_SPIN_SLICE_S = 1.0
 
 
 def executor_kind():
-    """Return the executor kind chosen by QUAD_ATTITUDE_SIM_EXECUTOR ('events' by default)."""
-    kind = os.environ.get(EXECUTOR_ENV, 'events') or 'events'
+    """Return the executor kind chosen by QUAD_ATTITUDE_SIM_EXECUTOR ('single' by default)."""
+    kind = os.environ.get(EXECUTOR_ENV, 'single') or 'single'
     if kind not in EXECUTORS:
         raise StartupError(f'{EXECUTOR_ENV}={kind!r}: must be one of {", ".join(EXECUTORS)}')
     return kind
