@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from quad_attitude_sim.tools import bench
+from quad_attitude_sim.tools import bench, bench_closed_loop, bench_kernel
 
 
 def positive(value):
@@ -26,25 +26,75 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert positive(report['node_free_run_steps_per_s'])
     assert positive(report['node_free_run_all_topics_subscribed_steps_per_s'])
     assert positive(report['node_realtime_cpu_percent'])
-    for key in ('timer_jitter_ms', 'latency_ms'):
-        assert set(report[key]) == {'p50', 'p99'}
-        # A spacing can equal step_size to the nanosecond; a latency cannot be zero.
-        assert all(math.isfinite(v) and v >= 0 for v in report[key].values())
-    assert all(positive(v) for v in report['latency_ms'].values())
-    # Every target of the issue was evaluated (batch N = 1e5 is not among the smoke sizes).
-    assert len(report['targets']) == len(bench.TARGETS) - 1
+    for run in (report, report['node_realtime_1khz']):
+        for key in ('timer_jitter_ms', 'latency_ms'):
+            assert set(run[key]) == {'p50', 'p99'}
+            # A spacing can equal step_size to the nanosecond; a latency cannot be zero.
+            assert all(math.isfinite(v) and v >= 0 for v in run[key].values())
+        assert all(positive(v) for v in run['latency_ms'].values())
+    assert positive(report['node_realtime_1khz']['cpu_percent'])
+
+    # Every floor measured beside the node, and every ratio to one, is a finite number.
+    assert {'publish_1_topic_iterations_per_s', 'publish_5_topics_iterations_per_s',
+            'timer_80hz_cpu_percent', 'timer_1khz_cpu_percent',
+            'timer_80hz_single_threaded_cpu_percent', 'publish_1_topic_80hz_cpu_percent',
+            } <= set(report['floors'])
+    assert all(positive(v) for v in report['floors'].values()), report['floors']
+    for key in (bench.FREE_RUN_RATIO, bench.FREE_RUN_ALL_RATIO, bench.CPU_RATIO,
+                bench.CPU_1KHZ_RATIO):
+        assert positive(report['ratios'][key]), key
+    assert all(positive(v) for v in report['ratios'].values()), report['ratios']
+    # Every target was evaluated, except batch N = 1e5 (not among the smoke sizes).
+    absent = {'batch N=100000 project / numpy_naive'}
+    own = {name for name, *_ in bench.TARGETS}
+    assert [t['figure'] for t in report['targets'] if t['figure'] in own] == [
+        name for name, *_ in bench.TARGETS if name not in absent]
     assert all(isinstance(t['met'], bool) for t in report['targets'])
     # The three single-body variants and the two batch variants compute the same numbers.
     assert report['raw']['rk4']['same_bits']
     assert all(row['same_bits'] for row in report['raw']['batch'])
-    assert 'rk4_step project' in capsys.readouterr().out
-    # Issue 9: the lockstep closed loop, its DDS floor and their ratio.
-    from quad_attitude_sim.tools import bench_closed_loop as cl
+    printed = capsys.readouterr().out
+    assert 'rk4_step project' in printed
+    # Issue 9: the lockstep closed loop, its DDS floor and their ratio, under the key of
+    # the target.
+    cl = bench_closed_loop
+    assert cl.RATIO_KEY == bench.CLOSED_LOOP_RATIO
     assert positive(report['ratios'][cl.RATE_KEY])
     assert positive(report['floors'][cl.FLOOR_KEY])
     assert report['ratios'][cl.RATIO_KEY] == pytest.approx(
         report['ratios'][cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
     assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
+
+    # Issue 11: the kernel against both numpy baselines, compile and cached load, the single
+    # body, the environments and the node's start-up with and without the kernel.
+    rows = report['kernel_ns_per_body_step']
+    assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
+    assert all(positive(row[k]) for row in rows
+               for k in ('project', 'numpy_naive', 'numpy_inplace'))
+    assert all(row['same_bits'] for row in report['raw']['kernel'])
+    assert all(positive(v) for v in report['kernel_compile_s'].values())
+    assert report['raw']['kernel_compile']['cached_run']['cache_misses'] == 0
+    assert all(positive(v) for v in report['single_body_us'].values())
+    assert report['raw']['single_body']['same_bits']
+    env = report['vector_env']
+    assert all(positive(v) for v in env['step_us'].values())
+    assert all(positive(v) for v in env['env_steps_per_s'].values())
+    assert all(positive(v) for v in env['single_us'].values())
+    startup = report['node_startup_s']
+    assert positive(startup['installed']) and positive(startup['kernel_loaded'])
+    assert math.isfinite(startup['growth_s'])
+    assert set(report['single_body_switch']) == {'compiled_call_faster',
+                                                 'startup_growth_below_0_5_s', 'switch'}
+    for name, *_ in bench_kernel.TARGETS:
+        if name in report['ratios']:
+            assert positive(report['ratios'][name])
+    evaluated = {t['figure'] for t in report['targets']}
+    assert {'vector_env step / bare kernel', 'vector_env steps/s / numpy vector env',
+            'AttitudeEnv make step / rk4_step_attitude'} <= evaluated
+    assert 'single-body switch' in printed
+    # The table prints each floor and each ratio.
+    assert all(name in printed for name in report['floors'])
+    assert all(name in printed for name in report['ratios'])
 
 
 def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():

@@ -3,7 +3,8 @@ The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 
 Callbacks only check and store inputs; stepping advances the simulator by
 whole steps and publishes every topic of a step from that one step result. No
-physics is computed here.
+physics is computed here. Outputs are published lazily (only while subscribed,
+:class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
 """
 
 import math
@@ -22,7 +23,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import node_main, parameters
+from . import endpoints, node_main, parameters
 from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator
@@ -105,12 +106,20 @@ class AttitudeSim(Node):
         self._answered_while_paused = False
 
         self._header = Header(frame_id=p.frame_id)
-        self._outputs = self._make_outputs()
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', QOS) \
+        # Every entry of _make_outputs' dict is published lazily.
+        self._outputs = endpoints.LazyOutputs(self._make_outputs())
+        self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
             if p.publish_clock else None
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self.create_subscription(Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS)
-        self.create_subscription(WrenchStamped, 'disturbance', self._on_disturbance, QOS)
+        self._diagnostics_pub = endpoints.create_publisher(
+            self, DiagnosticArray, '/diagnostics', QOS)
+        inputs = [
+            endpoints.create_subscription(
+                self, Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS),
+            endpoints.create_subscription(
+                self, WrenchStamped, 'disturbance', self._on_disturbance, QOS)]
+        self._qos_peers = endpoints.QosPeers(
+            self, [*self._outputs.publishers(), self._diagnostics_pub] +
+            ([self._clock_pub] if self._clock_pub else []), inputs)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
 
@@ -125,6 +134,10 @@ class AttitudeSim(Node):
         self.get_logger().info(
             f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
             f'{list(p.max_torque)} N m, max_angular_velocity {list(p.max_angular_velocity)} rad/s')
+        models = p.models()
+        if models != sim_params.defaults().models():
+            self.get_logger().info(
+                'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
 
     # Parameters -----------------------------------------------------------
 
@@ -340,20 +353,26 @@ class AttitudeSim(Node):
         def stamped(msg_type, topic, **kwargs):
             msg = msg_type()
             msg.header = self._header
-            return self.create_publisher(msg_type, topic, QOS, **kwargs), msg
+            return endpoints.create_publisher(self, msg_type, topic, QOS, **kwargs), msg
 
         outputs = {
             'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
             'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
             'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
+            # The handshake's one QoS event handler: a new reader of imu is offered the
+            # awaited state (the publisher's matched count, which refresh() reads, counts it
+            # by the time the event is handled).
             'imu': stamped(Imu, 'imu', **({'event_callbacks': PublisherEventCallbacks(
                 matched=self._on_imu_matched)} if self._handshake else {})),
-            'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
+            'kinetic_energy': (endpoints.create_publisher(self, Float64, 'kinetic_energy', QOS),
+                               Float64()),
         }
         imu = outputs['imu'][1]
-        # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
-        # orientation and rate carry zero covariance (exact, from the simulator).
+        # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
+        # orientation carries zero covariance, the rate its gyro's white-noise variance
+        # (zero while the gyro model is off).
         imu.linear_acceleration_covariance[0] = -1.0
+        self._gyro_variance = 0.0
         return outputs
 
     def _publish_clock(self, stamp):
@@ -368,22 +387,32 @@ class AttitudeSim(Node):
         self._last_stamp_ns = stamp_ns
         self._publish_clock(stamp)
         out = self._outputs
+        # A subscription matched by now gets this step; the unsubscribed are not even filled.
+        out.refresh()
         for topic, vector in (('angular_velocity', result.angular_velocity),
                               ('angular_acceleration', result.angular_acceleration),
                               ('applied_torque', result.applied_torque)):
             pub, msg = out[topic]
-            v = msg.vector
-            v.x, v.y, v.z = vector
-            pub.publish(msg)
+            if pub.active:
+                v = msg.vector
+                v.x, v.y, v.z = vector
+                pub.publish(msg)
         pub, imu = out['imu']
-        o = imu.orientation
-        o.x, o.y, o.z, o.w = result.orientation
-        w = imu.angular_velocity
-        w.x, w.y, w.z = result.angular_velocity
-        pub.publish(imu)
+        if pub.active:
+            o = imu.orientation
+            o.x, o.y, o.z, o.w = result.orientation
+            w = imu.angular_velocity
+            # The gyro's reading (the truth while its model is off); angular_velocity is truth.
+            w.x, w.y, w.z = result.measured_angular_velocity
+            if result.gyro_variance != self._gyro_variance:
+                self._gyro_variance = variance = result.gyro_variance
+                covariance = imu.angular_velocity_covariance
+                covariance[0] = covariance[4] = covariance[8] = variance
+            pub.publish(imu)
         pub, energy = out['kinetic_energy']
-        energy.data = result.kinetic_energy
-        pub.publish(energy)
+        if pub.active:
+            energy.data = result.kinetic_energy
+            pub.publish(energy)
         return stamp_ns
 
     def _mark_diagnostics(self):
@@ -403,6 +432,7 @@ class AttitudeSim(Node):
         behind = paced and achieved < BEHIND_FRACTION * p.real_time_factor
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
+        incompatible = self._qos_peers.check()
 
         if c.diverged_at is not None:
             level = DiagnosticStatus.ERROR
@@ -410,11 +440,12 @@ class AttitudeSim(Node):
             message = (f'state went non-finite at step {step} (t = {t} s)' +
                        ('; holding the last finite state' if self.simulator.diverged
                         else '; reset since'))
-        elif saturating or clamping or behind:
+        elif saturating or clamping or behind or incompatible:
             level = DiagnosticStatus.WARN
             message = ', '.join(m for m, on in (('saturating torque', saturating),
                                                 ('clamping rates', clamping),
-                                                ('behind real time', behind)) if on)
+                                                ('behind real time', behind),
+                                                ('incompatible QoS peer', incompatible)) if on)
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
@@ -438,7 +469,15 @@ class AttitudeSim(Node):
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
             'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
+            **{f'model: {name}': text for name, text in p.models().items()},
+            # As of the last published step; /clock and /diagnostics always go out.
+            'published outputs': ', '.join(self._outputs.published()) or 'none',
+            'incompatible QoS peers': '; '.join(incompatible) or 'none',
         }
+        if p.actuator_time_constant > 0.0:
+            values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
+        if p.gyro_active:
+            values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
         status = DiagnosticStatus(
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',
             message=message, hardware_id=p.frame_id,

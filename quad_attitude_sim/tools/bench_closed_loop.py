@@ -11,14 +11,17 @@ The closed-loop benchmark of ``make bench``: the lockstep loop against its DDS f
   bouncing one Vector3Stamped back and forth with the same QoS, counted by the
   first one. Both start the way the loop does (the first message once the
   writers have matched), so there is exactly one message in flight.
-* The ratio of the two: the loop costs a simulator step, a control update and
-  four more publishes per round trip on top of DDS. Target >= 0.8.
+* The ratio of the two (``report['ratios']['lockstep closed loop / bounce
+  floor']``, the key of issue 12's target in ``bench.TARGETS``): the loop costs a
+  simulator step, a control update and the imu publish per round trip on top
+  of DDS. Target >= 0.8.
 
 The loop and the floor run alternately, ``repeats`` times each, so load on
 the machine falls on both alike; each figure is the median over its windows.
 ``bench.py`` calls :func:`run`, :func:`figures` and :func:`table_lines`.
 """
 
+import math
 import os
 import re
 import signal
@@ -33,15 +36,16 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-__all__ = ['BOUNCE_PROGRAM', 'FULL', 'SMOKE', 'figures', 'run', 'table_lines', 'TARGET']
+__all__ = ['BOUNCE_PROGRAM', 'FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
+           'run', 'table_lines']
 
 PACKAGE = 'quad_attitude_sim'
 FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
 SMOKE = {'repeats': 1, 'warmup_s': 0.5, 'windows': 2}
 RATE_KEY = 'closed_loop_lockstep_steps_per_s'
 FLOOR_KEY = 'vector3_bounce_round_trips_per_s'
-RATIO_KEY = 'closed_loop lockstep / vector3 bounce floor'
-TARGET = (RATIO_KEY, '>=', 0.8, 'closed-loop steps/s >= 0.8 x bounce round trips/s')
+# The ratio's key is the one bench.TARGETS evaluates (issue 12's lockstep target).
+RATIO_KEY = 'lockstep closed loop / bounce floor'
 START_TIMEOUT_S = 30.0
 REPORT_PERIOD_S = 1.0
 
@@ -227,16 +231,21 @@ def run(domain, config, stats, load):
             'windows': config['windows'], 'repeats': config['repeats'], 'load_at_end': load()}
 
 
-def figures(raw, out, ratios):
-    """Put the closed-loop rate and ratio into ratios and the floor into out['floors']."""
+def figures(raw, floors, ratios):
+    """
+    Put the floor into floors, the closed-loop rate and the ratio into ratios.
+
+    Returns what it put into ratios (empty when the benchmark did not run).
+    """
     if 'closed_loop' not in raw:
-        return
+        return {}
     r = raw['closed_loop']
     rate = r['lockstep_steps_per_s']['median']
     floor = r['bounce_round_trips_per_s']['median']
-    out.setdefault('floors', {})[FLOOR_KEY] = floor
-    ratios[RATE_KEY] = rate
-    ratios[RATIO_KEY] = rate / floor
+    floors[FLOOR_KEY] = floor
+    added = {RATE_KEY: rate, RATIO_KEY: rate / floor if floor > 0 else math.nan}
+    ratios.update(added)
+    return added
 
 
 def table_lines(raw, row):

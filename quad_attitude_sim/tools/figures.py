@@ -32,7 +32,7 @@ TIMESERIES_FILES = {
 
 
 def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
-              loglog=False, legend_loc='best', xticks=None, logx=False):
+              loglog=False, legend_loc='best', xticks=None, logx=False, logy=False):
     """
     Write one figure of line series to path (PNG) and return path.
 
@@ -43,6 +43,7 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
     legend_loc 'below' puts the legend under the axes, clear of the curves.
     xticks: values to mark (and label) on the x axis instead of the defaults.
     logx: a logarithmic x axis only (a frequency response in dB).
+    logy: a logarithmic y axis only.
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     try:
@@ -51,9 +52,10 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
             ax.plot(s['x'], s['y'], label=s['label'], **style)
         if shade is not None:
             ax.axvspan(shade[0], shade[1], color='grey', alpha=0.3, label=shade[2])
-        if loglog or logx:
-            ax.set_xscale('log')
-            if loglog:
+        if loglog or logx or logy:
+            if loglog or logx:
+                ax.set_xscale('log')
+            if loglog or logy:
                 ax.set_yscale('log')
             ax.grid(True, which='both')
         else:
