@@ -231,6 +231,18 @@ def test_runtime_parameters_are_validated_and_atomic(controller_rig):
     assert list(r.node.get_parameter('attitude_gain').value) == list(before.attitude_gain)
 
 
+def test_only_the_two_qos_event_handlers_it_needs(controller_rig):
+    from rclpy.event_handler import QoSPublisherEventType, QoSSubscriptionEventType
+    r = controller_rig()
+    handlers = {e.topic_name.rsplit('/', 1)[-1]: [h.event_type for h in e.event_handlers]
+                for e in list(r.node.publishers) + list(r.node.subscriptions)
+                if e.topic_name != '/parameter_events'}
+    assert handlers == {
+        'torque_cmd': [QoSPublisherEventType.RCL_PUBLISHER_MATCHED],
+        'imu': [QoSSubscriptionEventType.RCL_SUBSCRIPTION_REQUESTED_INCOMPATIBLE_QOS],
+        'attitude_setpoint': [], 'rate_setpoint': [], 'diagnostics': []}
+
+
 def test_declared_parameters_carry_descriptions(controller_rig):
     r = controller_rig()
     for spec in params.CONTROLLER_PARAMETERS:

@@ -131,9 +131,9 @@ def test_without_handshake_lockstep_publishes_nothing_before_a_command(rig):
 
 # attitude_sim and attitude_controller, two processes ----------------------------------
 
-def offline(steps, setpoint=ROLL_30):
+def offline(steps, setpoint=ROLL_30, **sim_changes):
     return run_closed_loop(
-        params.defaults().with_changes(lockstep=True, lockstep_handshake=True),
+        params.defaults().with_changes(lockstep=True, lockstep_handshake=True, **sim_changes),
         params.controller_defaults().with_changes(initial_attitude_setpoint=list(setpoint)),
         steps, angular_velocity=OMEGA0)
 
@@ -227,10 +227,11 @@ def test_two_process_lockstep_loop_is_bit_identical_on_every_run_and_equals_the_
 class Pair:
     """attitude_sim (lockstep, handshake) and attitude_controller in one executor."""
 
-    def __init__(self, context, namespace):
+    def __init__(self, context, namespace, **sim_overrides):
         self.sim = AttitudeSim(context=context, namespace=namespace, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('lockstep_handshake', value=True),
-            Parameter('initial_angular_velocity', value=list(OMEGA0))])
+            Parameter('initial_angular_velocity', value=list(OMEGA0)),
+            *[Parameter(k, value=v) for k, v in sim_overrides.items()]])
         self.controller = AttitudeControllerNode(
             context=context, namespace=namespace,
             parameter_overrides=[Parameter('initial_attitude_setpoint', value=list(ROLL_30))])
@@ -290,6 +291,30 @@ def test_reset_of_attitude_sim_and_controller_gives_the_same_trajectory_again(
                                     tuple(expected.angular_velocity[k])), k
     finally:
         pair.close()
+
+
+def test_with_gyro_noise_and_lag_the_pair_answers_the_noisy_imu_as_the_offline_loop_does(
+        context, namespace):
+    # The controller consumes imu.angular_velocity, the gyro's reading: over DDS and
+    # offline alike, so the seeded noisy loop is the same bits in both.
+    fidelity = {'gyro_noise_density': 1e-3, 'gyro_bias_random_walk': 1e-4, 'noise_seed': 5,
+                'actuator_time_constant': 0.02}
+    pair = Pair(context, namespace, **fidelity)
+    try:
+        assert spin_until(pair.executor, lambda: pair.sim.simulator.step_count >= 150, 30)
+        anchor = pair.sim._anchor_ns
+        assert spin_until(pair.executor, lambda: pair.imu and stamp_ns(pair.imu[-1]) - anchor
+                          >= 150 * STEP_NS)
+        got = {(stamp_ns(m) - anchor) // STEP_NS: state(m) for m in pair.imu}
+    finally:
+        pair.close()
+    expected = offline(max(got), **fidelity)
+    assert len(got) >= 100
+    for k, (q, w) in got.items():
+        assert q == tuple(expected.orientation[k]), k
+        assert w == tuple(expected.measured_angular_velocity[k]), k
+    # The reading is not the truth: the noise is in the loop.
+    assert all(w != tuple(expected.angular_velocity[k]) for k, (_, w) in got.items() if k > 0)
 
 
 # Real time: the pair holds the attitude -------------------------------------------------

@@ -282,3 +282,44 @@ def test_measure_hook_is_what_the_controller_sees():
     error = quaternion.rotation_vector(quaternion.multiply(
         quaternion.conjugate(tuple(run.orientation[-1])), LEVEL))
     assert np.allclose(error, np.divide(bias, CTRL.attitude_gain), rtol=1e-6, atol=1e-12)
+
+
+def test_the_loop_sees_the_imu_gyro_reading_and_the_plants_fidelity_models():
+    # What attitude_sim publishes on imu is what the controller answers: the gyro's
+    # reading (truth at t = 0, before any sample), on a plant with an actuator lag and a
+    # full inertia tensor. A hand-written loop of Simulator and AttitudeController on the
+    # step results gives the same bits.
+    p = SIM.with_changes(gyro_noise_density=1e-3, gyro_bias_random_walk=1e-4,
+                         gyro_bias=[0.01, 0.0, -0.01], noise_seed=7,
+                         actuator_time_constant=0.02, inertia_products=[0.0002, 0.0, 0.0],
+                         initial_angular_velocity=[1.0, -2.0, 0.5])
+    setpoint = quaternion.from_euler(0.5, 0.0, 0.0)
+    run = run_closed_loop(p, CTRL, 200, attitude_setpoint=setpoint)
+    sim = Simulator(p)
+    c = AttitudeController(CTRL)
+    c.set_attitude_setpoint(setpoint)
+    orientation, rate, acting = sim.orientation, sim.angular_velocity, (0.0, 0.0, 0.0)
+    for k in range(201):
+        torque = c.update(sim.time_ns, orientation, rate)
+        assert tuple(run.torque_cmd[k]) == torque
+        assert tuple(run.measured_angular_velocity[k]) == rate
+        assert tuple(run.orientation[k]) == orientation == sim.orientation
+        assert tuple(run.angular_velocity[k]) == sim.angular_velocity
+        assert tuple(run.control_torque[k]) == acting
+        sim.command_torque(torque)
+        result = sim.step()
+        orientation, rate = result.orientation, result.measured_angular_velocity
+        acting = result.applied_torque        # tau_a at the end of the step
+    # The noise reaches the controller, and through it the plant.
+    assert not np.array_equal(run.measured_angular_velocity[1:], run.angular_velocity[1:])
+    truth_fed = run_closed_loop(p, CTRL, 200, attitude_setpoint=setpoint,
+                                measure=lambda t, q, w: (q, w))
+    assert not np.array_equal(truth_fed.angular_velocity, run.angular_velocity)
+    # With the gyro off the reading is the truth, and the loop is the truth-fed one.
+    ideal = SIM.with_changes(initial_angular_velocity=[1.0, -2.0, 0.5])
+    a = run_closed_loop(ideal, CTRL, 100, attitude_setpoint=setpoint)
+    b = run_closed_loop(ideal, CTRL, 100, attitude_setpoint=setpoint,
+                        measure=lambda t, q, w: (q, w))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert np.array_equal(a.measured_angular_velocity, a.angular_velocity)
+    assert np.array_equal(a.control_torque, a.applied_torque)

@@ -3,6 +3,7 @@
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from harness import installed_config, NodeProcess, spin_for, spin_until, stamp_ns, STEP_NS
+from quad_attitude_sim.nodes import endpoints
 from quad_attitude_sim.nodes.attitude_sim import AttitudeSim, QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -56,6 +57,32 @@ def test_every_endpoint_is_created_without_qos_event_handlers(context, namespace
         assert len(handlers) <= 2
     finally:
         run.close()
+
+
+def test_the_handshake_gives_the_imu_writer_its_matched_callback_and_nothing_else(
+        context, namespace):
+    from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherEventType
+    from rclpy.parameter import Parameter
+    sim = AttitudeSim(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('lockstep', value=True), Parameter('lockstep_handshake', value=True)])
+    try:
+        handlers = {e.topic_name: [h.event_type for h in e.event_handlers]
+                    for e in list(sim.publishers) + list(sim.subscriptions)
+                    if e.topic_name != '/parameter_events'}
+        assert handlers.pop(f'{namespace}/imu') == [QoSPublisherEventType.RCL_PUBLISHER_MATCHED]
+        assert all(h == [] for h in handlers.values()), handlers
+    finally:
+        sim.destroy_node()
+    # The caller's container is copied, never changed; rclpy's defaults are never added.
+    node = rclpy.create_node('probe', namespace=namespace, context=context)
+    try:
+        callbacks = PublisherEventCallbacks(matched=print)
+        pub = endpoints.create_publisher(node, Imu, 'imu', QOS, event_callbacks=callbacks)
+        assert callbacks.use_default_callbacks is True
+        assert [h.event_type for h in pub.event_handlers] == [
+            QoSPublisherEventType.RCL_PUBLISHER_MATCHED]
+    finally:
+        node.destroy_node()
 
 
 def test_only_subscribed_outputs_are_published_and_a_late_subscriber_gets_every_step(

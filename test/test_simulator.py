@@ -253,3 +253,54 @@ def test_lag_switched_on_at_runtime_starts_from_the_torque_acting_now():
     assert sim.step().applied_torque == (0.1, -0.02, 0.0)
     sim.command_torque((0.0, 0.0, 0.0))
     assert 0.0 < sim.step().applied_torque[0] < 0.1
+
+
+def test_current_result_is_the_state_of_no_step():
+    sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0)
+    start = sim.current_result()
+    assert (start.step, start.time_ns) == (0, 0)
+    assert start.angular_velocity == start.measured_angular_velocity == (1.0, -2.0, 0.5)
+    assert start.orientation == (0.0, 0.0, 0.0, 1.0) and start.gyro_variance == 0.0
+    assert start.applied_torque == (0.0, 0.0, 0.0)
+    assert not (start.saturated or start.clamped or start.command_expired or start.diverged)
+    assert (start.energy_drift, start.momentum_drift) == (None, None)
+    assert start.kinetic_energy == dynamics.kinetic_energy((1.0, -2.0, 0.5), J)
+    sim.command_torque((0.5, 0.0, 0.0))
+    stepped = sim.step()
+    now = sim.current_result()
+    # The state of the last step, as that step reported it, without its command's flags.
+    for name in ('step', 'time_ns', 'angular_velocity', 'orientation', 'angular_acceleration',
+                 'kinetic_energy', 'measured_angular_velocity', 'gyro_variance'):
+        assert getattr(now, name) == getattr(stepped, name), name
+    assert stepped.saturated and not now.saturated and now.applied_torque == (0.0, 0.0, 0.0)
+
+
+def test_current_result_reports_the_lagged_torque_and_the_gyros_latest_sample():
+    # Asking for the current result takes no gyro sample: the stream and every later step
+    # are the same bits as without asking.
+    changes = dict(actuator_time_constant=0.02, gyro_noise_density=1e-3,
+                   gyro_bias_random_walk=1e-4, noise_seed=3, command_timeout=0.0,
+                   initial_angular_velocity=[1.0, -2.0, 0.5])
+    asked, quiet = make(**changes), make(**changes)
+    first = asked.current_result()
+    # Before the first sample the reading is the truth (no noise over no interval).
+    assert first.measured_angular_velocity == (1.0, -2.0, 0.5) and first.gyro_variance == 0.0
+    for sim in (asked, quiet):
+        sim.command_torque((0.05, -0.02, 0.01))
+    for _ in range(20):
+        a, b = asked.step(), quiet.step()
+        assert a == b
+        now = asked.current_result()
+        assert now == asked.current_result()
+        assert now.measured_angular_velocity == a.measured_angular_velocity
+        assert now.measured_angular_velocity != now.angular_velocity
+        assert now.gyro_variance == a.gyro_variance == 1e-6 / 0.0125
+        # tau_a, a state of the plant, is the control torque acting now.
+        assert now.applied_torque == asked.actuator_torque == a.applied_torque
+    assert asked.step() == quiet.step()
+    # The gyro switched off (its walked bias goes at the reset): the truth, no variance.
+    asked.params = asked.params.with_changes(gyro_noise_density=0.0, gyro_bias_random_walk=0.0)
+    asked.step()
+    asked.reset()
+    off = asked.current_result()
+    assert off.measured_angular_velocity == asked.angular_velocity and off.gyro_variance == 0.0

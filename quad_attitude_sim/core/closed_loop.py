@@ -12,6 +12,13 @@ One sample k = 0 .. n of the loop is: the state at t_k, the setpoints at t_k,
 the controller's update at t_k, then (for k < n) the torque and the
 disturbance at t_k held over the step to t_{k+1}. The last sample's torque is
 the answer to the final state, as the DDS loop also computes it.
+
+The controller sees what attitude_sim publishes on ``imu``
+(:meth:`~.simulator.Simulator.current_result`: the step's result, or the
+initial state): the attitude, and the gyro's reading as the rate, which is
+the truth while the gyro model is off and carries its noise and bias when it
+is on. The plant's fidelity models (inertia tensor, actuator lag) act as in
+the node.
 """
 
 import math
@@ -40,6 +47,12 @@ class ClosedLoopRun(NamedTuple):
     disturbance: np.ndarray       # (n + 1, 3) N m, external torque held from t_k
     integral: np.ndarray          # (n + 1, 3) N m, the rate integral after the update
     saturated: np.ndarray         # (n + 1, 3) bool, the controller's output was cut
+    # (n + 1, 3) rad/s, the rate the controller saw at t_k: the imu's, the gyro's
+    # reading (the truth while the gyro is off), or what measure returned.
+    measured_angular_velocity: np.ndarray
+    # (n + 1, 3) N m, the control torque acting on the body at t_k: applied_torque, or
+    # with an actuator lag the lagged torque tau_a at t_k (a state of the plant).
+    control_torque: np.ndarray
 
 
 def _schedule(value):
@@ -66,7 +79,8 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     [x, y, z, w], rates in rad/s, the disturbance in N m, held over the step.
     measure: optional ``measure(time_ns, orientation, angular_velocity) ->
     (orientation, angular_velocity)``, what the controller sees of the true
-    state (a sensor model); by default the true state.
+    state (a sensor model of its own, in place of the imu's attitude and gyro
+    reading); by default what attitude_sim publishes on imu.
     Returns a :class:`ClosedLoopRun`.
     """
     steps = int(steps)
@@ -96,6 +110,9 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     external = np.zeros((rows, 3))
     integral = np.empty((rows, 3))
     saturated = np.empty((rows, 3), dtype=bool)
+    measured = np.empty((rows, 3))
+    control = np.empty((rows, 3))
+    lagged = sim_params.actuator_time_constant > 0.0
     for k in range(rows):
         now = sim.time_ns
         t = now / 1e9
@@ -103,17 +120,21 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
             controller.set_attitude_setpoint(attitude_of(t))
         if rate_of is not None:
             controller.set_rate_setpoint(rate_of(t))
-        state = (sim.orientation, sim.angular_velocity)
-        seen = state if measure is None else measure(now, *state)
+        current = sim.current_result()
+        state = (current.orientation, current.angular_velocity)
+        seen = ((current.orientation, current.measured_angular_velocity) if measure is None
+                else measure(now, *state))
         command = controller.update(now, *seen)
         time_ns[k] = now
         q[k], omega[k] = state
+        measured[k] = seen[1]
         q_sp[k] = controller.attitude_setpoint
         rate_cmd[k] = controller.rate_command
         torque[k] = command
         integral[k] = controller.integral
         saturated[k] = controller.saturated
         applied[k] = dynamics.clamp(command, max_torque)
+        control[k] = current.applied_torque if lagged else applied[k]
         if k == steps:
             break
         sim.command_torque(command)
@@ -122,7 +143,7 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
             sim.apply_disturbance(sim_external)
         sim.step()
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
-                         external, integral, saturated)
+                         external, integral, saturated, measured, control)
 
 
 class StepResponse(NamedTuple):

@@ -12,11 +12,12 @@ answer is held and sent when one matches: in a lockstep loop the first answer
 must not be lost to discovery.
 
 Every QoS event handler is one more entity that rclpy's executor walks at
-every wake-up, and the controller wakes once per step: so it keeps only the
-two it needs (the match of ``torque_cmd`` and an incompatible-QoS warning on
-``imu``, the input a third-party source is most likely to offer best-effort)
-instead of rclpy's defaults on every endpoint (measured here: 12 handlers cost
-about four times the wake-up of 2).
+every wake-up, and the controller wakes once per step: so its endpoints are
+made by :mod:`.endpoints` without rclpy's defaults, and it keeps only the two
+handlers it needs (the match of ``torque_cmd`` and an incompatible-QoS
+warning on ``imu``, the input a third-party source is most likely to offer
+best-effort); measured here: 12 handlers cost about four times the wake-up of
+2.
 """
 
 import math
@@ -32,7 +33,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
-from . import node_main, parameters
+from . import endpoints, node_main, parameters
 from .attitude_sim import QOS
 from .node_main import StartupError
 from ..core import params as core_params
@@ -75,22 +76,19 @@ class AttitudeControllerNode(Node):
 
         self._torque = Vector3Stamped()
         self._torque.header.frame_id = p.frame_id
-        self._torque_pub = self.create_publisher(
-            Vector3Stamped, 'torque_cmd', QOS, event_callbacks=PublisherEventCallbacks(
-                matched=self._on_torque_matched, use_default_callbacks=False))
-        self.create_subscription(Imu, 'imu', self._on_imu, QOS,
-                                 event_callbacks=SubscriptionEventCallbacks(
-                                     incompatible_qos=self._on_incompatible_imu,
-                                     use_default_callbacks=False))
-        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self.create_subscription(QuaternionStamped, 'attitude_setpoint', self._on_attitude,
-                                 QOS, event_callbacks=quiet)
-        self.create_subscription(Vector3Stamped, 'rate_setpoint', self._on_rate, QOS,
-                                 event_callbacks=quiet)
+        self._torque_pub = endpoints.create_publisher(
+            self, Vector3Stamped, 'torque_cmd', QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_torque_matched))
+        endpoints.create_subscription(
+            self, Imu, 'imu', self._on_imu, QOS, event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=self._on_incompatible_imu))
+        endpoints.create_subscription(self, QuaternionStamped, 'attitude_setpoint',
+                                      self._on_attitude, QOS)
+        endpoints.create_subscription(self, Vector3Stamped, 'rate_setpoint', self._on_rate,
+                                      QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self._diagnostics_pub = self.create_publisher(
-            DiagnosticArray, '/diagnostics', QOS,
-            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        self._diagnostics_pub = endpoints.create_publisher(self, DiagnosticArray,
+                                                           '/diagnostics', QOS)
         self._mark = (time.monotonic_ns(), 0, 0)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
