@@ -278,9 +278,9 @@ def test_current_result_is_the_state_of_no_step():
 def test_current_result_reports_the_lagged_torque_and_the_gyros_latest_sample():
     # Asking for the current result takes no gyro sample: the stream and every later step
     # are the same bits as without asking.
-    changes = dict(actuator_time_constant=0.02, gyro_noise_density=1e-3,
-                   gyro_bias_random_walk=1e-4, noise_seed=3, command_timeout=0.0,
-                   initial_angular_velocity=[1.0, -2.0, 0.5])
+    changes = {'actuator_time_constant': 0.02, 'gyro_noise_density': 1e-3,
+               'gyro_bias_random_walk': 1e-4, 'noise_seed': 3, 'command_timeout': 0.0,
+               'initial_angular_velocity': [1.0, -2.0, 0.5]}
     asked, quiet = make(**changes), make(**changes)
     first = asked.current_result()
     # Before the first sample the reading is the truth (no noise over no interval).
