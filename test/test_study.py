@@ -405,8 +405,9 @@ def read_metrics(path):
     return rows[0], {row[0]: [float(v) for v in row[1:]] for row in rows[1:]}
 
 
-def test_fidelity_runs_the_plant_ideal_against_each_model(tmp_path):
-    r = study.fidelity(setup(tmp_path))
+def test_fidelity_open_loop_runs_the_plant_ideal_against_each_model(tmp_path):
+    r = study.fidelity(setup(tmp_path, open_loop=True))
+    assert not r.numbers['closed_loop'] and 'open loop' in r.title
     assert files(r) == ['fidelity_attitude_error.png', 'fidelity_torque.png', 'fidelity.csv']
     header, data = read_csv(r.csv[0])
     assert header[0] == 't [s]' and 'attitude_error_1 [rad]' in header
@@ -428,8 +429,66 @@ def test_fidelity_runs_the_plant_ideal_against_each_model(tmp_path):
         assert case['rate_rms'] > 0.0 and case['torque_rms'] > 0.0
     assert turbulence['gyro_rms'] == 0.0 and 'gyro_attitude_rms_deg' not in turbulence
     # Reproducible: the same seeds give the same numbers.
-    assert study.fidelity(setup(tmp_path / 'again')).numbers == r.numbers
+    assert study.fidelity(setup(tmp_path / 'again', open_loop=True)).numbers == r.numbers
     assert 'attitude from the gyro alone' in r.report()
+
+
+def test_fidelity_closes_the_loop_on_the_imu_gyro_reading_ideal_against_each_model(tmp_path):
+    from quad_attitude_sim.core import params
+    from quad_attitude_sim.core.closed_loop import run_closed_loop
+    r = study.fidelity(setup(tmp_path))
+    assert r.numbers['closed_loop'] and 'closed loop' in r.title
+    assert files(r) == ['fidelity_attitude_error.png', 'fidelity_torque.png', 'fidelity.csv']
+    header, data = read_csv(r.csv[0])
+    assert header[0] == 't [s]' and 'attitude_error_1 [rad]' in header
+    assert 'setpoint_error_0 [rad]' in header and 'gyro_attitude_error_2 [rad]' in header
+    assert 'torque_x_4 [N m]' in header and 'measured_omega_z_2 [rad/s]' in header
+
+    def column(name):
+        return data[:, header.index(name)]
+    # The cases are the closed-loop study's loop (attitude_sim's vehicle, h = 0.0125 s, the
+    # controller's defaults, the 30 degree steps), bit for bit (CSV keeps repr precision);
+    # with the gyro on the controller answers its reading, as over DDS.
+    sim, c = params.defaults(), params.controller_defaults()
+    n_density, b_walk = study.MPU6000_NOISE_DENSITY, study.ROTORS_BIAS_RANDOM_WALK
+    h, duration = sim.step_size, 10.0
+    assert len(data) == round(duration / h) + 1
+    for i, changes in ((0, {}), (2, {'gyro_noise_density': n_density,
+                                     'gyro_bias_random_walk': b_walk,
+                                     'noise_seed': study.FIDELITY_SEED})):
+        run = run_closed_loop(sim.with_changes(**changes), c, len(data) - 1,
+                              attitude_setpoint=study.closed_loop_setpoint())
+        for j, a in enumerate('xyz'):
+            assert np.array_equal(column(f'measured_omega_{a}_{i} [rad/s]'),
+                                  run.measured_angular_velocity[:, j])
+            assert np.array_equal(column(f'torque_{a}_{i} [N m]'), run.control_torque[:, j])
+        assert np.array_equal(column(f'setpoint_error_{i} [rad]'), study.attitude_error(
+            run.orientation, run.attitude_setpoint))
+    ideal, lag, gyro, turbulence, every = r.numbers['cases']
+    assert ideal['rate_rms'] == 0.0 and ideal['torque_rms'] == 0.0
+    # Closed loop the gyro moves the plant: the controller answers the noisy reading.
+    assert gyro['rate_rms'] > 0.0 and gyro['torque_rms'] > 0.0
+    assert gyro['attitude_rms_deg'] > 0.0
+    # The reading's error is the gyro's alone, whatever the truth: white noise N / sqrt(h)
+    # on 3 axes plus the bias walk's B^2 t on average; 800 samples per axis put the RMS
+    # within 1.5 % (one sigma) of that, so 10 % is more than 6 sigma.
+    expected = math.sqrt(3 * (n_density ** 2 / h + b_walk ** 2 * duration / 2))
+    assert gyro['gyro_rms'] == pytest.approx(expected, rel=0.10)
+    # One seed, one stream: the same noise on another truth, up to rounding.
+    assert every['gyro_rms'] == pytest.approx(gyro['gyro_rms'], rel=1e-9)
+    for case in (lag, turbulence, every):
+        assert case['rate_rms'] > 0.0 and case['torque_rms'] > 0.0
+    assert turbulence['gyro_rms'] == 0.0 and 'gyro_attitude_rms_deg' not in turbulence
+    # The hold after the last step: the error to the setpoint that each model leaves.
+    hold = data[:, 0] >= study.FIDELITY_HOLD_FROM
+    for i, case in enumerate(r.numbers['cases']):
+        error = column(f'setpoint_error_{i} [rad]')[hold]
+        assert case['setpoint_hold_rms_deg'] == pytest.approx(
+            math.degrees(math.sqrt(np.mean(error * error))), rel=1e-12)
+    assert study.fidelity(setup(tmp_path / 'again')).numbers == r.numbers
+    assert 'error to the setpoint from 5 s' in r.report()
+    assert study.setup_from_args(study._parser().parse_args(['fidelity', '--open-loop'])
+                                 ).open_loop
 
 
 def test_fidelity_plant_is_the_simulator_step_for_step(tmp_path):

@@ -19,9 +19,10 @@ writes PNG figures and a CSV of the plotted data per study into ``--out``
   closed-loop bandwidth from a small-signal sine sweep.
 * ``rejection``: the same loop holding level against the study's gust and
   against a constant disturbance torque, with and without the integral.
-* ``fidelity``: the time series' open-loop set-up run through the simulator's
-  plant, ideal against each fidelity model in turn (actuator lag, gyro noise,
-  turbulence) and all three: attitude error and torque, RMS figures.
+* ``fidelity``: the closed loop of ``closed-loop`` (the controller fed the
+  imu's gyro reading), ideal against each fidelity model in turn (actuator
+  lag, gyro noise, turbulence) and all three: attitude error and torque, RMS
+  figures; ``--open-loop`` runs the time series' open-loop set-up instead.
 * ``allan``: the Allan deviation of the simulated gyro at zero rate against
   the configured white-noise and bias-random-walk lines.
 * ``all``: every study above, plus ``index.html`` showing them all.
@@ -111,6 +112,9 @@ FIDELITY_TURBULENCE = {'profile': 'turbulence', 'sigma': [0.01, 0.01, 0.01],
                        'correlation_time': [0.2, 0.2, 0.2], 'seed': 1}   # N m, s
 FIDELITY_SEED = 1
 FIDELITY_TORQUE_WINDOW = 2.0                            # s shown in the torque figure
+# Closed loop: the hold after the last step (yaw at 3.5 s, settled within 2 % by 4.4 s),
+# from which the error to the setpoint is what the models leave.
+FIDELITY_HOLD_FROM = 5.0                                # s
 # Allan deviation: cluster sizes, log-spaced, up to a twentieth of the record (20 clusters).
 ALLAN_POINTS_PER_DECADE = 8
 ALLAN_MIN_CLUSTERS = 20
@@ -150,6 +154,7 @@ class Setup:
     controller: object = None    # closed loop: ControllerParams (None: the defaults)
     # Gyro (N in rad/s/sqrt(Hz), B in rad/s^2/sqrt(Hz)) for the fidelity and allan studies.
     gyro: tuple = (MPU6000_NOISE_DENSITY, ROTORS_BIAS_RANDOM_WALK)
+    open_loop: bool = False      # fidelity: the time series' open loop, not the closed loop
 
 
 @dataclass
@@ -986,52 +991,88 @@ def _rms(values):
     return float(np.sqrt(np.mean(values * values)))
 
 
-def fidelity(setup):
-    """
-    Run the open-loop time series through the plant: ideal, then each model, then all.
-
-    The set-up of ``timeseries`` (the study's phase-shifted sinusoid from omega0 =
-    [0, 0, 0.5] rad/s), stepped by the simulator as attitude_sim steps it (each
-    command held over a step, saturated at 0.1 N m): ideal; the actuator lag
-    T = 0.02 s; the gyro (MPU-6000 density; the bias walk of ``--gyro``); the
-    turbulence profile on the disturbance; all three. Open loop, the attitude
-    error is the angle between a case's attitude and the ideal run's; the gyro
-    does not move the plant, so for it the error is that of the attitude an
-    estimator integrating the gyro alone would compute. When a closed-loop
-    controller is given in place of :func:`open_loop_command`, the same cases
-    and figures apply with the error to its set-point.
-    """
-    omega0 = setup.omega0 or TIMESERIES_OMEGA0
-    duration = setup.duration or DURATIONS['fidelity']
-    h = setup.step_size
-    n = _steps(duration, h)
-    profile = setup.profile or profiles.from_dict({'profile': 'sinusoid'})
-    noise, walk = setup.gyro
+def _fidelity_cases(h, noise, walk):
+    """Return the fidelity study's cases: (legend, description, parameter changes, profile)."""
     turbulence = profiles.from_dict(dict(FIDELITY_TURBULENCE, sample_time=h))
-    clamp = setup.max_angular_velocity or (1e300,) * 3
-    base = params.defaults().with_changes(
-        inertia=list(setup.inertia), step_size=h, initial_angular_velocity=list(omega0),
-        command_timeout=0.0, max_angular_velocity=list(clamp))
     gyro = {'gyro_noise_density': noise, 'gyro_bias_random_walk': walk,
             'noise_seed': FIDELITY_SEED}
     lag = {'actuator_time_constant': FIDELITY_LAG}
     gyro_text = f'gyro N = {noise:.3g} rad/s/sqrt(Hz), B = {walk:.3g} rad/s^2/sqrt(Hz)'
-    # (legend, description, parameter changes, disturbance profile)
-    cases = [('ideal', 'ideal plant', {}, None),
-             ('lag', f'actuator lag T = {FIDELITY_LAG:g} s', lag, None),
-             ('gyro', gyro_text, gyro, None),
-             ('turbulence', f'{turbulence.describe()} on the disturbance', {},
-              turbulence),
-             ('all three', 'lag, gyro and turbulence', {**lag, **gyro}, turbulence)]
-    command = open_loop_command(profile)
-    runs = [run_plant(base.with_changes(**changes), command, n, disturbance)
-            for _, _, changes, disturbance in cases]
+    return [('ideal', 'ideal plant', {}, None),
+            ('lag', f'actuator lag T = {FIDELITY_LAG:g} s', lag, None),
+            ('gyro', gyro_text, gyro, None),
+            ('turbulence', f'{turbulence.describe()} on the disturbance', {}, turbulence),
+            ('all three', 'lag, gyro and turbulence', {**lag, **gyro}, turbulence)]
+
+
+def _closed_loop_rows(run):
+    """Return a closed-loop run as run_plant's rows (control torque acting at each t_k)."""
+    return {'t': run.time, 'omega': run.angular_velocity,
+            'measured': run.measured_angular_velocity, 'orientation': run.orientation,
+            'applied': run.control_torque, 'disturbance': run.disturbance,
+            'setpoint': run.attitude_setpoint}
+
+
+def fidelity(setup):
+    """
+    Run the plant ideal, then with each fidelity model, then with all three.
+
+    The cases: ideal; the actuator lag T = 0.02 s; the gyro (MPU-6000 density;
+    the bias walk of ``--gyro``); the turbulence profile on the disturbance; all
+    three. By default in the closed loop of ``closed-loop`` (attitude_controller's
+    law on attitude_sim's vehicle, its 30 degree steps of roll, pitch and yaw
+    from rest, 10 s), the controller consuming what imu carries, the gyro's
+    reading: so the gyro noise moves the plant through the controller. Prints
+    per case the attitude's RMS deviation from the ideal run, the rate and
+    torque RMS differences, and the RMS error to the setpoint over the hold
+    after the last step (from FIDELITY_HOLD_FROM s).
+
+    ``--open-loop``: the set-up of ``timeseries`` (the study's phase-shifted
+    sinusoid from omega0 = [0, 0, 0.5] rad/s), stepped by the simulator as
+    attitude_sim steps it (each command held over a step, saturated at 0.1 N m);
+    there the gyro does not move the plant, so for it the error plotted is that
+    of the attitude an estimator integrating the gyro alone would compute.
+    """
+    noise, walk = setup.gyro
+    duration = setup.duration or DURATIONS['fidelity']
+    closed = not setup.open_loop
+    if closed:
+        base, controller = loop_params(setup)
+        h = base.step_size
+        n = _steps(duration, h)
+        setpoint = closed_loop_setpoint()
+        cases = _fidelity_cases(h, noise, walk)
+        runs = [_closed_loop_rows(run_closed_loop(base.with_changes(**changes), controller, n,
+                                                  attitude_setpoint=setpoint,
+                                                  disturbance=disturbance))
+                for _, _, changes, disturbance in cases]
+        title = (f'{setpoint.describe()}, from rest at level, {duration:g} s, in the closed '
+                 "loop (attitude_controller's law on attitude_sim's vehicle, fed the imu's "
+                 'gyro reading), ideal against each fidelity model')
+        setup_line = _loop_line(base, controller) + f'\nsetpoint: {setpoint.describe()}'
+    else:
+        omega0 = setup.omega0 or TIMESERIES_OMEGA0
+        h = setup.step_size
+        n = _steps(duration, h)
+        profile = setup.profile or profiles.from_dict({'profile': 'sinusoid'})
+        clamp = setup.max_angular_velocity or (1e300,) * 3
+        base = params.defaults().with_changes(
+            inertia=list(setup.inertia), step_size=h, initial_angular_velocity=list(omega0),
+            command_timeout=0.0, max_angular_velocity=list(clamp))
+        cases = _fidelity_cases(h, noise, walk)
+        command = open_loop_command(profile)
+        runs = [run_plant(base.with_changes(**changes), command, n, disturbance)
+                for _, _, changes, disturbance in cases]
+        title = (f'{profile.describe()} from omega0 = {_vec(omega0)} rad/s over {duration:g} s '
+                 'through the plant, open loop, ideal against each fidelity model')
+        setup_line = (_setup_line(setup, omega0) + f'\nopen loop: {profile.describe()}, held '
+                      'over each step, saturated at 0.1 N m')
     ideal = runs[0]
     t = ideal['t']
-    result = Result('fidelity', f'{profile.describe()} from omega0 = {_vec(omega0)} rad/s over '
-                    f'{duration:g} s through the plant, ideal against each fidelity model')
+    hold = t >= FIDELITY_HOLD_FROM
+    result = Result('fidelity', title)
     series_error, series_torque, columns = [], [], [('t [s]', t)]
-    result.numbers = {'cases': []}
+    result.numbers = {'cases': [], 'closed_loop': closed}
     styles = ('-', '--', '-.', ':', '-')
     colours = ('black', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple')
     for i, ((label, description, changes, disturbance), run) in enumerate(zip(cases, runs)):
@@ -1047,6 +1088,14 @@ def fidelity(setup):
         line = (f'{i} {label}: attitude vs ideal RMS {numbers["attitude_rms_deg"]:.3g} deg '
                 f'({numbers["attitude_final_deg"]:.3g} deg at {t[-1]:g} s), rate RMS '
                 f'{numbers["rate_rms"]:.3g} rad/s, torque RMS {numbers["torque_rms"]:.3g} N m')
+        if closed:
+            to_setpoint = attitude_error(run['orientation'], run['setpoint'])
+            numbers['setpoint_hold_rms_deg'] = (math.degrees(_rms(to_setpoint[hold]))
+                                                if hold.any() else math.nan)
+            line += (f'; error to the setpoint from {FIDELITY_HOLD_FROM:g} s RMS '
+                     + (f'{numbers["setpoint_hold_rms_deg"]:.3g} deg' if hold.any()
+                        else 'n/a (the run is shorter)'))
+            columns.append((f'setpoint_error_{i} [rad]', to_setpoint))
         error, what = deviation, 'vs ideal'
         if changes.get('gyro_noise_density'):
             estimate = integrate_rates(run['orientation'][0], run['measured'][1:], h)
@@ -1057,7 +1106,7 @@ def fidelity(setup):
             line += (f'; gyro error RMS {numbers["gyro_rms"]:.3g} rad/s, attitude from the '
                      f'gyro alone RMS {numbers["gyro_attitude_rms_deg"]:.3g} deg '
                      f'({numbers["gyro_attitude_final_deg"]:.3g} deg at {t[-1]:g} s)')
-            if not disturbance and not changes.get('actuator_time_constant'):
+            if not closed and not disturbance and not changes.get('actuator_time_constant'):
                 error, what = estimated, 'from the gyro alone'
             columns.append((f'gyro_attitude_error_{i} [rad]', estimated))
         result.summary.append(line)
@@ -1076,16 +1125,15 @@ def fidelity(setup):
                       for j, a in enumerate(figures.AXES)]]
     result.summary.insert(0, 'cases (column suffix in fidelity.csv): ' + '; '.join(
         f'{i} {c[0]} = {c[1]}' for i, c in enumerate(cases)))
-    setup_line = (_setup_line(setup, omega0) + f'\nopen loop: {profile.describe()}, held over '
-                  'each step, saturated at 0.1 N m')
+    loop = 'closed loop' if closed else 'open loop'
     result.figures.append(figures.line_plot(
         _out(setup, 'fidelity_attitude_error.png'), series_error, 'Time (s)',
-        'Attitude error (deg)', 'Fidelity: attitude error against the ideal plant',
-        setup_line, legend_loc='lower right', logy=True))
+        'Attitude error (deg)', f'Fidelity ({loop}): attitude error against the ideal plant',
+        setup_line, legend_loc='lower center' if closed else 'lower right', logy=True))
     result.figures.append(figures.line_plot(
         _out(setup, 'fidelity_torque.png'), series_torque, 'Time (s)',
         r'$\tau_x$ acting: control + disturbance (N m)',
-        f'Fidelity: torque on x, the first {FIDELITY_TORQUE_WINDOW:g} s', setup_line,
+        f'Fidelity ({loop}): torque on x, the first {FIDELITY_TORQUE_WINDOW:g} s', setup_line,
         legend_loc='lower left'))
     result.csv.append(_write_csv(_out(setup, 'fidelity.csv'), columns))
     return result
@@ -1307,13 +1355,16 @@ def _parser():
                              'start <= t < end (default: "{profile: gust, torque: [0, 0.1, 0], '
                              'start: 0.5, end: 0.6}")')
     common.add_argument('--controller', metavar='FILE',
-                        help='closed-loop, rejection: attitude_controller parameter file (e.g. '
-                             'config/attitude_controller.yaml) for the gains (default: the '
-                             "controller's defaults)")
+                        help='closed-loop, rejection, fidelity: attitude_controller parameter '
+                             'file (e.g. config/attitude_controller.yaml) for the gains '
+                             "(default: the controller's defaults)")
     common.add_argument('--gyro', nargs=2, type=float, metavar=('N', 'B'),
                         help='fidelity, allan: gyro white-noise density N in rad/s/sqrt(Hz) '
                              'and bias random walk B in rad/s^2/sqrt(Hz) (default: '
                              f'{MPU6000_NOISE_DENSITY:.4g} {ROTORS_BIAS_RANDOM_WALK:.4g})')
+    common.add_argument('--open-loop', action='store_true',
+                        help="fidelity: the time series' open-loop set-up through the plant "
+                             '(default: the closed loop of closed-loop)')
     common.add_argument('--quiet', action='store_true', help='no progress lines')
     parser = argparse.ArgumentParser(
         prog=PROG, description='Reproduce the reference study: figures, CSVs, summaries.')
@@ -1326,7 +1377,7 @@ def _parser():
              'timeseries': 'Figs. 2-5 under the phase-shifted sinusoid',
              'closed-loop': 'the controller on the vehicle: 30 degree steps, bandwidth',
              'rejection': 'the closed loop against the gust and a constant disturbance',
-             'fidelity': 'the plant, ideal against actuator lag, gyro noise, turbulence',
+             'fidelity': 'the closed loop, ideal against actuator lag, gyro noise, turbulence',
              'allan': 'Allan deviation of the simulated gyro',
              'all': 'every study, plus index.html'}
     for name, text in helps.items():
@@ -1386,6 +1437,8 @@ def setup_from_args(args):
         checked = params.validate({'gyro_noise_density': args.gyro[0],
                                    'gyro_bias_random_walk': args.gyro[1]})
         overrides['gyro'] = (checked.gyro_noise_density, checked.gyro_bias_random_walk)
+    if args.open_loop:
+        overrides['open_loop'] = True
     return replace(setup, **overrides)
 
 
