@@ -9,7 +9,8 @@ draws ``population`` gain matrices from a Gaussian, scores each by its mean
 return over ``episodes`` episodes, run together as one batch of population x
 episodes vehicles in the native vector env, and refits the Gaussian to the best
 ``elite`` fraction. It prints the returns per generation against the
-zero-action policy's, and saves the learning curve as a PNG.
+zero-action policy's and the PD controller's (issue 9's control law,
+``core/control.py``, with its defaults), and saves the learning curve as a PNG.
 
     python3 examples/cem_attitude.py --generations 25 --out out/cem
 
@@ -26,6 +27,7 @@ import time
 import gymnasium
 import numpy as np
 
+from quad_attitude_sim.core import control, params
 import quad_attitude_sim.envs  # noqa: F401  (registers quad_attitude_sim/Attitude-v0)
 
 ENV_ID = 'quad_attitude_sim/Attitude-v0'
@@ -60,24 +62,19 @@ def episode_returns(env, gains, seed):
 
 def pd_baseline_return(env, seed):
     """
-    Return the PD controller's mean return on the episodes of env and seed, or None.
+    Return the PD controller's mean return on the episodes of env and seed.
 
-    The seam for the comparison with issue 9's control law
-    (``quad_attitude_sim.core.control.AttitudeController`` with
-    ``params.controller_defaults()``): one controller per vehicle of the vector env,
-    its setpoint the episode's, fed the float64 state at each step's integer time
-    in ns, its torque sent as the action (torque / max_torque). Until that module
-    is on this branch it returns None and the example says the comparison is
-    pending; no second controller is written here.
+    Issue 9's control law (:class:`quad_attitude_sim.core.control.AttitudeController`
+    with ``params.controller_defaults()``, the cascade attitude_controller runs):
+    one controller per vehicle of the vector env, its setpoint the episode's, fed
+    the float64 state at each step's integer time in ns, its torque sent as the
+    action (torque / max_torque). Each vehicle's first episode only, as for
+    :func:`episode_returns`.
     """
-    try:
-        from quad_attitude_sim.core import control, params
-        controller_params = params.controller_defaults()
-    except (ImportError, AttributeError):
-        return None
     env.reset(seed=seed)
     fleet = env.unwrapped._fleet
     n = env.num_envs
+    controller_params = params.controller_defaults()
     controllers = []
     for i in range(n):
         c = control.AttitudeController(controller_params)
@@ -114,11 +111,8 @@ def train(generations=25, population=64, episodes=16, elite=0.2, seed=0, log=pri
     zero = float(episode_returns(evaluation, None, seed + 1).mean())
     log(f'zero-action policy: mean return {zero:.1f} over {episodes} episodes')
     pd_return = pd_baseline_return(evaluation, seed + 1)
-    if pd_return is None:
-        log('PD controller return: pending (quad_attitude_sim.core.control, issue 9, '
-            'not on this branch)')
-    else:
-        log(f'PD controller: mean return {pd_return:.1f}')
+    log(f'PD controller (issue 9, default gains): mean return {pd_return:.1f} over the same '
+        'episodes')
     curve, best_curve = [], []
     start = time.perf_counter()
     for generation in range(generations):
@@ -151,8 +145,7 @@ def plot(result, path):
     ax.plot(x, result['curve'], marker='o', label='CEM mean policy')
     ax.plot(x, result['best'], ls=':', label='best candidate (its training episodes)')
     ax.axhline(result['zero'], color='grey', ls='--', label='zero action')
-    if result['pd'] is not None:
-        ax.axhline(result['pd'], color='black', ls='-.', label='PD controller (issue 9)')
+    ax.axhline(result['pd'], color='black', ls='-.', label='PD controller (issue 9)')
     ax.set_xlabel('generation')
     ax.set_ylabel('mean return over the evaluation episodes')
     ax.set_title('Cross-entropy search, linear feedback on quad_attitude_sim/Attitude-v0')
@@ -177,7 +170,8 @@ def main(argv=None):
     path = os.path.join(args.out, 'learning_curve.png')
     plot(result, path)
     print(f'final mean-policy return {result["curve"][-1]:.1f} (zero action '
-          f'{result["zero"]:.1f}) in {result["seconds"]:.1f} s; gains K =\n'
+          f'{result["zero"]:.1f}, PD controller {result["pd"]:.1f}) in '
+          f'{result["seconds"]:.1f} s; gains K =\n'
           f'{np.array2string(result["gains"], precision=3)}\nwrote {path}')
     return 0
 

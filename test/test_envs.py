@@ -249,10 +249,10 @@ def test_the_example_training_loop_beats_the_zero_action_policy(tmp_path):
     assert len(result['curve']) == 6 and len(lines) == 8
     # The learnt linear policy beats doing nothing on the same evaluation episodes by far.
     assert result['curve'][-1] > 0.1 * result['zero']
-    if result['pd'] is None:    # issue 9's controller not on this branch: said so
-        assert any('pending' in line for line in lines)
-    else:                       # the PD baseline, on the same evaluation episodes
-        assert result['pd'] > 0.1 * result['zero']
+    # The PD baseline (issue 9's controller) on the same evaluation episodes, printed.
+    assert result['pd'] > 0.1 * result['zero']
+    assert any(line.startswith('PD controller') and f'{result["pd"]:.1f}' in line
+               for line in lines)
     example.plot(result, tmp_path / 'curve.png')
     assert (tmp_path / 'curve.png').stat().st_size > 1000
 
