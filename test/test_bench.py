@@ -3,7 +3,9 @@
 import json
 import math
 
-from quad_attitude_sim.tools import bench, bench_kernel
+import pytest
+
+from quad_attitude_sim.tools import bench, bench_closed_loop, bench_kernel
 
 
 def positive(value):
@@ -42,10 +44,8 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
                 bench.CPU_1KHZ_RATIO):
         assert positive(report['ratios'][key]), key
     assert all(positive(v) for v in report['ratios'].values()), report['ratios']
-    # Every target was evaluated, except batch N = 1e5 (not among the smoke sizes) and the
-    # closed loop's when its benchmark is not registered.
-    absent = {'batch N=100000 project / numpy_naive'} | (
-        set() if bench.CLOSED_LOOP_RATIO in report['ratios'] else {bench.CLOSED_LOOP_RATIO})
+    # Every target was evaluated, except batch N = 1e5 (not among the smoke sizes).
+    absent = {'batch N=100000 project / numpy_naive'}
     own = {name for name, *_ in bench.TARGETS}
     assert [t['figure'] for t in report['targets'] if t['figure'] in own] == [
         name for name, *_ in bench.TARGETS if name not in absent]
@@ -55,6 +55,15 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert all(row['same_bits'] for row in report['raw']['batch'])
     printed = capsys.readouterr().out
     assert 'rk4_step project' in printed
+    # Issue 9: the lockstep closed loop, its DDS floor and their ratio, under the key of
+    # the target.
+    cl = bench_closed_loop
+    assert cl.RATIO_KEY == bench.CLOSED_LOOP_RATIO
+    assert positive(report['ratios'][cl.RATE_KEY])
+    assert positive(report['floors'][cl.FLOOR_KEY])
+    assert report['ratios'][cl.RATIO_KEY] == pytest.approx(
+        report['ratios'][cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
+    assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
 
     # Issue 11: the kernel against both numpy baselines, compile and cached load, the single
     # body, the environments and the node's start-up with and without the kernel.

@@ -221,6 +221,44 @@ class Simulator:
         drift = self._track_invariants(before, omega, energy, total == ZERO and not clamped)
         return self._result(applied, expired, applied != self.command, clamped, drift)
 
+    def current_result(self):
+        """
+        Return the current state as a :class:`StepResult` of no step (step and time unchanged).
+
+        No command was applied for it: no flags, no drift, and the applied torque is
+        zero, or with an actuator lag the lagged torque tau_a acting now (N m, a state
+        of the plant). This is the state a lockstep controller is offered before the
+        first step (or after reset, or again on resume), with the acceleration and
+        energy of the last finite state. The gyro takes no sample for it, so asking
+        changes no random stream: the reading is its latest sample with that sample's
+        variance (the truth before the first sample, at start and after reset), or
+        the truth with variance zero while the gyro is off.
+        """
+        applied = self.actuator_torque if self._lag_on else ZERO
+        if self._gyro_on:
+            measured, variance = self._measured, self._gyro_variance
+        else:
+            measured, variance = self.angular_velocity, 0.0
+        acceleration, energy = self._held
+        return StepResult(
+            step=self.step_count,
+            time_ns=self.time_ns,
+            angular_velocity=self.angular_velocity,
+            orientation=self.orientation,
+            applied_torque=applied,
+            disturbance_torque=self.disturbance,
+            angular_acceleration=acceleration,
+            kinetic_energy=energy,
+            saturated=False,
+            clamped=False,
+            command_expired=False,
+            diverged=self.diverged,
+            energy_drift=None,
+            momentum_drift=None,
+            measured_angular_velocity=measured,
+            gyro_variance=variance,
+        )
+
     def _step_model(self, p, applied, expired, before):
         """Take the step of a non-ideal plant: a full inertia tensor, an actuator lag, or both."""
         lag = p.actuator_time_constant

@@ -4,7 +4,9 @@ Publishers and subscriptions that cost little per step and per wake-up.
 * :func:`create_publisher`, :func:`create_subscription`: endpoints without
   rclpy's default QoS event handlers. rclpy gives every endpoint two (the
   incompatible-QoS and incompatible-type warnings), each a Waitable that the
-  SingleThreadedExecutor rebuilds into its wait set at every wake-up.
+  SingleThreadedExecutor rebuilds into its wait set at every wake-up. An
+  endpoint that needs an event (attitude_sim's lockstep handshake waits for
+  the match of its imu writer) passes just that handler.
 * :class:`LazyOutputs`: lazy publishing. Outputs with no matched subscription
   are neither filled nor published; a subscription that matches is served from
   the next step on, because the check runs once per step and costs one C call
@@ -14,6 +16,8 @@ Publishers and subscriptions that cost little per step and per wake-up.
   our topics whose QoS can never match ours, each logged once and listed.
 """
 
+import copy
+
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import qos_check_compatible, QoSCompatibility
 
@@ -21,18 +25,38 @@ __all__ = ['LazyOutputs', 'LazyPublisher', 'QosPeers', 'create_publisher',
            'create_subscription']
 
 
-def create_publisher(node, msg_type, topic, qos):
-    """Return node's publisher on topic, without rclpy's default QoS event handlers."""
+def _without_defaults(kind, event_callbacks):
+    # A copy, so the caller's container is never changed; its handlers, none of rclpy's.
+    callbacks = kind() if event_callbacks is None else copy.copy(event_callbacks)
+    callbacks.use_default_callbacks = False
+    return callbacks
+
+
+def create_publisher(node, msg_type, topic, qos, event_callbacks=None):
+    """
+    Return node's publisher on topic, without rclpy's default QoS event handlers.
+
+    event_callbacks: an optional :class:`rclpy.event_handler.PublisherEventCallbacks`
+    whose handlers (e.g. ``matched``) are the publisher's only ones; its
+    ``use_default_callbacks`` is ignored, the defaults are never added.
+    """
     return node.create_publisher(
         msg_type, topic, qos,
-        event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        event_callbacks=_without_defaults(PublisherEventCallbacks, event_callbacks))
 
 
-def create_subscription(node, msg_type, topic, callback, qos, **kwargs):
-    """Return node's subscription on topic, without rclpy's default QoS event handlers."""
+def create_subscription(node, msg_type, topic, callback, qos, event_callbacks=None, **kwargs):
+    """
+    Return node's subscription on topic, without rclpy's default QoS event handlers.
+
+    event_callbacks: an optional :class:`rclpy.event_handler.SubscriptionEventCallbacks`
+    whose handlers are the subscription's only ones, as for :func:`create_publisher`;
+    kwargs go to ``Node.create_subscription`` (e.g. ``raw``).
+    """
     return node.create_subscription(
         msg_type, topic, callback, qos,
-        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), **kwargs)
+        event_callbacks=_without_defaults(SubscriptionEventCallbacks, event_callbacks),
+        **kwargs)
 
 
 class LazyPublisher:

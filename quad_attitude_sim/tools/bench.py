@@ -35,7 +35,9 @@ spun, measured right beside it in the same run: publishing 1 Vector3Stamped, or
 the node's 5 messages, per iteration in the node's free-run slice loop; an empty
 timer at 80 Hz and at 1 kHz. The node's figures divided by them are the ratios
 that the targets (issue 12) are written in; other benchmarks may add their own
-floors and ratios (``report['floors']``, ``report['ratios']``).
+floors and ratios (``report['floors']``, ``report['ratios']``): the lockstep
+closed loop of attitude_sim and attitude_controller against two bare processes
+bouncing a Vector3Stamped (``tools/bench_closed_loop.py``) is one.
 
 Prints a table (median, min, max over repeats, each floor and each ratio, the
 targets) and writes the figures as JSON. ``--profile DIR`` instead runs the same
@@ -67,7 +69,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from . import bench_floors, bench_kernel
+from . import bench_closed_loop, bench_floors, bench_kernel
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -89,8 +91,8 @@ CPU_1KHZ_RATIO = 'node CPU 1 kHz / timer floor 1 kHz'
 # The rates of the real-time runs, with the keys of their raw results.
 REALTIME_RUNS = (('80 Hz', '80hz', 'realtime', CPU_RATIO),
                  ('1 kHz', '1khz', 'realtime_1khz', CPU_1KHZ_RATIO))
-# Written by the lockstep closed-loop benchmark (issue 9) when it is registered.
-CLOSED_LOOP_RATIO = 'lockstep closed loop / bounce floor'
+# Written by the lockstep closed-loop benchmark (issue 9, tools/bench_closed_loop.py).
+CLOSED_LOOP_RATIO = bench_closed_loop.RATIO_KEY
 
 # Targets (issues 5 and 12): (figure, relation, limit, what it says). The node's are
 # ratios to rclpy floors of the same run; jitter and latency are absolute.
@@ -117,6 +119,7 @@ FULL = {
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
     'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 8.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 5.0,
+    'closed_loop': bench_closed_loop.FULL,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
@@ -126,6 +129,7 @@ SMOKE = {
     # An empty 80 Hz timer uses about 2 % of a core: 2 s are enough CPU ticks to count.
     'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 2.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 0.6,
+    'closed_loop': bench_closed_loop.SMOKE,
 }
 
 
@@ -644,6 +648,8 @@ def _figures(raw):
                 cpu, floors[f'publish_1_topic_{tag}_cpu_percent'])
             ratios[f'node CPU {rate} / SingleThreadedExecutor timer floor {rate}'] = _ratio(
                 cpu, floors[f'timer_{tag}_single_threaded_cpu_percent'])
+    # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
+    values.update(bench_closed_loop.figures(raw, floors, ratios))
     # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
     floors.update(raw.get('floors', {}))
     ratios.update(raw.get('ratios', {}))
@@ -726,12 +732,13 @@ def table(raw, figures):
                               r['latency_p99_windows'], 'ms',
                               f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
                               f'{r["commands_sent"]} commands'))
+    lines += bench_closed_loop.table_lines(raw, _row)
     lines += bench_kernel.table(raw, ratios)
     lines += ['', 'floors (bare rclpy processes, same run):']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in figures['floors'].items()]
     lines += ['', 'ratios:']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in ratios.items()]
-    lines += ['', 'targets (issues 5, 11 and 12):']
+    lines += ['', 'targets (issues 5, 9, 11 and 12):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
@@ -767,7 +774,8 @@ def profile(directory, domain):
 
 def run(config, domain, only=None):
     """Run the benchmarks named in only (all by default) and return their raw results."""
-    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime') + bench_kernel.NAMES)
+    wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
+                 + bench_kernel.NAMES)
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
@@ -798,6 +806,9 @@ def run(config, domain, only=None):
                 config['floor_s'], period_s=period)
     raw.update(bench_kernel.run(bench_kernel.CONFIG['smoke' if config is SMOKE else 'full'],
                                 domain, wanted))
+    if 'closed_loop' in wanted:
+        raw['closed_loop'] = bench_closed_loop.run(domain, config['closed_loop'], stats,
+                                                   _machine_load)
     raw['load_at_end'] = _machine_load()
     return raw
 
@@ -810,7 +821,8 @@ def main(argv=None):
     parser.add_argument('--smoke', action='store_true',
                         help='a moment of each benchmark (for the test suite), no figures')
     parser.add_argument('--only', nargs='+',
-                        choices=('rk4', 'batch', 'free_run', 'realtime') + bench_kernel.NAMES,
+                        choices=('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
+                        + bench_kernel.NAMES,
                         help='run only these benchmarks')
     parser.add_argument('--domain', type=int,
                         help='ROS_DOMAIN_ID to use (default: claim a free one with a lock file)')
