@@ -35,6 +35,7 @@ import numpy as np
 __all__ = [
     'InertiaTensor',
     'PrincipalInertia',
+    'acceleration_and_energy',
     'angular_acceleration',
     'angular_acceleration_model',
     'angular_momentum',
@@ -565,6 +566,25 @@ def kinetic_energy(omega, inertia):
         wx, wy, wz = omega
         jx, jy, jz = inertia
     return 0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz)
+
+
+def acceleration_and_energy(omega, inertia, torque):
+    """
+    Return (d(omega)/dt in rad/s^2, kinetic energy in J) of one body, in one call.
+
+    Bit for bit ``(angular_acceleration(omega, inertia, torque), kinetic_energy(omega,
+    inertia))``: :func:`_rhs` and the energy's sum written out, the same operations in
+    the same order (the tests compare them). These are the two outputs a simulator
+    step takes at its new state; on one body the calls would cost more than the
+    arithmetic. One body only: 3 floats each, no numpy.
+    """
+    wx, wy, wz = omega
+    jx, jy, jz = inertia
+    tx, ty, tz = torque
+    return (((tx + (jy - jz) * wy * wz) / jx,
+             (ty + (jz - jx) * wz * wx) / jy,
+             (tz + (jx - jy) * wx * wy) / jz),
+            0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz))
 
 
 def angular_momentum(omega, inertia):

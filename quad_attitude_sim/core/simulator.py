@@ -65,15 +65,44 @@ def _relative(value, reference):
     return abs(value - reference) / reference if reference > 0.0 else 0.0
 
 
+# StepResult is built positionally with tuple.__new__: the class's own __new__ with
+# sixteen keywords costs several times more per step. A new field must be added there
+# (Simulator._result) too; a test checks that every step fills every field.
+_new = tuple.__new__
+_isfinite = math.isfinite
+_NO_DRIFT = (None, None)
+
+
+def _finite_state(omega, orientation, acceleration, energy):
+    """Return True when every component of the new state and its outputs is finite."""
+    wx, wy, wz = omega
+    qx, qy, qz, qw = orientation
+    ax, ay, az = acceleration
+    # NaN and inf propagate through a sum, so a finite sum settles it with one test; only a
+    # sum that overflowed (or a non-finite term) is looked at term by term.
+    return (_isfinite(wx + wy + wz + qx + qy + qz + qw + ax + ay + az + energy)
+            or _finite(omega + orientation + acceleration + (energy,)))
+
+
 class Simulator:
-    """One rigid body under Euler's equations, stepped with zero-order-hold RK4."""
+    """
+    One rigid body under Euler's equations, stepped with zero-order-hold RK4.
+
+    What a step derives from the parameters and the held inputs (the step in s, the
+    saturated command and whether it was cut, the total torque, the command's expiry
+    time) is rebuilt when one of them changes (:meth:`command_torque`,
+    :meth:`apply_disturbance`, :meth:`reset`, a new :attr:`params`, an expiry), never
+    in :meth:`step`; so ``command``, ``command_time_ns`` and ``disturbance`` are read-only
+    here and change only through those calls.
+    """
 
     def __init__(self, params):
         self._params = params
         self._gyro = sensors.Gyro()
         self._gyro_on = self._lag_on = False
         self.time_ns = self.step_count = self._last_sample_ns = 0
-        self.command = self.actuator_torque = ZERO
+        self._command = self.actuator_torque = self._disturbance = ZERO
+        self._command_time_ns = None
         self._configure()
         self.reset()
 
@@ -88,11 +117,20 @@ class Simulator:
         if tensor is not None or p.actuator_time_constant > 0.0:
             self._model = tensor if tensor is not None else dynamics.PrincipalInertia.of(
                 p.inertia)
+        # What every step reads of p, taken once per parameter set.
+        self._step_ns = p.step_ns
+        self._h = p.step_ns / 1e9
+        self._inertia = p.inertia
+        self._rate_limit = limit = p.max_angular_velocity
+        self._rate_bounds = (limit[0], limit[1], limit[2], -limit[0], -limit[1], -limit[2])
+        self._timeout_ns = (round(p.command_timeout * 1e9) if p.command_timeout > 0.0
+                            else None)
+        self._hold(self._command, self._command_time_ns, self._disturbance)
         lag_was_on, self._lag_on = self._lag_on, p.actuator_time_constant > 0.0
         if self._lag_on and not lag_was_on:
             # Switched on at runtime: the lag starts from the torque acting now, so the
             # applied torque stays continuous (at start and reset the command is zero).
-            self.actuator_torque = dynamics.clamp(self.command, p.max_torque)
+            self.actuator_torque = self._applied
         gyro = self._gyro
         gyro.noise_density = p.gyro_noise_density
         gyro.bias_random_walk = p.gyro_bias_random_walk
@@ -103,6 +141,21 @@ class Simulator:
             # Switched on at runtime: the first interval starts at the last published step.
             self._last_sample_ns = self.time_ns - (
                 self.step_count % p.publish_decimation) * p.step_ns
+
+    def _hold(self, command, command_time_ns, disturbance):
+        """Hold the inputs (N m, ns) and rebuild what every step derives from them."""
+        applied = dynamics.clamp(command, self._params.max_torque)
+        dx, dy, dz = disturbance
+        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
+        timeout = self._timeout_ns
+        self._command, self._command_time_ns = command, command_time_ns
+        self._disturbance = disturbance
+        self._applied, self._saturated, self._total = applied, applied != command, total
+        self._torque_free = total == ZERO
+        # The first step that starts at or after this simulated time finds the command
+        # expired: the same integer test as time_ns - command_time_ns >= timeout.
+        self._deadline_ns = (None if command_time_ns is None or timeout is None
+                             else command_time_ns + timeout)
 
     @property
     def params(self):
@@ -117,14 +170,27 @@ class Simulator:
         self._configure()
         self._invariant_reference = None
 
+    @property
+    def command(self):
+        """Return the held control torque command, N m, unsaturated (see command_torque)."""
+        return self._command
+
+    @property
+    def command_time_ns(self):
+        """Return the simulated time in ns at which the held command arrived, or None."""
+        return self._command_time_ns
+
+    @property
+    def disturbance(self):
+        """Return the held external torque, N m (see apply_disturbance)."""
+        return self._disturbance
+
     def reset(self):
         """Return to the initial state, clear inputs, restart time and the step count."""
         p = self._params
         self.angular_velocity = p.initial_angular_velocity
         self.orientation = dynamics.normalize_quaternion(p.initial_orientation)
-        self.command = ZERO
-        self.command_time_ns = None
-        self.disturbance = ZERO
+        self._hold(ZERO, None, ZERO)
         # The lagged control torque tau_a (N m), a state when actuator_time_constant > 0.
         self.actuator_torque = ZERO
         self._gyro.reset()
@@ -165,106 +231,99 @@ class Simulator:
 
     def command_torque(self, torque):
         """Hold a control torque command (N m, unsaturated) from the current simulated time."""
-        self.command = tuple(float(v) for v in torque)
-        self.command_time_ns = self.time_ns
+        self._hold(tuple(float(v) for v in torque), self.time_ns, self._disturbance)
 
     def apply_disturbance(self, torque):
         """Hold an external torque (N m); it is added after saturation until replaced."""
-        self.disturbance = tuple(float(v) for v in torque)
+        self._hold(self._command, self._command_time_ns, tuple(float(v) for v in torque))
 
     def command_age_ns(self):
         """Return simulated ns since the held command arrived, or None when none is held."""
-        if self.command_time_ns is None:
+        if self._command_time_ns is None:
             return None
-        return self.time_ns - self.command_time_ns
-
-    def _expire_command(self, timeout_s):
-        if self.command_time_ns is None or timeout_s <= 0.0:
-            return False
-        if self.time_ns - self.command_time_ns < round(timeout_s * 1e9):
-            return False
-        self.command = ZERO
-        self.command_time_ns = None
-        return True
+        return self.time_ns - self._command_time_ns
 
     def step(self):
         """Advance one RK4 step of step_size with the held inputs and return its result."""
-        p = self._params
-        expired = self._expire_command(p.command_timeout)
-        applied = dynamics.clamp(self.command, p.max_torque)
-        dx, dy, dz = self.disturbance
-        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
-        step_ns = p.step_ns
+        deadline = self._deadline_ns
+        expired = deadline is not None and self.time_ns >= deadline
+        if expired:
+            self._hold(ZERO, None, self._disturbance)
         self.step_count += 1
-        self.time_ns += step_ns
+        self.time_ns += self._step_ns
+        if self._model is not None:
+            return self._step_model(expired)
+        if self.diverged:
+            return self._result(self._applied, expired, False, _NO_DRIFT)
 
         before = self.angular_velocity
-        if self._model is not None:
-            return self._step_model(p, applied, expired, before)
-        if not self.diverged:
-            free, orientation = dynamics.rk4_step_attitude(
-                before, self.orientation, p.inertia, total, step_ns / 1e9)
-            omega = dynamics.clamp(free, p.max_angular_velocity)
-            acceleration = dynamics.angular_acceleration(omega, p.inertia, total)
-            energy = dynamics.kinetic_energy(omega, p.inertia)
-            if _finite(omega + orientation + acceleration + (energy,)):
-                self.angular_velocity, self.orientation = omega, orientation
-                self._held = (acceleration, energy)
-            else:
-                # Hold the last finite state until reset: nothing non-finite leaves here.
-                self.diverged = True
-        if self.diverged:
-            return self._result(applied, expired, saturated=applied != self.command,
-                                clamped=False, drift=(None, None))
+        inertia, total = self._inertia, self._total
+        free, orientation = dynamics.rk4_step_attitude(
+            before, self.orientation, inertia, total, self._h)
+        # Inside the rate limits the clamp would hand back the same values; a NaN fails
+        # every comparison and goes to the clamp, which keeps it.
+        fx, fy, fz = free
+        lx, ly, lz, nx, ny, nz = self._rate_bounds
+        if nx <= fx <= lx and ny <= fy <= ly and nz <= fz <= lz:
+            omega, clamped = free, False
+        else:
+            omega = dynamics.clamp(free, self._rate_limit)
+            clamped = omega != free
+        held = dynamics.acceleration_and_energy(omega, inertia, total)
+        if not _finite_state(omega, orientation, *held):
+            # Hold the last finite state until reset: nothing non-finite leaves here.
+            self.diverged = True
+            return self._result(self._applied, expired, False, _NO_DRIFT)
+        self.angular_velocity, self.orientation, self._held = omega, orientation, held
+        if self._torque_free and not clamped:
+            drift = self._track_invariants(before, omega, held[1])
+        else:
+            self._invariant_reference = None
+            drift = _NO_DRIFT
+        return self._result(self._applied, expired, clamped, drift)
 
-        clamped = omega != free
-        drift = self._track_invariants(before, omega, energy, total == ZERO and not clamped)
-        return self._result(applied, expired, applied != self.command, clamped, drift)
-
-    def _step_model(self, p, applied, expired, before):
+    def _step_model(self, expired):
         """Take the step of a non-ideal plant: a full inertia tensor, an actuator lag, or both."""
-        lag = p.actuator_time_constant
-        actuator = self.actuator_torque
-        disturbance = self.disturbance
-        h = p.step_ns / 1e9
-        if not self.diverged:
-            if lag > 0.0:
-                free, orientation, actuator = dynamics.rk4_step_lagged(
-                    before, self.orientation, actuator, self._model, applied, disturbance,
-                    lag, h)
-                # Torque-free only if tau_a was zero and stays zero over the whole step.
-                torque_free = (self.actuator_torque == ZERO and applied == ZERO
-                               and disturbance == ZERO)
-            else:
-                total = (applied[0] + disturbance[0], applied[1] + disturbance[1],
-                         applied[2] + disturbance[2])
-                free, orientation = dynamics.rk4_step_model(
-                    before, self.orientation, self._model, total, h)
-                actuator = applied
-                torque_free = total == ZERO
-            omega = dynamics.clamp(free, p.max_angular_velocity)
-            acceleration = self._acceleration(omega, (
-                actuator[0] + disturbance[0], actuator[1] + disturbance[1],
-                actuator[2] + disturbance[2]))
-            energy = self._energy(omega)
-            if _finite(omega + orientation + actuator + acceleration + (energy,)):
-                self.angular_velocity, self.orientation = omega, orientation
-                self.actuator_torque = actuator
-                self._held = (acceleration, energy)
-            else:
-                self.diverged = True
         if self.diverged:
-            return self._result(self._applied(applied), expired,
-                                saturated=applied != self.command, clamped=False,
-                                drift=(None, None))
+            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
+        lag = self._params.actuator_time_constant
+        before = self.angular_velocity
+        actuator = self.actuator_torque
+        applied, disturbance = self._applied, self._disturbance
+        if lag > 0.0:
+            free, orientation, actuator = dynamics.rk4_step_lagged(
+                before, self.orientation, actuator, self._model, applied, disturbance,
+                lag, self._h)
+            # Torque-free only if tau_a was zero and stays zero over the whole step.
+            torque_free = (self.actuator_torque == ZERO and applied == ZERO
+                           and disturbance == ZERO)
+        else:
+            free, orientation = dynamics.rk4_step_model(
+                before, self.orientation, self._model, self._total, self._h)
+            actuator = applied
+            torque_free = self._torque_free
+        omega = dynamics.clamp(free, self._rate_limit)
+        acceleration = self._acceleration(omega, (
+            actuator[0] + disturbance[0], actuator[1] + disturbance[1],
+            actuator[2] + disturbance[2]))
+        energy = self._energy(omega)
+        if not _finite(omega + orientation + actuator + acceleration + (energy,)):
+            self.diverged = True
+            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
+        self.angular_velocity, self.orientation = omega, orientation
+        self.actuator_torque = actuator
+        self._held = (acceleration, energy)
         clamped = omega != free
-        drift = self._track_invariants(before, omega, energy, torque_free and not clamped)
-        return self._result(self._applied(applied), expired, applied != self.command, clamped,
-                            drift)
+        if torque_free and not clamped:
+            drift = self._track_invariants(before, omega, energy)
+        else:
+            self._invariant_reference = None
+            drift = _NO_DRIFT
+        return self._result(self._applied_now(), expired, clamped, drift)
 
-    def _applied(self, saturated):
+    def _applied_now(self):
         # The control torque acting at the end of the step: tau_a when lagged.
-        return self.actuator_torque if self._params.actuator_time_constant > 0.0 else saturated
+        return self.actuator_torque if self._lag_on else self._applied
 
     def _sample_gyro(self):
         """Take a gyro sample on published steps (every publish_decimation-th)."""
@@ -275,37 +334,21 @@ class Simulator:
         self._measured = self._gyro.measure(self.angular_velocity, dt)
         self._gyro_variance = self._gyro.variance(dt)
 
-    def _result(self, applied, expired, saturated, clamped, drift):
+    def _result(self, applied, expired, clamped, drift):
         acceleration, energy = self._held
         if self._gyro_on:
             self._sample_gyro()
         else:
             # Gyro off: the reading is the truth, at no cost.
             self._measured = self.angular_velocity
-        return StepResult(
-            step=self.step_count,
-            time_ns=self.time_ns,
-            angular_velocity=self.angular_velocity,
-            orientation=self.orientation,
-            applied_torque=applied,
-            disturbance_torque=self.disturbance,
-            angular_acceleration=acceleration,
-            kinetic_energy=energy,
-            saturated=saturated,
-            clamped=clamped,
-            command_expired=expired,
-            diverged=self.diverged,
-            energy_drift=drift[0],
-            momentum_drift=drift[1],
-            measured_angular_velocity=self._measured,
-            gyro_variance=self._gyro_variance,
-        )
+        # In StepResult's field order (see _new above).
+        return _new(StepResult, (
+            self.step_count, self.time_ns, self.angular_velocity, self.orientation, applied,
+            self._disturbance, acceleration, energy, self._saturated, clamped, expired,
+            self.diverged, drift[0], drift[1], self._measured, self._gyro_variance))
 
-    def _track_invariants(self, before, after, energy_after, torque_free):
-        """Return the relative (energy, momentum) drift of a torque-free stretch, or Nones."""
-        if not torque_free:
-            self._invariant_reference = None
-            return (None, None)
+    def _track_invariants(self, before, after, energy_after):
+        """Return the relative (energy, momentum) drift of a torque-free stretch."""
         inertia, tensor = self._params.inertia, self._tensor
         if self._invariant_reference is None:
             self._invariant_reference = (self._energy(before), _momentum(before, inertia, tensor))
