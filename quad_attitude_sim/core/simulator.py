@@ -73,17 +73,6 @@ _isfinite = math.isfinite
 _NO_DRIFT = (None, None)
 
 
-def _finite_state(omega, orientation, acceleration, energy):
-    """Return True when every component of the new state and its outputs is finite."""
-    wx, wy, wz = omega
-    qx, qy, qz, qw = orientation
-    ax, ay, az = acceleration
-    # NaN and inf propagate through a sum, so a finite sum settles it with one test; only a
-    # sum that overflowed (or a non-finite term) is looked at term by term.
-    return (_isfinite(wx + wy + wz + qx + qy + qz + qw + ax + ay + az + energy)
-            or _finite(omega + orientation + acceleration + (energy,)))
-
-
 class Simulator:
     """
     One rigid body under Euler's equations, stepped with zero-order-hold RK4.
@@ -245,12 +234,14 @@ class Simulator:
 
     def step(self):
         """Advance one RK4 step of step_size with the held inputs and return its result."""
-        deadline = self._deadline_ns
-        expired = deadline is not None and self.time_ns >= deadline
+        # The ideal plant's step is most runs' hot loop: it reads what _hold and _configure
+        # derived, keeps values in locals and writes _result's tuple out (same fields).
+        time_ns, deadline = self.time_ns, self._deadline_ns
+        expired = deadline is not None and time_ns >= deadline
         if expired:
             self._hold(ZERO, None, self._disturbance)
-        self.step_count += 1
-        self.time_ns += self._step_ns
+        step = self.step_count = self.step_count + 1
+        time_ns = self.time_ns = time_ns + self._step_ns
         if self._model is not None:
             return self._step_model(expired)
         if self.diverged:
@@ -262,25 +253,38 @@ class Simulator:
             before, self.orientation, inertia, total, self._h)
         # Inside the rate limits the clamp would hand back the same values; a NaN fails
         # every comparison and goes to the clamp, which keeps it.
-        fx, fy, fz = free
+        wx, wy, wz = free
         lx, ly, lz, nx, ny, nz = self._rate_bounds
-        if nx <= fx <= lx and ny <= fy <= ly and nz <= fz <= lz:
+        if nx <= wx <= lx and ny <= wy <= ly and nz <= wz <= lz:
             omega, clamped = free, False
         else:
             omega = dynamics.clamp(free, self._rate_limit)
+            wx, wy, wz = omega
             clamped = omega != free
-        held = dynamics.acceleration_and_energy(omega, inertia, total)
-        if not _finite_state(omega, orientation, *held):
+        held = acceleration, energy = dynamics.acceleration_and_energy(omega, inertia, total)
+        ax, ay, az = acceleration
+        qx, qy, qz, qw = orientation
+        # NaN and inf propagate through a sum, so a finite sum settles it in one test; only
+        # a sum that overflowed, or a non-finite term, is looked at term by term.
+        if not (_isfinite(wx + wy + wz + qx + qy + qz + qw + ax + ay + az + energy)
+                or _finite(omega + orientation + acceleration + (energy,))):
             # Hold the last finite state until reset: nothing non-finite leaves here.
             self.diverged = True
             return self._result(self._applied, expired, False, _NO_DRIFT)
         self.angular_velocity, self.orientation, self._held = omega, orientation, held
         if self._torque_free and not clamped:
-            drift = self._track_invariants(before, omega, held[1])
+            energy_drift, momentum_drift = self._track_invariants(before, omega, energy)
         else:
-            self._invariant_reference = None
-            drift = _NO_DRIFT
-        return self._result(self._applied, expired, clamped, drift)
+            self._invariant_reference = energy_drift = momentum_drift = None
+        if self._gyro_on:
+            self._sample_gyro()
+            measured = self._measured
+        else:
+            measured = self._measured = omega
+        return _new(StepResult, (
+            step, time_ns, omega, orientation, self._applied, self._disturbance,
+            acceleration, energy, self._saturated, clamped, expired, False, energy_drift,
+            momentum_drift, measured, self._gyro_variance))
 
     def _step_model(self, expired):
         """Take the step of a non-ideal plant: a full inertia tensor, an actuator lag, or both."""

@@ -9,6 +9,9 @@ on every variant alike):
   reference study writes it (a new numpy array per derivative evaluation,
   numpy arithmetic on 3-vectors) and against a hand-unrolled plain-float loop,
   the floor for Python. Each is timed over a trajectory of many steps.
+* ``simulator_step_us``: :meth:`Simulator.step` (torque held, nothing saturated;
+  ideal plant, and as extra rows the lag, the tensor, a torque-free run) against
+  bare :func:`dynamics.rk4_step_attitude`, the same way (``tools/bench_step.py``).
 * ``batch_ns_per_body_step``: :func:`dynamics.simulate` on N bodies
   (``record=False``) against a straightforward numpy RK4 over (N, 3) arrays
   that allocates temporaries freely.
@@ -60,6 +63,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bench_step
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -78,6 +82,7 @@ TARGETS = (
     ('rk4_step project / numpy_baseline', '<=', 0.1, 'project <= numpy_baseline / 10'),
     ('rk4_step project / plain_float', '<=', 2.5, 'project <= 2.5 x plain_float'),
     ('batch N=100000 project / numpy_naive', '<=', 0.5, 'project <= numpy_naive / 2'),
+    (bench_step.RATIO, '<=', 1.5, 'Simulator.step <= 1.5 x rk4_step_attitude (issue 12)'),
     ('node free run steps/s', '>=', 10_000.0, '>= 10,000 steps/s'),
     ('node real-time CPU %', '<=', 3.0, '<= 3 % of one core'),
     ('timer jitter p99 ms', '<=', 2.0, 'p99 <= 2 ms'),
@@ -85,7 +90,7 @@ TARGETS = (
 )
 
 FULL = {
-    'rk4_steps': 20_000, 'rk4_repeats': 7,
+    'rk4_steps': 20_000, 'rk4_repeats': 7, 'step_steps': 5_000, 'step_repeats': 31,
     'batch_sizes': (1_000, 100_000, 1_000_000), 'batch_body_steps': 4_000_000,
     'batch_repeats': 5,
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
@@ -93,7 +98,7 @@ FULL = {
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
-    'rk4_steps': 300, 'rk4_repeats': 2,
+    'rk4_steps': 300, 'rk4_repeats': 2, 'step_steps': 300, 'step_repeats': 2,
     'batch_sizes': (10, 300), 'batch_body_steps': 3_000, 'batch_repeats': 2,
     'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
     'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 0.5,
@@ -596,6 +601,9 @@ def _figures(raw):
                                                        r['numpy_baseline']['median'])
         ratios['rk4_step project / plain_float'] = (r['project']['median'] /
                                                     r['plain_float']['median'])
+    if 'step' in raw:
+        out['simulator_step_us'], step_ratios = bench_step.figures(raw['step'], stats)
+        ratios.update(step_ratios)
     if 'batch' in raw:
         out['batch_ns_per_body_step'] = [
             {'N': row['N'], 'project': row['project']['median'],
@@ -652,6 +660,8 @@ def table(raw, figures):
                           'us/step'))
         lines.append(_row('rk4_step plain_float (floor)', r['plain_float'], 'us/step',
                           f'same bits: {r["same_bits"]}'))
+    if 'step' in raw:
+        lines += bench_step.rows(raw['step'], ratios, stats, _row)
     for row in raw.get('batch', []):
         n = row['N']
         lines.append(_row(f'batch N={n} project', row['project'], 'ns/body-step',
@@ -704,6 +714,8 @@ def profile(directory, domain):
     os.makedirs(directory, exist_ok=True)
     core = [
         ('rk4_step', lambda: project_steps(50_000, OMEGA0, STUDY_J, TORQUE, H)),
+        ('simulator_step', lambda: bench_step.simulator_steps(
+            bench_step.make_simulator({}), TORQUE, 50_000)),
         ('batch_N100000', lambda: bench_batch([100_000], 4_000_000, 1)),
     ]
     for name, run in core:
@@ -724,6 +736,8 @@ def run(config, domain, only=None):
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
+        raw['step'] = bench_step.bench_simulator_step(config['step_steps'],
+                                                      config['step_repeats'], _interleaved)
     if 'batch' in wanted:
         raw['batch'] = bench_batch(config['batch_sizes'], config['batch_body_steps'],
                                    config['batch_repeats'])
