@@ -17,6 +17,18 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
 
     assert set(report['rk4_step_us']) == {'project', 'numpy_baseline', 'plain_float'}
     assert all(positive(v) for v in report['rk4_step_us'].values())
+    # Issue 12's step figures: the simulator's variants against the bare RK4 step.
+    assert set(report['simulator_step_us']) == {
+        'rk4_step_attitude', 'ideal', 'lag', 'tensor', 'torque_free'}
+    assert all(positive(v) for v in report['simulator_step_us'].values())
+    for name in ('simulator_step / rk4_step_attitude', 'simulator_step lag / rk4_step_attitude',
+                 'simulator_step tensor / rk4_step_attitude',
+                 'simulator_step torque_free / rk4_step_attitude'):
+        assert positive(report['ratios'][name])
+    assert 'simulator_step / rk4_step_attitude' in [t['figure'] for t in report['targets']]
+    # The ideal simulator's trajectory is the bare step's, and nothing saturated or clamped.
+    assert report['raw']['step']['same_bits']
+    assert not report['raw']['step']['saturated_or_clamped']
     sizes = [row['N'] for row in report['batch_ns_per_body_step']]
     assert sizes == list(bench.SMOKE['batch_sizes'])
     for row in report['batch_ns_per_body_step']:

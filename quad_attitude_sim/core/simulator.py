@@ -52,7 +52,21 @@ class StepResult(NamedTuple):
 
 
 def _finite(values):
-    return all(math.isfinite(v) for v in values)
+    # NaN and inf propagate through a sum, so a finite sum settles it in one test; only a
+    # sum that overflowed, or a non-finite term, is looked at term by term.
+    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
+
+
+def _rate_clamp(free, bounds, limit):
+    """Return (omega, clamped): free (rad/s) under the rate clamp, and whether it acted."""
+    wx, wy, wz = free
+    lx, ly, lz, nx, ny, nz = bounds
+    # Inside the limits the clamp would hand back the same values; a NaN fails every
+    # comparison and goes to the clamp, which keeps it.
+    if nx <= wx <= lx and ny <= wy <= ly and nz <= wz <= lz:
+        return free, False
+    omega = dynamics.clamp(free, limit)
+    return omega, omega != free
 
 
 def _momentum(omega, inertia, tensor=None):
@@ -251,8 +265,8 @@ class Simulator:
         inertia, total = self._inertia, self._total
         free, orientation = dynamics.rk4_step_attitude(
             before, self.orientation, inertia, total, self._h)
-        # Inside the rate limits the clamp would hand back the same values; a NaN fails
-        # every comparison and goes to the clamp, which keeps it.
+        # _rate_clamp and _finite written out: their calls and the tuple they would need
+        # cost a tenth of the step.
         wx, wy, wz = free
         lx, ly, lz, nx, ny, nz = self._rate_bounds
         if nx <= wx <= lx and ny <= wy <= ly and nz <= wz <= lz:
@@ -264,8 +278,6 @@ class Simulator:
         held = acceleration, energy = dynamics.acceleration_and_energy(omega, inertia, total)
         ax, ay, az = acceleration
         qx, qy, qz, qw = orientation
-        # NaN and inf propagate through a sum, so a finite sum settles it in one test; only
-        # a sum that overflowed, or a non-finite term, is looked at term by term.
         if not (_isfinite(wx + wy + wz + qx + qy + qz + qw + ax + ay + az + energy)
                 or _finite(omega + orientation + acceleration + (energy,))):
             # Hold the last finite state until reset: nothing non-finite leaves here.
@@ -306,7 +318,7 @@ class Simulator:
                 before, self.orientation, self._model, self._total, self._h)
             actuator = applied
             torque_free = self._torque_free
-        omega = dynamics.clamp(free, self._rate_limit)
+        omega, clamped = _rate_clamp(free, self._rate_bounds, self._rate_limit)
         acceleration = self._acceleration(omega, (
             actuator[0] + disturbance[0], actuator[1] + disturbance[1],
             actuator[2] + disturbance[2]))
@@ -317,7 +329,6 @@ class Simulator:
         self.angular_velocity, self.orientation = omega, orientation
         self.actuator_torque = actuator
         self._held = (acceleration, energy)
-        clamped = omega != free
         if torque_free and not clamped:
             drift = self._track_invariants(before, omega, energy)
         else:
