@@ -200,7 +200,8 @@ def test_acceleration_and_energy_are_the_two_core_functions_bit_for_bit():
         omega = (value(), value(), value())
         inertia = tuple(rng.uniform(1e-4, 1e-1) for _ in range(3))
         torque = (value(), value(), value())
-        assert bits(dynamics.acceleration_and_energy(omega, inertia, torque)) == bits(
+        model = dynamics.PrincipalInertia.of(inertia)
+        assert bits(dynamics.acceleration_and_energy(omega, model, torque)) == bits(
             (dynamics.angular_acceleration(omega, inertia, torque),
              dynamics.kinetic_energy(omega, inertia)))
 

@@ -428,6 +428,27 @@ def angular_acceleration_model(omega, model, torque):
     return _model_rhs(model)(*omega, *torque, model)
 
 
+def acceleration_and_energy(omega, model, torque):
+    """
+    Return (d(omega)/dt in rad/s^2, kinetic energy in J) of one body about principal axes.
+
+    model is a :class:`PrincipalInertia` of J = (jx, jy, jz). Bit for bit
+    ``(angular_acceleration(omega, J, torque), kinetic_energy(omega, J))``: the
+    acceleration is :func:`_principal_rhs`'s (its coupling coefficients are the
+    subtraction :func:`_rhs` makes, taken once) and the energy is
+    :func:`kinetic_energy`'s sum, written out; the tests compare them. These are the
+    two outputs a simulator step takes at its new state, in one call, because on one
+    body the calls would cost more than the arithmetic. Plain floats, no numpy.
+    """
+    wx, wy, wz = omega
+    jx, jy, jz, cx, cy, cz = model
+    tx, ty, tz = torque
+    return (((tx + cx * wy * wz) / jx,
+             (ty + cy * wz * wx) / jy,
+             (tz + cz * wx * wy) / jz),
+            0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz))
+
+
 def angular_momentum_tensor(omega, tensor):
     """
     Return the body-frame angular momentum J omega in N m s for a full tensor.
@@ -566,25 +587,6 @@ def kinetic_energy(omega, inertia):
         wx, wy, wz = omega
         jx, jy, jz = inertia
     return 0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz)
-
-
-def acceleration_and_energy(omega, inertia, torque):
-    """
-    Return (d(omega)/dt in rad/s^2, kinetic energy in J) of one body, in one call.
-
-    Bit for bit ``(angular_acceleration(omega, inertia, torque), kinetic_energy(omega,
-    inertia))``: :func:`_rhs` and the energy's sum written out, the same operations in
-    the same order (the tests compare them). These are the two outputs a simulator
-    step takes at its new state; on one body the calls would cost more than the
-    arithmetic. One body only: 3 floats each, no numpy.
-    """
-    wx, wy, wz = omega
-    jx, jy, jz = inertia
-    tx, ty, tz = torque
-    return (((tx + (jy - jz) * wy * wz) / jx,
-             (ty + (jz - jx) * wz * wx) / jy,
-             (tz + (jx - jy) * wx * wy) / jz),
-            0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz))
 
 
 def angular_momentum(omega, inertia):

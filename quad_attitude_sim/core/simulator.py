@@ -116,10 +116,10 @@ class Simulator:
         self._tensor = tensor
         # None: the ideal plant, today's path. Otherwise the model of the inertia that the
         # fidelity steps take (the tensor's factor was made once, when p was validated).
+        self._principal = dynamics.PrincipalInertia.of(p.inertia)
         self._model = None
         if tensor is not None or p.actuator_time_constant > 0.0:
-            self._model = tensor if tensor is not None else dynamics.PrincipalInertia.of(
-                p.inertia)
+            self._model = tensor if tensor is not None else self._principal
         # What every step reads of p, taken once per parameter set.
         self._step_ns = p.step_ns
         self._h = p.step_ns / 1e9
@@ -261,10 +261,9 @@ class Simulator:
         if self.diverged:
             return self._result(self._applied, expired, False, _NO_DRIFT)
 
-        before = self.angular_velocity
-        inertia, total = self._inertia, self._total
+        before, total = self.angular_velocity, self._total
         free, orientation = dynamics.rk4_step_attitude(
-            before, self.orientation, inertia, total, self._h)
+            before, self.orientation, self._inertia, total, self._h)
         # _rate_clamp and _finite written out: their calls and the tuple they would need
         # cost a tenth of the step.
         wx, wy, wz = free
@@ -273,12 +272,14 @@ class Simulator:
             omega, clamped = free, False
         else:
             omega = dynamics.clamp(free, self._rate_limit)
-            wx, wy, wz = omega
             clamped = omega != free
-        held = acceleration, energy = dynamics.acceleration_and_energy(omega, inertia, total)
+        held = acceleration, energy = dynamics.acceleration_and_energy(
+            omega, self._principal, total)
         ax, ay, az = acceleration
         qx, qy, qz, qw = orientation
-        if not (_isfinite(wx + wy + wz + qx + qy + qz + qw + ax + ay + az + energy)
+        # omega is in the sum through the energy, 0.5 sum(J_i w_i^2) with every J_i > 0: a
+        # NaN or infinite component makes it NaN or infinite.
+        if not (_isfinite(energy + ax + ay + az + qx + qy + qz + qw)
                 or _finite(omega + orientation + acceleration + (energy,))):
             # Hold the last finite state until reset: nothing non-finite leaves here.
             self.diverged = True
