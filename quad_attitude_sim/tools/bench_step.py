@@ -41,12 +41,11 @@ VARIANTS = (
 RATIO = 'simulator_step / rk4_step_attitude'
 
 
-def bare_steps(n, h):
+def bare_steps(n, omega, q, inertia, torque, h):
     """Take n steps of :func:`dynamics.rk4_step_attitude`; return (omega, orientation)."""
     step = dynamics.rk4_step_attitude
-    omega, q = OMEGA0, ORIGIN
     for _ in range(n):
-        omega, q = step(omega, q, STUDY_J, TORQUE, h)
+        omega, q = step(omega, q, inertia, torque, h)
     return omega, q
 
 
@@ -77,7 +76,7 @@ def bench_simulator_step(steps, repeats, interleaved):
     """
     h = params.defaults().step_ns / 1e9
     sims = {name: (make_simulator(changes), torque) for name, changes, torque in VARIANTS}
-    variants = {'rk4_step_attitude': lambda: bare_steps(steps, h)}
+    variants = {'rk4_step_attitude': lambda: bare_steps(steps, OMEGA0, ORIGIN, STUDY_J, TORQUE, h)}
     for name, (sim, torque) in sims.items():
         variants[name] = (lambda sim=sim, torque=torque: simulator_steps(sim, torque, steps))
     seconds, finals = interleaved(variants, repeats)
