@@ -80,8 +80,9 @@ def _relative(value, reference):
 
 
 # StepResult is built positionally with tuple.__new__: the class's own __new__ with
-# sixteen keywords costs several times more per step. A new field must be added there
-# (Simulator._result) too; a test checks that every step fills every field.
+# sixteen keywords costs several times more per step. A new field must be added in both
+# places that build it (Simulator.step and Simulator._result), in field order; a test
+# checks that every step fills every field.
 _new = tuple.__new__
 _isfinite = math.isfinite
 _NO_DRIFT = (None, None)
