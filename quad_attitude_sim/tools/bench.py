@@ -715,7 +715,7 @@ def profile(directory, domain):
     core = [
         ('rk4_step', lambda: project_steps(50_000, OMEGA0, STUDY_J, TORQUE, H)),
         ('simulator_step', lambda: bench_step.simulator_steps(
-            bench_step.make_simulator({}), TORQUE, 50_000)),
+            bench_step.make_simulator({}), TORQUE, 20_000)),
         ('batch_N100000', lambda: bench_batch([100_000], 4_000_000, 1)),
     ]
     for name, run in core:
