@@ -1,0 +1,567 @@
+"""
+The compiled batch kernel: classical RK4 for N rigid bodies as one fused loop (numba).
+
+This is the only module of the package that imports numba. :mod:`.dynamics` imports it
+lazily, on the first batch call, so that code which never runs a batch (the
+attitude_sim node above all) never loads numba.
+
+Layout: every per-body quantity is a C-contiguous float64 array with one row per
+component and one column per body ("rows"): omega (3, N) in rad/s, the
+quaternion (4, N) as rows x, y, z, w, inertia (3, N) in kg m^2, torque (3, N) in
+N m. A row is contiguous, so the loop over bodies reads each component with unit
+stride and LLVM vectorises it.
+
+Bits: the arithmetic per body is that of the single-body plain-float path of
+:mod:`.dynamics` (``_rk4``, ``rk4_step``, ``rk4_step_attitude``, ``clamp``), the
+same IEEE operations in the same order. The functions are compiled with
+``error_model='numpy'`` (a division is the IEEE division, no zero check, which lets
+the loop vectorise) and without ``fastmath``, so LLVM neither reassociates nor
+contracts a multiply and an add into an FMA: every result rounds as in CPython,
+and a batch gives bit for bit the numbers of N single-body runs (tests compare
+them). The quaternion's renormalisation reproduces CPython's ``math.hypot`` of
+four values (the correctly rounded vector norm of ``Modules/mathmodule.c``, with
+Dekker's exact product in place of ``fma``), so it too is bit-identical: a
+vectorised form for the ordinary magnitudes (its power-of-two scale taken from the
+bits), and the exact scalar form for the rest (zero, subnormal, huge, NaN, inf).
+
+Cache: ``cache=True``. numba stores the machine code beside this file, in
+``__pycache__`` of the installed package, and when that is not writable (a
+read-only install tree) in its user-wide cache directory,
+``$XDG_CACHE_HOME/numba`` or ``~/.cache/numba``; ``NUMBA_CACHE_DIR`` overrides
+both. :func:`cache_dir` says which is in use. The first call ever compiles (several
+seconds for all of them, :func:`compile_all`); later processes load the cached code.
+
+Besides the RK4 (:func:`rk4_rows`, :func:`normalize_rows`) the module holds the
+per-vehicle arithmetic of the learning task (:func:`attitude_task_step`,
+:func:`attitude_task_observe`), which drives the same RK4 in the same compiled call,
+so that the Gymnasium vector env takes one call per step.
+
+Extending (the fidelity models): the state is a set of rows and each stage a
+function of one body's values, so a model adds rows and a branch, not a new
+loop. A full inertia tensor passes its pre-factorised J (per body, e.g. rows of
+the Cholesky factor) and replaces :func:`_omega_rate` by the solve; first-order
+actuator lag adds the applied torque as three more state rows integrated in the
+same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with tau_a of each stage as the
+torque of :func:`_omega_rate`.
+"""
+
+import math
+import sys
+import time
+
+import llvmlite.ir
+import numba
+import numba.extending
+import numpy as np
+
+from .dynamics import _CHUNK
+
+__all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'cache_dir', 'compile_all',
+           'normalize_rows', 'rk4', 'rk4_rows']
+
+# Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
+# chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
+# 8 bytes) stay in the core's L2 cache across steps instead of streaming from memory.
+# Its one home is dynamics, which names it without loading numba.
+CHUNK = _CHUNK
+
+# Loops index with unsigned integers: a signed index carries numba's negative-index
+# wrap-around, which LLVM cannot rule out for a loop not starting at 0, and which then
+# keeps it from vectorising (measured 3x slower).
+# No fastmath (no reassociation, no FMA contraction): CPython's rounding, bit for bit.
+# error_model='numpy': IEEE division without a zero check, so the loops vectorise.
+_JIT = {'cache': True, 'error_model': 'numpy', 'nogil': True}
+
+_DBL_MIN = 2.2250738585072014e-308
+# CPython before 3.12 takes another road for an all-subnormal vector.
+_LEGACY_SUBNORMAL = sys.version_info < (3, 12)
+# Veltkamp's splitter for binary64: 2^27 + 1.
+_SPLITTER = 134217729.0
+
+
+@numba.njit(inline='always', **_JIT)
+def _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz, tx, ty, tz):
+    """Euler's equations (study eq. 1), c = (J_y - J_z, J_z - J_x, J_x - J_y)."""
+    return ((tx + cx * wy * wz) / jx,
+            (ty + cy * wz * wx) / jy,
+            (tz + cz * wx * wy) / jz)
+
+
+@numba.njit(inline='always', **_JIT)
+def _quaternion_rate(qx, qy, qz, qw, wx, wy, wz):
+    """Return q' = 0.5 q (x) (0, omega), q = [x, y, z, w], omega in the body frame."""
+    return (0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            -0.5 * (qx * wx + qy * wy + qz * wz))
+
+
+@numba.njit(inline='always', **_JIT)
+def _two_square(x):
+    """Return (x * x, its exact rounding error) by Dekker's product (no FMA needed)."""
+    z = x * x
+    t = _SPLITTER * x
+    hi = t - (t - x)
+    lo = x - hi
+    return z, (((hi * hi - z) + hi * lo) + lo * hi) + lo * lo
+
+
+@numba.njit(inline='always', **_JIT)
+def _fast_two_sum(a, b):
+    x = a + b
+    return x, (a - x) + b
+
+
+@numba.extending.intrinsic
+def _bits_of(typingctx, x):
+    """Reinterpret a float64 as its int64 bit pattern (one LLVM bitcast, vectorisable)."""
+    if x != numba.types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvmlite.ir.IntType(64))
+    return numba.types.int64(numba.types.float64), codegen
+
+
+@numba.extending.intrinsic
+def _float_of(typingctx, x):
+    """Reinterpret an int64 bit pattern as a float64."""
+    if x != numba.types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvmlite.ir.DoubleType())
+    return numba.types.float64(numba.types.int64), codegen
+
+
+@numba.njit(inline='always', **_JIT)
+def _norm4_scaled(ax, ay, az, aw, scale):
+    """Return CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for a in (ax, ay, az, aw):
+        hi, lo = _two_square(a * scale)
+        csum, carry = _fast_two_sum(csum, hi)
+        frac1 += lo
+        frac2 += carry
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_square(h)
+    csum, carry = _fast_two_sum(csum, -hi)
+    frac1 += -lo
+    frac2 += carry
+    x = csum - 1.0 + (frac1 + frac2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@numba.njit(**_JIT)
+def _norm4(x, y, z, w):
+    """
+    Return math.hypot(x, y, z, w), bit for bit, for every input.
+
+    CPython's vector_norm for 4 values: scaled by a power of two so the largest
+    |component| is in [0.5, 1), squared exactly, summed with compensation from
+    1.0, then one differential correction of the square root (correctly rounded
+    in practice, CPython's own claim); all-subnormal inputs as the running
+    CPython handles them (3.10 and 3.11 divide by the largest instead).
+    """
+    ax, ay, az, aw = abs(x), abs(y), abs(z), abs(w)
+    largest = 0.0
+    found_nan = False
+    for a in (ax, ay, az, aw):
+        found_nan |= a != a
+        if a > largest:
+            largest = a
+    if largest == math.inf:
+        return largest
+    if found_nan:
+        return math.nan
+    if largest == 0.0:
+        return largest
+    exponent = math.frexp(largest)[1]
+    if exponent >= -1023:
+        return _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
+    if _LEGACY_SUBNORMAL:
+        csum, frac = 1.0, 0.0
+        for a in (ax, ay, az, aw):
+            a = a / largest
+            a = a * a
+            before = csum
+            csum += a
+            frac += (before - csum) + a
+        return largest * math.sqrt(csum - 1.0 + frac)
+    # Scaling by 2^-exponent would overflow: lift the subnormals to normals first.
+    ax, ay, az, aw = ax / _DBL_MIN, ay / _DBL_MIN, az / _DBL_MIN, aw / _DBL_MIN
+    largest = largest / _DBL_MIN
+    return _DBL_MIN * _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -math.frexp(largest)[1]))
+
+
+@numba.njit(inline='always', **_JIT)
+def _normalize(qx, qy, qz, qw):
+    """Return q scaled to unit length, NaNs when zero or not finite (dynamics' rule)."""
+    norm = _norm4(qx, qy, qz, qw)
+    if not 0.0 < norm < math.inf:
+        return math.nan, math.nan, math.nan, math.nan
+    return qx / norm, qy / norm, qz / norm, qw / norm
+
+
+@numba.njit(inline='always', **_JIT)
+def _ordinary_scale(ax, ay, az, aw):
+    """
+    Return (2^-frexp(largest)[1], True) for magnitudes far from under- and overflow.
+
+    Computed from the bits, without a call, so the loop over bodies vectorises;
+    (1.0, False) for anything else (zero, subnormal, huge, NaN, infinite), which
+    the exact scalar path then takes.
+    """
+    largest = max(max(ax, ay), max(az, aw))
+    biased = (_bits_of(largest) >> 52) & 0x7FF
+    ordinary = ((ax == ax) & (ay == ay) & (az == az) & (aw == aw)
+                & (biased >= 64) & (biased <= 1980))
+    if ordinary:
+        return _float_of((2045 - biased) << 52), True
+    return 1.0, False
+
+
+@numba.njit(inline='always', **_JIT)
+def _normalize_chunk(q, first, last):
+    """Normalise the quaternions of bodies first..last in place, bit for bit; vectorised."""
+    rare = 0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+        ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
+        scale, ordinary = _ordinary_scale(ax, ay, az, aw)
+        norm = _norm4_scaled(ax, ay, az, aw, scale)
+        if ordinary:
+            q[0, i], q[1, i], q[2, i], q[3, i] = qx / norm, qy / norm, qz / norm, qw / norm
+        else:
+            rare += 1
+    if rare:
+        for i in range(first, last):
+            qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+            if not _ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
+                q[0, i], q[1, i], q[2, i], q[3, i] = _normalize(qx, qy, qz, qw)
+
+
+@numba.njit(inline='always', **_JIT)
+def _clip(value, bound):
+    # Comparisons keep NaN as NaN; an infinite bound is no clamp, bit for bit.
+    if value > bound:
+        return bound
+    if value < -bound:
+        return -bound
+    return value
+
+
+@numba.njit(**_JIT)
+def normalize_rows(q):
+    """Normalise quaternions (4, N) in place, each exactly as dynamics.normalize_quaternion."""
+    _normalize_chunk(q, 0, q.shape[1])
+
+
+@numba.njit(inline='always', **_JIT)
+def _step_omega(w, j, t1, t2, t4, i, h, half, sixth):
+    """One RK4 step of body i's omega; returns omega and the stage states 2, 3, 4."""
+    wx, wy, wz = w[0, i], w[1, i], w[2, i]
+    jx, jy, jz = j[0, i], j[1, i], j[2, i]
+    cx, cy, cz = jy - jz, jz - jx, jx - jy
+    a1x, a1y, a1z = _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz,
+                                t1[0, i], t1[1, i], t1[2, i])
+    w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
+    tx, ty, tz = t2[0, i], t2[1, i], t2[2, i]
+    a2x, a2y, a2z = _omega_rate(w2x, w2y, w2z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
+    a3x, a3y, a3z = _omega_rate(w3x, w3y, w3z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
+    a4x, a4y, a4z = _omega_rate(w4x, w4y, w4z, jx, jy, jz, cx, cy, cz,
+                                t4[0, i], t4[1, i], t4[2, i])
+    return ((wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+             wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+             wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)),
+            (wx, wy, wz), (w2x, w2y, w2z), (w3x, w3y, w3z), (w4x, w4y, w4z))
+
+
+@numba.njit(inline='always', **_JIT)
+def _step_quaternion(q, i, s1, s2, s3, s4, h, half, sixth):
+    """One RK4 step of body i's quaternion from omega's stage states; not normalised."""
+    qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+    b1 = _quaternion_rate(qx, qy, qz, qw, s1[0], s1[1], s1[2])
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], s2[0], s2[1], s2[2])
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], s3[0], s3[1], s3[2])
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], s4[0], s4[1], s4[2])
+    return (qx + sixth * (b1[0] + 2.0 * b2[0] + 2.0 * b3[0] + b4[0]),
+            qy + sixth * (b1[1] + 2.0 * b2[1] + 2.0 * b3[1] + b4[1]),
+            qz + sixth * (b1[2] + 2.0 * b2[2] + 2.0 * b3[2] + b4[2]),
+            qw + sixth * (b1[3] + 2.0 * b2[3] + 2.0 * b3[3] + b4[3]))
+
+
+@numba.njit(inline='always', **_JIT)
+def _omega_chunk(omega, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        new = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)[0]
+        omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
+                                                 _clip(new[2], lz))
+
+
+@numba.njit(inline='always', **_JIT)
+def _attitude_chunk(omega, q, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(first, last):
+        i = numba.uint64(k)
+        new, s1, s2, s3, s4 = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)
+        q[0, i], q[1, i], q[2, i], q[3, i] = _step_quaternion(q, i, s1, s2, s3, s4, h, half,
+                                                              sixth)
+        omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
+                                                 _clip(new[2], lz))
+    _normalize_chunk(q, first, last)
+
+
+@numba.njit(**_JIT)
+def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+             limit, record):
+    """
+    Advance N bodies by steps RK4 steps of h seconds, in place.
+
+    omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
+    quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
+    after every step (as dynamics.rk4_step_attitude), or a (4, 0) array for no
+    attitude. inertia: (3, N) principal moments, kg m^2. torque_start,
+    torque_mid, torque_end: (3, N) N m at t, t + h/2, t + h of every step; pass
+    one array three times for a zero-order hold (with steps > 1 the torque is
+    held for all of them). limit: (3,) rad/s, the per-axis rate clamp after
+    every step (np.inf for none: the same bits as no clamp). record: a
+    (steps + 1, N, 3) array whose rows 1..steps receive omega after each step
+    (row 0 is the caller's), or a (0, N, 3) array to keep only the final state.
+
+    Bodies go in chunks of CHUNK, all steps of a chunk at once, so each chunk's
+    rows stay in cache.
+    """
+    n = omega.shape[1]
+    attitude = orientation.shape[1] == n and n > 0
+    keep = record.shape[0] > 0
+    lx, ly, lz = limit[0], limit[1], limit[2]
+    for first in range(0, n, CHUNK):
+        last = min(first + CHUNK, n)
+        for k in range(steps):
+            if attitude:
+                _attitude_chunk(omega, orientation, inertia, torque_start, torque_mid,
+                                torque_end, first, last, h, lx, ly, lz)
+            else:
+                _omega_chunk(omega, inertia, torque_start, torque_mid, torque_end, first,
+                             last, h, lx, ly, lz)
+            if keep:
+                for j in range(first, last):
+                    i = numba.uint64(j)
+                    record[k + 1, i, 0] = omega[0, i]
+                    record[k + 1, i, 1] = omega[1, i]
+                    record[k + 1, i, 2] = omega[2, i]
+
+
+@numba.njit(inline='always', **_JIT)
+def _attitude_error(q, r, i):
+    """
+    Return e = 2 sign(w) vec(r^-1 (x) q) of body i: the rotation from setpoint r to q.
+
+    vec is the vector part of the quaternion product, sign(w) of its scalar part
+    (+1 at 0), so e is the shorter rotation; |e| = 2 sin(angle / 2) <= 2, and e
+    is the rotation vector in rad to second order in the angle.
+    """
+    qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
+    rx, ry, rz, rw = -r[0, i], -r[1, i], -r[2, i], r[3, i]
+    ex = rw * qx + qw * rx + (ry * qz - rz * qy)
+    ey = rw * qy + qw * ry + (rz * qx - rx * qz)
+    ez = rw * qz + qw * rz + (rx * qy - ry * qx)
+    ew = rw * qw - (rx * qx + ry * qy + rz * qz)
+    sign = -2.0 if ew < 0.0 else 2.0
+    return sign * ex, sign * ey, sign * ez
+
+
+@numba.njit(inline='always', **_JIT)
+def _command(action, active, i, a):
+    """Return the action of vehicle i on axis a clipped to [-1, 1] (NaN stays), 0 if idle."""
+    if not active[i]:
+        return 0.0
+    u = action[i, a]
+    if u > 1.0:
+        return 1.0
+    if u < -1.0:
+        return -1.0
+    return u
+
+
+@numba.njit(**_JIT)
+def attitude_task_step(omega, orientation, setpoint, inertia, action, active, max_torque,
+                       limit, weights, penalty, h, max_steps, steps, torque, saved, obs,
+                       reward, terminated, truncated):
+    """
+    One step of the attitude-tracking task for N vehicles: torque, RK4, observation, reward.
+
+    omega (3, N) rad/s and orientation (4, N) [x, y, z, w] are advanced in place by
+    the RK4 of :func:`rk4_rows` (zero-order hold, rate clamp at limit (3,) rad/s)
+    with torque = clip(action, -1, 1) * max_torque (N m), action (N, 3), held
+    over the step; inertia (3, N) kg m^2; setpoint (4, N). Bodies whose
+    active[i] is False (NEXT_STEP auto-reset: their state was just reset) are not
+    advanced, get action 0, reward 0 and no termination. torque (3, N) and saved
+    (7, N) are scratch rows.
+
+    Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
+    :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
+    |omega|^2 + weights[2] |action|^2), and on termination penalty (per step)
+    times the steps left to max_steps more, so that ending early never pays;
+    terminated (N,): the state is not finite, or the rate clamp holds an axis
+    (|omega_k| >= limit_k: the vehicle left its rate envelope); steps (N,) counts
+    each vehicle's steps and truncated (N,) is steps >= max_steps.
+    """
+    n = omega.shape[1]
+    idle = 0
+    for k in range(n):
+        i = numba.uint64(k)
+        # The saturated command plus a zero disturbance, as Simulator.step forms it.
+        for a in range(3):
+            torque[a, i] = _clip(_command(action, active, i, a) * max_torque[a],
+                                 max_torque[a]) + 0.0
+        if not active[i]:
+            idle += 1
+    if idle:
+        for k in range(n):
+            i = numba.uint64(k)
+            if not active[i]:
+                for a in range(3):
+                    saved[a, i] = omega[a, i]
+                for a in range(4):
+                    saved[3 + a, i] = orientation[a, i]
+    _attitude_chunk(omega, orientation, inertia, torque, torque, torque, 0, n, h, limit[0],
+                    limit[1], limit[2])
+    if idle:
+        for k in range(n):
+            i = numba.uint64(k)
+            if not active[i]:
+                for a in range(3):
+                    omega[a, i] = saved[a, i]
+                for a in range(4):
+                    orientation[a, i] = saved[3 + a, i]
+    for k in range(n):
+        i = numba.uint64(k)
+        ex, ey, ez = _attitude_error(orientation, setpoint, i)
+        wx, wy, wz = omega[0, i], omega[1, i], omega[2, i]
+        ux, uy, uz = (_command(action, active, i, 0), _command(action, active, i, 1),
+                      _command(action, active, i, 2))
+        finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz)
+        if not finite:
+            # Nothing non-finite leaves: the observation of a diverged vehicle is zero.
+            ex, ey, ez, wx, wy, wz, ux, uy, uz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = wx, wy, wz
+        obs[i, 6], obs[i, 7], obs[i, 8] = ux, uy, uz
+        if not active[i]:
+            reward[i] = 0.0
+            terminated[i] = False
+            truncated[i] = steps[i] >= max_steps
+            continue
+        steps[i] += 1
+        out = not finite or (abs(wx) >= limit[0]) or (abs(wy) >= limit[1]) or (
+            abs(wz) >= limit[2])
+        cost = (weights[0] * (ex * ex + ey * ey + ez * ez)
+                + weights[1] * (wx * wx + wy * wy + wz * wz)
+                + weights[2] * (ux * ux + uy * uy + uz * uz))
+        reward[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
+        terminated[i] = out
+        truncated[i] = steps[i] >= max_steps
+
+
+@numba.njit(**_JIT)
+def attitude_task_observe(omega, orientation, setpoint, obs):
+    """Write the task's observation (N, 9) of vehicles at rest on their actions (reset)."""
+    for k in range(omega.shape[1]):
+        i = numba.uint64(k)
+        ex, ey, ez = _attitude_error(orientation, setpoint, i)
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = omega[0, i], omega[1, i], omega[2, i]
+        obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
+
+
+def _checked(name, array, rows, n, dtype=np.float64):
+    if not isinstance(array, np.ndarray) or array.dtype != dtype or array.ndim != 2:
+        raise ValueError(f'{name} must be a 2-D {np.dtype(dtype).name} numpy array')
+    if array.shape != (rows, n):
+        raise ValueError(f'{name} must have shape ({rows}, {n}), got {array.shape}')
+    if not array.flags.c_contiguous or not array.flags.writeable:
+        raise ValueError(f'{name} must be C-contiguous and writable')
+    return array
+
+
+def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=None,
+        torque_end=None, limit=None, record=None):
+    """
+    Check the rows and run :func:`rk4_rows`; the entry point for code holding its own rows.
+
+    The raw kernel reads and writes by index without bounds checks, so a
+    mis-shaped row would read or write outside its array; this wrapper refuses
+    anything but the layout of :func:`rk4_rows` with one ValueError line.
+    torque_mid and torque_end default to torque_start (a zero-order hold),
+    orientation to none, limit (3 values, rad/s) to no clamp, record to none.
+    Returns omega (advanced in place).
+    """
+    if not isinstance(omega, np.ndarray) or omega.ndim != 2:
+        raise ValueError('omega must be a 2-D float64 numpy array of shape (3, N)')
+    n = omega.shape[1]
+    _checked('omega', omega, 3, n)
+    _checked('inertia', inertia, 3, n)
+    _checked('torque_start', torque_start, 3, n)
+    mid = torque_start if torque_mid is None else _checked('torque_mid', torque_mid, 3, n)
+    end = torque_start if torque_end is None else _checked('torque_end', torque_end, 3, n)
+    q = _EMPTY_ORIENTATION
+    if orientation is not None:
+        q = _checked('orientation', orientation, 4, n)
+    bound = np.full(3, np.inf) if limit is None else np.array(limit, dtype=float)
+    if bound.shape != (3,):
+        raise ValueError(f'limit must be 3 values (rad/s), got shape {bound.shape}')
+    steps = int(steps)
+    if steps < 0:
+        raise ValueError(f'steps must be >= 0, got {steps}')
+    if record is None:
+        record = np.empty((0, n, 3))
+    elif (not isinstance(record, np.ndarray) or record.dtype != np.float64
+          or record.shape != (steps + 1, n, 3) or not record.flags.c_contiguous):
+        raise ValueError(f'record must be a C-contiguous float64 array of shape '
+                         f'({steps + 1}, {n}, 3)')
+    rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
+    return omega
+
+
+_EMPTY_ORIENTATION = np.empty((4, 0))
+
+
+def compile_all(task=True):
+    """
+    Compile, or load from the cache, every kernel signature the package uses; return seconds.
+
+    task=False leaves out the learning task's kernels (what a single-body user would load).
+    """
+    start = time.perf_counter()
+    omega = np.zeros((3, 1))
+    q = np.zeros((4, 1))
+    q[3] = 1.0
+    inertia = np.ones((3, 1))
+    rk4_rows(omega, q, inertia, omega, omega, omega, 0.01, 1, np.full(3, np.inf),
+             np.zeros((0, 1, 3)))
+    normalize_rows(q)
+    if task:
+        flags = np.ones(1, dtype=np.bool_)
+        obs = np.zeros((1, 9), dtype=np.float32)
+        attitude_task_step(omega, q, q.copy(), inertia, np.zeros((1, 3)), flags, np.ones(3),
+                           np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
+                           np.zeros(1, dtype=np.int64), np.zeros((3, 1)), np.zeros((7, 1)), obs,
+                           np.zeros(1), flags.copy(), flags.copy())
+        attitude_task_observe(omega, q, q.copy(), obs)
+    return time.perf_counter() - start
+
+
+def cache_dir():
+    """Return the directory holding this module's compiled kernels (numba's locator)."""
+    return rk4_rows._cache._cache_path
