@@ -117,10 +117,13 @@ class Simulator:
         self._tensor = tensor
         # None: the ideal plant, today's path. Otherwise the model of the inertia that the
         # fidelity steps take (the tensor's factor was made once, when p was validated).
-        self._principal = dynamics.PrincipalInertia.of(p.inertia)
+        principal = dynamics.PrincipalInertia.of(p.inertia)
+        # The ideal step's copy as a plain tuple: CPython unpacks an exact tuple about three
+        # times faster than a NamedTuple.
+        self._principal = tuple(principal)
         self._model = None
         if tensor is not None or p.actuator_time_constant > 0.0:
-            self._model = tensor if tensor is not None else self._principal
+            self._model = tensor if tensor is not None else principal
         # What every step reads of p, taken once per parameter set.
         self._step_ns = p.step_ns
         self._h = p.step_ns / 1e9
