@@ -37,6 +37,7 @@ import numpy as np
 __all__ = [
     'InertiaTensor',
     'PrincipalInertia',
+    'acceleration_and_energy',
     'angular_acceleration',
     'angular_acceleration_model',
     'angular_momentum',
@@ -431,6 +432,27 @@ def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturb
 def angular_acceleration_model(omega, model, torque):
     """Return d(omega)/dt in rad/s^2 for one body under the model's Euler equations."""
     return _model_rhs(model)(*omega, *torque, model)
+
+
+def acceleration_and_energy(omega, model, torque):
+    """
+    Return (d(omega)/dt in rad/s^2, kinetic energy in J) of one body about principal axes.
+
+    model is a :class:`PrincipalInertia` of J = (jx, jy, jz). Bit for bit
+    ``(angular_acceleration(omega, J, torque), kinetic_energy(omega, J))``: the
+    acceleration is :func:`_principal_rhs`'s (its coupling coefficients are the
+    subtraction :func:`_rhs` makes, taken once) and the energy is
+    :func:`kinetic_energy`'s sum, written out; the tests compare them. These are the
+    two outputs a simulator step takes at its new state, in one call, because on one
+    body the calls would cost more than the arithmetic. Plain floats, no numpy.
+    """
+    wx, wy, wz = omega
+    jx, jy, jz, cx, cy, cz = model
+    tx, ty, tz = torque
+    return (((tx + cx * wy * wz) / jx,
+             (ty + cy * wz * wx) / jy,
+             (tz + cz * wx * wy) / jz),
+            0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz))
 
 
 def angular_momentum_tensor(omega, tensor):
