@@ -6,7 +6,8 @@
   <description>
     Quadrotor attitude dynamics simulator: Euler's rotational equations integrated with
     classical RK4, as a ROS 2 node driven by torque commands, with the reference study's
-    convergence, stability, control-authority, sensitivity and disturbance studies.
+    convergence, stability, control-authority, sensitivity and disturbance studies, and a
+    reference attitude controller node (attitude P, rate PID) for closed-loop runs.
   </description>
   <maintainer email="maintainers@quad-attitude-sim.example.com">quad_attitude_sim maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -33,6 +34,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
+  <!-- The compiled batch kernel (core/kernels.py) and the Gymnasium environments (envs/);
+       the nodes import neither. -->
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-gymnasium-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

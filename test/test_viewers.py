@@ -53,6 +53,26 @@ def test_pose_is_the_imu_orientation_in_the_world_frame_at_every_step(rig):
     assert all(b - a == STEP_NS for a, b in zip(stamps, stamps[1:]))
 
 
+def test_pose_and_tf_are_lazy_outputs_filled_only_while_subscribed(rig):
+    r = rig(initial_angular_velocity=[1.0, -2.0, 0.5])
+    outputs = r.sim._outputs
+    lazy = ['pose'] + (['tf'] if HAVE_TF2_MSGS else [])
+    assert all(name in outputs for name in lazy)
+    steps = r.sim.simulator.step_count
+    assert spin_until(r.executor, lambda: r.sim.simulator.step_count >= steps + 20)
+    # The body turned, but nobody subscribed: the reusable messages were never filled.
+    assert tuple(r.sim.simulator.orientation) != (0.0, 0.0, 0.0, 1.0)
+    untouched = [outputs['pose'][1].pose.orientation] + (
+        [outputs['tf'][1].transforms[0].transform.rotation] if HAVE_TF2_MSGS else [])
+    assert all((q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0) for q in untouched)
+    assert not set(lazy) & set(outputs.published())
+    poses = subscribe(r, PoseStamped, 'pose')
+    assert spin_until(r.executor, lambda: len(poses) >= 3)
+    assert 'pose' in outputs.published()
+    q = poses[-1].pose.orientation
+    assert (q.x, q.y, q.z, q.w) != (0.0, 0.0, 0.0, 1.0)
+
+
 def test_world_frame_id_changes_at_runtime_and_never_equals_frame_id(rig):
     r = rig()
     poses = subscribe(r, PoseStamped, 'pose')

@@ -12,37 +12,53 @@ Every function takes either one body or a batch of N bodies:
   single step costs a few microseconds rather than numpy's per-call overhead
   on 3-vectors.
 * a batch: numpy arrays of shape (N, 3) (any of omega, inertia and torque may be
-  (3,) and is broadcast); results are arrays of shape (N, 3).
+  (3,) and is broadcast; quaternions (N, 4) or (4,)); results are arrays of
+  shape (N, 3) (and (N, 4)).
 
-Both paths run the very same component-wise arithmetic (the private functions
-below take one value per axis, each a float or an array of N values), so a
-batch gives bit for bit the numbers of N single-body runs. The batch loop of
-:func:`simulate` runs that arithmetic in place on preallocated buffers: the
-same operations in the same order, so the same bits, without a temporary
-array per operation.
+The non-ideal plant (a full inertia tensor, a first-order actuator lag) has
+single-body functions only for now (:func:`rk4_step_model`, :func:`rk4_step_lagged` and
+their helpers), on plain floats, written so that a compiled kernel can repeat
+their arithmetic exactly; their docstrings give the order of every operation.
+
+Every batch RK4 step (:func:`simulate` on N bodies, :func:`rk4_step`,
+:func:`rk4_step_timed` and :func:`rk4_step_attitude` on arrays) runs in the one
+compiled kernel, :func:`.kernels.rk4_rows`: the component-wise arithmetic of the
+single-body path, the same IEEE operations in the same order, so a batch gives
+bit for bit the numbers of N single-body runs (tests compare the paths). The
+kernel is imported on the first batch call, so importing this module, and
+stepping one body, never loads numba.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 __all__ = [
+    'InertiaTensor',
+    'PrincipalInertia',
+    'acceleration_and_energy',
     'angular_acceleration',
+    'angular_acceleration_model',
     'angular_momentum',
+    'angular_momentum_tensor',
     'clamp',
     'is_finite',
     'kinetic_energy',
+    'kinetic_energy_tensor',
     'normalize_quaternion',
     'rk4_step',
     'rk4_step_attitude',
+    'rk4_step_lagged',
+    'rk4_step_model',
     'rk4_step_timed',
     'simulate',
 ]
 
 
-# Bodies per vectorised chunk in a batch run. Measured on the development machine (1 MB
-# of L2 per core): 16384 beat 8192 and 4096 and matched 32768; the chunk's 14 buffer rows
-# (1.8 MB) still come from cache, and numpy's cost per call is spread over more bodies.
+# Bodies per chunk of the compiled batch kernel (kernels.CHUNK is this value; it lives
+# here so that the tests can name it without importing numba): a multi-step run takes
+# every step of one chunk before the next, so the chunk's rows stay in the L2 cache.
 _CHUNK = 16384
 
 _ndarray = np.ndarray
@@ -135,12 +151,328 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     orientation is [x, y, z, w], the body frame's rotation relative to the world
     frame; it follows q' = 0.5 q (x) (0, omega) in the same RK4 step as omega and
     is renormalised after it. Returns (omega, orientation); omega is exactly
-    what :func:`rk4_step` gives. One body.
+    what :func:`rk4_step` gives. A batch ((N, 3) omega, (N, 4) orientation)
+    runs in the compiled kernel and returns arrays.
     """
+    if (isinstance(omega, _ndarray) or isinstance(orientation, _ndarray)) and _is_batch(
+            omega, orientation, inertia, torque):
+        return _batch_step(omega, inertia, torque, torque, torque, h, orientation)
     wx, wy, wz = omega
     jx, jy, jz = inertia
     new_omega, q = _rk4(wx, wy, wz, jx, jy, jz, torque, torque, torque, h, orientation)
     return new_omega, normalize_quaternion(q)
+
+
+# Plant fidelity: full inertia tensor and actuator lag (one body, plain floats) ------------
+#
+# These functions are the single-body arithmetic of the non-ideal plant. Like _rk4 they
+# work on plain floats, component by component, with no numpy call in the per-step path,
+# so that a compiled kernel can repeat them bit for bit: every docstring states the
+# operations and their order. Python evaluates ``a + b * c + d * e`` as
+# ``(a + (b * c)) + (d * e)``, left to right, and never fuses a multiply and an add.
+# With zero products of inertia and no lag the simulator does not come here at all: it
+# keeps the ideal plant's own path (_rk4 through rk4_step_attitude), and its bits.
+
+
+class PrincipalInertia(NamedTuple):
+    """
+    Principal moments (kg m^2) and the coupling coefficients of Euler's equations.
+
+    cx = jy - jz, cy = jz - jx, cz = jx - jy, taken once (as _rk4 takes them). Build it
+    with :meth:`of`.
+    """
+
+    jx: float
+    jy: float
+    jz: float
+    cx: float
+    cy: float
+    cz: float
+
+    @classmethod
+    def of(cls, inertia):
+        """Return the model of principal moments [J_x, J_y, J_z] in kg m^2."""
+        jx, jy, jz = (float(v) for v in inertia)
+        return cls(jx, jy, jz, jy - jz, jz - jx, jx - jy)
+
+
+class InertiaTensor(NamedTuple):
+    """
+    A symmetric inertia tensor J (kg m^2) and its LDL^T factorisation, made once.
+
+    jxx, jyy, jzz are the diagonal (the ``inertia`` parameter), jxy, jxz, jyz the
+    off-diagonal elements (``inertia_products``): the tensor's own entries, so
+    J = [[jxx, jxy, jxz], [jxy, jyy, jyz], [jxz, jyz, jzz]] (not the product
+    integrals of x y dm, which enter the tensor with a minus sign). J = L D L^T
+    with L unit lower triangular (below the diagonal lyx, lzx, lzy) and
+    D = diag(dx, dy, dz). :meth:`of` computes, in this order::
+
+        dx  = jxx
+        lyx = jxy / dx
+        lzx = jxz / dx
+        dy  = jyy - lyx * jxy
+        ezy = jyz - lzx * jxy
+        lzy = ezy / dy
+        dz  = (jzz - lzx * jxz) - lzy * ezy
+
+    J is positive definite exactly when dx, dy and dz are > 0 (Sylvester); :meth:`of`
+    raises ValueError otherwise. Every step then solves against this factor
+    (:func:`_tensor_rhs`); J is never inverted.
+    """
+
+    jxx: float
+    jyy: float
+    jzz: float
+    jxy: float
+    jxz: float
+    jyz: float
+    dx: float
+    dy: float
+    dz: float
+    lyx: float
+    lzx: float
+    lzy: float
+
+    @classmethod
+    def of(cls, inertia, products):
+        """Factorise J from its diagonal [J_xx, J_yy, J_zz] and [J_xy, J_xz, J_yz] (kg m^2)."""
+        jxx, jyy, jzz = (float(v) for v in inertia)
+        jxy, jxz, jyz = (float(v) for v in products)
+        dx = jxx
+        if not dx > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_x = {dx!r}')
+        lyx = jxy / dx
+        lzx = jxz / dx
+        dy = jyy - lyx * jxy
+        if not dy > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_y = {dy!r}')
+        ezy = jyz - lzx * jxy
+        lzy = ezy / dy
+        dz = jzz - lzx * jxz - lzy * ezy
+        if not dz > 0.0:
+            raise ValueError(f'inertia tensor not positive definite: pivot d_z = {dz!r}')
+        return cls(jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy)
+
+    def matrix(self):
+        """Return J as 3 rows of 3 floats, kg m^2."""
+        return ((self.jxx, self.jxy, self.jxz),
+                (self.jxy, self.jyy, self.jyz),
+                (self.jxz, self.jyz, self.jzz))
+
+
+def _principal_rhs(wx, wy, wz, tx, ty, tz, model):
+    """
+    Euler's equations about principal axes: the arithmetic of _rk4's stages.
+
+    a_x = (t_x + cx * w_y * w_z) / j_x, and cyclically; (t + (c * w) * w) / j.
+    """
+    jx, jy, jz, cx, cy, cz = model
+    return ((tx + cx * wy * wz) / jx,
+            (ty + cy * wz * wx) / jy,
+            (tz + cz * wx * wy) / jz)
+
+
+def _tensor_rhs(wx, wy, wz, tx, ty, tz, model):
+    """
+    Euler's equations in general form, J omega' = tau - omega x (J omega), one solve.
+
+    model is an :class:`InertiaTensor`. In this order::
+
+        hx = (jxx * wx + jxy * wy) + jxz * wz          # h = J omega, row by row
+        hy = (jxy * wx + jyy * wy) + jyz * wz
+        hz = (jxz * wx + jyz * wy) + jzz * wz
+        rx = tx - (wy * hz - wz * hy)                  # r = tau - omega x h
+        ry = ty - (wz * hx - wx * hz)
+        rz = tz - (wx * hy - wy * hx)
+        ry = ry - lyx * rx                             # L y = r (y_x = r_x)
+        rz = (rz - lzx * rx) - lzy * ry
+        az = rz / dz                                   # D z = y, then L^T a = z
+        ay = ry / dy - lzy * az
+        ax = (rx / dx - lyx * ay) - lzx * az
+
+    and (ax, ay, az) is returned, in rad/s^2.
+    """
+    jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy = model
+    hx = jxx * wx + jxy * wy + jxz * wz
+    hy = jxy * wx + jyy * wy + jyz * wz
+    hz = jxz * wx + jyz * wy + jzz * wz
+    rx = tx - (wy * hz - wz * hy)
+    ry = ty - (wz * hx - wx * hz)
+    rz = tz - (wx * hy - wy * hx)
+    ry = ry - lyx * rx
+    rz = rz - lzx * rx - lzy * ry
+    az = rz / dz
+    ay = ry / dy - lzy * az
+    ax = rx / dx - lyx * ay - lzx * az
+    return ax, ay, az
+
+
+def _model_rhs(model):
+    return _tensor_rhs if isinstance(model, InertiaTensor) else _principal_rhs
+
+
+def _quaternion_rk4(q, w1, w2, w3, w4, h):
+    """
+    Advance q = [x, y, z, w] by one RK4 step from omega's four stage values.
+
+    The quaternion part of _rk4, the same operations in the same order: b_i =
+    _quaternion_rate at (q + c_i b_{i-1}, w_i) with c = h/2, h/2, h, then
+    q + (h / 6) (b1 + 2 b2 + 2 b3 + b4), summed left to right. Not normalised.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    qx, qy, qz, qw = q
+    b1 = _quaternion_rate(qx, qy, qz, qw, *w1)
+    b2 = _quaternion_rate(qx + half * b1[0], qy + half * b1[1], qz + half * b1[2],
+                          qw + half * b1[3], *w2)
+    b3 = _quaternion_rate(qx + half * b2[0], qy + half * b2[1], qz + half * b2[2],
+                          qw + half * b2[3], *w3)
+    b4 = _quaternion_rate(qx + h * b3[0], qy + h * b3[1], qz + h * b3[2],
+                          qw + h * b3[3], *w4)
+    return (qx + sixth * (b1[0] + 2.0 * b2[0] + 2.0 * b3[0] + b4[0]),
+            qy + sixth * (b1[1] + 2.0 * b2[1] + 2.0 * b3[1] + b4[1]),
+            qz + sixth * (b1[2] + 2.0 * b2[2] + 2.0 * b3[2] + b4[2]),
+            qw + sixth * (b1[3] + 2.0 * b2[3] + 2.0 * b3[3] + b4[3]))
+
+
+def rk4_step_model(omega, orientation, model, torque, h):
+    """
+    Advance omega (rad/s) and the attitude by one zero-order-hold RK4 step of h s.
+
+    model: an :class:`InertiaTensor` (the full-inertia plant) or a
+    :class:`PrincipalInertia`; torque in N m, held over the step. The stages are
+    those of _rk4 with the model's right-hand side (:func:`_tensor_rhs` or
+    :func:`_principal_rhs`)::
+
+        a1 = f(w);  w2 = w + (h/2) a1;  a2 = f(w2);  w3 = w + (h/2) a2;  a3 = f(w3)
+        w4 = w + h a3;  a4 = f(w4);  w' = w + (h/6) (((a1 + 2 a2) + 2 a3) + a4)
+
+    with h/2 = 0.5 * h and h/6 = h / 6.0 computed once, 2 a as 2.0 * a, and the
+    quaternion advanced from the same stage values by :func:`_quaternion_rk4`,
+    then renormalised. Returns (omega, orientation). With a PrincipalInertia
+    the result is bit for bit :func:`rk4_step_attitude`'s.
+    """
+    rhs = _model_rhs(model)
+    wx, wy, wz = omega
+    tx, ty, tz = torque
+    half = 0.5 * h
+    a1x, a1y, a1z = rhs(wx, wy, wz, tx, ty, tz, model)
+    w2 = (wx + half * a1x, wy + half * a1y, wz + half * a1z)
+    a2x, a2y, a2z = rhs(*w2, tx, ty, tz, model)
+    w3 = (wx + half * a2x, wy + half * a2y, wz + half * a2z)
+    a3x, a3y, a3z = rhs(*w3, tx, ty, tz, model)
+    w4 = (wx + h * a3x, wy + h * a3y, wz + h * a3z)
+    a4x, a4y, a4z = rhs(*w4, tx, ty, tz, model)
+    sixth = h / 6.0
+    new_omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+                 wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+                 wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    q = _quaternion_rk4(orientation, omega, w2, w3, w4, h)
+    return new_omega, normalize_quaternion(q)
+
+
+def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturbance,
+                    time_constant, h):
+    """
+    Advance omega, the attitude and the lagged actuator torque by one RK4 step of h s.
+
+    The extended state is (omega, tau_a): omega' = f(omega, tau_a + tau_d) by the
+    model's Euler equations (:func:`_tensor_rhs` or :func:`_principal_rhs`) and
+    tau_a' = (tau_sat - tau_a) / T, with command = tau_sat (N m, already saturated)
+    and disturbance = tau_d (N m, not lagged) held over the step, T =
+    time_constant > 0 in s. One RK4 step of the whole state, so it stays fourth
+    order. Per axis, in this order (u = tau_a, s = tau_sat, d = tau_d)::
+
+        g1 = (s - u) / T;              a1 = f(w, u + d)
+        u2 = u + (h/2) g1;             w2 = w + (h/2) a1
+        g2 = (s - u2) / T;             a2 = f(w2, u2 + d)
+        u3 = u + (h/2) g2;             w3 = w + (h/2) a2
+        g3 = (s - u3) / T;             a3 = f(w3, u3 + d)
+        u4 = u + h g3;                 w4 = w + h a3
+        g4 = (s - u4) / T;             a4 = f(w4, u4 + d)
+        w' = w + (h/6) (((a1 + 2 a2) + 2 a3) + a4)
+        u' = u + (h/6) (((g1 + 2 g2) + 2 g3) + g4)
+
+    (a division by T, never a multiplication by 1/T; h/2 = 0.5 * h and h/6 =
+    h / 6.0 once; 2 x as 2.0 * x.) The quaternion follows from w, w2, w3, w4 by
+    :func:`_quaternion_rk4` and is renormalised. Returns (omega, orientation,
+    actuator_torque).
+    """
+    rhs = _model_rhs(model)
+    wx, wy, wz = omega
+    ux, uy, uz = actuator_torque
+    sx, sy, sz = command
+    dx, dy, dz = disturbance
+    T = time_constant
+    half = 0.5 * h
+    g1x, g1y, g1z = (sx - ux) / T, (sy - uy) / T, (sz - uz) / T
+    a1x, a1y, a1z = rhs(wx, wy, wz, ux + dx, uy + dy, uz + dz, model)
+    u2x, u2y, u2z = ux + half * g1x, uy + half * g1y, uz + half * g1z
+    w2 = (wx + half * a1x, wy + half * a1y, wz + half * a1z)
+    g2x, g2y, g2z = (sx - u2x) / T, (sy - u2y) / T, (sz - u2z) / T
+    a2x, a2y, a2z = rhs(*w2, u2x + dx, u2y + dy, u2z + dz, model)
+    u3x, u3y, u3z = ux + half * g2x, uy + half * g2y, uz + half * g2z
+    w3 = (wx + half * a2x, wy + half * a2y, wz + half * a2z)
+    g3x, g3y, g3z = (sx - u3x) / T, (sy - u3y) / T, (sz - u3z) / T
+    a3x, a3y, a3z = rhs(*w3, u3x + dx, u3y + dy, u3z + dz, model)
+    u4x, u4y, u4z = ux + h * g3x, uy + h * g3y, uz + h * g3z
+    w4 = (wx + h * a3x, wy + h * a3y, wz + h * a3z)
+    g4x, g4y, g4z = (sx - u4x) / T, (sy - u4y) / T, (sz - u4z) / T
+    a4x, a4y, a4z = rhs(*w4, u4x + dx, u4y + dy, u4z + dz, model)
+    sixth = h / 6.0
+    new_omega = (wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+                 wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+                 wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z))
+    new_torque = (ux + sixth * (g1x + 2.0 * g2x + 2.0 * g3x + g4x),
+                  uy + sixth * (g1y + 2.0 * g2y + 2.0 * g3y + g4y),
+                  uz + sixth * (g1z + 2.0 * g2z + 2.0 * g3z + g4z))
+    q = _quaternion_rk4(orientation, omega, w2, w3, w4, h)
+    return new_omega, normalize_quaternion(q), new_torque
+
+
+def angular_acceleration_model(omega, model, torque):
+    """Return d(omega)/dt in rad/s^2 for one body under the model's Euler equations."""
+    return _model_rhs(model)(*omega, *torque, model)
+
+
+def acceleration_and_energy(omega, model, torque):
+    """
+    Return (d(omega)/dt in rad/s^2, kinetic energy in J) of one body about principal axes.
+
+    model is a :class:`PrincipalInertia` of J = (jx, jy, jz). Bit for bit
+    ``(angular_acceleration(omega, J, torque), kinetic_energy(omega, J))``: the
+    acceleration is :func:`_principal_rhs`'s (its coupling coefficients are the
+    subtraction :func:`_rhs` makes, taken once) and the energy is
+    :func:`kinetic_energy`'s sum, written out; the tests compare them. These are the
+    two outputs a simulator step takes at its new state, in one call, because on one
+    body the calls would cost more than the arithmetic. Plain floats, no numpy.
+    """
+    wx, wy, wz = omega
+    jx, jy, jz, cx, cy, cz = model
+    tx, ty, tz = torque
+    return (((tx + cx * wy * wz) / jx,
+             (ty + cy * wz * wx) / jy,
+             (tz + cz * wx * wy) / jz),
+            0.5 * (jx * wx * wx + jy * wy * wy + jz * wz * wz))
+
+
+def angular_momentum_tensor(omega, tensor):
+    """
+    Return the body-frame angular momentum J omega in N m s for a full tensor.
+
+    tensor: an :class:`InertiaTensor`; the rows as in :func:`_tensor_rhs`.
+    """
+    wx, wy, wz = omega
+    t = tensor
+    return (t.jxx * wx + t.jxy * wy + t.jxz * wz,
+            t.jxy * wx + t.jyy * wy + t.jyz * wz,
+            t.jxz * wx + t.jyz * wy + t.jzz * wz)
+
+
+def kinetic_energy_tensor(omega, tensor):
+    """Return the kinetic energy 0.5 omega . (J omega) in J for a full tensor."""
+    wx, wy, wz = omega
+    hx, hy, hz = angular_momentum_tensor(omega, tensor)
+    return 0.5 * (wx * hx + wy * hy + wz * hz)
 
 
 def _is_batch(*values):
@@ -148,6 +480,59 @@ def _is_batch(*values):
         if isinstance(v, _ndarray) and v.ndim > 1:
             return True
     return False
+
+
+def _kernels():
+    # Imported on first use: loading numba costs about half a second, which nothing
+    # that steps one body (the node above all) should pay.
+    from . import kernels
+    return kernels
+
+
+_NO_ORIENTATION = np.empty((4, 0))
+
+
+def _rows(value, shape):
+    """Return value broadcast to shape (M, k) as C-contiguous (k, M) rows, a new array."""
+    # Always a writable copy: never the caller's array, and one array type for the kernel.
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), shape).T, order='C')
+
+
+def _batch_step(omega, inertia, start, mid, end, h, orientation=None):
+    """One RK4 step of a batch in the kernel; torques (N m) at t, t + h/2, t + h."""
+    held = mid is start and end is start
+    values = [np.asarray(v, dtype=float)
+              for v in ((omega, inertia, start) if held else (omega, inertia, start, mid, end))]
+    for v in values:
+        if v.shape[-1:] != (3,):
+            raise ValueError(f'expected 3 components on the last axis, got shape {v.shape}')
+    lead = np.broadcast_shapes(*(v.shape[:-1] for v in values))
+    q = None
+    if orientation is not None:
+        q = np.asarray(orientation, dtype=float)
+        if q.shape[-1:] != (4,):
+            raise ValueError(f'expected 4 quaternion components, got shape {q.shape}')
+        lead = np.broadcast_shapes(lead, q.shape[:-1])
+    n = math.prod(lead)
+
+    def rows(value, k):
+        return _rows(np.broadcast_to(value, lead + (k,)).reshape(n, k), (n, k))
+
+    w, j, t1, *rest = (rows(v, 3) for v in values)
+    t2, t4 = rest if rest else (t1, t1)
+    rows_q = _NO_ORIENTATION if q is None else rows(q, 4)
+    _kernels().rk4_rows(w, rows_q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n))
+    new_omega = np.ascontiguousarray(w.T).reshape(lead + (3,))
+    if q is None:
+        return new_omega
+    return new_omega, np.ascontiguousarray(rows_q.T).reshape(lead + (4,))
+
+
+_NO_LIMIT = np.full(3, np.inf)
+
+
+def _no_record(n):
+    return np.empty((0, n, 3))
 
 
 def _columns(value):
@@ -180,8 +565,7 @@ def rk4_step(omega, inertia, torque, h):
     """
     if (isinstance(omega, _ndarray) or isinstance(inertia, _ndarray)
             or isinstance(torque, _ndarray)) and _is_batch(omega, inertia, torque):
-        tau = _columns(torque)
-        return _stack(_rk4(*_columns(omega), *_columns(inertia), tau, tau, tau, h))
+        return _batch_step(omega, inertia, torque, torque, torque, h)
     # The omega part of _rk4 once more, for one torque and without the call: the hot path
     # of a single-body loop. Same operations in the same order; the tests compare the two.
     wx, wy, wz = omega
@@ -219,8 +603,7 @@ def rk4_step_timed(omega, inertia, torque_of_t, t, h):
     """
     start, mid, end = torque_of_t(t), torque_of_t(t + 0.5 * h), torque_of_t(t + h)
     if _is_batch(omega, inertia, start, mid, end):
-        return _stack(_rk4(*_columns(omega), *_columns(inertia),
-                           _columns(start), _columns(mid), _columns(end), h))
+        return _batch_step(omega, inertia, start, mid, end, h)
     return _rk4(*omega, *inertia, tuple(start), tuple(mid), tuple(end), h)
 
 
@@ -289,10 +672,9 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     record=False only the final state is kept: t is the final time and omega
     has shape (3,) or (N, 3).
 
-    A batch runs on contiguous per-axis arrays, converted once, in chunks of
-    bodies small enough for the cache, with buffers allocated once, so a sweep
-    costs a few dozen numpy calls per time step and chunk rather than a Python
-    loop over bodies or a fresh temporary per operation.
+    A batch runs in the compiled kernel (:mod:`.kernels`) on per-axis rows,
+    converted once: a zero-order hold is one call for all steps, a callable
+    torque one call per step.
     """
     omega0 = np.asarray(omega0, dtype=float)
     inertia = np.asarray(inertia, dtype=float)
@@ -340,100 +722,37 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
 
 def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape):
     """
-    Run :func:`simulate` for N bodies: the arithmetic of :func:`_rk4`, in place.
+    Run :func:`simulate` for N bodies in the compiled kernel.
 
-    Every quantity is held as a (3, N) array, one contiguous row per axis, or a
-    (3, 1) column when all bodies share it. Each stage is then a handful of
-    numpy calls writing into buffers allocated once, instead of dozens of calls
-    that allocate a temporary each; per element the operations, their order
-    and their operand order are exactly those of :func:`_rk4`, so the bits are
-    those of N single-body runs. omega and the stage state are kept in 5 rows,
-    x y z x y, so the cyclic products (omega_y omega_z, omega_z omega_x,
-    omega_x omega_y) are one call on two shifted views. Bodies go in chunks of
-    _CHUNK, so the buffers stay in cache; every view is made once.
+    The state is held as (3, N) rows for the kernel. A zero-order hold is one
+    kernel call for all steps (chunk by chunk, so the rows stay in cache); a
+    callable torque is evaluated here at the stage times of every step, as the
+    single-body loop does, and each step is one kernel call.
     """
+    kernels = _kernels()
     n = shape[0]
-
-    def rows(value):
-        # (3, n) rows, or (3, 1) when shared; always a copy, never the caller's array.
-        array = np.asarray(value, dtype=float)
-        if array.ndim == 1:
-            return array.reshape(3, 1).copy()
-        return np.array(np.broadcast_to(array, shape).T, order='C')
-
-    timed = callable(torque)
-    omega = np.empty((5, n))
-    omega[0:3] = np.broadcast_to(omega0, shape).T
-    omega[3:5] = omega[0:2]
-    j = rows(inertia)
-    # Taken once: the same subtraction _rk4 makes at every stage.
-    c = np.stack([j[1] - j[2], j[2] - j[0], j[0] - j[1]])
-    bound = None if limit is None else np.array(limit).reshape(3, 1)
-
-    m = max(1, min(n, _CHUNK))
-    stage = np.empty((5, m))
-    product, rate, total = np.empty((3, m)), np.empty((3, m)), np.empty((3, m))
-
-    def part(array, s):
-        return array if array.shape[1] == 1 else array[:, s]
-
-    chunks = []
-    for first in range(0, n, m):
-        s = slice(first, first + m)
-        size = min(m, n - first)
-        chunks.append((s, omega[:, s], part(j, s), part(c, s), stage[:, :size],
-                       product[:, :size], rate[:, :size], total[:, :size]))
-    held = None if timed else rows(torque)
-    held = [(part(held, s),) * 3 for s, *_ in chunks] if held is not None else None
-
-    mul, add, div, copy = np.multiply, np.add, np.divide, np.copyto
-    half, sixth = 0.5 * h, h / 6.0
+    omega = _rows(omega0, shape)
+    j = _rows(inertia, shape)
+    bound = _NO_LIMIT if limit is None else np.array(limit, dtype=float)
+    h = float(h)
     out = np.empty((steps + 1,) + shape) if record else None
     if record:
-        out[0] = omega[0:3].T
-    for k in range(steps):
-        if timed:
+        out[0] = omega.T
+    if not callable(torque):
+        tau = _rows(torque, shape)
+        kernels.rk4_rows(omega, _NO_ORIENTATION, j, tau, tau, tau, h, steps, bound,
+                         out if record else _no_record(n))
+    else:
+        nothing = _no_record(n)
+        for k in range(steps):
             t = t0 + k * h
-            start, mid, end = rows(torque(t)), rows(torque(t + 0.5 * h)), rows(torque(t + h))
-            torques = [(part(start, s), part(mid, s), part(end, s)) for s, *_ in chunks]
-        else:
-            torques = held
-        for (_, w, js, cs, e, p, r, acc), (t1, t2, t4) in zip(chunks, torques):
-            w0, w1, w2 = w[0:3], w[1:4], w[2:5]
-            e0, e1, e2 = e[0:3], e[1:4], e[2:5]
-            # k1 at omega, into acc: (tau + c * omega_next * omega_after) / J.
-            mul(cs, w1, out=p)
-            mul(p, w2, out=p)
-            add(t1, p, out=acc)
-            div(acc, js, out=acc)
-            # k2 at omega + h/2 k1, k3 at omega + h/2 k2, k4 at omega + h k3, each into r
-            # and summed into acc as k1 + 2 k2 + 2 k3 + k4, left to right.
-            previous = acc
-            for coefficient, stage_torque, doubled in ((half, t2, True), (half, t2, True),
-                                                       (h, t4, False)):
-                mul(coefficient, previous, out=p)
-                add(w0, p, out=e0)
-                copy(e[3:5], e[0:2])
-                mul(cs, e1, out=p)
-                mul(p, e2, out=p)
-                add(stage_torque, p, out=r)
-                div(r, js, out=r)
-                if doubled:
-                    mul(2.0, r, out=p)
-                    add(acc, p, out=acc)
-                else:
-                    add(acc, r, out=acc)
-                previous = r
-            # omega + h/6 (k1 + 2 k2 + 2 k3 + k4), then the clamp.
-            mul(sixth, acc, out=acc)
-            add(w0, acc, out=w0)
-            if bound is not None:
-                np.clip(w0, -bound, bound, out=w0)
-            copy(w[3:5], w[0:2])
-        if record:
-            out[k + 1] = omega[0:3].T
+            kernels.rk4_rows(omega, _NO_ORIENTATION, j, _rows(torque(t), shape),
+                             _rows(torque(t + 0.5 * h), shape), _rows(torque(t + h), shape),
+                             h, 1, bound, nothing)
+            if record:
+                out[k + 1] = omega.T
     if not record:
-        return t0 + steps * h, np.ascontiguousarray(omega[0:3].T)
+        return t0 + steps * h, np.ascontiguousarray(omega.T)
     return t0 + h * np.arange(steps + 1), out
 
 

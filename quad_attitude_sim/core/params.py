@@ -2,15 +2,22 @@
 The simulator's parameters: names, defaults, units and rules, in one place.
 
 The node declares its ROS parameters from ``PARAMETERS``; the node, the study
-tool and the scenario node validate through :func:`validate`. Nothing here
-imports rclpy.
+tool and the scenario node validate through :func:`validate`. The attitude
+controller's parameters (``CONTROLLER_PARAMETERS``, :class:`ControllerParams`,
+:func:`validate_controller`) live here too and go through the same checkers,
+so a rule shared by both (inertia, max_torque, frame_id) has one wording.
+Nothing here imports rclpy.
 """
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 import math
-from numbers import Real
+from numbers import Integral, Real
 
-__all__ = ['PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams', 'validate']
+from . import dynamics
+
+__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
+           'ParameterSpec', 'SimParams', 'validate', 'validate_controller']
 
 # Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
 # rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
@@ -87,6 +94,13 @@ PARAMETERS = (
         'published. Read-only.',
         read_only=True),
     ParameterSpec(
+        'lockstep_handshake', False,
+        'With lockstep: publish the state that awaits a command (at start once imu has a '
+        'matched subscriber, after ~/reset, on resume) and step only on a torque_cmd whose '
+        "stamp is that state's stamp, as a controller answering imu sends it; any other "
+        'torque_cmd is ignored and counted as stale. Every step is published. Read-only.',
+        read_only=True),
+    ParameterSpec(
         'publish_decimation', 1,
         'Publish every n-th step (n >= 1); the simulation still steps every step_size.',
         bounds=(1, 1_000_000)),
@@ -104,6 +118,33 @@ PARAMETERS = (
         'least 1/tf_rate s of simulated time passed since the last one; 0.0 = no /tf. Finite '
         'and >= 0 (Hz).',
         bounds=(0.0, 1.0e6)),
+    # Plant and sensor fidelity: each is off at its default, which keeps the ideal plant.
+    ParameterSpec(
+        'inertia_products', [0.0, 0.0, 0.0],
+        'Off-diagonal elements [J_xy, J_xz, J_yz] of the body-frame inertia tensor in kg m^2 '
+        '(the diagonal is inertia). Each finite; the tensor must be positive definite and its '
+        'principal moments must satisfy the triangle inequality. [0, 0, 0]: principal axes.'),
+    ParameterSpec(
+        'actuator_time_constant', 0.0,
+        'Time constant T in s of the first-order lag of the applied control torque, '
+        "tau_a' = (tau_sat - tau_a) / T; the disturbance is not lagged. 0.0: the saturated "
+        'command acts at once. Finite, and 0.0 or >= step_size / 2.'),
+    ParameterSpec(
+        'gyro_noise_density', 0.0,
+        'White noise density N of the gyro on imu.angular_velocity in rad/s/sqrt(Hz): '
+        'standard deviation N / sqrt(dt) per sample, dt the publish period. Finite and >= 0.'),
+    ParameterSpec(
+        'gyro_bias_random_walk', 0.0,
+        'Gyro bias random walk B in rad/s^2/sqrt(Hz) (rad/s/sqrt(s)): the bias moves by '
+        'B sqrt(dt) times a standard normal per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'gyro_bias', [0.0, 0.0, 0.0],
+        'Gyro bias in rad/s at start and after reset, added to imu.angular_velocity. '
+        'Each finite.'),
+    ParameterSpec(
+        'noise_seed', 0,
+        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
+        'an integer >= 0.'),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -151,15 +192,54 @@ class SimParams:
     real_time_factor: float
     publish_clock: bool
     lockstep: bool
+    lockstep_handshake: bool
     publish_decimation: int
     frame_id: str
     world_frame_id: str
     tf_rate: float
+    inertia_products: tuple
+    actuator_time_constant: float
+    gyro_noise_density: float
+    gyro_bias_random_walk: float
+    gyro_bias: tuple
+    noise_seed: int
 
     @property
     def step_ns(self):
         """Return the step in integer nanoseconds, the unit of simulated time."""
         return round(self.step_size * 1e9)
+
+    @cached_property
+    def inertia_model(self):
+        """
+        Return the plant's inertia: None for principal axes (the ideal plant's own path).
+
+        With a non-zero product of inertia it is the factorised
+        :class:`~.dynamics.InertiaTensor`, made once per parameter set.
+        """
+        if not any(self.inertia_products):
+            return None
+        return dynamics.InertiaTensor.of(self.inertia, self.inertia_products)
+
+    def models(self):
+        """Return which fidelity models are on, by name, as short texts with units."""
+        products = self.inertia_products
+        lag = self.actuator_time_constant
+        return {
+            'inertia': (f'full tensor, products {list(products)} kg m^2' if any(products)
+                        else 'principal axes'),
+            'actuator lag': f'T = {lag:g} s' if lag > 0.0 else 'off',
+            'gyro noise': (f'N = {self.gyro_noise_density:g} rad/s/sqrt(Hz), '
+                           f'B = {self.gyro_bias_random_walk:g} rad/s^2/sqrt(Hz), '
+                           f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
+                           if self.gyro_active else 'off'),
+        }
+
+    @property
+    def gyro_active(self):
+        """Return True when imu.angular_velocity differs from the truth (noise or bias)."""
+        return (self.gyro_noise_density > 0.0 or self.gyro_bias_random_walk > 0.0
+                or any(self.gyro_bias))
 
     def as_dict(self):
         """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
@@ -193,7 +273,11 @@ def _check_step_size(value):
 
 
 def _check_orientation(value):
-    name = 'initial_orientation'
+    return _quaternion('initial_orientation', value)
+
+
+def _quaternion(name, value):
+    """Return value as a tuple of 4 floats [x, y, z, w], finite and not all zero."""
     sequence = hasattr(value, '__len__') and not isinstance(value, (str, bytes))
     if not sequence or len(value) != 4 or not all(_is_number(v) for v in value):
         raise ParameterError(name, list(value) if sequence else value,
@@ -224,6 +308,17 @@ def _check_frame_id(value, name='frame_id'):
     return value
 
 
+def _check_seed(value):
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+        raise ParameterError('noise_seed', value, 'must be an integer >= 0')
+    return int(value)
+
+
+def _non_negative(name, unit):
+    return lambda v: _scalar(name, v, 'finite and >= 0',
+                             lambda x: math.isfinite(x) and x >= 0, unit)
+
+
 _CHECKS = {
     'inertia': _check_inertia,
     'max_torque': lambda v: _vector3(
@@ -242,13 +337,62 @@ _CHECKS = {
         'simulated s per wall s; 0.0 = as fast as possible'),
     'publish_clock': _check_bool('publish_clock'),
     'lockstep': _check_bool('lockstep'),
+    'lockstep_handshake': _check_bool('lockstep_handshake'),
     'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
     'world_frame_id': lambda v: _check_frame_id(v, 'world_frame_id'),
-    'tf_rate': lambda v: _scalar(
-        'tf_rate', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0,
-        'Hz of simulated time; 0.0 = no /tf'),
+    'tf_rate': _non_negative('tf_rate', 'Hz of simulated time; 0.0 = no /tf'),
+    'inertia_products': lambda v: _vector3(
+        'inertia_products', v, 'finite', math.isfinite, 'kg m^2'),
+    'actuator_time_constant': _non_negative('actuator_time_constant', 's'),
+    'gyro_noise_density': _non_negative('gyro_noise_density', 'rad/s/sqrt(Hz)'),
+    'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
+    'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
+    'noise_seed': _check_seed,
 }
+
+
+def _check_inertia_tensor(p):
+    """Check the tensor of inertia and inertia_products: positive definite, a rigid body."""
+    try:
+        tensor = p.inertia_model
+    except ValueError:
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the inertia tensor is not positive '
+            'definite (kg m^2)') from None
+    if tensor is None:
+        return
+    # numpy's symmetric eigensolver, once per parameter set; never in the step.
+    import numpy as np
+    moments = sorted(float(v) for v in np.linalg.eigvalsh(np.array(tensor.matrix())))
+    small, middle, large = moments
+    if small + middle < large * (1.0 - _TRIANGLE_SLACK):
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the principal moments {moments} kg m^2 violate '
+            f'the triangle inequality of a rigid body ({small!r} + {middle!r} < {large!r})')
+
+
+def _check_time_constant(p):
+    """RK4 on the lag is stable and monotone for step_size / T <= 2 (its limit is 2.785)."""
+    lag, h = p.actuator_time_constant, p.step_size
+    if lag != 0.0 and lag < 0.5 * h:
+        raise ParameterError(
+            'actuator_time_constant', lag,
+            f'must be 0.0 or >= step_size / 2 = {0.5 * h!r} s (RK4 on the lag is stable and '
+            'monotone only up to step_size / T = 2; a lag shorter than half a step is 0.0)')
+
+
+def _check_world_frame(p):
+    """Refuse world_frame_id == frame_id: TF tools reject a transform from a frame to itself."""
+    if p.world_frame_id == p.frame_id:
+        raise ParameterError('world_frame_id', p.world_frame_id,
+                             f"must differ from frame_id ('{p.frame_id}')")
+
+
+# Rules between parameters, checked after every value passed its own rule.
+_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant, _check_world_frame)
 
 
 def validate(values):
@@ -265,13 +409,179 @@ def validate(values):
     checked = {}
     for spec in PARAMETERS:
         checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
-    if checked['world_frame_id'] == checked['frame_id']:
-        # A transform from a frame to itself is no transform: TF tools reject it.
-        raise ParameterError('world_frame_id', checked['world_frame_id'],
-                             f"must differ from frame_id ('{checked['frame_id']}')")
-    return SimParams(**checked)
+    result = SimParams(**checked)
+    for check in _CROSS_CHECKS:
+        check(result)
+    return result
 
 
 def defaults():
     """Return the validated default parameter set (the study's values)."""
     return validate({})
+
+
+# The attitude controller ---------------------------------------------------------------
+
+CONTROLLER_MODES = ('attitude', 'rate')
+
+CONTROLLER_PARAMETERS = (
+    ParameterSpec(
+        'mode', 'attitude',
+        "Control mode: 'attitude' tracks attitude_setpoint through the attitude P loop; "
+        "'rate' tracks rate_setpoint with the rate PID alone."),
+    ParameterSpec(
+        'attitude_gain', [10.0, 10.0, 5.0],
+        'Attitude P gain per body axis in 1/s: rate setpoint (rad/s) per rad of attitude '
+        'error. Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_gain', [0.07, 0.07, 0.14],
+        'Rate P gain per body axis in N m s/rad (N m per rad/s of rate error). Each finite '
+        'and >= 0.'),
+    ParameterSpec(
+        'rate_integral_gain', [0.28, 0.28, 0.56],
+        'Rate integral gain per body axis in N m/rad (N m per rad/s of rate error per s). '
+        'Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_derivative_gain', [0.0002, 0.0002, 0.0004],
+        'Rate derivative gain per body axis in N m s^2/rad, on the measured rate (not on the '
+        'error), so a setpoint step gives no kick. Each finite and >= 0.'),
+    ParameterSpec(
+        'integral_limit', [0.05, 0.05, 0.05],
+        'Per-axis bound of the rate integral term in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'max_rate_setpoint', [5.0, 5.0, 2.5],
+        'Per-axis limit of the rate setpoint in rad/s, from the attitude loop or from '
+        'rate_setpoint. Each finite and > 0.'),
+    ParameterSpec(
+        'max_torque', [0.1, 0.1, 0.1],
+        'Per-axis saturation of the torque command in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'inertia', [0.002, 0.002, 0.004],
+        'Principal moments of inertia [J_x, J_y, J_z] in kg m^2 for the gyroscopic '
+        'feed-forward omega x (J omega); each finite and > 0, and J_x + J_y >= J_z (and its '
+        'permutations), as for any rigid body.'),
+    ParameterSpec(
+        'feed_forward', True,
+        'Add the gyroscopic feed-forward omega x (J omega) (N m) to the rate PID output.'),
+    ParameterSpec(
+        'anti_windup', True,
+        'Stop integrating on an axis while its output saturates in the direction the '
+        'integral would grow (conditional integration).'),
+    ParameterSpec(
+        'initial_attitude_setpoint', [0.0, 0.0, 0.0, 1.0],
+        'Attitude setpoint quaternion [x, y, z, w] (body relative to world) at start, until '
+        'attitude_setpoint sets one; finite and non-zero, normalised on use. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'initial_rate_setpoint', [0.0, 0.0, 0.0],
+        'Body rate setpoint in rad/s for rate mode at start, until rate_setpoint sets one. '
+        'Each finite. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'max_update_interval', 0.5,
+        'Longest stamp interval in s that counts as one control period; a longer gap (or a '
+        'stamp that goes back) restarts the time base: that update adds no integral and no '
+        'derivative. Finite and > 0.',
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'Body frame id stamped on torque_cmd; imu and rate_setpoint must carry it or an '
+        'empty frame_id. Non-empty.'),
+)
+
+_CONTROLLER_SPECS = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
+
+
+def _non_negative_vector(name, unit):
+    return lambda v: _vector3(name, v, 'finite and >= 0',
+                              lambda x: math.isfinite(x) and x >= 0, unit)
+
+
+def _check_mode(value):
+    if value not in CONTROLLER_MODES:
+        raise ParameterError('mode', value,
+                             f'must be one of {", ".join(repr(m) for m in CONTROLLER_MODES)}')
+    return value
+
+
+_CONTROLLER_CHECKS = {
+    'mode': _check_mode,
+    'attitude_gain': _non_negative_vector('attitude_gain', '1/s'),
+    'rate_gain': _non_negative_vector('rate_gain', 'N m s/rad'),
+    'rate_integral_gain': _non_negative_vector('rate_integral_gain', 'N m/rad'),
+    'rate_derivative_gain': _non_negative_vector('rate_derivative_gain', 'N m s^2/rad'),
+    'integral_limit': _non_negative_vector('integral_limit', 'N m'),
+    'max_rate_setpoint': lambda v: _vector3(
+        'max_rate_setpoint', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        'rad/s'),
+    # The simulator's own rules, so the two nodes word them alike.
+    'max_torque': _CHECKS['max_torque'],
+    'inertia': _check_inertia,
+    'feed_forward': _check_bool('feed_forward'),
+    'anti_windup': _check_bool('anti_windup'),
+    'initial_attitude_setpoint': lambda v: _quaternion('initial_attitude_setpoint', v),
+    'initial_rate_setpoint': lambda v: _vector3(
+        'initial_rate_setpoint', v, 'finite', math.isfinite, 'rad/s'),
+    'max_update_interval': lambda v: _scalar(
+        'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        's'),
+    'frame_id': _check_frame_id,
+}
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """A validated, immutable controller parameter set; build it with validate_controller()."""
+
+    mode: str
+    attitude_gain: tuple
+    rate_gain: tuple
+    rate_integral_gain: tuple
+    rate_derivative_gain: tuple
+    integral_limit: tuple
+    max_rate_setpoint: tuple
+    max_torque: tuple
+    inertia: tuple
+    feed_forward: bool
+    anti_windup: bool
+    initial_attitude_setpoint: tuple
+    initial_rate_setpoint: tuple
+    max_update_interval: float
+    frame_id: str
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_controller(merged)
+
+
+def validate_controller(values):
+    """
+    Validate a mapping of controller parameter values and return a :class:`ControllerParams`.
+
+    The same contract as :func:`validate`: missing names take their defaults, an
+    unknown name is an error, the first broken rule raises :class:`ParameterError`.
+    """
+    unknown = sorted(set(values) - set(_CONTROLLER_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_CONTROLLER_SPECS)}')
+    return ControllerParams(**{
+        spec.name: _CONTROLLER_CHECKS[spec.name](values.get(spec.name, spec.default))
+        for spec in CONTROLLER_PARAMETERS})
+
+
+def controller_defaults():
+    """Return the validated default controller parameters (tuned for the study's vehicle)."""
+    return validate_controller({})

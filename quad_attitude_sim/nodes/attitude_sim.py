@@ -3,7 +3,8 @@ The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 
 Callbacks only check and store inputs; stepping advances the simulator by
 whole steps and publishes every topic of a step from that one step result. No
-physics is computed here.
+physics is computed here. Outputs are published lazily (only while subscribed,
+:class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
 """
 
 import math
@@ -13,11 +14,8 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TransformStamped, Vector3Stamped, WrenchStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -25,8 +23,8 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import node_main
-from .node_main import StartupError
+from . import endpoints, node_main, parameters
+from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator
 
@@ -63,37 +61,8 @@ _REJECTION_KINDS = tuple(f'{topic}.{why}' for topic in ('torque_cmd', 'disturban
                          for why in ('non_finite', 'frame_id'))
 
 
-def _descriptor(spec):
-    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.bounds is not None:
-        low, high = spec.bounds
-        if isinstance(spec.default, int):
-            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-    return descriptor
-
-
-def _type_name(default):
-    if isinstance(default, bool):
-        return 'bool (true or false)'
-    if isinstance(default, float):
-        return 'double (write 1.0, not 1)'
-    if isinstance(default, int):
-        return 'integer'
-    if isinstance(default, list):
-        return f'list of {len(default)} doubles (write 1.0, not 1)'
-    return 'string'
-
-
 def _vector(v):
     return (v.x, v.y, v.z)
-
-
-def _show(value):
-    # Array parameters arrive as array('d', ...); print them as YAML would show them.
-    return value if isinstance(value, (str, bool, int, float)) else list(value)
 
 
 def _finite(values):
@@ -111,6 +80,7 @@ class Counters:
         self.diverged_at = None      # (step, simulated s) when the state first went bad
         self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
         self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.stale_commands = 0      # lockstep handshake: torque_cmd answering no offered state
 
 
 class AttitudeSim(Node):
@@ -119,7 +89,7 @@ class AttitudeSim(Node):
     def __init__(self, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         try:
-            self._params = self._declare_parameters()
+            self._params = parameters.declare(self, sim_params.PARAMETERS, sim_params.validate)
         except StartupError:
             self.destroy_node()
             raise
@@ -133,20 +103,34 @@ class AttitudeSim(Node):
         self._divergence_logged = False
         self._steady = Clock(clock_type=_STEADY)
 
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._parameter_sets = parameters.RuntimeSets(self, lambda: self._params,
+                                                      self._apply_parameters)
+        # Lockstep handshake: the state awaiting a command, the stamp it was published
+        # with (None until it was), and whether its answer came in while paused.
+        self._handshake = p.lockstep and p.lockstep_handshake
+        self._offered = self.simulator.current_result()
+        self._awaited_ns = None
+        self._answered_while_paused = False
 
         self._header = Header(frame_id=p.frame_id)
         # Messages in the fixed frame share the body messages' stamp object: one write a step.
         self._world_header = Header(frame_id=p.world_frame_id)
         self._world_header.stamp = self._header.stamp
         self._last_tf_ns = None
-        self._outputs = self._make_outputs()
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', QOS) \
+        # Every entry of _make_outputs' dict is published lazily.
+        self._outputs = endpoints.LazyOutputs(self._make_outputs())
+        self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
             if p.publish_clock else None
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self.create_subscription(Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS)
-        self.create_subscription(WrenchStamped, 'disturbance', self._on_disturbance, QOS)
+        self._diagnostics_pub = endpoints.create_publisher(
+            self, DiagnosticArray, '/diagnostics', QOS)
+        inputs = [
+            endpoints.create_subscription(
+                self, Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS),
+            endpoints.create_subscription(
+                self, WrenchStamped, 'disturbance', self._on_disturbance, QOS)]
+        self._qos_peers = endpoints.QosPeers(
+            self, [*self._outputs.publishers(), self._diagnostics_pub] +
+            ([self._clock_pub] if self._clock_pub else []), inputs)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
 
@@ -156,11 +140,15 @@ class AttitudeSim(Node):
         self._mark_diagnostics()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
         self.create_timer(STATUS_PERIOD_S, self._log_status, clock=self._steady)
-        mode = 'lockstep' if p.lockstep else (
+        mode = 'lockstep with handshake' if self._handshake else 'lockstep' if p.lockstep else (
             'free run' if p.real_time_factor == 0.0 else f'real-time factor {p.real_time_factor}')
         self.get_logger().info(
             f'RK4 step {p.step_size} s ({mode}); inertia {list(p.inertia)} kg m^2, max_torque '
             f'{list(p.max_torque)} N m, max_angular_velocity {list(p.max_angular_velocity)} rad/s')
+        models = p.models()
+        if models != sim_params.defaults().models():
+            self.get_logger().info(
+                'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
         if TFMessage is None:
             self.get_logger().info(
                 f'/tf off: tf2_msgs cannot be imported ({TF_UNAVAILABLE}); the attitude is on '
@@ -169,46 +157,16 @@ class AttitudeSim(Node):
 
     # Parameters -----------------------------------------------------------
 
-    def _declare_parameters(self):
-        values = {}
-        for spec in sim_params.PARAMETERS:
-            try:
-                values[spec.name] = self.declare_parameter(
-                    spec.name, spec.default, _descriptor(spec)).value
-            except InvalidParameterTypeException as error:
-                raise StartupError(
-                    f"parameter '{spec.name}' must be a {_type_name(spec.default)}: {error}"
-                ) from None
-            except (InvalidParameterValueException, ParameterException) as error:
-                raise StartupError(
-                    f"parameter '{spec.name}' is invalid: {error}. Rule: {spec.description}"
-                ) from None
-        try:
-            return sim_params.validate(values)
-        except sim_params.ParameterError as error:
-            raise StartupError(str(error)) from None
-
-    def _on_set_parameters(self, parameters):
-        # Validate the whole set as it would be after the change; refuse it all or none.
-        ours = {p.name: p.value for p in parameters if p.name != 'use_sim_time'}
-        try:
-            self._pending = self._params.with_changes(**ours)
-        except sim_params.ParameterError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _post_set_parameters(self, parameters):
-        # Called only after the whole set was accepted; the next step uses it.
-        old, self._params = self._params, self._pending
-        self.simulator.params = self._params
-        self._header.frame_id = self._params.frame_id
-        self._world_header.frame_id = self._params.world_frame_id
+    def _apply_parameters(self, old, new):
+        # A whole validated set, accepted; the next step uses it.
+        self._params = new
+        self.simulator.params = new
+        self._header.frame_id = new.frame_id
+        self._world_header.frame_id = new.world_frame_id
         if 'tf' in self._outputs:
-            self._outputs['tf'][1].transforms[0].child_frame_id = self._params.frame_id
-        if self._params.real_time_factor != old.real_time_factor:
+            self._outputs['tf'][1].transforms[0].child_frame_id = new.frame_id
+        if new.real_time_factor != old.real_time_factor:
             self._schedule()
-        self.get_logger().info(
-            'parameters changed: ' + ', '.join(f'{p.name}={_show(p.value)}' for p in parameters))
 
     # Time and scheduling --------------------------------------------------
 
@@ -220,9 +178,13 @@ class AttitudeSim(Node):
             self._publish_clock(Time())
         else:
             now = self.get_clock().now().nanoseconds
-            # Never behind the last stamp, so stamps stay monotonic across a reset.
-            self._anchor_ns = now if self._last_stamp_ns is None else max(
-                now, self._last_stamp_ns)
+            # Never behind the last stamp, so stamps stay monotonic across a reset. The
+            # handshake publishes the state at time zero too: a step later, so that its
+            # stamp is new and an answer to a state from before the reset is stale.
+            last = self._last_stamp_ns
+            if last is not None and self._handshake:
+                last += self._params.step_ns
+            self._anchor_ns = now if last is None else max(now, last)
 
     def _schedule(self):
         """Create the step timer for the current mode, rate and pause state."""
@@ -280,9 +242,38 @@ class AttitudeSim(Node):
             self.get_logger().error(
                 f'state went non-finite at step {result.step} (t = {result.time_ns / _NS} s); '
                 'holding the last finite state until ~/reset')
-        if result.step % self._params.publish_decimation == 0:
+        if self._handshake:
+            self._offer(result)
+        elif result.step % self._params.publish_decimation == 0:
             self._publish(result)
         self._last = result
+
+    # Lockstep handshake ---------------------------------------------------
+
+    def _offer(self, result=None):
+        """Publish the state that awaits a command (result, or the one offered before)."""
+        if result is not None:
+            self._offered = result
+        self._awaited_ns = self._publish(self._offered)
+
+    def _on_imu_matched(self, info):
+        # A new reader of imu may be the controller: offer it the awaited state (again;
+        # a controller answers a repeated stamp with the same command, and the sim takes
+        # only the first answer to a stamp).
+        if info.current_count_change > 0 and not self.paused:
+            self._offer()
+
+    def _answers_offer(self, msg):
+        """Return True when a torque_cmd carries the stamp of the state awaiting it."""
+        stamp = msg.header.stamp
+        if stamp.sec * _NS + stamp.nanosec == self._awaited_ns:
+            return True
+        self.counters.stale_commands += 1
+        self.get_logger().warning(
+            'ignored a torque_cmd that answers no state awaiting a command (stamp '
+            f'{stamp.sec}.{stamp.nanosec:09d}); {self.counters.stale_commands} so far',
+            throttle_duration_sec=WARN_THROTTLE_S)
+        return False
 
     # Inputs ---------------------------------------------------------------
 
@@ -315,10 +306,14 @@ class AttitudeSim(Node):
         torque = _vector(msg.vector)
         if not self._check('torque_cmd', msg, torque):
             return
+        if self._handshake and not self._answers_offer(msg):
+            return
         self.counters.accepted['torque_cmd'] += 1
         self.simulator.command_torque(torque)
         if self._params.lockstep and not self.paused:
             self._advance()
+        elif self._handshake:
+            self._answered_while_paused = True
 
     def _on_disturbance(self, msg):
         torque = _vector(msg.wrench.torque)
@@ -341,6 +336,12 @@ class AttitudeSim(Node):
         self._mark_diagnostics()
         if self._step_timer is not None:
             self._schedule()
+        if self._handshake:
+            self._answered_while_paused = False
+            self._offered = self.simulator.current_result()
+            self._awaited_ns = None
+            if not self.paused:
+                self._offer()
         response.success = True
         response.message = (
             f'reset to omega {list(self._params.initial_angular_velocity)} rad/s, orientation '
@@ -351,6 +352,14 @@ class AttitudeSim(Node):
         if request.data != self.paused:
             self.paused = request.data
             self._schedule()
+            if self._handshake and not self.paused:
+                # The loop goes on: with the answer that came in while paused, or by
+                # offering the awaited state again.
+                if self._answered_while_paused:
+                    self._answered_while_paused = False
+                    self._advance()
+                else:
+                    self._offer()
         response.success = True
         response.message = f'{"paused" if self.paused else "running"} at t = ' \
             f'{self.simulator.time_ns / _NS} s'
@@ -359,18 +368,23 @@ class AttitudeSim(Node):
     # Output ---------------------------------------------------------------
 
     def _make_outputs(self):
-        """Create the publishers and their reusable messages, all sharing one header."""
-        def stamped(msg_type, topic):
+        """Create the publishers and reusable messages: one body header, one fixed-frame."""
+        def stamped(msg_type, topic, **kwargs):
             msg = msg_type()
             msg.header = self._header
-            return self.create_publisher(msg_type, topic, QOS), msg
+            return endpoints.create_publisher(self, msg_type, topic, QOS, **kwargs), msg
 
         outputs = {
             'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
             'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
             'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
-            'imu': stamped(Imu, 'imu'),
-            'kinetic_energy': (self.create_publisher(Float64, 'kinetic_energy', QOS), Float64()),
+            # The handshake's one QoS event handler: a new reader of imu is offered the
+            # awaited state (the publisher's matched count, which refresh() reads, counts it
+            # by the time the event is handled).
+            'imu': stamped(Imu, 'imu', **({'event_callbacks': PublisherEventCallbacks(
+                matched=self._on_imu_matched)} if self._handshake else {})),
+            'kinetic_energy': (endpoints.create_publisher(self, Float64, 'kinetic_energy', QOS),
+                               Float64()),
             'pose': stamped(PoseStamped, 'pose'),
         }
         outputs['pose'][1].header = self._world_header
@@ -378,12 +392,14 @@ class AttitudeSim(Node):
             # /tf is global, as TF listeners expect; one transform world -> body, no offset.
             transform = TransformStamped(child_frame_id=self._params.frame_id)
             transform.header = self._world_header
-            outputs['tf'] = (self.create_publisher(TFMessage, '/tf', QOS),
+            outputs['tf'] = (endpoints.create_publisher(self, TFMessage, '/tf', QOS),
                              TFMessage(transforms=[transform]))
         imu = outputs['imu'][1]
-        # REP 145: element 0 = -1 marks a quantity with no estimate; ground-truth
-        # orientation and rate carry zero covariance (exact, from the simulator).
+        # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
+        # orientation carries zero covariance, the rate its gyro's white-noise variance
+        # (zero while the gyro model is off).
         imu.linear_acceleration_covariance[0] = -1.0
+        self._gyro_variance = 0.0
         return outputs
 
     def _publish_clock(self, stamp):
@@ -391,37 +407,53 @@ class AttitudeSim(Node):
             self._clock_pub.publish(ClockMsg(clock=stamp))
 
     def _publish(self, result):
+        """Publish every output topic of one step result; return its stamp in ns."""
         stamp_ns = self._anchor_ns + result.time_ns
         stamp = self._header.stamp
         stamp.sec, stamp.nanosec = divmod(stamp_ns, _NS)
         self._last_stamp_ns = stamp_ns
         self._publish_clock(stamp)
         out = self._outputs
+        # A subscription matched by now gets this step; the unsubscribed are not even filled.
+        out.refresh()
         for topic, vector in (('angular_velocity', result.angular_velocity),
                               ('angular_acceleration', result.angular_acceleration),
                               ('applied_torque', result.applied_torque)):
             pub, msg = out[topic]
-            v = msg.vector
-            v.x, v.y, v.z = vector
-            pub.publish(msg)
+            if pub.active:
+                v = msg.vector
+                v.x, v.y, v.z = vector
+                pub.publish(msg)
         pub, imu = out['imu']
-        o = imu.orientation
-        o.x, o.y, o.z, o.w = result.orientation
-        w = imu.angular_velocity
-        w.x, w.y, w.z = result.angular_velocity
-        pub.publish(imu)
+        if pub.active:
+            o = imu.orientation
+            o.x, o.y, o.z, o.w = result.orientation
+            w = imu.angular_velocity
+            # The gyro's reading (the truth while its model is off); angular_velocity is truth.
+            w.x, w.y, w.z = result.measured_angular_velocity
+            if result.gyro_variance != self._gyro_variance:
+                self._gyro_variance = variance = result.gyro_variance
+                covariance = imu.angular_velocity_covariance
+                covariance[0] = covariance[4] = covariance[8] = variance
+            pub.publish(imu)
         pub, energy = out['kinetic_energy']
-        energy.data = result.kinetic_energy
-        pub.publish(energy)
+        if pub.active:
+            energy.data = result.kinetic_energy
+            pub.publish(energy)
         pub, pose = out['pose']
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = result.orientation
-        pub.publish(pose)
-        if 'tf' in out and self._tf_due(stamp_ns):
+        if pub.active:
+            o = pose.pose.orientation
+            o.x, o.y, o.z, o.w = result.orientation
+            pub.publish(pose)
+        if 'tf' in out:
             pub, tf = out['tf']
-            r = tf.transforms[0].transform.rotation
-            r.x, r.y, r.z, r.w = result.orientation
-            pub.publish(tf)
+            # Only transforms sent count against tf_rate: after a spell without listeners,
+            # the first new one gets a transform at once.
+            if pub.active and self._tf_due(stamp_ns):
+                r = tf.transforms[0].transform.rotation
+                r.x, r.y, r.z, r.w = result.orientation
+                pub.publish(tf)
+        return stamp_ns
 
     def _tf_due(self, stamp_ns):
         """Return True when /tf may go out at stamp_ns: 1/tf_rate s of simulated time passed."""
@@ -450,6 +482,7 @@ class AttitudeSim(Node):
         behind = paced and achieved < BEHIND_FRACTION * p.real_time_factor
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
+        incompatible = self._qos_peers.check()
 
         if c.diverged_at is not None:
             level = DiagnosticStatus.ERROR
@@ -457,11 +490,12 @@ class AttitudeSim(Node):
             message = (f'state went non-finite at step {step} (t = {t} s)' +
                        ('; holding the last finite state' if self.simulator.diverged
                         else '; reset since'))
-        elif saturating or clamping or behind:
+        elif saturating or clamping or behind or incompatible:
             level = DiagnosticStatus.WARN
             message = ', '.join(m for m, on in (('saturating torque', saturating),
                                                 ('clamping rates', clamping),
-                                                ('behind real time', behind)) if on)
+                                                ('behind real time', behind),
+                                                ('incompatible QoS peer', incompatible)) if on)
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
@@ -480,11 +514,20 @@ class AttitudeSim(Node):
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
             **{f'accepted {topic}': n for topic, n in c.accepted.items()},
+            **({'stale torque_cmd (handshake)': c.stale_commands} if self._handshake else {}),
             **{f'rejected {kind}': n for kind, n in c.rejected.items()},
             'command age (s)': 'none held' if age is None else age / _NS,
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
             'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
+            **{f'model: {name}': text for name, text in p.models().items()},
+            # As of the last published step; /clock and /diagnostics always go out.
+            'published outputs': ', '.join(self._outputs.published()) or 'none',
+            'incompatible QoS peers': '; '.join(incompatible) or 'none',
         }
+        if p.actuator_time_constant > 0.0:
+            values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
+        if p.gyro_active:
+            values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
         status = DiagnosticStatus(
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',
             message=message, hardware_id=p.frame_id,
