@@ -6,13 +6,19 @@ import os
 import subprocess
 
 from ament_index_python.packages import get_package_prefix
+from harness import stamp_ns
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
-
 from quad_attitude_sim.core import params, profiles, quaternion
 from quad_attitude_sim.core.closed_loop import run_closed_loop
 from quad_attitude_sim.tools import figures, study
+from quad_attitude_sim.tools.demo import (BAG_ONLY, CLOSED_LOOP_BAG_ONLY, CLOSED_LOOP_TOPICS,
+                                          TOPICS)
 from quad_attitude_sim.tools.study import TIMESERIES_OMEGA0
+from rclpy.serialization import deserialize_message
+from test_bag import fields, installed_msg
 
 PACKAGE = 'quad_attitude_sim'
 DURATION_S = 1.0
@@ -77,6 +83,72 @@ def test_short_demo_run_writes_figures_from_the_recorded_topics(tmp_path, namesp
     assert (int(rows[-1][1]) - start) * 1e-9 >= DURATION_S
     for name in ('attitude_sim.log', 'scenario.log'):
         assert (out / name).exists()
+    by_stamp = check_bag(out, namespace, done.stdout, TOPICS, BAG_ONLY,
+                         lambda bag: bag['torque_cmd'][0][0].log_time)
+    # imu and pose carry the attitude of the same steps as angular_velocity. A loaded
+    # recorder may lose a message on one topic and not another (keep-last queues), so
+    # compare the steps all three have: most of them.
+    common = by_stamp['pose'].keys() & by_stamp['imu'].keys() & by_stamp['angular_velocity'].keys()
+    assert len(common) >= 0.5 * len(by_stamp['angular_velocity'])
+    for stamp in common:
+        pose, imu, omega = (by_stamp[t][stamp] for t in ('pose', 'imu', 'angular_velocity'))
+        assert pose.header.frame_id == 'world' and imu.header.frame_id == 'base_link'
+        assert pose.pose.orientation == imu.orientation
+        assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (0, 0, 0)
+        assert imu.angular_velocity == omega.vector
+
+
+def check_bag(out, namespace, stdout, csv_topics, bag_only, origin):
+    """
+    Check that a demo's MCAP holds what its CSVs hold; return {topic: {stamp ns: message}}.
+
+    csv_topics: the demo's recorded topics (topic -> (type, reader, unit)), each in
+    a CSV; bag_only: topic -> type of those only in the bag; origin(bag): the CSVs'
+    t = 0 in ns from {topic: [(record, message), ...]} of the bag.
+    """
+    path = out / 'demo.mcap'
+    assert f'written to {path}' in stdout
+    with open(path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()       # written at the end: footer, summary, indexes
+        assert reader.get_header().profile == 'ros2' and summary.chunk_indexes
+        messages = {}
+        for schema, channel, record, decoded in reader.iter_decoded_messages(
+                log_time_order=False):
+            messages.setdefault(channel.topic, []).append((schema, channel, record, decoded))
+    topics = {f'{namespace}/{t}': t for t in list(csv_topics) + list(bag_only)}
+    counts = {c.topic: summary.statistics.channel_message_counts[i]
+              for i, c in summary.channels.items()}
+    assert counts == {name: len(messages.get(name, [])) for name in topics}
+    kinds = {t: k for t, (k, _, _) in csv_topics.items()} | bag_only
+    bag = {topic: [(r, deserialize_message(r.data, kinds[topic])) for _, _, r, _ in messages[name]]
+           for name, topic in topics.items()}
+    origin_ns = origin(bag)
+    by_stamp = {}
+    for name, topic in topics.items():
+        kind = kinds[topic]
+        package = kind.__module__.split('.')[0]
+        for schema, channel, record, decoded in messages[name]:
+            assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg'
+            assert schema.name == f'{package}/msg/{kind.__name__}'
+            assert schema.data.decode().startswith(installed_msg(package, kind.__name__))
+            # Publish time is the DDS source timestamp, strictly before the receive time.
+            assert record.publish_time < record.log_time
+        decoded_msgs = [m for _, m in bag[topic]]
+        # Foxglove's way (schema text only) and rclpy's agree on every message.
+        assert [fields(d) for _, _, _, d in messages[name]] == [fields(m) for m in decoded_msgs]
+        by_stamp[topic] = {stamp_ns(m): m for m in decoded_msgs if hasattr(m, 'header')}
+        if topic not in csv_topics:
+            continue
+        # Row for row the CSV: t from the log time (= arrival), the stamp, the values.
+        _, rows = read(out / f'{topic}.csv')
+        assert len(rows) == len(decoded_msgs)
+        read_values = csv_topics[topic][1]
+        for row, (record, msg) in zip(rows, bag[topic]):
+            assert row[0] == repr((record.log_time - origin_ns) * 1e-9)
+            assert row[1] == ('' if not hasattr(msg, 'header') else str(stamp_ns(msg)))
+            assert row[2:] == [repr(float(v)) for v in read_values(msg)]
+    return by_stamp
 
 
 def test_closed_loop_demo_gives_the_offline_step_response_from_live_data(tmp_path, namespace):
@@ -131,6 +203,15 @@ def test_closed_loop_demo_gives_the_offline_step_response_from_live_data(tmp_pat
     start = min(int(r[1]) for r in setpoints)
     for r in setpoints:
         assert tuple(float(v) for v in r[2:]) == profile((int(r[1]) - start) * 1e-9)
+    # The bag: the controller's topics and imu as the CSVs hold them, and pose of those steps.
+    by_stamp = check_bag(out, namespace, done.stdout, CLOSED_LOOP_TOPICS, CLOSED_LOOP_BAG_ONLY,
+                         lambda bag: min(stamp_ns(m) for _, m in bag['attitude_setpoint']))
+    common = by_stamp['pose'].keys() & by_stamp['imu'].keys()
+    assert len(common) >= 0.5 * len(by_stamp['imu'])
+    for stamp in common:
+        pose, imu = by_stamp['pose'][stamp], by_stamp['imu'][stamp]
+        assert pose.header.frame_id == 'world' and imu.header.frame_id == 'base_link'
+        assert pose.pose.orientation == imu.orientation
 
 
 def offline_roll():

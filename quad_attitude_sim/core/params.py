@@ -108,6 +108,16 @@ PARAMETERS = (
         'frame_id', 'base_link',
         'Body frame id stamped on published messages; incoming messages must carry it or '
         'an empty frame_id. Non-empty.'),
+    ParameterSpec(
+        'world_frame_id', 'world',
+        'Fixed frame of the pose topic (its header.frame_id) and parent frame of the /tf '
+        'transform world_frame_id -> frame_id. Non-empty and not frame_id.'),
+    ParameterSpec(
+        'tf_rate', 50.0,
+        'Upper bound on /tf broadcasts in Hz of simulated time: a transform goes out when at '
+        'least 1/tf_rate s of simulated time passed since the last one; 0.0 = no /tf. Finite '
+        'and >= 0 (Hz).',
+        bounds=(0.0, 1.0e6)),
     # Plant and sensor fidelity: each is off at its default, which keeps the ideal plant.
     ParameterSpec(
         'inertia_products', [0.0, 0.0, 0.0],
@@ -185,6 +195,8 @@ class SimParams:
     lockstep_handshake: bool
     publish_decimation: int
     frame_id: str
+    world_frame_id: str
+    tf_rate: float
     inertia_products: tuple
     actuator_time_constant: float
     gyro_noise_density: float
@@ -290,9 +302,9 @@ def _check_decimation(value):
     return value
 
 
-def _check_frame_id(value):
+def _check_frame_id(value, name='frame_id'):
     if not isinstance(value, str) or not value.strip():
-        raise ParameterError('frame_id', value, 'must be a non-empty string')
+        raise ParameterError(name, value, 'must be a non-empty string')
     return value
 
 
@@ -328,6 +340,8 @@ _CHECKS = {
     'lockstep_handshake': _check_bool('lockstep_handshake'),
     'publish_decimation': _check_decimation,
     'frame_id': _check_frame_id,
+    'world_frame_id': lambda v: _check_frame_id(v, 'world_frame_id'),
+    'tf_rate': _non_negative('tf_rate', 'Hz of simulated time; 0.0 = no /tf'),
     'inertia_products': lambda v: _vector3(
         'inertia_products', v, 'finite', math.isfinite, 'kg m^2'),
     'actuator_time_constant': _non_negative('actuator_time_constant', 's'),
@@ -370,8 +384,15 @@ def _check_time_constant(p):
             'monotone only up to step_size / T = 2; a lag shorter than half a step is 0.0)')
 
 
+def _check_world_frame(p):
+    """Refuse world_frame_id == frame_id: TF tools reject a transform from a frame to itself."""
+    if p.world_frame_id == p.frame_id:
+        raise ParameterError('world_frame_id', p.world_frame_id,
+                             f"must differ from frame_id ('{p.frame_id}')")
+
+
 # Rules between parameters, checked after every value passed its own rule.
-_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant)
+_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant, _check_world_frame)
 
 
 def validate(values):

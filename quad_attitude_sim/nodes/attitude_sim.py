@@ -13,7 +13,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -27,6 +27,13 @@ from . import endpoints, node_main, parameters
 from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator
+
+try:
+    from tf2_msgs.msg import TFMessage
+    TF_UNAVAILABLE = None
+except ImportError as error:
+    # The wheels-only set-up has no tf2_msgs; pose carries the same attitude.
+    TFMessage, TF_UNAVAILABLE = None, str(error)
 
 NODE_NAME = 'attitude_sim'
 
@@ -106,6 +113,10 @@ class AttitudeSim(Node):
         self._answered_while_paused = False
 
         self._header = Header(frame_id=p.frame_id)
+        # Messages in the fixed frame share the body messages' stamp object: one write a step.
+        self._world_header = Header(frame_id=p.world_frame_id)
+        self._world_header.stamp = self._header.stamp
+        self._last_tf_ns = None
         # Every entry of _make_outputs' dict is published lazily.
         self._outputs = endpoints.LazyOutputs(self._make_outputs())
         self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
@@ -138,6 +149,11 @@ class AttitudeSim(Node):
         if models != sim_params.defaults().models():
             self.get_logger().info(
                 'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+        if TFMessage is None:
+            self.get_logger().info(
+                f'/tf off: tf2_msgs cannot be imported ({TF_UNAVAILABLE}); the attitude is on '
+                f'pose ({p.world_frame_id} -> {p.frame_id}); a ROS 2 install with tf2_msgs '
+                'turns /tf on')
 
     # Parameters -----------------------------------------------------------
 
@@ -146,6 +162,9 @@ class AttitudeSim(Node):
         self._params = new
         self.simulator.params = new
         self._header.frame_id = new.frame_id
+        self._world_header.frame_id = new.world_frame_id
+        if 'tf' in self._outputs:
+            self._outputs['tf'][1].transforms[0].child_frame_id = new.frame_id
         if new.real_time_factor != old.real_time_factor:
             self._schedule()
 
@@ -349,7 +368,7 @@ class AttitudeSim(Node):
     # Output ---------------------------------------------------------------
 
     def _make_outputs(self):
-        """Create the publishers and their reusable messages, all sharing one header."""
+        """Create the publishers and reusable messages: one body header, one fixed-frame."""
         def stamped(msg_type, topic, **kwargs):
             msg = msg_type()
             msg.header = self._header
@@ -366,7 +385,15 @@ class AttitudeSim(Node):
                 matched=self._on_imu_matched)} if self._handshake else {})),
             'kinetic_energy': (endpoints.create_publisher(self, Float64, 'kinetic_energy', QOS),
                                Float64()),
+            'pose': stamped(PoseStamped, 'pose'),
         }
+        outputs['pose'][1].header = self._world_header
+        if TFMessage is not None:
+            # /tf is global, as TF listeners expect; one transform world -> body, no offset.
+            transform = TransformStamped(child_frame_id=self._params.frame_id)
+            transform.header = self._world_header
+            outputs['tf'] = (endpoints.create_publisher(self, TFMessage, '/tf', QOS),
+                             TFMessage(transforms=[transform]))
         imu = outputs['imu'][1]
         # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
         # orientation carries zero covariance, the rate its gyro's white-noise variance
@@ -413,7 +440,30 @@ class AttitudeSim(Node):
         if pub.active:
             energy.data = result.kinetic_energy
             pub.publish(energy)
+        pub, pose = out['pose']
+        if pub.active:
+            o = pose.pose.orientation
+            o.x, o.y, o.z, o.w = result.orientation
+            pub.publish(pose)
+        if 'tf' in out:
+            pub, tf = out['tf']
+            # Only transforms sent count against tf_rate: after a spell without listeners,
+            # the first new one gets a transform at once.
+            if pub.active and self._tf_due(stamp_ns):
+                r = tf.transforms[0].transform.rotation
+                r.x, r.y, r.z, r.w = result.orientation
+                pub.publish(tf)
         return stamp_ns
+
+    def _tf_due(self, stamp_ns):
+        """Return True when /tf may go out at stamp_ns: 1/tf_rate s of simulated time passed."""
+        rate = self._params.tf_rate
+        last = self._last_tf_ns
+        # A stamp before the last one is a reset with publish_clock: start afresh.
+        if rate == 0.0 or (last is not None and 0 <= stamp_ns - last < _NS / rate):
+            return False
+        self._last_tf_ns = stamp_ns
+        return True
 
     def _mark_diagnostics(self):
         # What the next diagnostics period is measured from.

@@ -22,6 +22,10 @@ torque topics. From the recorded imu, torque_cmd and attitude_setpoint it
 writes the closed-loop study's step-response figures and per-axis figures
 (``--out``, default ``out/demo-closed-loop``), next to the offline study's
 numbers for the same set-up.
+
+Both modes also write every recorded topic, and the attitude for the viewers
+(imu and pose; pose in the closed loop, where imu is recorded anyway), into
+``demo.mcap`` in ``--out`` (:mod:`.bag`).
 """
 
 import argparse
@@ -34,15 +38,18 @@ import time
 
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          PackageNotFoundError)
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from . import bag as bags
 from . import figures, study
 from .study import read_node_params, TIMESERIES_OMEGA0
 from ..core import params as core_params, profiles, quaternion
@@ -74,6 +81,12 @@ TOPICS = {
     'disturbance': (WrenchStamped, lambda m: (m.wrench.torque.x, m.wrench.torque.y,
                                               m.wrench.torque.z), 'N m'),
 }
+# Recorded into the bag only (no CSV, no figure): the attitude, for RViz and Foxglove.
+BAG_ONLY = {'imu': Imu, 'pose': PoseStamped}
+BAG_FILE = 'demo.mcap'
+# attitude_sim's QoS with a recorder's deep queue: a loaded demo loses no message.
+RECORD_QOS = QoSProfile(reliability=QOS.reliability, history=QOS.history,
+                        depth=bags.RECORD_DEPTH)
 # Topics the attitude_sim of this branch may not publish yet; the demo works without them.
 OPTIONAL = ('applied_torque', 'angular_acceleration')
 
@@ -93,6 +106,8 @@ CLOSED_LOOP_TOPICS = {
                                                         m.quaternion.z, m.quaternion.w),
                           'quaternion [x, y, z, w]'),
 }
+# Into the closed loop's bag only: the attitude for RViz and Foxglove (imu is in the CSVs).
+CLOSED_LOOP_BAG_ONLY = {'pose': PoseStamped}
 # Subscribers the closed-loop scenario waits for on attitude_setpoint: controller, recorder.
 CLOSED_LOOP_SUBSCRIBERS = 2
 
@@ -102,26 +117,38 @@ class Recorder:
     A node that records every message of its topics (TOPICS) with its arrival time.
 
     For each topic, ``samples[topic]`` is a list of (arrival ns on the
-    recorder's clock, header stamp ns or None, values tuple).
+    recorder's clock, header stamp ns or None, values tuple). Every message of
+    the topics and of bag_only (topic -> message type, default BAG_ONLY) also
+    goes into bag (a :class:`.bag.BagWriter`), the arrival time as its log time.
     """
 
-    def __init__(self, context, namespace='', topics=None):
+    def __init__(self, context, bag, namespace='', topics=None, bag_only=None):
         self.node = rclpy.create_node('demo_recorder', namespace=namespace or None,
                                       context=context)
         self.topics = TOPICS if topics is None else topics
+        bag_only = BAG_ONLY if bag_only is None else bag_only
         self.samples = {topic: [] for topic in self.topics}
-        for topic, (kind, read, _) in self.topics.items():
-            self.node.create_subscription(kind, topic, self._callback(topic, read), QOS)
-
-    def _callback(self, topic, read):
-        store = self.samples[topic]
         clock = self.node.get_clock()
+        kinds = {**{t: k for t, (k, _, _) in self.topics.items()}, **bag_only}
+        for topic, kind in kinds.items():
+            # Serialised as DDS carried it: the bag stores these bytes, the CSV decodes them.
+            name = self.node.resolve_topic_name(topic)
+            bag.add_topic(name, bags.type_name_of(kind))
+            then = (self._callback(topic, kind, self.topics[topic][1])
+                    if topic in self.topics else None)
+            self.node.create_subscription(
+                kind, topic, bags.recording_callback(bag, name, clock, then), RECORD_QOS,
+                raw=True)
 
-        def record(msg):
+    def _callback(self, topic, kind, read):
+        store = self.samples[topic]
+
+        def record(data, arrival_ns):
+            msg = deserialize_message(data, kind)
             stamp = getattr(msg, 'header', None)
             stamp_ns = None if stamp is None else (
                 stamp.stamp.sec * 1_000_000_000 + stamp.stamp.nanosec)
-            store.append((clock.now().nanoseconds, stamp_ns, read(msg)))
+            store.append((arrival_ns, stamp_ns, read(msg)))
         return record
 
     def count(self, topic):
@@ -255,6 +282,11 @@ class _ProgressLine:
             print(file=self._stream)
 
 
+def _bag_line(bag):
+    return (f'{bag.message_count} messages on {len(bag.counts)} topics written to {bag.path} '
+            '(MCAP: ros2 bag, Foxglove, PlotJuggler)')
+
+
 def _write_csv(path, recorder, topic, origin_ns):
     unit = recorder.topics[topic][2]
     rows = recorder.samples[topic]
@@ -292,7 +324,8 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
 
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    recorder = Recorder(context, namespace)
+    bag = bags.BagWriter(os.path.join(out, BAG_FILE))
+    recorder = Recorder(context, bag, namespace)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(recorder.node)
     sim = scen = None
@@ -333,6 +366,7 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
         executor.shutdown()
         recorder.node.destroy_node()
         rclpy.try_shutdown(context=context)
+        bag.close()
     for name, code in codes.items():
         if code != 0:
             raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
@@ -341,6 +375,7 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
     origin = recorder.samples['torque_cmd'][0][0]
 
     summary = [f'{name} exited cleanly (status 0)' for name in codes]
+    summary.append(_bag_line(bag))
     data = {topic: recorder.series(topic, origin) for topic in TOPICS}
     for topic in TOPICS:
         n = recorder.count(topic)
@@ -389,9 +424,10 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
     """
     Run attitude_sim, attitude_controller and scenario (attitude steps) for duration s.
 
-    Records imu, torque_cmd, applied_torque and attitude_setpoint, writes the
-    closed-loop step-response figures and per-axis figures from them, and
-    returns (summary lines, {figure name: path}, exit status of the children).
+    Records imu, torque_cmd, applied_torque and attitude_setpoint (CSVs, and
+    with pose into the bag), writes the closed-loop step-response figures and
+    per-axis figures from them, and returns (summary lines, {figure name: path},
+    exit status of the children).
     """
     os.makedirs(out, exist_ok=True)
     node_params = _config('params.yaml')
@@ -405,7 +441,8 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
 
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    recorder = Recorder(context, namespace, CLOSED_LOOP_TOPICS)
+    bag = bags.BagWriter(os.path.join(out, BAG_FILE))
+    recorder = Recorder(context, bag, namespace, CLOSED_LOOP_TOPICS, CLOSED_LOOP_BAG_ONLY)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(recorder.node)
     processes = {}
@@ -444,6 +481,7 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
         executor.shutdown()
         recorder.node.destroy_node()
         rclpy.try_shutdown(context=context)
+        bag.close()
     for name, code in codes.items():
         if code != 0:
             raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
@@ -452,6 +490,7 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
     # t = 0 is scenario's start: its first message carries that instant as its stamp.
     origin = min(stamp for _, stamp, _ in recorder.samples['attitude_setpoint'])
     summary = [f'{name} exited cleanly (status 0)' for name in codes]
+    summary.append(_bag_line(bag))
     for topic in CLOSED_LOOP_TOPICS:
         n = recorder.count(topic)
         if n:
@@ -508,8 +547,8 @@ def main(argv=None):
                         help='seconds of the scenario to record (default: 10; with '
                              f"--closed-loop {study.DURATIONS['closed-loop']:g})")
     parser.add_argument('--out', metavar='DIR',
-                        help='folder for figures, CSVs and logs (default: out/demo, with '
-                             '--closed-loop out/demo-closed-loop)')
+                        help='folder for figures, CSVs, the MCAP bag and logs (default: '
+                             'out/demo, with --closed-loop out/demo-closed-loop)')
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='ROS namespace for both nodes and their topics (default: none)')
     args = parser.parse_args(argv)
