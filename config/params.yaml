@@ -1,5 +1,5 @@
 # attitude_sim parameters: the reference study's values (SI units).
-attitude_sim:
+/**/attitude_sim:              # any namespace: __ns:=/uav1 still takes these values
   ros__parameters:
     inertia: [0.002, 0.002, 0.004]            # kg m^2, principal [J_x, J_y, J_z]
     max_torque: [0.1, 0.1, 0.1]               # N m, per-axis saturation of torque_cmd

@@ -1,6 +1,6 @@
 # scenario parameters: the study's time series (SI units). Each topic's profile is a
 # block of profile kind and values; see quad_attitude_sim/profiles.py for every kind.
-scenario:
+/**/scenario:                  # any namespace
   ros__parameters:
     rate: 100.0               # Hz, messages per second on each topic
     duration: 10.0            # s of the node's clock; 0.0 = until stopped

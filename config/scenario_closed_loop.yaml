@@ -1,7 +1,7 @@
 # scenario parameters for the closed-loop demo: the closed-loop study's attitude steps on
 # attitude_setpoint (30 degrees of roll, then pitch, then yaw, 1.5 s each), nothing on the
 # torque topics (attitude_controller commands the torque). Angles in rad (SI units).
-scenario:
+/**/scenario:                  # any namespace
   ros__parameters:
     rate: 100.0               # Hz, messages per second on attitude_setpoint
     duration: 5.0             # s of the node's clock; 0.0 = until stopped

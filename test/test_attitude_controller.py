@@ -270,7 +270,7 @@ def controller_config():
 def test_shipped_config_is_installed_and_holds_the_defaults():
     import yaml
     with open(controller_config()) as f:
-        values = yaml.safe_load(f)['attitude_controller']['ros__parameters']
+        values = params.node_section(yaml.safe_load(f), 'attitude_controller')
     assert params.validate_controller(values) == params.controller_defaults()
 
 

@@ -64,3 +64,30 @@ def test_malformed_params_file_exits_non_zero_with_one_clear_line(tmp_path):
     assert 'Traceback' not in output
     [line] = [x for x in output.splitlines() if 'cannot start' in x]
     assert 'params file' in line
+
+
+def test_the_shipped_config_applies_in_a_namespace(context, namespace, tmp_path):
+    # The shipped file keys its section /**/attitude_sim, so a namespaced node takes it; a
+    # plain attitude_sim: key would match only /attitude_sim and leave this node on its
+    # defaults without a word. One value is changed so that the file is seen to apply.
+    with open(installed_config()) as shipped:
+        text = shipped.read()
+    assert 'max_torque: [0.1, 0.1, 0.1]' in text
+    config = tmp_path / 'params.yaml'
+    config.write_text(text.replace('max_torque: [0.1, 0.1, 0.1]', 'max_torque: [0.01, 0.1, 0.1]'))
+    node = NodeProcess('--params-file', str(config), namespace=namespace)
+    probe = Probe(context, namespace)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe.node)
+    try:
+        assert spin_until(executor, probe.connected, timeout_s=20), 'no output from the node'
+        probe.send_torque(0.05, 0.0, 0.0)
+        assert spin_until(executor, lambda: any(m.vector.x > 0.0 for m in probe.applied),
+                          timeout_s=5)
+        # Saturated to the file's 0.01 N m, not to the default 0.1.
+        assert max(m.vector.x for m in probe.applied) == 0.01
+    finally:
+        code, output, _ = node.finish(signal.SIGINT)
+        executor.shutdown()
+        probe.node.destroy_node()
+    assert code == 0, output

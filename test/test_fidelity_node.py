@@ -198,7 +198,7 @@ def test_installed_executable_refuses_bad_fidelity_parameters_in_one_line(argume
 def test_shipped_config_keeps_the_ideal_plant():
     import yaml
     with open(installed_config()) as f:
-        shipped = yaml.safe_load(f)['attitude_sim']['ros__parameters']
+        shipped = params.node_section(yaml.safe_load(f), 'attitude_sim')
     p = params.validate(shipped)
     assert p.models() == params.defaults().models()
     assert set(shipped) == {s.name for s in params.PARAMETERS}

@@ -246,3 +246,14 @@ def test_models_name_each_active_model_with_units():
     assert models['actuator lag'] == 'T = 0.02 s'
     assert 'N = 8.7e-05 rad/s/sqrt(Hz)' in models['gyro noise'] and 'seed 3' in models[
         'gyro noise']
+
+
+def test_node_section_takes_the_keys_rcl_matches_most_specific_first():
+    section = {'ros__parameters': {'step_size': 0.01}}
+    for key in ('attitude_sim', '/attitude_sim', '/**/attitude_sim', '/**'):
+        assert params.node_section({key: section}, 'attitude_sim') == {'step_size': 0.01}
+    both = {'/**': {'ros__parameters': {'a': 1}}, 'attitude_sim': {'ros__parameters': {'a': 2}}}
+    assert params.node_section(both, 'attitude_sim') == {'a': 2}
+    assert params.node_section({'scenario': section}, 'attitude_sim') is None
+    assert params.node_section({'attitude_sim': {'ros__parameters': 3}}, 'attitude_sim') is None
+    assert params.node_section(None, 'attitude_sim') is None

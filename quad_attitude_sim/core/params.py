@@ -17,7 +17,7 @@ from numbers import Integral, Real
 from . import dynamics
 
 __all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
-           'ParameterSpec', 'SimParams', 'validate', 'validate_controller']
+           'ParameterSpec', 'SimParams', 'node_section', 'validate', 'validate_controller']
 
 # Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
 # rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
@@ -413,6 +413,24 @@ def validate(values):
     for check in _CROSS_CHECKS:
         check(result)
     return result
+
+
+def node_section(document, node):
+    """
+    Return the ``ros__parameters`` mapping of node in a ``--params-file`` document, or None.
+
+    document is the parsed YAML. The keys tried are those rcl matches for a node
+    of that name in any namespace, most specific first: ``node``, ``/node``,
+    ``/**/node`` (what the shipped config files use, so that they still apply
+    with ``__ns:=/uav1``) and ``/**``.
+    """
+    if not isinstance(document, dict):
+        return None
+    for key in (node, '/' + node, '/**/' + node, '/**'):
+        block = document.get(key)
+        if isinstance(block, dict) and isinstance(block.get('ros__parameters'), dict):
+            return block['ros__parameters']
+    return None
 
 
 def defaults():

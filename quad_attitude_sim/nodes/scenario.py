@@ -32,7 +32,7 @@ from . import node_main
 from .attitude_sim import QOS
 from .node_main import StartupError
 from ..core import profiles
-from ..core.params import ParameterError
+from ..core.params import node_section, ParameterError
 
 __all__ = ['CHANNELS', 'Scenario', 'ScenarioConfig', 'configure', 'flatten', 'main',
            'parameter_values', 'read_params_file']
@@ -171,19 +171,15 @@ def read_params_file(path, **overrides):
     """
     Return the :class:`ScenarioConfig` of a ``--params-file`` style YAML file.
 
-    The file's ``scenario: ros__parameters:`` section (or ``/**:``) is read;
+    The file's ``scenario: ros__parameters:`` section (or ``/**/scenario:``, ``/**:``,
+    see :func:`~..core.params.node_section`) is read;
     overrides (flat names) replace its values, as ``-p`` does on the command
     line.
     """
     import yaml
     with open(path) as f:
         document = yaml.safe_load(f) or {}
-    section = {}
-    for node in (NODE_NAME, '/' + NODE_NAME, '/**'):
-        block = document.get(node) if isinstance(document, dict) else None
-        if isinstance(block, dict) and isinstance(block.get('ros__parameters'), dict):
-            section = block['ros__parameters']
-            break
+    section = node_section(document, NODE_NAME) or {}
     values = flatten(section)
     values.update(overrides)
     return configure(values)

@@ -1313,10 +1313,9 @@ def read_node_params(path, node='attitude_sim', validate=params.validate, option
     except yaml.YAMLError as error:
         raise SetupError(f'{option} {path} is not valid YAML: '
                          f'{str(error).splitlines()[0]}') from None
-    for name in (node, '/' + node, '/**'):
-        section = (document or {}).get(name) if isinstance(document, dict) else None
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            return validate(section['ros__parameters'])
+    section = params.node_section(document, node)
+    if section is not None:
+        return validate(section)
     raise SetupError(f'{option} {path} has no {node}: ros__parameters: section')
 
 
