@@ -71,10 +71,10 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     # the target.
     cl = bench_closed_loop
     assert cl.RATIO_KEY == bench.CLOSED_LOOP_RATIO
-    assert positive(report['ratios'][cl.RATE_KEY])
+    assert positive(report[cl.RATE_KEY])
     assert positive(report['floors'][cl.FLOOR_KEY])
     assert report['ratios'][cl.RATIO_KEY] == pytest.approx(
-        report['ratios'][cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
+        report[cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
     assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
 
     # Issue 11: the kernel against both numpy baselines, compile and cached load, the single

@@ -7,6 +7,7 @@ import pytest
 
 from quad_attitude_sim.core import dynamics
 from quad_attitude_sim.core.dynamics import InertiaTensor, PrincipalInertia
+from quad_attitude_sim.core.quaternion import multiply
 
 EPS = np.finfo(float).eps
 STUDY_J = (0.002, 0.002, 0.004)
@@ -21,16 +22,6 @@ def rotation(q):
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def multiply(a, b):
-    """Return the Hamilton product a (x) b of quaternions [x, y, z, w]."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
 
 
 def tensor_of(matrix):

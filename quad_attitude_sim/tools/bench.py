@@ -656,7 +656,7 @@ def _figures(raw):
             ratios[f'node CPU {rate} / SingleThreadedExecutor timer floor {rate}'] = _ratio(
                 cpu, floors[f'timer_{tag}_single_threaded_cpu_percent'])
     # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
-    values.update(bench_closed_loop.figures(raw, floors, ratios))
+    values.update(bench_closed_loop.figures(raw, out, floors, ratios))
     # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
     floors.update(raw.get('floors', {}))
     ratios.update(raw.get('ratios', {}))

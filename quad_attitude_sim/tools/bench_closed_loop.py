@@ -231,9 +231,9 @@ def run(domain, config, stats, load):
             'windows': config['windows'], 'repeats': config['repeats'], 'load_at_end': load()}
 
 
-def figures(raw, floors, ratios):
+def figures(raw, out, floors, ratios):
     """
-    Put the floor into floors, the closed-loop rate and the ratio into ratios.
+    Put the closed-loop rate into out, the floor into floors and the ratio into ratios.
 
     Returns what it put into ratios (empty when the benchmark did not run).
     """
@@ -242,8 +242,9 @@ def figures(raw, floors, ratios):
     r = raw['closed_loop']
     rate = r['lockstep_steps_per_s']['median']
     floor = r['bounce_round_trips_per_s']['median']
+    out[RATE_KEY] = rate
     floors[FLOOR_KEY] = floor
-    added = {RATE_KEY: rate, RATIO_KEY: rate / floor if floor > 0 else math.nan}
+    added = {RATIO_KEY: rate / floor if floor > 0 else math.nan}
     ratios.update(added)
     return added
 
