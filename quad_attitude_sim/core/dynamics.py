@@ -194,6 +194,12 @@ class PrincipalInertia(NamedTuple):
         jx, jy, jz = (float(v) for v in inertia)
         return cls(jx, jy, jz, jy - jz, jz - jx, jx - jy)
 
+    @classmethod
+    def batch(cls, inertia):
+        """Return the models of N bodies, inertia (N, 3) kg m^2: each field an (N,) array."""
+        jx, jy, jz = _batch_columns('inertia', inertia)
+        return cls(jx, jy, jz, jy - jz, jz - jx, jx - jy)
+
 
 class InertiaTensor(NamedTuple):
     """
@@ -252,11 +258,46 @@ class InertiaTensor(NamedTuple):
             raise ValueError(f'inertia tensor not positive definite: pivot d_z = {dz!r}')
         return cls(jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy)
 
+    @classmethod
+    def batch(cls, inertia, products):
+        """
+        Factorise N tensors, inertia and products (N, 3) or (3,) kg m^2: fields (N,) arrays.
+
+        The operations of :meth:`of`, in its order, element by element (numpy's
+        IEEE arithmetic), so body i's fields are bit for bit ``of(inertia[i],
+        products[i])``'s. ValueError names the first body and pivot that is not > 0.
+        """
+        shape = np.broadcast_shapes(np.shape(inertia), np.shape(products))
+        jxx, jyy, jzz = _batch_columns('inertia', np.broadcast_to(inertia, shape))
+        jxy, jxz, jyz = _batch_columns('inertia_products', np.broadcast_to(products, shape))
+        with np.errstate(all='ignore'):
+            dx = jxx
+            lyx = jxy / dx
+            lzx = jxz / dx
+            dy = jyy - lyx * jxy
+            ezy = jyz - lzx * jxy
+            lzy = ezy / dy
+            dz = jzz - lzx * jxz - lzy * ezy
+        for name, pivot in (('d_x', dx), ('d_y', dy), ('d_z', dz)):
+            bad = np.flatnonzero(~(pivot > 0.0))
+            if bad.size:
+                raise ValueError(f'inertia tensor of body {bad[0]} not positive definite: '
+                                 f'pivot {name} = {pivot[bad[0]]!r}')
+        return cls(jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy)
+
     def matrix(self):
         """Return J as 3 rows of 3 floats, kg m^2."""
         return ((self.jxx, self.jxy, self.jxz),
                 (self.jxy, self.jyy, self.jyz),
                 (self.jxz, self.jyz, self.jzz))
+
+
+def _batch_columns(name, value):
+    """Return the 3 columns of (N, 3) (or (3,)) values as C-contiguous (N,) float arrays."""
+    array = np.asarray(value, dtype=float)
+    if array.shape[-1:] != (3,) or array.ndim > 2:
+        raise ValueError(f'{name} must have shape (N, 3) or (3,), got {array.shape}')
+    return tuple(np.ascontiguousarray(c) for c in np.atleast_2d(array).T)
 
 
 def _principal_rhs(wx, wy, wz, tx, ty, tz, model):
@@ -349,7 +390,16 @@ def rk4_step_model(omega, orientation, model, torque, h):
     quaternion advanced from the same stage values by :func:`_quaternion_rk4`,
     then renormalised. Returns (omega, orientation). With a PrincipalInertia
     the result is bit for bit :func:`rk4_step_attitude`'s.
+
+    A batch (omega (N, 3), orientation (N, 4), torque (N, 3), any of them
+    broadcast; a model shared by all bodies, or one of :meth:`InertiaTensor.batch`
+    or :meth:`PrincipalInertia.batch` with a model per body) runs in the
+    compiled kernel and returns arrays, bit for bit N single-body steps.
     """
+    if isinstance(omega, _ndarray) or isinstance(orientation, _ndarray) or isinstance(
+            torque, _ndarray) or isinstance(model[0], _ndarray):
+        if _is_batch(omega, orientation, torque) or isinstance(model[0], _ndarray):
+            return _batch_model_step(omega, orientation, model, torque, h)
     rhs = _model_rhs(model)
     wx, wy, wz = omega
     tx, ty, tz = torque
@@ -395,7 +445,21 @@ def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturb
     h / 6.0 once; 2 x as 2.0 * x.) The quaternion follows from w, w2, w3, w4 by
     :func:`_quaternion_rk4` and is renormalised. Returns (omega, orientation,
     actuator_torque).
+
+    A batch (any of omega, orientation, actuator_torque, command, disturbance
+    with a leading axis of N bodies, the others broadcast; the model shared or
+    per body as in :func:`rk4_step_model`; time_constant a number or (N,), each
+    > 0) runs in the compiled kernel and returns arrays, bit for bit N
+    single-body steps.
     """
+    if (isinstance(omega, _ndarray) or isinstance(orientation, _ndarray)
+            or isinstance(actuator_torque, _ndarray) or isinstance(command, _ndarray)
+            or isinstance(disturbance, _ndarray) or isinstance(model[0], _ndarray)
+            or isinstance(time_constant, _ndarray)):
+        if _is_batch(omega, orientation, actuator_torque, command, disturbance) or any(
+                isinstance(v, _ndarray) and v.ndim > 0 for v in (model[0], time_constant)):
+            return _batch_model_step(omega, orientation, model, command, h,
+                                     (actuator_torque, disturbance, time_constant))
     rhs = _model_rhs(model)
     wx, wy, wz = omega
     ux, uy, uz = actuator_torque
@@ -504,6 +568,64 @@ def _batch_step(omega, inertia, start, mid, end, h, orientation=None):
     if q is None:
         return new_omega
     return new_omega, np.ascontiguousarray(rows_q.T).reshape(lead + (4,))
+
+
+def _model_rows(model, lead, n):
+    """Return (inertia (3, n), tensor (9, n) or None) rows of a shared or per-body model."""
+    if not isinstance(model, (InertiaTensor, PrincipalInertia)):
+        raise ValueError('model must be an InertiaTensor or a PrincipalInertia')
+    fields = [np.broadcast_to(np.asarray(f, dtype=float), lead).reshape(n) for f in model]
+    inertia = np.array(fields[:3])
+    if isinstance(model, PrincipalInertia):
+        return inertia, None
+    return inertia, np.array(fields[3:])
+
+
+def _batch_model_step(omega, orientation, model, torque, h, lag=None):
+    """
+    One RK4 step of a batch of the non-ideal plant in the kernel (rk4_step_model, _lagged).
+
+    lag: None, or (actuator_torque, disturbance, time_constant) of rk4_step_lagged, in
+    which case torque is the saturated command.
+    """
+    vectors = [omega, torque] + ([] if lag is None else [lag[0], lag[1]])
+    values = [np.asarray(v, dtype=float) for v in vectors]
+    for v in values:
+        if v.shape[-1:] != (3,):
+            raise ValueError(f'expected 3 components on the last axis, got shape {v.shape}')
+    q = np.asarray(orientation, dtype=float)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f'expected 4 quaternion components, got shape {q.shape}')
+    field_shape = np.shape(model[0])
+    lead = np.broadcast_shapes(*(v.shape[:-1] for v in values), q.shape[:-1], field_shape)
+    if lag is not None:
+        lead = np.broadcast_shapes(lead, np.shape(lag[2]))
+    n = math.prod(lead)
+
+    def rows(value, k):
+        return _rows(np.broadcast_to(value, lead + (k,)).reshape(n, k), (n, k))
+
+    w, t = rows(values[0], 3), rows(values[1], 3)
+    rows_q = rows(q, 4)
+    j, tensor = _model_rows(model, lead, n)
+    kernels = _kernels()
+    if lag is None:
+        if tensor is None:
+            kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n))
+        else:
+            kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n),
+                             tensor)
+    else:
+        u, d = rows(values[2], 3), rows(values[3], 3)
+        time_constant = np.array(np.broadcast_to(np.asarray(lag[2], dtype=float), lead)
+                                 .reshape(n))
+        kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n), tensor,
+                         u, time_constant, d, _no_record(n))
+    out = (np.ascontiguousarray(w.T).reshape(lead + (3,)),
+           np.ascontiguousarray(rows_q.T).reshape(lead + (4,)))
+    if lag is None:
+        return out
+    return out + (np.ascontiguousarray(u.T).reshape(lead + (3,)),)
 
 
 _NO_LIMIT = np.full(3, np.inf)
@@ -634,7 +756,8 @@ def angular_momentum(omega, inertia):
 
 
 def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.0,
-             record=True):
+             record=True, *, inertia_products=None, actuator_time_constant=0.0,
+             actuator_torque0=None, disturbance=None):
     """
     Integrate a body or a batch for a number of RK4 steps and return the trajectory.
 
@@ -650,15 +773,36 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
     record=False only the final state is kept: t is the final time and omega
     has shape (3,) or (N, 3).
 
+    The fidelity models (keyword arguments, each off by default):
+
+    * inertia_products: [J_xy, J_xz, J_yz] in kg m^2, (3,) or (N, 3): inertia is
+      then the diagonal of the full tensor, and each step solves J omega' = tau -
+      omega x (J omega) against its LDL^T factor (:func:`rk4_step_model`'s
+      arithmetic). All zero is the principal-axis body, on its own path (as
+      the Simulator); in a batch with any product non-zero every body takes the
+      tensor's arithmetic.
+    * actuator_time_constant: T in s, a number or (N,) (0 is no lag; when on,
+      every T > 0): torque is then the saturated command tau_sat, followed by the
+      applied torque tau_a' = (tau_sat - tau_a) / T, advanced in the same RK4
+      steps from actuator_torque0 (N m, (3,) or (N, 3), default zero); a callable
+      torque gives the command at the stage times. Returns (t, omega,
+      actuator_torque), actuator_torque shaped as omega (:func:`rk4_step_lagged`'s
+      arithmetic with a zero-order hold).
+    * disturbance: N m, (3,) or (N, 3), held over every step and not lagged;
+      without the lag it adds to torque at every stage.
+
     A batch runs in the compiled kernel (:mod:`.kernels`) on per-axis rows,
-    converted once: a zero-order hold is one call for all steps, a callable
-    torque one call per step.
+    converted once: a zero-order hold is one kernel call for all steps, a callable
+    torque one call per step. With the tensor or the lag one body runs there too.
     """
     omega0 = np.asarray(omega0, dtype=float)
     inertia = np.asarray(inertia, dtype=float)
     timed = callable(torque)
     probe = np.asarray(torque(t0) if timed else torque, dtype=float)
-    shape = np.broadcast_shapes(omega0.shape, inertia.shape, probe.shape)
+    extra = [np.asarray(v, dtype=float) for v in (inertia_products, actuator_torque0,
+                                                  disturbance) if v is not None]
+    shape = np.broadcast_shapes(omega0.shape, inertia.shape, probe.shape,
+                                *(v.shape for v in extra))
     if shape[-1:] != (3,) or len(shape) > 2:
         raise ValueError(
             f'omega0, inertia and torque must broadcast to (3,) or (N, 3), got {shape}')
@@ -671,6 +815,18 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
         limit = tuple(float(v) for v in max_angular_velocity)
         if len(limit) != 3:
             raise ValueError('max_angular_velocity must have 3 values')
+    lag = np.asarray(actuator_time_constant, dtype=float)
+    lagged = bool(np.any(lag != 0.0))
+    full = inertia_products is not None and bool(np.any(np.asarray(inertia_products) != 0.0))
+    if lagged or full:
+        return _simulate_models(omega0, inertia, torque, h, steps, limit, t0, record, shape,
+                                inertia_products if full else None, lag if lagged else None,
+                                actuator_torque0, disturbance)
+    if actuator_torque0 is not None:
+        raise ValueError('actuator_torque0 needs actuator_time_constant > 0')
+    if disturbance is not None:
+        torque = _plus_disturbance(torque, disturbance)
+        probe = np.asarray(torque(t0) if timed else torque, dtype=float)
     if shape[:-1]:
         return _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape)
 
@@ -732,6 +888,82 @@ def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape)
     if not record:
         return t0 + steps * h, np.ascontiguousarray(omega.T)
     return t0 + h * np.arange(steps + 1), out
+
+
+def _plus_disturbance(torque, disturbance):
+    """
+    Return torque + disturbance (N m), a constant or a callable of t as torque is.
+
+    Without the lag the disturbance is part of the torque at every stage: one addition,
+    the Simulator's applied + disturbance.
+    """
+    held = np.asarray(disturbance, dtype=float)
+    if callable(torque):
+        return lambda t: np.asarray(torque(t), dtype=float) + held
+    return np.asarray(torque, dtype=float) + held
+
+
+def _simulate_models(omega0, inertia, torque, h, steps, limit, t0, record, shape, products,
+                     lag, actuator0, disturbance):
+    """Run :func:`simulate` with the full inertia tensor or the lag on, in the kernel."""
+    kernels = _kernels()
+    single = len(shape) == 1
+    rows_shape = (1, 3) if single else shape
+    n = rows_shape[0]
+    omega = _rows(omega0, rows_shape)
+    j = _rows(inertia, rows_shape)
+    tensor = None if products is None else kernels.tensor_rows(j, _rows(products, rows_shape))
+    bound = _NO_LIMIT if limit is None else np.array(limit, dtype=float)
+    h = float(h)
+    d = None if disturbance is None else _rows(disturbance, rows_shape)
+    out = np.empty((steps + 1,) + rows_shape) if record else None
+    if record:
+        out[0] = omega.T
+    nothing = _no_record(n)
+    if lag is None:
+        models = (tensor,)
+        if d is not None:
+            torque = _plus_disturbance(torque, disturbance)
+    else:
+        if lag.ndim > 1 or (lag.ndim == 1 and lag.shape != (n,)):
+            raise ValueError(f'actuator_time_constant must be a number or ({n},) s')
+        time_constant = np.array(np.broadcast_to(lag, (n,)), dtype=float)
+        if not np.all(np.isfinite(time_constant) & (time_constant > 0.0)):
+            raise ValueError('actuator_time_constant must be finite and > 0 s for every body '
+                             '(0 for no lag at all)')
+        u = _rows(np.zeros(3) if actuator0 is None else actuator0, rows_shape)
+        applied = np.empty((steps + 1,) + rows_shape) if record else None
+        if record:
+            applied[0] = u.T
+        models = (tensor, u, time_constant, np.zeros((3, n)) if d is None else d)
+    if not callable(torque):
+        tau = _rows(torque, rows_shape)
+        tail = () if lag is None else ((applied if record else nothing),)
+        kernels.rk4_rows(omega, _NO_ORIENTATION, j, tau, tau, tau, h, steps, bound,
+                         out if record else nothing, *models, *tail)
+    else:
+        tail = () if lag is None else (nothing,)
+        for k in range(steps):
+            t = t0 + k * h
+            kernels.rk4_rows(omega, _NO_ORIENTATION, j, _rows(torque(t), rows_shape),
+                             _rows(torque(t + 0.5 * h), rows_shape),
+                             _rows(torque(t + h), rows_shape), h, 1, bound, nothing, *models,
+                             *tail)
+            if record:
+                out[k + 1] = omega.T
+                if lag is not None:
+                    applied[k + 1] = u.T
+    if record:
+        times = t0 + h * np.arange(steps + 1)
+        result = (out[:, 0] if single else out,)
+        if lag is not None:
+            result += (applied[:, 0] if single else applied,)
+    else:
+        times = t0 + steps * h
+        result = (np.ascontiguousarray(omega.T)[0 if single else slice(None)],)
+        if lag is not None:
+            result += (np.ascontiguousarray(u.T)[0 if single else slice(None)],)
+    return (times,) + result
 
 
 def is_finite(vector):

@@ -49,15 +49,17 @@ import math
 import sys
 import time
 
+import llvmlite.binding
 import llvmlite.ir
 import numba
 import numba.extending
 import numpy as np
 
+from . import dynamics
 from .dynamics import _CHUNK
 
 __all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'cache_dir', 'compile_all',
-           'normalize_rows', 'rk4', 'rk4_rows']
+           'normalize_rows', 'rk4', 'rk4_rows', 'tensor_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
@@ -72,19 +74,21 @@ CHUNK = _CHUNK
 # error_model='numpy': IEEE division without a zero check, so the loops vectorise.
 _JIT = {'cache': True, 'error_model': 'numpy', 'nogil': True}
 
+# LLVM vectorises a loop over bodies only when it can check at run time, before the
+# loop, that the rows written do not overlap the rows read; each row is a pointer of its
+# own (the row stride is a run-time value), and a fidelity model brings 4 to 16 more
+# rows, so the ideal plant's loops fit LLVM's default limits (8 pointer groups, 128
+# checks) and the models' loops do not. Raised for the process here, before anything is
+# compiled: the checks run once per call and chunk, not per body, and a vectorised loop
+# gives the bits of the scalar one (no reduction, no fastmath), so nothing else changes.
+llvmlite.binding.set_option('quad_attitude_sim', '-runtime-memory-check-threshold=1024')
+llvmlite.binding.set_option('quad_attitude_sim', '-vectorize-memory-check-threshold=1024')
+
 _DBL_MIN = 2.2250738585072014e-308
 # CPython before 3.12 takes another road for an all-subnormal vector.
 _LEGACY_SUBNORMAL = sys.version_info < (3, 12)
 # Veltkamp's splitter for binary64: 2^27 + 1.
 _SPLITTER = 134217729.0
-
-
-@numba.njit(inline='always', **_JIT)
-def _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz, tx, ty, tz):
-    """Euler's equations (study eq. 1), c = (J_y - J_z, J_z - J_x, J_x - J_y)."""
-    return ((tx + cx * wy * wz) / jx,
-            (ty + cy * wz * wx) / jy,
-            (tz + cz * wx * wy) / jz)
 
 
 @numba.njit(inline='always', **_JIT)
@@ -259,25 +263,204 @@ def normalize_rows(q):
     _normalize_chunk(q, 0, q.shape[1])
 
 
+# The fidelity models, chosen when the kernel is compiled --------------------------------
+#
+# A model is an optional row argument: None (or omitted) leaves it out. Each helper below
+# has one implementation per case, picked by numba from the argument's type when the
+# caller is compiled (an overload), so the per-body loop has no run-time branch for a
+# model, still vectorises, and with every model absent compiles to the ideal plant's
+# arithmetic alone. The helpers are inlined into the one loop of _chunk.
+
+_INLINE = {'error_model': 'numpy', 'nogil': True}
+
+
+def _absent(value):
+    return isinstance(value, (numba.types.NoneType, numba.types.Omitted))
+
+
+def _body_model(inertia, tensor, i):
+    """Return body i's inertia model: (jx, jy, jz, cx, cy, cz), or the tensor's 12 values."""
+
+
+@numba.extending.overload(_body_model, inline='always', jit_options=_INLINE)
+def _body_model_cases(inertia, tensor, i):
+    if _absent(tensor):
+        def principal(inertia, tensor, i):
+            jx, jy, jz = inertia[0, i], inertia[1, i], inertia[2, i]
+            return jx, jy, jz, jy - jz, jz - jx, jx - jy
+        return principal
+
+    def full(inertia, tensor, i):
+        # The fields of dynamics.InertiaTensor in their order: the diagonal from inertia,
+        # then tensor's rows jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy.
+        return (inertia[0, i], inertia[1, i], inertia[2, i], tensor[0, i], tensor[1, i],
+                tensor[2, i], tensor[3, i], tensor[4, i], tensor[5, i], tensor[6, i],
+                tensor[7, i], tensor[8, i])
+    return full
+
+
+def _rate(wx, wy, wz, tx, ty, tz, m, tensor):
+    """Return omega' (rad/s^2) of body model m under torque t: Euler's equations."""
+
+
+@numba.extending.overload(_rate, inline='always', jit_options=_INLINE)
+def _rate_cases(wx, wy, wz, tx, ty, tz, m, tensor):
+    if _absent(tensor):
+        def principal(wx, wy, wz, tx, ty, tz, m, tensor):
+            # dynamics._principal_rhs (the study's equation 1, _rk4's stage).
+            jx, jy, jz, cx, cy, cz = m
+            return ((tx + cx * wy * wz) / jx,
+                    (ty + cy * wz * wx) / jy,
+                    (tz + cz * wx * wy) / jz)
+        return principal
+
+    def full(wx, wy, wz, tx, ty, tz, m, tensor):
+        # dynamics._tensor_rhs, in its order: h = J omega, r = tau - omega x h, then the
+        # solve against the LDL^T factor.
+        jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz, lyx, lzx, lzy = m
+        hx = jxx * wx + jxy * wy + jxz * wz
+        hy = jxy * wx + jyy * wy + jyz * wz
+        hz = jxz * wx + jyz * wy + jzz * wz
+        rx = tx - (wy * hz - wz * hy)
+        ry = ty - (wz * hx - wx * hz)
+        rz = tz - (wx * hy - wy * hx)
+        ry = ry - lyx * rx
+        rz = rz - lzx * rx - lzy * ry
+        az = rz / dz
+        ay = ry / dy - lzy * az
+        ax = rx / dx - lyx * ay - lzx * az
+        return ax, ay, az
+    return full
+
+
+def _lag_state(actuator, time_constant, i):
+    """Return body i's applied torque tau_a (N m) and time constant T (s)."""
+
+
+@numba.extending.overload(_lag_state, inline='always', jit_options=_INLINE)
+def _lag_state_cases(actuator, time_constant, i):
+    if _absent(actuator):
+        # No lag: placeholders that nothing uses (the compiler drops them).
+        return lambda actuator, time_constant, i: (0.0, 0.0, 0.0, 1.0)
+    return lambda actuator, time_constant, i: (actuator[0, i], actuator[1, i], actuator[2, i],
+                                               time_constant[i])
+
+
+def _lag_rate(actuator, sx, sy, sz, ux, uy, uz, lag):
+    """Return tau_a' = (tau_sat - tau_a) / T, N m/s (a division, as rk4_step_lagged)."""
+
+
+@numba.extending.overload(_lag_rate, inline='always', jit_options=_INLINE)
+def _lag_rate_cases(actuator, sx, sy, sz, ux, uy, uz, lag):
+    if _absent(actuator):
+        return lambda actuator, sx, sy, sz, ux, uy, uz, lag: (0.0, 0.0, 0.0)
+    return lambda actuator, sx, sy, sz, ux, uy, uz, lag: ((sx - ux) / lag, (sy - uy) / lag,
+                                                          (sz - uz) / lag)
+
+
+def _stage_torque(actuator, disturbance, sx, sy, sz, ux, uy, uz, i):
+    """Return the torque (N m) acting at a stage: the command, or tau_a, plus disturbance."""
+
+
+@numba.extending.overload(_stage_torque, inline='always', jit_options=_INLINE)
+def _stage_torque_cases(actuator, disturbance, sx, sy, sz, ux, uy, uz, i):
+    if _absent(actuator) and _absent(disturbance):
+        # The ideal plant: the caller's torque as it is.
+        return lambda actuator, disturbance, sx, sy, sz, ux, uy, uz, i: (sx, sy, sz)
+    if _absent(actuator):
+        return lambda actuator, disturbance, sx, sy, sz, ux, uy, uz, i: (
+            sx + disturbance[0, i], sy + disturbance[1, i], sz + disturbance[2, i])
+    if _absent(disturbance):
+        # rk4_step_lagged adds the disturbance always, a zero one too (u + 0.0 is not u
+        # for u = -0.0): so here.
+        return lambda actuator, disturbance, sx, sy, sz, ux, uy, uz, i: (
+            ux + 0.0, uy + 0.0, uz + 0.0)
+    return lambda actuator, disturbance, sx, sy, sz, ux, uy, uz, i: (
+        ux + disturbance[0, i], uy + disturbance[1, i], uz + disturbance[2, i])
+
+
+def _store_quaternion(q, i, s1, s2, s3, s4, h, half, sixth):
+    """Advance body i's quaternion from omega's stage states, in place (not normalised)."""
+
+
+@numba.extending.overload(_store_quaternion, inline='always', jit_options=_INLINE)
+def _store_quaternion_cases(q, i, s1, s2, s3, s4, h, half, sixth):
+    if _absent(q):
+        return lambda q, i, s1, s2, s3, s4, h, half, sixth: None
+
+    def store(q, i, s1, s2, s3, s4, h, half, sixth):
+        q[0, i], q[1, i], q[2, i], q[3, i] = _step_quaternion(q, i, s1, s2, s3, s4, h, half,
+                                                              sixth)
+    return store
+
+
+def _normalize_after(q, first, last):
+    """Renormalise the chunk's quaternions, if there are any."""
+
+
+@numba.extending.overload(_normalize_after, inline='always', jit_options=_INLINE)
+def _normalize_after_cases(q, first, last):
+    if _absent(q):
+        return lambda q, first, last: None
+    return lambda q, first, last: _normalize_chunk(q, first, last)
+
+
+def _store_lag(actuator, i, ux, uy, uz):
+    """Store body i's new tau_a, if the lag is on."""
+
+
+@numba.extending.overload(_store_lag, inline='always', jit_options=_INLINE)
+def _store_lag_cases(actuator, i, ux, uy, uz):
+    if _absent(actuator):
+        return lambda actuator, i, ux, uy, uz: None
+
+    def store(actuator, i, ux, uy, uz):
+        actuator[0, i], actuator[1, i], actuator[2, i] = ux, uy, uz
+    return store
+
+
+# The RK4 step of one body, and the loop over bodies ---------------------------------------
+
 @numba.njit(inline='always', **_JIT)
-def _step_omega(w, j, t1, t2, t4, i, h, half, sixth):
-    """One RK4 step of body i's omega; returns omega and the stage states 2, 3, 4."""
+def _step_body(w, j, tensor, actuator, time_constant, t1, t2, t4, disturbance, i, h, half,
+               sixth):
+    """
+    One RK4 step of body i; returns omega, tau_a and omega's stage states 1 to 4.
+
+    The stages of dynamics.rk4_step_lagged (with a lag) or of rk4_step_model (without),
+    with the model's Euler equations (:func:`_rate`). Without any model this is exactly
+    _rk4's arithmetic: principal rates, the caller's torque at the stage times.
+    """
     wx, wy, wz = w[0, i], w[1, i], w[2, i]
-    jx, jy, jz = j[0, i], j[1, i], j[2, i]
-    cx, cy, cz = jy - jz, jz - jx, jx - jy
-    a1x, a1y, a1z = _omega_rate(wx, wy, wz, jx, jy, jz, cx, cy, cz,
-                                t1[0, i], t1[1, i], t1[2, i])
+    m = _body_model(j, tensor, i)
+    ux, uy, uz, lag = _lag_state(actuator, time_constant, i)
+    sx, sy, sz = t1[0, i], t1[1, i], t1[2, i]
+    g1x, g1y, g1z = _lag_rate(actuator, sx, sy, sz, ux, uy, uz, lag)
+    tx, ty, tz = _stage_torque(actuator, disturbance, sx, sy, sz, ux, uy, uz, i)
+    a1x, a1y, a1z = _rate(wx, wy, wz, tx, ty, tz, m, tensor)
+    u2x, u2y, u2z = ux + half * g1x, uy + half * g1y, uz + half * g1z
     w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
-    tx, ty, tz = t2[0, i], t2[1, i], t2[2, i]
-    a2x, a2y, a2z = _omega_rate(w2x, w2y, w2z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    sx, sy, sz = t2[0, i], t2[1, i], t2[2, i]
+    g2x, g2y, g2z = _lag_rate(actuator, sx, sy, sz, u2x, u2y, u2z, lag)
+    tx, ty, tz = _stage_torque(actuator, disturbance, sx, sy, sz, u2x, u2y, u2z, i)
+    a2x, a2y, a2z = _rate(w2x, w2y, w2z, tx, ty, tz, m, tensor)
+    u3x, u3y, u3z = ux + half * g2x, uy + half * g2y, uz + half * g2z
     w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
-    a3x, a3y, a3z = _omega_rate(w3x, w3y, w3z, jx, jy, jz, cx, cy, cz, tx, ty, tz)
+    g3x, g3y, g3z = _lag_rate(actuator, sx, sy, sz, u3x, u3y, u3z, lag)
+    tx, ty, tz = _stage_torque(actuator, disturbance, sx, sy, sz, u3x, u3y, u3z, i)
+    a3x, a3y, a3z = _rate(w3x, w3y, w3z, tx, ty, tz, m, tensor)
+    u4x, u4y, u4z = ux + h * g3x, uy + h * g3y, uz + h * g3z
     w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
-    a4x, a4y, a4z = _omega_rate(w4x, w4y, w4z, jx, jy, jz, cx, cy, cz,
-                                t4[0, i], t4[1, i], t4[2, i])
+    sx, sy, sz = t4[0, i], t4[1, i], t4[2, i]
+    g4x, g4y, g4z = _lag_rate(actuator, sx, sy, sz, u4x, u4y, u4z, lag)
+    tx, ty, tz = _stage_torque(actuator, disturbance, sx, sy, sz, u4x, u4y, u4z, i)
+    a4x, a4y, a4z = _rate(w4x, w4y, w4z, tx, ty, tz, m, tensor)
     return ((wx + sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
              wy + sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
              wz + sixth * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)),
+            (ux + sixth * (g1x + 2.0 * g2x + 2.0 * g3x + g4x),
+             uy + sixth * (g1y + 2.0 * g2y + 2.0 * g3y + g4y),
+             uz + sixth * (g1z + 2.0 * g2z + 2.0 * g3z + g4z)),
             (wx, wy, wz), (w2x, w2y, w2z), (w3x, w3y, w3z), (w4x, w4y, w4z))
 
 
@@ -299,44 +482,55 @@ def _step_quaternion(q, i, s1, s2, s3, s4, h, half, sixth):
 
 
 @numba.njit(inline='always', **_JIT)
-def _omega_chunk(omega, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
+def _chunk(omega, q, inertia, tensor, actuator, time_constant, t1, t2, t4, disturbance, first,
+           last, h, lx, ly, lz):
+    """One RK4 step of bodies first..last, in place: the one loop, every model included."""
     half, sixth = 0.5 * h, h / 6.0
     for k in range(first, last):
         i = numba.uint64(k)
-        new = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)[0]
+        new, lagged, s1, s2, s3, s4 = _step_body(omega, inertia, tensor, actuator,
+                                                 time_constant, t1, t2, t4, disturbance, i,
+                                                 h, half, sixth)
+        _store_quaternion(q, i, s1, s2, s3, s4, h, half, sixth)
         omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
                                                  _clip(new[2], lz))
-
-
-@numba.njit(inline='always', **_JIT)
-def _attitude_chunk(omega, q, inertia, t1, t2, t4, first, last, h, lx, ly, lz):
-    half, sixth = 0.5 * h, h / 6.0
-    for k in range(first, last):
-        i = numba.uint64(k)
-        new, s1, s2, s3, s4 = _step_omega(omega, inertia, t1, t2, t4, i, h, half, sixth)
-        q[0, i], q[1, i], q[2, i], q[3, i] = _step_quaternion(q, i, s1, s2, s3, s4, h, half,
-                                                              sixth)
-        omega[0, i], omega[1, i], omega[2, i] = (_clip(new[0], lx), _clip(new[1], ly),
-                                                 _clip(new[2], lz))
-    _normalize_chunk(q, first, last)
+        _store_lag(actuator, i, lagged[0], lagged[1], lagged[2])
+    _normalize_after(q, first, last)
 
 
 @numba.njit(**_JIT)
 def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
-             limit, record):
+             limit, record, tensor=None, actuator=None, time_constant=None, disturbance=None,
+             actuator_record=None):
     """
     Advance N bodies by steps RK4 steps of h seconds, in place.
 
     omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
     quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
     after every step (as dynamics.rk4_step_attitude), or a (4, 0) array for no
-    attitude. inertia: (3, N) principal moments, kg m^2. torque_start,
-    torque_mid, torque_end: (3, N) N m at t, t + h/2, t + h of every step; pass
-    one array three times for a zero-order hold (with steps > 1 the torque is
-    held for all of them). limit: (3,) rad/s, the per-axis rate clamp after
-    every step (np.inf for none: the same bits as no clamp). record: a
-    (steps + 1, N, 3) array whose rows 1..steps receive omega after each step
-    (row 0 is the caller's), or a (0, N, 3) array to keep only the final state.
+    attitude. inertia: (3, N) principal moments, kg m^2 (with tensor: the
+    tensor's diagonal J_xx, J_yy, J_zz). torque_start, torque_mid, torque_end:
+    (3, N) N m at t, t + h/2, t + h of every step; pass one array three times
+    for a zero-order hold (with steps > 1 the torque is held for all of them).
+    With the lag they are the saturated command tau_sat. limit: (3,) rad/s, the
+    per-axis rate clamp after every step (np.inf for none: the same bits as no
+    clamp). record: a (steps + 1, N, 3) array whose rows 1..steps receive omega
+    after each step (row 0 is the caller's), or a (0, N, 3) array to keep only
+    the final state.
+
+    The fidelity models, each None (the default) for off:
+
+    * tensor: (9, N) rows [J_xy, J_xz, J_yz, d_x, d_y, d_z, l_yx, l_zx, l_zy] of
+      each body's full inertia tensor and its LDL^T factor (kg m^2, kg m^2,
+      dimensionless), the fields of dynamics.InertiaTensor after the diagonal;
+      omega' is then dynamics._tensor_rhs's solve.
+    * actuator: (3, N) the applied torque tau_a in N m, advanced in place in the
+      same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with time_constant (N,)
+      T in s, each > 0; disturbance (3, N) N m is then the unlagged torque held
+      over the steps (None: zero), and actuator_record (steps + 1, N, 3) or (0,
+      N, 3) receives tau_a after each step as record does omega. This is
+      dynamics.rk4_step_lagged's order of operations.
+    * disturbance without the lag: added to the torque at every stage.
 
     Bodies go in chunks of CHUNK, all steps of a chunk at once, so each chunk's
     rows stay in cache.
@@ -349,17 +543,24 @@ def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, 
         last = min(first + CHUNK, n)
         for k in range(steps):
             if attitude:
-                _attitude_chunk(omega, orientation, inertia, torque_start, torque_mid,
-                                torque_end, first, last, h, lx, ly, lz)
+                _chunk(omega, orientation, inertia, tensor, actuator, time_constant,
+                       torque_start, torque_mid, torque_end, disturbance, first, last, h, lx,
+                       ly, lz)
             else:
-                _omega_chunk(omega, inertia, torque_start, torque_mid, torque_end, first,
-                             last, h, lx, ly, lz)
+                _chunk(omega, None, inertia, tensor, actuator, time_constant, torque_start,
+                       torque_mid, torque_end, disturbance, first, last, h, lx, ly, lz)
             if keep:
                 for j in range(first, last):
                     i = numba.uint64(j)
                     record[k + 1, i, 0] = omega[0, i]
                     record[k + 1, i, 1] = omega[1, i]
                     record[k + 1, i, 2] = omega[2, i]
+            if actuator_record is not None and actuator_record.shape[0] > 0:
+                for j in range(first, last):
+                    i = numba.uint64(j)
+                    actuator_record[k + 1, i, 0] = actuator[0, i]
+                    actuator_record[k + 1, i, 1] = actuator[1, i]
+                    actuator_record[k + 1, i, 2] = actuator[2, i]
 
 
 @numba.njit(inline='always', **_JIT)
@@ -394,10 +595,37 @@ def _command(action, active, i, a):
     return u
 
 
+def _task_torque(actuator, disturbance, i, a, saturated):
+    """Return the torque row's value (N m): what the task's RK4 takes as its torque."""
+
+
+@numba.extending.overload(_task_torque, inline='always', jit_options=_INLINE)
+def _task_torque_cases(actuator, disturbance, i, a, saturated):
+    if not _absent(actuator):
+        # The command into the lag; the disturbance goes beside it (_lag_disturbance).
+        return lambda actuator, disturbance, i, a, saturated: saturated
+    if _absent(disturbance):
+        # The saturated command plus a zero disturbance, as Simulator.step forms it.
+        return lambda actuator, disturbance, i, a, saturated: saturated + 0.0
+    return lambda actuator, disturbance, i, a, saturated: saturated + disturbance[a, i]
+
+
+def _lag_disturbance(actuator, disturbance):
+    """Return the disturbance rows the RK4 adds at its stages: with the lag only."""
+
+
+@numba.extending.overload(_lag_disturbance, inline='always', jit_options=_INLINE)
+def _lag_disturbance_cases(actuator, disturbance):
+    if _absent(actuator) or _absent(disturbance):
+        return lambda actuator, disturbance: None
+    return lambda actuator, disturbance: disturbance
+
+
 @numba.njit(**_JIT)
 def attitude_task_step(omega, orientation, setpoint, inertia, action, active, max_torque,
                        limit, weights, penalty, h, max_steps, steps, torque, saved, obs,
-                       reward, terminated, truncated):
+                       reward, terminated, truncated, tensor=None, actuator=None,
+                       time_constant=None, disturbance=None):
     """
     One step of the attitude-tracking task for N vehicles: torque, RK4, observation, reward.
 
@@ -407,7 +635,15 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
     over the step; inertia (3, N) kg m^2; setpoint (4, N). Bodies whose
     active[i] is False (NEXT_STEP auto-reset: their state was just reset) are not
     advanced, get action 0, reward 0 and no termination. torque (3, N) and saved
-    (7, N) are scratch rows.
+    (7, N), or (10, N) with the lag, are scratch rows.
+
+    The plant's models as in :func:`rk4_rows`, each None for off: tensor (9, N)
+    the factor rows of the full inertia tensor; actuator (3, N) tau_a in N m
+    (advanced in place) with time_constant (N,) s, the lag of the saturated
+    command; disturbance (3, N) N m, held over the step and not lagged. The
+    torque is formed as Simulator.step forms it: the saturated command plus the
+    disturbance (a zero one when there is none), or with the lag the saturated
+    command into the lag and the disturbance beside it.
 
     Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
     :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
@@ -421,10 +657,9 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
     idle = 0
     for k in range(n):
         i = numba.uint64(k)
-        # The saturated command plus a zero disturbance, as Simulator.step forms it.
         for a in range(3):
-            torque[a, i] = _clip(_command(action, active, i, a) * max_torque[a],
-                                 max_torque[a]) + 0.0
+            torque[a, i] = _task_torque(actuator, disturbance, i, a, _clip(
+                _command(action, active, i, a) * max_torque[a], max_torque[a]))
         if not active[i]:
             idle += 1
     if idle:
@@ -435,8 +670,11 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
                     saved[a, i] = omega[a, i]
                 for a in range(4):
                     saved[3 + a, i] = orientation[a, i]
-    _attitude_chunk(omega, orientation, inertia, torque, torque, torque, 0, n, h, limit[0],
-                    limit[1], limit[2])
+                if actuator is not None:
+                    for a in range(3):
+                        saved[7 + a, i] = actuator[a, i]
+    _chunk(omega, orientation, inertia, tensor, actuator, time_constant, torque, torque, torque,
+           _lag_disturbance(actuator, disturbance), 0, n, h, limit[0], limit[1], limit[2])
     if idle:
         for k in range(n):
             i = numba.uint64(k)
@@ -445,6 +683,9 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
                     omega[a, i] = saved[a, i]
                 for a in range(4):
                     orientation[a, i] = saved[3 + a, i]
+                if actuator is not None:
+                    for a in range(3):
+                        actuator[a, i] = saved[7 + a, i]
     for k in range(n):
         i = numba.uint64(k)
         ex, ey, ez = _attitude_error(orientation, setpoint, i)
@@ -495,8 +736,38 @@ def _checked(name, array, rows, n, dtype=np.float64):
     return array
 
 
+def _time_constants(value, n):
+    """Return T (s) as the (N,) row of rk4_rows, each finite and > 0, or raise one line."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        row = value
+        if row.dtype != np.float64 or row.shape != (n,) or not row.flags.c_contiguous:
+            raise ValueError(f'time_constant must be a number or a C-contiguous float64 array '
+                             f'of shape ({n},) in s')
+    else:
+        try:
+            row = np.full(n, float(value))
+        except (TypeError, ValueError):
+            raise ValueError(f'time_constant must be a number or a C-contiguous float64 array '
+                             f'of shape ({n},) in s') from None
+    if not np.all(np.isfinite(row) & (row > 0.0)):
+        raise ValueError('time_constant must be finite and > 0 s for every body')
+    return row
+
+
+def _checked_record(name, record, steps, n):
+    if record is None:
+        return np.empty((0, n, 3))
+    if (not isinstance(record, np.ndarray) or record.dtype != np.float64
+            or record.shape != (steps + 1, n, 3) or not record.flags.c_contiguous
+            or not record.flags.writeable):
+        raise ValueError(f'{name} must be a writable C-contiguous float64 array of shape '
+                         f'({steps + 1}, {n}, 3)')
+    return record
+
+
 def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=None,
-        torque_end=None, limit=None, record=None):
+        torque_end=None, limit=None, record=None, tensor=None, actuator=None,
+        time_constant=None, disturbance=None, actuator_record=None):
     """
     Check the rows and run :func:`rk4_rows`; the entry point for code holding its own rows.
 
@@ -505,7 +776,14 @@ def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=N
     anything but the layout of :func:`rk4_rows` with one ValueError line.
     torque_mid and torque_end default to torque_start (a zero-order hold),
     orientation to none, limit (3 values, rad/s) to no clamp, record to none.
-    Returns omega (advanced in place).
+
+    The fidelity models (see :func:`rk4_rows`): tensor (9, N) factor rows, made
+    by :func:`tensor_rows`, with inertia the tensor's diagonal; actuator (3, N)
+    tau_a in N m, advanced in place, with time_constant T in s (a number for all
+    bodies or an (N,) row, each finite and > 0); disturbance (3, N) N m, held
+    and not lagged (with the lag, none is a zero disturbance, as
+    Simulator.step); actuator_record as record, for tau_a. Returns omega
+    (advanced in place).
     """
     if not isinstance(omega, np.ndarray) or omega.ndim != 2:
         raise ValueError('omega must be a 2-D float64 numpy array of shape (3, N)')
@@ -524,40 +802,86 @@ def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=N
     steps = int(steps)
     if steps < 0:
         raise ValueError(f'steps must be >= 0, got {steps}')
-    if record is None:
-        record = np.empty((0, n, 3))
-    elif (not isinstance(record, np.ndarray) or record.dtype != np.float64
-          or record.shape != (steps + 1, n, 3) or not record.flags.c_contiguous):
-        raise ValueError(f'record must be a C-contiguous float64 array of shape '
-                         f'({steps + 1}, {n}, 3)')
-    rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
+    record = _checked_record('record', record, steps, n)
+    if tensor is not None:
+        _checked('tensor', tensor, 9, n)
+    if disturbance is not None:
+        _checked('disturbance', disturbance, 3, n)
+    if actuator is None:
+        if time_constant is not None or actuator_record is not None:
+            raise ValueError('time_constant and actuator_record need actuator (the lag state)')
+        if tensor is None and disturbance is None:
+            rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
+        else:
+            rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record,
+                     tensor, None, None, disturbance)
+        return omega
+    _checked('actuator', actuator, 3, n)
+    if time_constant is None:
+        raise ValueError('actuator (the lag state) needs time_constant (s)')
+    lag = _time_constants(time_constant, n)
+    held = np.zeros((3, n)) if disturbance is None else disturbance
+    rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record, tensor,
+             actuator, lag, held, _checked_record('actuator_record', actuator_record, steps, n))
     return omega
+
+
+def tensor_rows(inertia, products):
+    """
+    Return the (9, N) tensor rows of :func:`rk4_rows` for N bodies' full inertia tensors.
+
+    inertia: (3, N) rows of the diagonal [J_xx, J_yy, J_zz], products: (3, N) rows
+    of [J_xy, J_xz, J_yz], both kg m^2 (either may be 3 values for all). Each body
+    is factorised as :meth:`.dynamics.InertiaTensor.of` does it, the same
+    operations in the same order; ValueError names the first body whose tensor
+    is not positive definite.
+    """
+    diagonal = np.asarray(inertia, dtype=float)
+    off = np.asarray(products, dtype=float)
+    model = dynamics.InertiaTensor.batch(diagonal.T, off.T)
+    return np.array(np.broadcast_arrays(*model[3:]))
 
 
 _EMPTY_ORIENTATION = np.empty((4, 0))
 
 
-def compile_all(task=True):
+def compile_all(task=True, models=False):
     """
     Compile, or load from the cache, every kernel signature the package uses; return seconds.
 
-    task=False leaves out the learning task's kernels (what a single-body user would load).
+    task=False leaves out the learning task's kernels (what a single-body user would load);
+    models=True adds the signatures of the fidelity models (full inertia tensor, actuator
+    lag, disturbance rows), which are otherwise compiled on their first use.
     """
     start = time.perf_counter()
     omega = np.zeros((3, 1))
     q = np.zeros((4, 1))
     q[3] = 1.0
     inertia = np.ones((3, 1))
-    rk4_rows(omega, q, inertia, omega, omega, omega, 0.01, 1, np.full(3, np.inf),
-             np.zeros((0, 1, 3)))
+    inf = np.full(3, np.inf)
+    rk4_rows(omega, q, inertia, omega, omega, omega, 0.01, 1, inf, np.zeros((0, 1, 3)))
     normalize_rows(q)
+    tensor, lag, row = np.zeros((9, 1)), np.ones(1), np.zeros((3, 1))
+    tensor[3:6] = 1.0
+    if models:
+        for t in (tensor, None):
+            rk4(omega, inertia, row, 0.01, orientation=q, tensor=t, actuator=row.copy(),
+                time_constant=lag)
+        rk4(omega, inertia, row, 0.01, orientation=q, tensor=tensor)
+        rk4(omega, inertia, row, 0.01, orientation=q, disturbance=row)
     if task:
         flags = np.ones(1, dtype=np.bool_)
         obs = np.zeros((1, 9), dtype=np.float32)
-        attitude_task_step(omega, q, q.copy(), inertia, np.zeros((1, 3)), flags, np.ones(3),
-                           np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
-                           np.zeros(1, dtype=np.int64), np.zeros((3, 1)), np.zeros((7, 1)), obs,
-                           np.zeros(1), flags.copy(), flags.copy())
+        args = (omega, q, q.copy(), inertia, np.zeros((1, 3)), flags, np.ones(3), inf,
+                np.ones(3), 1.0, 0.01, 10, np.zeros(1, dtype=np.int64), np.zeros((3, 1)),
+                np.zeros((10, 1)), obs, np.zeros(1), flags.copy(), flags.copy())
+        attitude_task_step(*args)
+        if models:
+            for t in (None, tensor):
+                for u in (None, row.copy()):
+                    for d in (None, row):
+                        if t is not None or u is not None or d is not None:
+                            attitude_task_step(*args, t, u, None if u is None else lag, d)
         attitude_task_observe(omega, q, q.copy(), obs)
     return time.perf_counter() - start
 
