@@ -61,7 +61,7 @@ import numpy as np
 
 from .params import ParameterError
 
-__all__ = ['KINDS', 'Profile', 'from_dict', 'from_yaml', 'describe_vector']
+__all__ = ['KINDS', 'Profile', 'TurbulenceBank', 'from_dict', 'from_yaml', 'describe_vector']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -240,6 +240,15 @@ class Profile:
         return f'Profile({self.as_dict()!r})'
 
 
+def _gauss_markov_coefficients(sigma, correlation_time, sample_time):
+    """Return (phi, kick) per axis of x_{k+1} = phi x_k + kick n_k, the exact recursion."""
+    phi = tuple(math.exp(-sample_time / tc) for tc in correlation_time)
+    # sigma sqrt(1 - phi^2), with expm1 so a short sample_time keeps its digits.
+    kick = tuple(s * math.sqrt(-math.expm1(-2.0 * sample_time / tc))
+                 for s, tc in zip(sigma, correlation_time))
+    return phi, kick
+
+
 class _GaussMarkov:
     """
     An Ornstein-Uhlenbeck path per axis on the grid k * sample_time, as a function of t.
@@ -259,10 +268,8 @@ class _GaussMarkov:
         self._sigma = sigma
         self._dt = sample_time
         self._seed = seed
-        self._phi = tuple(math.exp(-sample_time / tc) for tc in correlation_time)
-        # sigma sqrt(1 - phi^2), with expm1 so a short sample_time keeps its digits.
-        self._kick = tuple(s * math.sqrt(-math.expm1(-2.0 * sample_time / tc))
-                           for s, tc in zip(sigma, correlation_time))
+        self._phi, self._kick = _gauss_markov_coefficients(sigma, correlation_time,
+                                                           sample_time)
         self._restart()
 
     def _restart(self):
@@ -288,6 +295,40 @@ class _GaussMarkov:
         while k >= self._first + len(self._values):
             self._extend()
         return self._values[k - self._first]
+
+
+class TurbulenceBank:
+    """
+    N turbulence torques as rows, path i bit for bit the ``turbulence`` profile with seed i.
+
+    sigma (3 values, N m), correlation_time (3 values, s) and sample_time (s) are
+    shared, as the profile's values. After :meth:`reset`, ``torque`` (3, N) holds
+    each path's x_0 (drawn from the stationary law with the path's first 3
+    normals, as the profile does); each :meth:`advance` moves the given paths to
+    their next sample, x_{k+1} = phi x_k + sigma sqrt(1 - phi^2) n_k, with the
+    profile's coefficients and operations. So after k advances path i holds the
+    profile's value at t = k sample_time, the torque of its step k.
+    """
+
+    def __init__(self, n, sigma, correlation_time, sample_time, block=64):
+        from .streams import NormalStreams
+        self.sigma = tuple(float(v) for v in sigma)
+        phi, kick = _gauss_markov_coefficients(self.sigma, correlation_time, sample_time)
+        self._phi = np.array(phi)[:, None]
+        self._kick = np.array(kick)[:, None]
+        self.torque = np.zeros((3, int(n)))
+        self._streams = NormalStreams(n, 3, block)
+
+    def reset(self, index, seeds):
+        """Restart paths index (integers, no repeats) from seeds: x_0 into torque."""
+        index = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        self._streams.seed(index, seeds)
+        self.torque[:, index] = np.array(self.sigma)[:, None] * self._streams.draw(index).T
+
+    def advance(self, index):
+        """Move paths index (integers, no repeats) one sample on."""
+        normals = self._streams.draw(np.asarray(index, dtype=np.int64)).T
+        self.torque[:, index] = self._phi * self.torque[:, index] + self._kick * normals
 
 
 def describe_vector(vector):

@@ -22,13 +22,19 @@ The normals come from one numpy Generator seeded with ``seed``, six per sample
 call; the stream is the same whichever of N and B are on, so turning one on
 never changes the other's draws. :meth:`Gyro.reset` re-seeds the stream and
 restores the initial bias, so a seeded run repeats bit for bit.
+
+:class:`GyroBank` is N such gyros as rows, one numpy pass per sample for all of them
+(the Gymnasium vector env, a fleet); gyro i is bit for bit a :class:`Gyro` seeded with
+seed i (the same stream, the same operations).
 """
 
 import math
 
 import numpy as np
 
-__all__ = ['Gyro']
+from .streams import NormalStreams
+
+__all__ = ['Gyro', 'GyroBank']
 
 # Samples per block of normals drawn at once (6 normals each).
 _BLOCK = 1024
@@ -91,3 +97,53 @@ class Gyro:
         return (omega[0] + b[0] + white * wx,
                 omega[1] + b[1] + white * wy,
                 omega[2] + b[2] + white * wz)
+
+
+class GyroBank:
+    """
+    N rate gyros, each exactly a :class:`Gyro` with its own seed, sampled as rows.
+
+    noise_density N (rad/s/sqrt(Hz)), bias_random_walk B (rad/s^2/sqrt(Hz)) and
+    initial_bias (3 values, rad/s) are shared; each gyro has its own stream
+    (:meth:`reset` seeds it) and bias, ``bias`` (3, N) rad/s.
+    """
+
+    def __init__(self, n, noise_density=0.0, bias_random_walk=0.0,
+                 initial_bias=(0.0, 0.0, 0.0), block=64):
+        self.noise_density = float(noise_density)
+        self.bias_random_walk = float(bias_random_walk)
+        self.initial_bias = tuple(float(b) for b in initial_bias)
+        self.bias = np.array(np.broadcast_to(np.array(self.initial_bias)[:, None], (3, int(n))))
+        self._streams = NormalStreams(n, 6, block)
+
+    @property
+    def active(self):
+        """Return True when a measurement can differ from the truth (as :class:`Gyro`)."""
+        return (self.noise_density > 0.0 or self.bias_random_walk > 0.0
+                or any(self.initial_bias))
+
+    def reset(self, index, seeds):
+        """Restart gyros index (integers, no repeats) from seeds and the initial bias."""
+        index = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        self._streams.seed(index, seeds)
+        self.bias[:, index] = np.array(self.initial_bias)[:, None]
+
+    def measure(self, omega, dt, index):
+        """
+        Return the readings (3, k) rad/s of true rates omega (3, k) of gyros index, dt s on.
+
+        :meth:`Gyro.measure` for each: the bias walks first, then white noise is
+        added, with the same operations; omega itself (a copy) when not active.
+        """
+        omega = np.asarray(omega, dtype=float)
+        if not self.active:
+            return omega.copy()
+        normals = self._streams.draw(np.asarray(index, dtype=np.int64)).T
+        root = math.sqrt(dt)
+        walk = self.bias_random_walk * root
+        bias = self.bias[:, index]
+        if walk > 0.0:
+            bias = bias + walk * normals[3:6]
+            self.bias[:, index] = bias
+        white = self.noise_density / root
+        return omega + bias + white * normals[0:3]

@@ -51,6 +51,7 @@ from gymnasium.vector.utils import batch_space
 import numpy as np
 
 from ..core import params as sim_params
+from ..core import profiles, sensors
 from ..core.params import ParameterError
 
 __all__ = ['AttitudeEnv', 'AttitudeVectorEnv', 'TaskConfig']
@@ -91,9 +92,14 @@ class TaskConfig:
     rate_weight: float = 0.01
     effort_weight: float = 0.01
     termination_penalty: float = None
+    # (sigma (3,) N m, correlation_time (3,) s) of the turbulence torque, or None.
+    turbulence: tuple = None
 
-    # Options that are simulator parameters, checked by core/params' own rules.
-    SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size')
+    # Options that are simulator parameters, checked by core/params' own rules: the
+    # plant and its limits, and the fidelity models (each off at its default).
+    SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size',
+                   'inertia_products', 'actuator_time_constant', 'gyro_noise_density',
+                   'gyro_bias_random_walk', 'gyro_bias')
 
     @classmethod
     def from_options(cls, **options):
@@ -121,12 +127,17 @@ class TaskConfig:
                 'inertia_scale', options.pop('inertia_scale'),
                 lambda v: math.isfinite(v) and v > 0, 'must be finite, > 0 and low <= high')
         if options.get('inertia_range') is not None:
-            values['inertia_range'] = _inertia_range(options.pop('inertia_range'))
+            values['inertia_range'] = _inertia_range(options.pop('inertia_range'),
+                                                     sim.inertia_products)
         options.pop('inertia_range', None)
+        if options.get('turbulence') is not None:
+            values['turbulence'] = _turbulence(options.pop('turbulence'), sim.step_size)
+        options.pop('turbulence', None)
         if options:
             name = sorted(options)[0]
             raise ParameterError(name, options[name], 'unknown option; known: ' + ', '.join(
-                cls.SIM_OPTIONS + tuple(rules) + ('inertia_scale', 'inertia_range')))
+                cls.SIM_OPTIONS + tuple(rules) + ('inertia_scale', 'inertia_range',
+                                                  'turbulence')))
         config = cls(sim=sim, **values)
         if config.termination_penalty is None:
             config = dataclasses.replace(config, termination_penalty=config.worst_step_cost)
@@ -146,7 +157,7 @@ class TaskConfig:
         return round(self.duration / self.sim.step_size)
 
 
-def _inertia_range(value):
+def _inertia_range(value, products=(0.0, 0.0, 0.0)):
     """Check [[low_x, low_y, low_z], [high_x, high_y, high_z]] kg m^2; every draw a rigid body."""
     if not hasattr(value, '__len__') or len(value) != 2:
         raise ParameterError('inertia_range', value, 'must be [low (3 values), high (3 values)]')
@@ -154,11 +165,36 @@ def _inertia_range(value):
     if any(lo > hi for lo, hi in zip(low, high)):
         raise ParameterError('inertia_range', [list(low), list(high)], 'needs low <= high')
     # The triangle inequalities are linear, so the box holds only rigid bodies when all
-    # of its corners are rigid bodies.
+    # of its corners are rigid bodies. With products of inertia too: the tensor is
+    # positive definite on the whole box when it is at the low corner (a larger diagonal
+    # adds a positive semi-definite matrix), and the principal moments' triangle
+    # inequality, lambda_max(J) <= trace(J) / 2 up to the slack, is a convex condition
+    # (lambda_max is convex, the trace linear), so it too holds on the box when it holds
+    # at the corners. A common scale factor keeps both.
     for corner in range(8):
         sim_params.validate({'inertia': [high[a] if corner >> a & 1 else low[a]
-                                         for a in range(3)]})
+                                         for a in range(3)],
+                             'inertia_products': list(products)})
     return (low, high)
+
+
+def _turbulence(value, step_size):
+    """Check the turbulence option {sigma: [3] N m, correlation_time: [3] s} by profiles' rules."""
+    if not hasattr(value, 'get'):
+        raise ParameterError('turbulence', value,
+                             'must be a mapping {sigma: [3] N m, correlation_time: [3] s}')
+    extra = sorted(set(value) - {'sigma', 'correlation_time', 'profile'})
+    if extra:
+        raise ParameterError(f'turbulence.{extra[0]}', value[extra[0]],
+                             'not a value of the environments\' turbulence; it takes sigma '
+                             'and correlation_time (sampled every step_size, seeded by '
+                             'reset(seed=...))')
+    if value.get('profile', 'turbulence') != 'turbulence':
+        raise ParameterError('turbulence.profile', value['profile'], "must be 'turbulence'")
+    profile = profiles.from_dict({'profile': 'turbulence', 'sample_time': step_size,
+                                  **{k: v for k, v in value.items() if k != 'profile'}},
+                                 prefix='turbulence.')
+    return (profile.values['sigma'], profile.values['correlation_time'])
 
 
 def _rotations(rng, count, max_angle):
@@ -181,6 +217,9 @@ def _multiply(p, q):
 
 def _observation_space(config):
     limit = np.array(config.sim.max_angular_velocity)
+    if config.sim.gyro_active:
+        # The rates observed are the gyro's: Gaussian noise on the truth has no bound.
+        limit = np.full(3, np.inf)
     high = np.concatenate([[2.0] * 3, limit, [1.0] * 3]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
 
@@ -212,6 +251,26 @@ class _Fleet:
         self.limit = np.array(sim.max_angular_velocity)
         self.weights = np.array([config.attitude_weight, config.rate_weight,
                                  config.effort_weight])
+        # The fidelity models, each None while off (the kernel then leaves it out).
+        self.products = np.array(sim.inertia_products)
+        self.tensor = np.zeros((9, n)) if any(sim.inertia_products) else None
+        lag = sim.actuator_time_constant
+        self.actuator = np.zeros((3, n)) if lag > 0.0 else None
+        self.time_constant = np.full(n, lag) if lag > 0.0 else None
+        if lag > 0.0:
+            self.saved = np.zeros((10, n))
+        self.gyro = None
+        if sim.gyro_active:
+            self.gyro = sensors.GyroBank(n, sim.gyro_noise_density, sim.gyro_bias_random_walk,
+                                         sim.gyro_bias)
+            self.measured = self.omega.copy()
+        self.turbulence = None
+        if config.turbulence is not None:
+            self.turbulence = profiles.TurbulenceBank(n, *config.turbulence, sim.step_size)
+        self.noise_seed = np.zeros(n, dtype=np.uint64)
+        self.turbulence_seed = np.zeros(n, dtype=np.uint64)
+        self.models = (self.tensor is not None or self.actuator is not None
+                       or self.turbulence is not None)
 
     def draw(self, rng, index):
         """Draw new episodes for the vehicles at index (an integer array) from rng."""
@@ -224,11 +283,37 @@ class _Fleet:
             inertia = np.broadcast_to(np.array(c.sim.inertia), (count, 3))
         else:
             inertia = rng.uniform(c.inertia_range[0], c.inertia_range[1], size=(count, 3))
-        inertia = inertia * rng.uniform(*c.inertia_scale, size=(count, 1))
-        self.place(index, omega, start, setpoint, inertia)
+        scale = rng.uniform(*c.inertia_scale, size=(count, 1))
+        inertia = inertia * scale
+        # The models' seeds come after every other draw, so that turning a model on
+        # leaves the episodes' states as they were.
+        self.place(index, omega, start, setpoint, inertia, self.products * scale,
+                   *self.draw_seeds(rng, count))
 
-    def place(self, index, omega, orientation, setpoint, inertia):
-        """Set vehicles' state: (k, 3) rad/s, (k, 4) quaternions (normalised here), kg m^2."""
+    def draw_seeds(self, rng, count):
+        """Return (noise seeds, turbulence seeds) for count episodes: None for a model off."""
+        noise = rng.integers(0, 2**63, size=count) if self.gyro is not None else None
+        gusts = rng.integers(0, 2**63, size=count) if self.turbulence is not None else None
+        return noise, gusts
+
+    def place(self, index, omega, orientation, setpoint, inertia, products=None,
+              noise_seed=None, turbulence_seed=None):
+        """
+        Set vehicles' state: (k, 3) rad/s, (k, 4) quaternions (normalised here), kg m^2.
+
+        products (k, 3) kg m^2 (with inertia_products on; default the option's) and the
+        models' seeds (k,) as Simulator's noise_seed and the turbulence profile's seed.
+        """
+        inertia = np.asarray(inertia, dtype=float)
+        if self.tensor is not None:
+            # Factorised first: a tensor that is not positive definite changes nothing.
+            off = self.products if products is None else products
+            try:
+                tensor = self.kernels.tensor_rows(inertia.T,
+                                                  np.broadcast_to(off, inertia.shape).T)
+            except ValueError as error:
+                raise ParameterError('inertia', inertia.tolist(), str(error)) from None
+            self.tensor[:, index] = tensor
         q = np.array(np.asarray(orientation, dtype=float).T, order='C')
         r = np.array(np.asarray(setpoint, dtype=float).T, order='C')
         self.kernels.normalize_rows(q)
@@ -236,8 +321,17 @@ class _Fleet:
         self.omega[:, index] = np.asarray(omega, dtype=float).T
         self.orientation[:, index] = q
         self.setpoint[:, index] = r
-        self.inertia[:, index] = np.asarray(inertia, dtype=float).T
+        self.inertia[:, index] = inertia.T
         self.steps[index] = 0
+        if self.actuator is not None:
+            self.actuator[:, index] = 0.0
+        if self.gyro is not None:
+            self.gyro.reset(index, noise_seed)
+            self.noise_seed[index] = noise_seed
+            self.measured[:, index] = self.omega[:, index]
+        if self.turbulence is not None:
+            self.turbulence.reset(index, turbulence_seed)
+            self.turbulence_seed[index] = turbulence_seed
 
     def observe(self):
         self.kernels.attitude_task_observe(self.omega, self.orientation, self.setpoint,
@@ -247,22 +341,46 @@ class _Fleet:
     def step(self, actions):
         np.copyto(self.action, actions)
         c = self.config
-        self.kernels.attitude_task_step(
-            self.omega, self.orientation, self.setpoint, self.inertia, self.action,
-            self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
-            c.sim.step_size, c.max_steps, self.steps, self.torque, self.saved, self.obs,
-            self.reward, self.terminated, self.truncated)
+        args = (self.omega, self.orientation, self.setpoint, self.inertia, self.action,
+                self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
+                c.sim.step_size, c.max_steps, self.steps, self.torque, self.saved, self.obs,
+                self.reward, self.terminated, self.truncated)
+        if not self.models:
+            self.kernels.attitude_task_step(*args)
+        else:
+            self.kernels.attitude_task_step(
+                *args, self.tensor, self.actuator, self.time_constant,
+                None if self.turbulence is None else self.turbulence.torque)
+        if self.turbulence is not None or self.gyro is not None:
+            self._sense(np.flatnonzero(self.active))
+
+    def _sense(self, index):
+        """After a step: the next turbulence sample, and the gyro's reading as the observed rates."""
+        if self.turbulence is not None:
+            self.turbulence.advance(index)
+        if self.gyro is None:
+            return
+        measured = self.gyro.measure(self.omega[:, index], self.config.sim.step_size, index)
+        self.measured[:, index] = measured
+        # The kernel zeroed the observation of a diverged vehicle; the others observe the
+        # gyro's rates (the reward and the termination stay on the truth).
+        seen = index[np.isfinite(measured).all(axis=0)
+                     & np.isfinite(self.orientation[:, index]).all(axis=0)]
+        self.obs[seen, 3:6] = self.measured[:, seen].T
+
+
+_SEED_KEYS = ('noise_seed', 'turbulence_seed')
 
 
 def _explicit_state(options, fleet_count):
     """Return (omega, orientation, setpoint, inertia) from reset options, or None."""
     keys = ('angular_velocity', 'orientation', 'setpoint', 'inertia')
-    if not options or not any(k in options for k in keys):
+    if not options or not any(k in options for k in keys + _SEED_KEYS):
         return None
-    unknown = sorted(set(options) - set(keys))
+    unknown = sorted(set(options) - set(keys + _SEED_KEYS))
     if unknown:
         raise ParameterError(unknown[0], options[unknown[0]],
-                             'unknown reset option; known: ' + ', '.join(keys))
+                             'unknown reset option; known: ' + ', '.join(keys + _SEED_KEYS))
     defaults = {'angular_velocity': (0.0, 0.0, 0.0), 'orientation': (0.0, 0.0, 0.0, 1.0),
                 'setpoint': (0.0, 0.0, 0.0, 1.0), 'inertia': None}
     state = []
@@ -277,6 +395,23 @@ def _explicit_state(options, fleet_count):
             raise ParameterError(key, value, f'must be {size} finite values per vehicle')
         state.append(np.broadcast_to(array, (fleet_count, size)))
     return state
+
+
+def _explicit_seeds(fleet, options, rng, count):
+    """Return the models' seeds of an explicit reset: given in options, else drawn from rng."""
+    drawn = fleet.draw_seeds(rng, count)
+    seeds = []
+    for key, default in zip(_SEED_KEYS, drawn):
+        if default is None or key not in options:
+            seeds.append(default)
+            continue
+        value = np.asarray(options[key])
+        if (value.dtype.kind not in 'iu' or value.ndim > 1 or np.any(value < 0)
+                or value.size not in (1, count)):
+            raise ParameterError(key, options[key],
+                                 f'must be an integer >= 0, or {count} of them (one per vehicle)')
+        seeds.append(np.broadcast_to(value.reshape(-1), (count,)).astype(np.uint64))
+    return seeds
 
 
 class _Renderer:
@@ -356,7 +491,8 @@ class AttitudeEnv(gymnasium.Env):
             omega, q, r, inertia = explicit
             if inertia is None:
                 inertia = np.array([self.config.sim.inertia])
-            self._fleet.place(index, omega, q, r, inertia)
+            self._fleet.place(index, omega, q, r, inertia, None,
+                              *_explicit_seeds(self._fleet, options, self.np_random, 1))
         return self._fleet.observe()[0].copy(), {}
 
     def step(self, action):
@@ -368,11 +504,29 @@ class AttitudeEnv(gymnasium.Env):
 
     @property
     def state(self):
-        """Return the float64 physics state: omega (rad/s), orientation, setpoint, inertia."""
+        """
+        Return the float64 physics state: omega (rad/s), orientation, setpoint, inertia.
+
+        With the models on also: ``actuator_torque`` tau_a (N m, the lag's state),
+        ``measured_angular_velocity`` (rad/s, the gyro's last reading), ``gyro_bias``
+        (rad/s) and ``noise_seed``, ``disturbance`` (N m, the turbulence torque of the
+        next step) and ``turbulence_seed``.
+        """
         f = self._fleet
-        return {name: tuple(map(float, rows[:, 0])) for name, rows in (
-            ('angular_velocity', f.omega), ('orientation', f.orientation),
-            ('setpoint', f.setpoint), ('inertia', f.inertia))}
+        rows = [('angular_velocity', f.omega), ('orientation', f.orientation),
+                ('setpoint', f.setpoint), ('inertia', f.inertia)]
+        if f.actuator is not None:
+            rows.append(('actuator_torque', f.actuator))
+        if f.gyro is not None:
+            rows += [('measured_angular_velocity', f.measured), ('gyro_bias', f.gyro.bias)]
+        if f.turbulence is not None:
+            rows.append(('disturbance', f.turbulence.torque))
+        state = {name: tuple(map(float, values[:, 0])) for name, values in rows}
+        if f.gyro is not None:
+            state['noise_seed'] = int(f.noise_seed[0])
+        if f.turbulence is not None:
+            state['turbulence_seed'] = int(f.turbulence_seed[0])
+        return state
 
     def render(self):
         """Return an RGB image (H, W, 3) uint8 of the body and setpoint axes, or None."""
@@ -423,7 +577,9 @@ class AttitudeVectorEnv(VectorEnv):
             omega, q, r, inertia = explicit
             if inertia is None:
                 inertia = np.broadcast_to(np.array(self.config.sim.inertia), (self.num_envs, 3))
-            self._fleet.place(self._everyone, omega, q, r, inertia)
+            self._fleet.place(self._everyone, omega, q, r, inertia, None,
+                              *_explicit_seeds(self._fleet, options, self.np_random,
+                                               self.num_envs))
         self._autoreset[:] = False
         return self._fleet.observe().copy(), {}
 
