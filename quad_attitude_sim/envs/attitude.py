@@ -186,7 +186,7 @@ def _turbulence(value, step_size):
     extra = sorted(set(value) - {'sigma', 'correlation_time', 'profile'})
     if extra:
         raise ParameterError(f'turbulence.{extra[0]}', value[extra[0]],
-                             'not a value of the environments\' turbulence; it takes sigma '
+                             'not a value of the environment turbulence; it takes sigma '
                              'and correlation_time (sampled every step_size, seeded by '
                              'reset(seed=...))')
     if value.get('profile', 'turbulence') != 'turbulence':
@@ -355,7 +355,7 @@ class _Fleet:
             self._sense(np.flatnonzero(self.active))
 
     def _sense(self, index):
-        """After a step: the next turbulence sample, and the gyro's reading as the observed rates."""
+        """After a step: the next turbulence sample; the gyro's reading as the observed rates."""
         if self.turbulence is not None:
             self.turbulence.advance(index)
         if self.gyro is None:
