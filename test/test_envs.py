@@ -267,3 +267,259 @@ def test_the_node_stepper_and_dynamics_agree_on_what_a_command_does():
                                           (0.002, 0.002, 0.004), torque, 0.0125)
     assert env.unwrapped.state['angular_velocity'] == omega
     assert env.unwrapped.state['orientation'] == q
+
+
+# The fidelity models as options -----------------------------------------------------------
+
+# Not the study's planar body (J_x + J_y = J_z), so that every product of inertia may be on.
+BODY = [0.0022, 0.0025, 0.0035]
+TURBULENCE = {'sigma': [0.01, 0.02, 0.01], 'correlation_time': [0.2, 0.3, 0.2]}
+MODELS = {
+    'lag': {'actuator_time_constant': 0.02},
+    'tensor': {'inertia_products': [0.0002, 0.0001, -0.0001]},
+    'gyro': {'gyro_noise_density': 0.003, 'gyro_bias_random_walk': 0.0005,
+             'gyro_bias': [0.01, 0.0, -0.02]},
+    'turbulence': {'turbulence': TURBULENCE},
+}
+MODELS['all'] = {k: v for options in list(MODELS.values()) for k, v in options.items()}
+
+
+def simulator_twin(env, options, omega0, q0):
+    """Return a Simulator with the env's options and seeds, and the turbulence profile."""
+    from quad_attitude_sim.core import profiles
+    state = env.unwrapped.state
+    values = {k: v for k, v in options.items() if k != 'turbulence'}
+    values.update(initial_angular_velocity=list(omega0), initial_orientation=list(q0),
+                  noise_seed=state.get('noise_seed', 0))
+    sim = Simulator(params.validate(values))
+    profile = None
+    if 'turbulence' in options:
+        profile = profiles.from_dict({'profile': 'turbulence', **options['turbulence'],
+                                      'sample_time': env.unwrapped.config.sim.step_size,
+                                      'seed': state['turbulence_seed']})
+    return sim, profile
+
+
+@pytest.mark.parametrize('model', list(MODELS))
+def test_attitude_env_with_a_model_on_steps_the_simulator_with_it_bit_for_bit(model):
+    # As the ideal plant's test: saturation and the rate clamp acting, 200 steps; the
+    # Simulator gets the env's per-episode noise seed as noise_seed and the turbulence as
+    # the profile with the env's seed, sampled at the start of every step.
+    options = {'inertia': BODY, 'max_torque': [0.1, 0.08, 0.05], **MODELS[model]}
+    omega0, q0 = (25.0, -3.0, 1.0), (0.1, -0.3, 0.2, 0.9)
+    env = gymnasium.make(ENV_ID, **options)
+    env.reset(seed=4, options={'angular_velocity': omega0, 'orientation': q0,
+                               'setpoint': (0.0, 0.0, 0.0, 1.0)})
+    sim, profile = simulator_twin(env, options, omega0, q0)
+    h = env.unwrapped.config.sim.step_size
+    rng = np.random.default_rng(4)
+    clamped = 0
+    for k in range(200):
+        action = rng.uniform([-0.3, -1.3, -1.3], 1.3).astype(np.float32)
+        sim.command_torque([float(min(1.0, max(-1.0, a))) * m
+                            for a, m in zip(action, options['max_torque'])])
+        if profile is not None:
+            sim.apply_disturbance(profile(k * h))
+        result = sim.step()
+        obs, reward, terminated, *_ = env.step(action)
+        state = env.unwrapped.state
+        assert state['angular_velocity'] == result.angular_velocity, k
+        assert state['orientation'] == result.orientation, k
+        assert terminated == result.clamped
+        clamped += result.clamped
+        if 'actuator_time_constant' in options:
+            assert state['actuator_torque'] == result.applied_torque
+        if 'turbulence' in options:
+            assert state['disturbance'] == profile((k + 1) * h)   # the next step's
+        # The observed rates are the gyro's reading (the truth with the gyro off).
+        assert tuple(obs[3:6]) == tuple(np.float32(result.measured_angular_velocity))
+        if 'gyro_noise_density' in options:
+            assert state['measured_angular_velocity'] == result.measured_angular_velocity
+            assert result.measured_angular_velocity != result.angular_velocity
+    assert clamped > 0
+
+
+def test_check_env_passes_with_every_model_on_and_the_vector_env_conforms():
+    env = gymnasium.make(ENV_ID, inertia=BODY, **MODELS['all'])
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    # The gyro's reading has no bound: the rates' part of the space is unbounded.
+    assert np.all(np.isinf(env.observation_space.high[3:6]))
+    venv = make_vec(8, inertia=BODY, **MODELS['all'])
+    obs, _ = venv.reset(seed=1)
+    obs, reward, terminated, truncated, _ = venv.step(venv.action_space.sample())
+    assert venv.observation_space.contains(obs) and reward.dtype == np.float64
+
+
+def test_models_are_seeded_by_reset_and_leave_the_episodes_draws_alone():
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (60, 3)).astype(np.float32)
+    options = {'inertia': BODY, **MODELS['all']}
+    first = run(gymnasium.make(ENV_ID, **options), actions, 7)
+    again = run(gymnasium.make(ENV_ID, **options), actions, 7)
+    other = run(gymnasium.make(ENV_ID, **options), actions, 8)
+    assert repr(first) == repr(again) and repr(first) != repr(other)
+    # The seeds are drawn after the episode's own draws: the same setpoint, attitude and
+    # rates as with every model off; each episode draws new seeds.
+    on, off = gymnasium.make(ENV_ID, **options), gymnasium.make(ENV_ID, inertia=BODY)
+    on.reset(seed=9)
+    off.reset(seed=9)
+    for key in ('angular_velocity', 'orientation', 'setpoint', 'inertia'):
+        assert on.unwrapped.state[key] == off.unwrapped.state[key]
+    seeds = on.unwrapped.state['noise_seed'], on.unwrapped.state['turbulence_seed']
+    on.reset()
+    assert (on.unwrapped.state['noise_seed'], on.unwrapped.state['turbulence_seed']) != seeds
+    # Vector env: seeded runs repeat, auto-resets included.
+    vector_actions = rng.uniform(-1, 1, (30, 16, 3)).astype(np.float32)
+    a = run(make_vec(16, duration=0.1, **options), vector_actions, 3)
+    b = run(make_vec(16, duration=0.1, **options), vector_actions, 3)
+    assert repr(a) == repr(b)
+
+
+def test_vector_env_with_the_models_gives_the_bits_of_single_envs():
+    n = 5
+    rng = np.random.default_rng(6)
+    omega = rng.uniform(-2, 2, (n, 3))
+    q = rng.normal(size=(n, 4))
+    r = rng.normal(size=(n, 4))
+    inertia = np.array([BODY] * n) * rng.uniform(0.8, 1.2, (n, 1))
+    noise, gusts = np.arange(n) + 10, np.arange(n) + 20
+    options = {'inertia': BODY, **MODELS['all']}
+    venv = make_vec(n, **options)
+    venv.reset(options={'angular_velocity': omega, 'orientation': q, 'setpoint': r,
+                        'inertia': inertia, 'noise_seed': noise, 'turbulence_seed': gusts})
+    singles = [gymnasium.make(ENV_ID, **options) for _ in range(n)]
+    for i, env in enumerate(singles):
+        env.reset(options={'angular_velocity': omega[i], 'orientation': q[i],
+                           'setpoint': r[i], 'inertia': inertia[i], 'noise_seed': noise[i],
+                           'turbulence_seed': gusts[i]})
+    for _ in range(40):
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        obs, reward, *_ = venv.step(actions)
+        for i, env in enumerate(singles):
+            o, rw, *_ = env.step(actions[i])
+            assert np.array_equal(o, obs[i]) and rw == reward[i]
+
+
+def at_rest(n, **options):
+    """Return a vector env of n vehicles at rest on their setpoints, reset with seed 12."""
+    venv = make_vec(n, initial_rate=0.0, initial_angle=0.0, duration=100.0, **options)
+    venv.reset(seed=12)
+    return venv
+
+
+def test_gyro_white_noise_in_the_env_has_the_documented_statistics():
+    # At rest with zero action the truth stays exactly zero, so the observed rates are the
+    # white noise alone: N / sqrt(h) per sample, independent across steps and vehicles.
+    n, steps, density = 512, 100, 0.003
+    venv = at_rest(n, gyro_noise_density=density)
+    zero = np.zeros((n, 3), dtype=np.float32)
+    samples = np.array([venv.step(zero)[0][:, 3:6] for _ in range(steps)], dtype=float)
+    assert np.all(venv.unwrapped._fleet.omega == 0.0)
+    sigma = density / math.sqrt(0.0125)
+    m = samples.size
+    # The sample standard deviation of m normals has a relative standard error
+    # 1 / sqrt(2 m) = 0.18 % here: 1.5 % is more than 8 of them.
+    assert abs(samples.std() / sigma - 1.0) < 0.015
+    assert abs(samples.mean()) < 6.0 * sigma / math.sqrt(m)
+    # Correlations (between neighbouring vehicles; between successive steps) of m / 2
+    # pairs have a standard error 1 / sqrt(m / 2) = 0.0047 at most: 0.03 is over 6.
+    across = np.corrcoef(samples[:, 0::2].ravel(), samples[:, 1::2].ravel())[0, 1]
+    along = np.corrcoef(samples[:-1].ravel(), samples[1:].ravel())[0, 1]
+    assert abs(across) < 0.03 and abs(along) < 0.03
+
+
+def test_gyro_bias_random_walk_in_the_env_spreads_as_b_sqrt_t():
+    # B alone: after k samples each vehicle's bias, observed as its rate at rest, is
+    # normal with variance B^2 k h. The sample variance of m such values has a relative
+    # standard error sqrt(2 / m) = 1.3 % for m = 4096 x 3: 8 % is over 6 of them.
+    n, steps, walk = 4096, 40, 0.0005
+    venv = at_rest(n, gyro_bias_random_walk=walk)
+    zero = np.zeros((n, 3), dtype=np.float32)
+    for _ in range(steps):
+        obs = venv.step(zero)[0]
+    bias = venv.unwrapped._fleet.gyro.bias.T
+    assert np.array_equal(obs[:, 3:6], bias.astype(np.float32))
+    assert abs(np.var(bias) / (walk * walk * steps * 0.0125) - 1.0) < 0.08
+
+
+def test_turbulence_in_the_env_has_sigma_and_the_autocorrelation_of_its_correlation_time():
+    # The turbulence torque of every vehicle: stationary from its first sample, standard
+    # deviation sigma, autocorrelation exp(-lag / tau_c); the vehicles' paths independent.
+    n, steps, sigma, tau_c, h = 1024, 400, 0.01, 0.2, 0.0125
+    venv = at_rest(n, turbulence={'sigma': [sigma] * 3, 'correlation_time': [tau_c] * 3})
+    fleet = venv.unwrapped._fleet
+    zero = np.zeros((n, 3), dtype=np.float32)
+    record = []
+    for _ in range(steps):
+        record.append(fleet.turbulence.torque.copy())
+        venv.step(zero)
+    x = np.array(record)   # (steps, 3, n)
+    phi = math.exp(-h / tau_c)
+    # For an AR(1) of coefficient phi the sample variance of m values has a relative
+    # standard error sqrt(2 (1 + phi^2) / ((1 - phi^2) m)) = 0.51 % here (m = 1.2e6):
+    # the standard deviation's is half of it, so 2 % is nearly 8 of them.
+    assert abs(x.std() / sigma - 1.0) < 0.02
+    lag = round(tau_c / h)
+    # Bartlett's variance of the lag-k autocorrelation of an AR(1), about 9.5 / m here
+    # (m = 1.2e6 pairs): a standard error 0.0028, so 0.02 is 7 of them.
+    r = np.sum(x[:-lag] * x[lag:]) / np.sum(x * x) * x.size / x[lag:].size
+    assert abs(r - math.exp(-1.0)) < 0.02
+    # Two vehicles' paths: a correlation of m / 2 = 614,400 pairs of an AR(1) has a
+    # standard error sqrt((1 + phi^2) / ((1 - phi^2) m / 2)) = 0.0051: 0.035 is over 6.
+    assert abs(np.corrcoef(x[:, :, 0::2].ravel(), x[:, :, 1::2].ravel())[0, 1]) < 0.035
+    # The torque acts: a vehicle at rest is turned by it.
+    assert np.all(np.abs(fleet.omega).max(axis=0) > 0.0)
+
+
+def test_domain_randomisation_with_products_factorises_every_drawn_tensor():
+    products = [0.0002, 0.0001, -0.0001]
+    venv = make_vec(64, inertia=BODY, inertia_products=products,
+                    inertia_range=[[0.0020, 0.0023, 0.0033], [0.0024, 0.0027, 0.0037]],
+                    inertia_scale=[0.5, 2.0])
+    venv.reset(seed=13)
+    fleet = venv.unwrapped._fleet
+    for i in range(64):
+        inertia = fleet.inertia[:, i]
+        # The products are the option's times the vehicle's drawn scale factor...
+        scale = fleet.tensor[0:3, i] / np.array(products)
+        assert 0.5 <= scale[0] <= 2.0 and np.allclose(scale, scale[0], rtol=1e-15, atol=0)
+        # ... and the factor is InertiaTensor.of's, to the bit.
+        tensor = dynamics.InertiaTensor.of(inertia, fleet.tensor[0:3, i])
+        assert tuple(fleet.tensor[:, i]) == tensor[3:]
+        # Every drawn tensor is a rigid body: positive definite and the triangle inequality.
+        moments = np.linalg.eigvalsh(np.array(tensor.matrix()))
+        assert moments.min() > 0.0 and moments[0] + moments[1] >= moments[2] * (1 - 1e-12)
+
+
+@pytest.mark.parametrize('options, name', [
+    ({'actuator_time_constant': 0.001}, 'actuator_time_constant'),
+    ({'actuator_time_constant': -1.0}, 'actuator_time_constant'),
+    ({'inertia_products': [0.0, 0.0003, 0.0]}, 'inertia_products'),   # planar study body
+    ({'inertia': BODY, 'inertia_products': [0.003, 0.0, 0.0]}, 'inertia_products'),
+    ({'gyro_noise_density': -0.1}, 'gyro_noise_density'),
+    ({'gyro_bias': [0.0, 0.0]}, 'gyro_bias'),
+    ({'turbulence': {'sigma': [0.01, 0.01, -0.01]}}, 'turbulence.sigma'),
+    ({'turbulence': {'correlation_time': [0.0, 0.2, 0.2]}}, 'turbulence.correlation_time'),
+    ({'turbulence': {'seed': 3}}, 'turbulence.seed'),
+    ({'turbulence': {'sample_time': 0.01}}, 'turbulence.sample_time'),
+    ({'turbulence': 0.01}, 'turbulence'),
+    ({'noise_seed': 3}, 'noise_seed'),
+    ({'inertia': BODY, 'inertia_products': [0.0004, 0.0, 0.0],
+      'inertia_range': [[0.0003, 0.0025, 0.0035], [0.0023, 0.0025, 0.0035]]}, 'inertia'),
+])
+def test_bad_model_options_are_refused_naming_the_option(options, name):
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        gymnasium.make(ENV_ID, **options)
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        make_vec(2, **options)
+
+
+def test_an_explicit_inertia_whose_tensor_is_not_positive_definite_changes_nothing():
+    env = gymnasium.make(ENV_ID, inertia=BODY, inertia_products=[0.0002, 0.0, 0.0])
+    env.reset(seed=0)
+    before = env.unwrapped.state
+    with pytest.raises(ParameterError, match="'inertia'.*not positive definite"):
+        env.reset(options={'inertia': (0.00001, 0.0025, 0.0035)})
+    assert env.unwrapped.state == before

@@ -237,3 +237,25 @@ def test_turbulence_round_trips_and_describes_itself():
     assert profiles.from_dict(p.as_dict()) == p
     assert p.describe() == ('turbulence sigma = [0.01, 0.02, 0.03] N m, correlation time '
                             '0.2 s, sampled every 0.01 s, seed 5')
+
+
+def test_turbulence_bank_is_n_profiles_bit_for_bit():
+    # Path i of the bank, advanced once per sample, is the profile with seed i at
+    # k * sample_time; a path restarted midway starts its own profile again.
+    values = {'sigma': [0.01, 0.02, 0.005], 'correlation_time': [0.2, 0.1, 0.5]}
+    h, seeds = 0.0125, [3, 99, 2**63 - 1, 0]
+    bank = profiles.TurbulenceBank(4, values['sigma'], values['correlation_time'], h, block=8)
+    bank.reset(np.arange(4), seeds)
+
+    def profile(seed):
+        return profiles.from_dict({'profile': 'turbulence', 'sample_time': h, 'seed': seed,
+                                   **values})
+
+    paths, started = [profile(s) for s in seeds], [0] * 4
+    for k in range(120):
+        if k == 50:
+            bank.reset([2], [5])
+            paths[2], started[2] = profile(5), 50
+        for i in range(4):
+            assert tuple(bank.torque[:, i]) == paths[i]((k - started[i]) * h), (k, i)
+        bank.advance(np.arange(4))

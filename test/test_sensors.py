@@ -179,3 +179,29 @@ def test_gyro_switched_on_at_runtime_starts_its_interval_at_the_last_published_s
     r = s.step()          # step 8, published: its interval began at step 6
     assert r.gyro_variance == N * N / (2 * H)
     assert r.measured_angular_velocity != r.angular_velocity
+
+
+def test_gyro_bank_is_n_gyros_bit_for_bit_whatever_the_order_of_samples_and_resets():
+    # Each bank gyro against its own Gyro with the same seed: subsets of the gyros sampled
+    # at different steps, one re-seeded midway (a new episode), block refills crossed.
+    from quad_attitude_sim.core.sensors import GyroBank
+    n, bias = 6, (0.01, -0.02, 0.0)
+    bank = GyroBank(n, N, 0.0004, bias, block=16)
+    seeds = [1, 2, 3, 2**63 - 1, 0, 77]
+    bank.reset(np.arange(n), seeds)
+    singles = [Gyro(N, 0.0004, bias, s) for s in seeds]
+    rng = np.random.default_rng(0)
+    for k in range(150):
+        omega = rng.normal(size=(3, n))
+        index = np.flatnonzero(rng.uniform(size=n) < 0.7)
+        if k == 60:
+            bank.reset([4], [1234])
+            singles[4] = Gyro(N, 0.0004, bias, 1234)
+        measured = bank.measure(omega[:, index], H, index)
+        for c, i in enumerate(index):
+            assert tuple(measured[:, c]) == singles[i].measure(tuple(omega[:, i]), H)
+            assert tuple(bank.bias[:, i]) == singles[i].bias
+    # Off: the truth comes back, and nothing is drawn.
+    off = GyroBank(2)
+    assert not off.active and np.array_equal(off.measure(np.ones((3, 2)), H, [0, 1]),
+                                             np.ones((3, 2)))
