@@ -54,6 +54,18 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert all(positive(v) for v in env['step_us'].values())
     assert all(positive(v) for v in env['env_steps_per_s'].values())
     assert all(positive(v) for v in env['single_us'].values())
+    # The fidelity models in the kernel and the environments (figures, no targets).
+    rows = report['kernel_models_ns_per_body_step']
+    assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
+    assert all(positive(row[k]) for row in rows
+               for k in ('ideal', 'tensor', 'lag', 'tensor_lag', 'ideal_attitude',
+                         'tensor_lag_attitude'))
+    assert positive(report['kernel_compile_s']['models_compile_s'])
+    models = report['vector_env_models']
+    assert set(models['step_us']) == {'off', *bench_kernel.ENV_MODELS}
+    assert all(positive(v) for v in models['step_us'].values())
+    assert set(models['single_us']) == {'off', 'all'}
+    assert all(positive(v) for v in models['single_us'].values())
     startup = report['node_startup_s']
     assert positive(startup['installed']) and positive(startup['kernel_loaded'])
     assert math.isfinite(startup['growth_s'])

@@ -23,6 +23,13 @@ the same run, repeats interleaved:
   RK4 stage and per observation or reward term); the single ``AttitudeEnv``
   through ``gymnasium.make`` (wrappers included) against
   :func:`dynamics.rk4_step_attitude`.
+* ``kernel_models_ns_per_body_step``: the kernel with the fidelity models on (full
+  inertia tensor, actuator lag, both; with and without the attitude) against the
+  ideal plant in the same run, and ``kernel_compile_s``'s ``models_*`` figures: the
+  compile and cached load of the models' signatures.
+* ``vector_env_models``: one ``step()`` of the vector env with each fidelity model on
+  (and all of them) against the env with none, and the single ``AttitudeEnv`` with all
+  of them against none. No targets: the figures of the models' cost.
 """
 
 import json
@@ -168,6 +175,52 @@ def bench_kernel(sizes, body_steps, repeats):
     return rows
 
 
+def bench_kernel_models(sizes, body_steps, repeats):
+    """
+    Return ns per body-step of the kernel with the fidelity models against the ideal plant.
+
+    Omega only through :func:`dynamics.simulate` (as ``kernel_ns_per_body_step``), and
+    with the attitude through :func:`kernels.rk4` on rows; interleaved repeats per N.
+    """
+    from ..core import kernels
+    from .bench import STUDY_J, H
+    rng = np.random.default_rng(12)
+    products = (1e-4, 0.0, 0.0)
+    rows = []
+    for n in sizes:
+        steps = max(2, round(body_steps / n))
+        omega0 = rng.uniform(-5.0, 5.0, (n, 3))
+        torque = rng.uniform(-1e-3, 1e-3, (n, 3))
+        w = np.ascontiguousarray(omega0.T)
+        q = np.zeros((4, n))
+        q[3] = 1.0
+        j = np.array(np.broadcast_to(np.array(STUDY_J)[:, None], (3, n)))
+        t = np.ascontiguousarray(torque.T)
+        tensor = kernels.tensor_rows(j, np.array(products))
+        u = np.zeros((3, n))
+
+        def simulate(**models):
+            return lambda: dynamics.simulate(omega0, STUDY_J, torque, H, steps, record=False,
+                                             **models)[1]
+
+        variants = {
+            'ideal': simulate(),
+            'tensor': simulate(inertia_products=products),
+            'lag': simulate(actuator_time_constant=0.02),
+            'tensor_lag': simulate(inertia_products=products, actuator_time_constant=0.02),
+            'ideal_attitude': lambda: kernels.rk4(w, j, t, H, steps, orientation=q),
+            'tensor_lag_attitude': lambda: kernels.rk4(w, j, t, H, steps, orientation=q,
+                                                       tensor=tensor, actuator=u,
+                                                       time_constant=0.02),
+        }
+        seconds, _ = _interleaved(variants, repeats)
+        row = {'N': n, 'steps': steps}
+        for name in variants:
+            row[name] = _stats([s / (n * steps) * 1e9 for s in seconds[name]])
+        rows.append(row)
+    return rows
+
+
 COMPILE_PROGRAM = """
 import json, time
 start = time.perf_counter()
@@ -179,9 +232,12 @@ kernels.compile_all(task=False)
 physics = time.perf_counter()
 kernels.compile_all()
 done = time.perf_counter()
+kernels.compile_all(models=True)
+models = time.perf_counter()
 s = kernels.rk4_rows.stats
 print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded - imported,
                   'physics_s': physics - loaded, 'kernels_s': done - loaded,
+                  'models_s': models - done,
                   'cache_hits': sum(s.cache_hits.values()),
                   'cache_misses': sum(s.cache_misses.values())}))
 """
@@ -199,6 +255,7 @@ def bench_compile():
     first, cached = runs
     return {'first_call_compile_s': first['kernels_s'], 'cached_load_s': cached['kernels_s'],
             'cached_load_physics_s': cached['physics_s'],
+            'models_compile_s': first['models_s'], 'models_cached_load_s': cached['models_s'],
             'numba_import_s': cached['numba_import_s'], 'first_run': first,
             'cached_run': cached}
 
@@ -497,6 +554,57 @@ def bench_envs(n, steps, repeats, single_steps):
             'single_us': single}
 
 
+ENV_MODELS = {
+    'lag': {'actuator_time_constant': 0.02},
+    'tensor': {'inertia_products': [1e-4, 0.0, 0.0]},
+    'gyro': {'gyro_noise_density': 0.003, 'gyro_bias_random_walk': 0.0005},
+    'turbulence': {'turbulence': {'sigma': [0.01] * 3, 'correlation_time': [0.2] * 3}},
+}
+ENV_MODELS['all'] = {k: v for options in list(ENV_MODELS.values()) for k, v in options.items()}
+
+
+def bench_env_models(n, steps, repeats, single_steps):
+    """Return us per step() of the envs with each fidelity model on, against none."""
+    import gymnasium
+    import quad_attitude_sim.envs  # noqa: F401  (registers the environment)
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1.0, 1.0, (steps, n, 3)).astype(np.float32)
+    made = {'off': {}, **ENV_MODELS}
+    venvs = {}
+    for name, options in made.items():
+        venvs[name] = gymnasium.make_vec(ENV_ID, num_envs=n,
+                                         vectorization_mode='vector_entry_point', **options)
+        venvs[name].reset(seed=0)
+
+    def stepping(venv):
+        def run():
+            for a in actions:
+                venv.step(a)
+        return run
+
+    seconds, _ = _interleaved({name: stepping(v) for name, v in venvs.items()}, repeats)
+    vector = {name: _stats([s / steps * 1e6 for s in values]) for name, values in seconds.items()}
+    singles = {name: gymnasium.make(ENV_ID, **made[name]) for name in ('off', 'all')}
+    single_actions = [np.float32(v) for v in rng.uniform(-1, 1, (64, 3))]
+
+    def single(env):
+        env.reset(seed=0)
+
+        def run():
+            for k in range(single_steps):
+                _, _, terminated, truncated, _ = env.step(single_actions[k & 63])
+                if terminated or truncated:
+                    env.reset()
+        return run
+
+    seconds, _ = _interleaved({name: single(env) for name, env in singles.items()}, repeats)
+    single_us = {name: _stats([s / single_steps * 1e6 for s in values])
+                 for name, values in seconds.items()}
+    for env in list(venvs.values()) + list(singles.values()):
+        env.close()
+    return {'num_envs': n, 'steps': steps, 'step_us': vector, 'single_us': single_us}
+
+
 # Hooks for bench.py -----------------------------------------------------------------
 
 NAMES = ('kernel', 'envs', 'startup')
@@ -507,11 +615,15 @@ def run(config, domain, wanted):
     raw = {}
     if 'kernel' in wanted:
         raw['kernel'] = bench_kernel(config['sizes'], config['body_steps'], config['repeats'])
+        raw['kernel_models'] = bench_kernel_models(config['sizes'], config['body_steps'],
+                                                   config['repeats'])
         raw['kernel_compile'] = bench_compile()
         raw['single_body'] = bench_single_body(config['single_steps'], config['single_repeats'])
     if 'envs' in wanted:
         raw['envs'] = bench_envs(config['env_n'], config['env_steps'], config['env_repeats'],
                                  config['single_env_steps'])
+        raw['env_models'] = bench_env_models(config['env_n'], config['env_steps'],
+                                             config['env_repeats'], config['single_env_steps'])
     if 'startup' in wanted:
         raw['node_startup'] = bench_node_startup(domain, config['startup_repeats'])
     return raw
@@ -528,9 +640,19 @@ def add_figures(raw, out, ratios):
             for base in ('numpy_naive', 'numpy_inplace'):
                 ratios[f'kernel N={row["N"]} {base} / project'] = (
                     row[base]['median'] / row['project']['median'])
+        out['kernel_models_ns_per_body_step'] = [
+            {'N': row['N'], **{k: v['median'] for k, v in row.items() if isinstance(v, dict)}}
+            for row in raw['kernel_models']]
+        for row in raw['kernel_models']:
+            for name in ('tensor', 'lag', 'tensor_lag'):
+                ratios[f'kernel models N={row["N"]} {name} / ideal'] = (
+                    row[name]['median'] / row['ideal']['median'])
+            ratios[f'kernel models N={row["N"]} tensor_lag_attitude / ideal_attitude'] = (
+                row['tensor_lag_attitude']['median'] / row['ideal_attitude']['median'])
         c = raw['kernel_compile']
         out['kernel_compile_s'] = {k: c[k] for k in ('first_call_compile_s', 'cached_load_s',
                                                      'cached_load_physics_s',
+                                                     'models_compile_s', 'models_cached_load_s',
                                                      'numba_import_s')}
         s = raw['single_body']
         out['single_body_us'] = {k: v['median'] for k, v in s.items() if isinstance(v, dict)}
@@ -557,6 +679,18 @@ def add_figures(raw, out, ratios):
         ratios['AttitudeEnv make step / rk4_step_attitude'] = (
             e['single_us']['attitude_env_make_step']['median']
             / e['single_us']['rk4_step_attitude']['median'])
+    if 'env_models' in raw:
+        m = raw['env_models']
+        out['vector_env_models'] = {
+            'num_envs': m['num_envs'],
+            'step_us': {k: v['median'] for k, v in m['step_us'].items()},
+            'single_us': {k: v['median'] for k, v in m['single_us'].items()}}
+        for name, value in m['step_us'].items():
+            if name != 'off':
+                ratios[f'vector_env models {name} / off'] = (value['median']
+                                                             / m['step_us']['off']['median'])
+        ratios['AttitudeEnv models all / off'] = (m['single_us']['all']['median']
+                                                  / m['single_us']['off']['median'])
     if 'node_startup' in raw:
         n = raw['node_startup']
         out['node_startup_s'] = {'installed': n['installed']['median'],
@@ -589,12 +723,22 @@ def table(raw, ratios):
         lines.append(_row(f'kernel N={n} numpy_naive', row['numpy_naive'], 'ns/body-step'))
         lines.append(_row(f'kernel N={n} numpy_inplace (old loop)', row['numpy_inplace'],
                           'ns/body-step', f'same bits: {row["same_bits"]}'))
+    for row in raw.get('kernel_models', []):
+        n = row['N']
+        for name in ('tensor', 'lag', 'tensor_lag', 'ideal_attitude', 'tensor_lag_attitude'):
+            base = 'ideal_attitude' if name == 'tensor_lag_attitude' else 'ideal'
+            note = '' if name == base else (f'{row[name]["median"] / row[base]["median"]:.2f} x '
+                                            f'the ideal plant ({row[base]["median"]:.2f})')
+            lines.append(_row(f'kernel models N={n} {name}', row[name], 'ns/body-step', note))
     if 'kernel_compile' in raw:
         c = raw['kernel_compile']
         lines.append(f'{"kernel compile (first call, empty cache)":<44} '
                      f'{c["first_call_compile_s"]:>12.3f} s; cached load '
                      f'{c["cached_load_s"]:.3f} s (RK4 alone {c["cached_load_physics_s"]:.3f}); '
                      f'numba import {c["numba_import_s"]:.3f} s')
+        lines.append(f'{"kernel compile, fidelity models":<44} '
+                     f'{c["models_compile_s"]:>12.3f} s; cached load '
+                     f'{c["models_cached_load_s"]:.3f} s')
     if 'single_body' in raw:
         s = raw['single_body']
         for name in ('plain_float_rk4_step', 'compiled_rows', 'compiled_tuple_in_out',
@@ -611,6 +755,17 @@ def table(raw, ratios):
             lines.append(_row(f'{name} step, {n} envs', e['step_us'][name], 'us/step', note))
         for name in ('attitude_env_make_step', 'rk4_step_attitude'):
             lines.append(_row(f'single {name}', e['single_us'][name], 'us/step'))
+    if 'env_models' in raw:
+        m = raw['env_models']
+        off = m['step_us']['off']['median']
+        for name, value in m['step_us'].items():
+            note = f'{m["num_envs"] / (value["median"] * 1e-6):,.0f} env-steps/s'
+            if name != 'off':
+                note += f', {value["median"] / off:.2f} x off'
+            lines.append(_row(f'vector_env models {name}, {m["num_envs"]} envs', value,
+                              'us/step', note))
+        for name, value in m['single_us'].items():
+            lines.append(_row(f'single AttitudeEnv models {name}', value, 'us/step'))
     if 'node_startup' in raw:
         n = raw['node_startup']
         for name in ('installed', 'kernel_loaded'):
