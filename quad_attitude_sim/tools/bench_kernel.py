@@ -727,8 +727,13 @@ def table(raw, ratios):
         n = row['N']
         for name in ('tensor', 'lag', 'tensor_lag', 'ideal_attitude', 'tensor_lag_attitude'):
             base = 'ideal_attitude' if name == 'tensor_lag_attitude' else 'ideal'
-            note = '' if name == base else (f'{row[name]["median"] / row[base]["median"]:.2f} x '
-                                            f'the ideal plant ({row[base]["median"]:.2f})')
+            note = (f'{row[name]["median"] / row[base]["median"]:.2f} x the ideal plant '
+                    f'({row[base]["median"]:.2f})')
+            if name == 'ideal_attitude':
+                note = 'the ideal plant with the attitude, through kernels.rk4'
+            elif name != 'tensor_lag_attitude':
+                note += ', through simulate (the tensor factorised in the call)' if (
+                    'tensor' in name) else ', through simulate
             lines.append(_row(f'kernel models N={n} {name}', row[name], 'ns/body-step', note))
     if 'kernel_compile' in raw:
         c = raw['kernel_compile']
