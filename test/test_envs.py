@@ -457,18 +457,24 @@ def test_turbulence_in_the_env_has_sigma_and_the_autocorrelation_of_its_correlat
         venv.step(zero)
     x = np.array(record)   # (steps, 3, n)
     phi = math.exp(-h / tau_c)
-    # For an AR(1) of coefficient phi the sample variance of m values has a relative
-    # standard error sqrt(2 (1 + phi^2) / ((1 - phi^2) m)) = 0.51 % here (m = 1.2e6):
-    # the standard deviation's is half of it, so 2 % is nearly 8 of them.
-    assert abs(x.std() / sigma - 1.0) < 0.02
+    growth = (1 + phi * phi) / (1 - phi * phi)   # sum over lags of the AR(1)'s rho^2
+    # The sample variance of m values of an AR(1) has a relative standard error
+    # sqrt(2 growth / m) (0.51 % here, m = 1.2e6); the standard deviation's is half of it
+    # (0.26 %): the bound 2 % is 7.8 of them.
+    se_std = 0.5 * math.sqrt(2 * growth / x.size)
+    assert abs(x.std() / sigma - 1.0) < 0.02 and 0.02 > 7.5 * se_std
     lag = round(tau_c / h)
-    # Bartlett's variance of the lag-k autocorrelation of an AR(1), about 9.5 / m here
-    # (m = 1.2e6 pairs): a standard error 0.0028, so 0.02 is 7 of them.
-    r = np.sum(x[:-lag] * x[lag:]) / np.sum(x * x) * x.size / x[lag:].size
-    assert abs(r - math.exp(-1.0)) < 0.02
-    # Two vehicles' paths: a correlation of m / 2 = 614,400 pairs of an AR(1) has a
-    # standard error sqrt((1 + phi^2) / ((1 - phi^2) m / 2)) = 0.0051: 0.035 is over 6.
-    assert abs(np.corrcoef(x[:, :, 0::2].ravel(), x[:, :, 1::2].ravel())[0, 1]) < 0.035
+    # Bartlett's variance of the lag-k autocorrelation of an AR(1): (growth (1 - phi^2k)
+    # - 2 k phi^2k) / m, a standard error 0.0028 here: the bound 0.02 is 7 of them.
+    pairs = x[lag:].size
+    se_r = math.sqrt((growth * (1 - phi ** (2 * lag)) - 2 * lag * phi ** (2 * lag)) / pairs)
+    r = np.sum(x[:-lag] * x[lag:]) / np.sum(x * x) * x.size / pairs
+    assert abs(r - math.exp(-1.0)) < 0.02 and 0.02 > 6.5 * se_r
+    # Two vehicles' independent paths: the correlation of m / 2 pairs has a standard
+    # error sqrt(growth / (m / 2)) = 0.0051: the bound 0.035 is 6.9 of them.
+    se_cross = math.sqrt(growth / (x.size / 2))
+    cross = np.corrcoef(x[:, :, 0::2].ravel(), x[:, :, 1::2].ravel())[0, 1]
+    assert abs(cross) < 0.035 and 0.035 > 6.5 * se_cross
     # The torque acts: a vehicle at rest is turned by it.
     assert np.all(np.abs(fleet.omega).max(axis=0) > 0.0)
 

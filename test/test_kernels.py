@@ -515,13 +515,15 @@ def test_batch_model_steps_equal_single_steps_with_shared_and_per_body_models():
         n, 26)
     per_body = dynamics.InertiaTensor.batch(inertia, products)
     for i in (0, 77, n - 1):
-        assert tuple(float(f[i]) for f in per_body) == dynamics.InertiaTensor.of(inertia[i],
-                                                                               products[i])
+        single = dynamics.InertiaTensor.of(inertia[i], products[i])
+        assert tuple(float(f[i]) for f in per_body) == single
     shared = dynamics.InertiaTensor.of(inertia[0], products[0])
     principal = dynamics.PrincipalInertia.batch(inertia)
-    for model, single in ((per_body, lambda i: dynamics.InertiaTensor.of(inertia[i],
-                                                                           products[i])),
-                          (shared, lambda i: shared),
+
+    def own(i):
+        return dynamics.InertiaTensor.of(inertia[i], products[i])
+
+    for model, single in ((per_body, own), (shared, lambda i: shared),
                           (principal, lambda i: dynamics.PrincipalInertia.of(inertia[i]))):
         w, qq = dynamics.rk4_step_model(omega, q, model, torque, H)
         w2, q2, u2 = dynamics.rk4_step_lagged(omega, q, actuator, model, torque, disturbance,

@@ -249,6 +249,9 @@ class _Fleet:
         self.truncated = np.zeros(n, dtype=np.bool_)
         self.max_torque = np.array(sim.max_torque)
         self.limit = np.array(sim.max_angular_velocity)
+        # The step in s as Simulator takes it, from its integer nanoseconds (the same float
+        # as step_size whenever step_size is a whole number of ns).
+        self.h = sim.step_ns / 1e9
         self.weights = np.array([config.attitude_weight, config.rate_weight,
                                  config.effort_weight])
         # The fidelity models, each None while off (the kernel then leaves it out).
@@ -343,7 +346,7 @@ class _Fleet:
         c = self.config
         args = (self.omega, self.orientation, self.setpoint, self.inertia, self.action,
                 self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
-                c.sim.step_size, c.max_steps, self.steps, self.torque, self.saved, self.obs,
+                self.h, c.max_steps, self.steps, self.torque, self.saved, self.obs,
                 self.reward, self.terminated, self.truncated)
         if not self.models:
             self.kernels.attitude_task_step(*args)
@@ -360,7 +363,7 @@ class _Fleet:
             self.turbulence.advance(index)
         if self.gyro is None:
             return
-        measured = self.gyro.measure(self.omega[:, index], self.config.sim.step_size, index)
+        measured = self.gyro.measure(self.omega[:, index], self.h, index)
         self.measured[:, index] = measured
         # The kernel zeroed the observation of a diverged vehicle; the others observe the
         # gyro's rates (the reward and the termination stay on the truth).

@@ -732,8 +732,9 @@ def table(raw, ratios):
             if name == 'ideal_attitude':
                 note = 'the ideal plant with the attitude, through kernels.rk4'
             elif name != 'tensor_lag_attitude':
-                note += ', through simulate (the tensor factorised in the call)' if (
-                    'tensor' in name) else ', through simulate
+                note += ', through simulate'
+                if 'tensor' in name:
+                    note += ' (the tensor factorised in the call)'
             lines.append(_row(f'kernel models N={n} {name}', row[name], 'ns/body-step', note))
     if 'kernel_compile' in raw:
         c = raw['kernel_compile']
