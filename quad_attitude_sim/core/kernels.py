@@ -12,37 +12,70 @@ N m. A row is contiguous, so the loop over bodies reads each component with unit
 stride and LLVM vectorises it.
 
 Bits: the arithmetic per body is that of the single-body plain-float path of
-:mod:`.dynamics` (``_rk4``, ``rk4_step``, ``rk4_step_attitude``, ``clamp``), the
-same IEEE operations in the same order. The functions are compiled with
-``error_model='numpy'`` (a division is the IEEE division, no zero check, which lets
-the loop vectorise) and without ``fastmath``, so LLVM neither reassociates nor
-contracts a multiply and an add into an FMA: every result rounds as in CPython,
-and a batch gives bit for bit the numbers of N single-body runs (tests compare
-them). The quaternion's renormalisation reproduces CPython's ``math.hypot`` of
-four values (the correctly rounded vector norm of ``Modules/mathmodule.c``, with
-Dekker's exact product in place of ``fma``), so it too is bit-identical: a
-vectorised form for the ordinary magnitudes (its power-of-two scale taken from the
-bits), and the exact scalar form for the rest (zero, subnormal, huge, NaN, inf).
+:mod:`.dynamics` (``_rk4``, ``rk4_step``, ``rk4_step_attitude``, ``clamp``, and with the
+fidelity models ``rk4_step_model`` and ``rk4_step_lagged``), the same IEEE operations
+in the same order. The functions are compiled with ``error_model='numpy'`` (a division
+is the IEEE division, no zero check, which lets the loop vectorise) and without
+``fastmath``, so LLVM neither reassociates nor contracts a multiply and an add into an
+FMA: every result rounds as in CPython, and a batch gives bit for bit the numbers of N
+single-body runs (tests compare them). The quaternion's renormalisation reproduces
+CPython's ``math.hypot`` of four values (the correctly rounded vector norm of
+``Modules/mathmodule.c``, with Dekker's exact product in place of ``fma``), so it too
+is bit-identical: a vectorised form for the ordinary magnitudes (its power-of-two
+scale taken from the bits), and the exact scalar form for the rest (zero, subnormal,
+huge, NaN, inf).
+
+The fidelity models are optional row arguments of the one RK4 loop (:func:`_chunk`,
+:func:`_step_body`), each None (or omitted) for off:
+
+* ``tensor`` (9, N): the full inertia tensor, rows [J_xy, J_xz, J_yz, d_x, d_y, d_z,
+  l_yx, l_zx, l_zy] (kg m^2; the LDL^T factor's pivots in kg m^2 and multipliers,
+  dimensionless): the fields of :class:`.dynamics.InertiaTensor` after its diagonal,
+  which ``inertia`` (3, N) then holds. Made by :func:`tensor_rows`, per body or for one
+  tensor shared by all; each stage solves against the factor (``_tensor_rhs``).
+* ``actuator`` (3, N) with ``time_constant`` (N,): the applied torque tau_a in N m, a
+  state advanced in place in the same RK4 stages, tau_a' = (tau_sat - tau_a) / T with T
+  in s; the torque rows are then tau_sat, the saturated command, and ``disturbance``
+  (3, N) N m the unlagged torque beside it (None: zero, as Simulator.step adds a zero
+  disturbance); ``actuator_record`` receives tau_a after each step as ``record`` omega.
+* ``disturbance`` without the lag: added to the torque at every stage.
+
+Each model helper has one implementation per case, chosen by numba from the argument's
+type when the caller is compiled (an overload on None): the loop has no run-time branch
+per model, each combination is a signature of its own, compiled on first use and
+cached, and with every model off the loop is the ideal plant's arithmetic alone, the
+code path it had before the models (the benchmark compares). LLVM checks at run time
+that written rows do not overlap read rows before it runs a loop vectorised; the
+models bring more rows than its default limits allow, so this module raises those two
+limits (``-runtime-memory-check-threshold``, ``-vectorize-memory-check-threshold``) for
+the process when it is imported. That changes which loops vectorise, never a result.
+
+Entry points, for code holding N vehicles as rows (the Gymnasium vector env, a fleet
+node):
+
+* :func:`rk4_rows`: the raw kernel, no checks (a wrong shape reads or writes out of
+  bounds);
+* :func:`rk4`: the same with every row's shape, dtype and layout checked, one
+  ValueError line otherwise, and a number accepted for ``time_constant``;
+* :func:`tensor_rows`: the (9, N) rows of N tensors, factorised as
+  ``InertiaTensor.of`` does it;
+* :class:`.batch.BatchPlant`: N Simulators' plant step (saturation, disturbance, the
+  models, clamp, divergence hold, acceleration and energy) around :func:`rk4_rows`,
+  bit for bit.
 
 Cache: ``cache=True``. numba stores the machine code beside this file, in
 ``__pycache__`` of the installed package, and when that is not writable (a
 read-only install tree) in its user-wide cache directory,
 ``$XDG_CACHE_HOME/numba`` or ``~/.cache/numba``; ``NUMBA_CACHE_DIR`` overrides
 both. :func:`cache_dir` says which is in use. The first call ever compiles (several
-seconds for all of them, :func:`compile_all`); later processes load the cached code.
+seconds for all of them, :func:`compile_all`; about a minute more for every
+signature of the models, ``compile_all(models=True)``); later processes load the
+cached code.
 
 Besides the RK4 (:func:`rk4_rows`, :func:`normalize_rows`) the module holds the
 per-vehicle arithmetic of the learning task (:func:`attitude_task_step`,
 :func:`attitude_task_observe`), which drives the same RK4 in the same compiled call,
-so that the Gymnasium vector env takes one call per step.
-
-Extending (the fidelity models): the state is a set of rows and each stage a
-function of one body's values, so a model adds rows and a branch, not a new
-loop. A full inertia tensor passes its pre-factorised J (per body, e.g. rows of
-the Cholesky factor) and replaces :func:`_omega_rate` by the solve; first-order
-actuator lag adds the applied torque as three more state rows integrated in the
-same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with tau_a of each stage as the
-torque of :func:`_omega_rate`.
+so that the Gymnasium vector env takes one call per step, with the models too.
 """
 
 import math
