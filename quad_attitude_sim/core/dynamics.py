@@ -15,18 +15,23 @@ Every function takes either one body or a batch of N bodies:
   (3,) and is broadcast; quaternions (N, 4) or (4,)); results are arrays of
   shape (N, 3) (and (N, 4)).
 
-The non-ideal plant (a full inertia tensor, a first-order actuator lag) has
-single-body functions only for now (:func:`rk4_step_model`, :func:`rk4_step_lagged` and
-their helpers), on plain floats, written so that a compiled kernel can repeat
-their arithmetic exactly; their docstrings give the order of every operation.
+The non-ideal plant (a full inertia tensor, a first-order actuator lag) has its
+single-body functions (:func:`rk4_step_model`, :func:`rk4_step_lagged` and their
+helpers) on plain floats, written so that the compiled kernel repeats their arithmetic
+exactly; their docstrings give the order of every operation. Their batch forms take
+arrays and a model shared by all bodies or one per body (:meth:`InertiaTensor.batch`,
+:meth:`PrincipalInertia.batch`), and :func:`simulate` takes the models as keyword
+arguments (``inertia_products``, ``actuator_time_constant``, ``actuator_torque0``,
+``disturbance``).
 
 Every batch RK4 step (:func:`simulate` on N bodies, :func:`rk4_step`,
-:func:`rk4_step_timed` and :func:`rk4_step_attitude` on arrays) runs in the one
-compiled kernel, :func:`.kernels.rk4_rows`: the component-wise arithmetic of the
-single-body path, the same IEEE operations in the same order, so a batch gives
-bit for bit the numbers of N single-body runs (tests compare the paths). The
-kernel is imported on the first batch call, so importing this module, and
-stepping one body, never loads numba.
+:func:`rk4_step_timed`, :func:`rk4_step_attitude`, :func:`rk4_step_model` and
+:func:`rk4_step_lagged` on arrays) runs in the one compiled kernel,
+:func:`.kernels.rk4_rows`: the component-wise arithmetic of the single-body path, the
+same IEEE operations in the same order, so a batch gives bit for bit the numbers of N
+single-body runs (tests compare the paths). The kernel is imported on the first batch
+call, so importing this module, and stepping one body, never loads numba (simulate
+with a model on runs one body in the kernel too).
 """
 
 import math
