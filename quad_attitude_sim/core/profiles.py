@@ -310,7 +310,7 @@ class TurbulenceBank:
     profile's value at t = k sample_time, the torque of its step k.
     """
 
-    def __init__(self, n, sigma, correlation_time, sample_time, block=64):
+    def __init__(self, n, sigma, correlation_time, sample_time, block=None):
         from .streams import NormalStreams
         self.sigma = tuple(float(v) for v in sigma)
         phi, kick = _gauss_markov_coefficients(self.sigma, correlation_time, sample_time)
@@ -327,8 +327,9 @@ class TurbulenceBank:
 
     def advance(self, index):
         """Move paths index (integers, no repeats) one sample on."""
-        normals = self._streams.draw(np.asarray(index, dtype=np.int64)).T
-        self.torque[:, index] = self._phi * self.torque[:, index] + self._kick * normals
+        normals = self._streams.draw(index).T
+        rows = self._streams.select(index)
+        self.torque[:, rows] = self._phi * self.torque[:, rows] + self._kick * normals
 
 
 def describe_vector(vector):

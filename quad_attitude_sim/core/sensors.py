@@ -109,7 +109,7 @@ class GyroBank:
     """
 
     def __init__(self, n, noise_density=0.0, bias_random_walk=0.0,
-                 initial_bias=(0.0, 0.0, 0.0), block=64):
+                 initial_bias=(0.0, 0.0, 0.0), block=None):
         self.noise_density = float(noise_density)
         self.bias_random_walk = float(bias_random_walk)
         self.initial_bias = tuple(float(b) for b in initial_bias)
@@ -138,12 +138,13 @@ class GyroBank:
         omega = np.asarray(omega, dtype=float)
         if not self.active:
             return omega.copy()
-        normals = self._streams.draw(np.asarray(index, dtype=np.int64)).T
+        normals = self._streams.draw(index).T
         root = math.sqrt(dt)
         walk = self.bias_random_walk * root
-        bias = self.bias[:, index]
+        rows = self._streams.select(index)
+        bias = self.bias[:, rows]
         if walk > 0.0:
             bias = bias + walk * normals[3:6]
-            self.bias[:, index] = bias
+            self.bias[:, rows] = bias
         white = self.noise_density / root
         return omega + bias + white * normals[0:3]

@@ -7,23 +7,34 @@ so the values do not depend on how many are drawn per call. That is what makes a
 of N noisy bodies (the Gymnasium vector env, a fleet) give bit for bit the numbers of N
 single bodies with those seeds (:class:`.sensors.Gyro`, the ``turbulence`` profile of
 :mod:`.profiles`), while each step costs a few numpy calls for all bodies: the draws
-come from per-body blocks of ``block`` rows, refilled one body at a time when used up.
+come from per-body blocks of ``block`` draws, refilled one body at a time when used up
+(one Generator call per body and block), and the bodies that are in step with each
+other (all of them, unless some were re-seeded) are read as one slice.
 """
 
 import numpy as np
 
 __all__ = ['NormalStreams']
 
+# The blocks of all bodies together take at most about this many bytes.
+_BUFFER_BYTES = 1 << 24
+
 
 class NormalStreams:
     """N independent seeded streams of standard normals, ``width`` per draw."""
 
-    def __init__(self, n, width, block=64):
-        self.n, self.width, self.block = int(n), int(width), int(block)
+    def __init__(self, n, width, block=None):
+        self.n, self.width = int(n), int(width)
+        if block is None:
+            block = min(64, max(8, _BUFFER_BYTES // (8 * self.width * max(self.n, 1))))
+        self.block = int(block)
         self._generators = [None] * self.n
+        # Draw k of body i is _buffer[i, k]: each body's block is contiguous, so that a
+        # refill writes it in place, and a draw of bodies in step is one strided slice.
         self._buffer = np.empty((self.n, self.block, self.width))
-        # Rows used in each body's block; block means used up (refill at the next draw).
+        # Draws used in each body's block; block means used up (refill at the next draw).
         self._cursor = np.full(self.n, self.block, dtype=np.int64)
+        self._everyone = np.arange(self.n)
 
     def seed(self, index, seeds):
         """Restart the streams of bodies index (integers) from seeds (integers >= 0)."""
@@ -33,14 +44,26 @@ class NormalStreams:
             self._generators[i] = np.random.default_rng(int(seed))
         self._cursor[index] = self.block
 
+    def select(self, index):
+        """Return index as an integer array, or slice(None) when it is every body in order."""
+        index = np.asarray(index, dtype=np.int64)
+        if index.size == self.n and np.array_equal(index, self._everyone):
+            return slice(None)
+        return index
+
     def draw(self, index):
-        """Return the next ``width`` normals of each body in index: (len(index), width)."""
+        """Return the next ``width`` normals of each body in index (no repeats): (k, width)."""
+        index = np.asarray(index, dtype=np.int64)
         cursor = self._cursor[index]
         spent = index[cursor >= self.block]
         for i in spent.tolist():
-            self._buffer[i] = self._generators[i].standard_normal((self.block, self.width))
+            self._generators[i].standard_normal(out=self._buffer[i])
         if spent.size:
             self._cursor[spent] = 0
             cursor = self._cursor[index]
         self._cursor[index] = cursor + 1
+        if cursor.size and np.all(cursor == cursor[0]):
+            if isinstance(self.select(index), slice):
+                return self._buffer[:, cursor[0]].copy()
+            return self._buffer[index, cursor[0]]
         return self._buffer[index, cursor]

@@ -363,13 +363,17 @@ class _Fleet:
             self.turbulence.advance(index)
         if self.gyro is None:
             return
-        measured = self.gyro.measure(self.omega[:, index], self.h, index)
-        self.measured[:, index] = measured
+        rows = index if index.size < self.n else slice(None)
+        measured = self.gyro.measure(self.omega[:, rows], self.h, index)
+        self.measured[:, rows] = measured
         # The kernel zeroed the observation of a diverged vehicle; the others observe the
         # gyro's rates (the reward and the termination stay on the truth).
-        seen = index[np.isfinite(measured).all(axis=0)
-                     & np.isfinite(self.orientation[:, index]).all(axis=0)]
-        self.obs[seen, 3:6] = self.measured[:, seen].T
+        seen = np.isfinite(measured).all(axis=0) & np.isfinite(self.orientation[:, rows]).all(
+            axis=0)
+        if seen.all():
+            self.obs[rows, 3:6] = measured.T
+        else:
+            self.obs[index[seen], 3:6] = measured[:, seen].T
 
 
 _SEED_KEYS = ('noise_seed', 'turbulence_seed')
