@@ -8,6 +8,20 @@ compiled kernel (:mod:`quad_attitude_sim.core.kernels`) with the arithmetic of
 ``Simulator.step``, so the states are bit for bit the node's (a test compares
 them). Physics in float64; observations float32.
 
+The fidelity models are options, each off by default and each the simulator's own:
+``inertia_products`` (kg m^2, the full inertia tensor), ``actuator_time_constant`` (s,
+the lag of the applied torque), ``gyro_noise_density`` (rad/s/sqrt(Hz)),
+``gyro_bias_random_walk`` (rad/s^2/sqrt(Hz)) and ``gyro_bias`` (rad/s) for the gyro
+whose reading is then the observed rates (the reward and the termination keep the
+truth), and ``turbulence`` = {sigma: [3] N m, correlation_time: [3] s}, the turbulence
+profile sampled every step as the disturbance. The plant's models run in the same
+kernel call; the gyro and the turbulence draw from per-vehicle streams
+(:class:`~quad_attitude_sim.core.sensors.GyroBank`,
+:class:`~quad_attitude_sim.core.profiles.TurbulenceBank`) seeded per episode with
+integers drawn from the ``reset(seed=...)`` generator after the episode's other
+draws, so a vehicle with a model on is bit for bit a Simulator with that model and
+those seeds (tests compare them).
+
 Task (the controller issue's job: hold a commanded attitude):
 
 * observation, float32, shape (9,): ``[e_x, e_y, e_z, omega_x, omega_y, omega_z,
