@@ -534,6 +534,9 @@ def test_batch_model_steps_equal_single_steps_with_shared_and_per_body_models():
             assert (tuple(w2[i]), tuple(q2[i]), tuple(u2[i])) == dynamics.rk4_step_lagged(
                 tuple(omega[i]), tuple(q[i]), tuple(actuator[i]), single(i), tuple(torque[i]),
                 tuple(disturbance[i]), float(time_constant[i]), H)
+    with pytest.raises(ValueError, match='finite and > 0 s'):
+        dynamics.rk4_step_lagged(omega, q, actuator, shared, torque, disturbance,
+                                 np.where(np.arange(n) == 3, 0.0, 0.02), H)
     # A PrincipalInertia batch without the lag is the ideal plant's attitude step.
     assert all(np.array_equal(a, b) for a, b in zip(
         dynamics.rk4_step_model(omega, q, principal, torque, H),

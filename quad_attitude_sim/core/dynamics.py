@@ -624,6 +624,8 @@ def _batch_model_step(omega, orientation, model, torque, h, lag=None):
         u, d = rows(values[2], 3), rows(values[3], 3)
         time_constant = np.array(np.broadcast_to(np.asarray(lag[2], dtype=float), lead)
                                  .reshape(n))
+        if not np.all(np.isfinite(time_constant) & (time_constant > 0.0)):
+            raise ValueError('time_constant must be finite and > 0 s for every body')
         kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n), tensor,
                          u, time_constant, d, _no_record(n))
     out = (np.ascontiguousarray(w.T).reshape(lead + (3,)),
