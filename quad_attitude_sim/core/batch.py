@@ -162,14 +162,16 @@ class BatchPlant:
                 self._kernels.rk4_rows(free, self.orientation, self.inertia, total, total, total,
                                        self.h, 1, self._no_limit, self._nothing)
             else:
-                self._kernels.rk4_rows(free, self.orientation, self.inertia, total, total, total,
-                                       self.h, 1, self._no_limit, self._nothing, self.tensor)
+                self._kernels.rk4_model_rows(free, self.orientation, self.inertia, total, total,
+                                             total, self.h, 1, self._no_limit, self._nothing,
+                                             self.tensor, None, None, None, None)
             acting = total
         else:
             s = np.ascontiguousarray(applied)
-            self._kernels.rk4_rows(free, self.orientation, self.inertia, s, s, s, self.h, 1,
-                                   self._no_limit, self._nothing, self.tensor, self.actuator,
-                                   self.time_constant, np.ascontiguousarray(d), self._nothing)
+            self._kernels.rk4_model_rows(free, self.orientation, self.inertia, s, s, s, self.h, 1,
+                                         self._no_limit, self._nothing, self.tensor,
+                                         self.actuator, self.time_constant,
+                                         np.ascontiguousarray(d), self._nothing)
             acting = self.actuator + d
         omega = np.clip(free, -self.limit, self.limit)
         clamped = np.any(omega != free, axis=0)

@@ -618,16 +618,16 @@ def _batch_model_step(omega, orientation, model, torque, h, lag=None):
         if tensor is None:
             kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n))
         else:
-            kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n),
-                             tensor)
+            kernels.rk4_model_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT,
+                                   _no_record(n), tensor, None, None, None, None)
     else:
         u, d = rows(values[2], 3), rows(values[3], 3)
         time_constant = np.array(np.broadcast_to(np.asarray(lag[2], dtype=float), lead)
                                  .reshape(n))
         if not np.all(np.isfinite(time_constant) & (time_constant > 0.0)):
             raise ValueError('time_constant must be finite and > 0 s for every body')
-        kernels.rk4_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n), tensor,
-                         u, time_constant, d, _no_record(n))
+        kernels.rk4_model_rows(w, rows_q, j, t, t, t, float(h), 1, _NO_LIMIT, _no_record(n),
+                               tensor, u, time_constant, d, _no_record(n))
     out = (np.ascontiguousarray(w.T).reshape(lead + (3,)),
            np.ascontiguousarray(rows_q.T).reshape(lead + (4,)))
     if lag is None:
@@ -928,7 +928,7 @@ def _simulate_models(omega0, inertia, torque, h, steps, limit, t0, record, shape
         out[0] = omega.T
     nothing = _no_record(n)
     if lag is None:
-        models = (tensor,)
+        models = (tensor, None, None, None)
         if d is not None:
             torque = _plus_disturbance(torque, disturbance)
     else:
@@ -945,17 +945,16 @@ def _simulate_models(omega0, inertia, torque, h, steps, limit, t0, record, shape
         models = (tensor, u, time_constant, np.zeros((3, n)) if d is None else d)
     if not callable(torque):
         tau = _rows(torque, rows_shape)
-        tail = () if lag is None else ((applied if record else nothing),)
-        kernels.rk4_rows(omega, _NO_ORIENTATION, j, tau, tau, tau, h, steps, bound,
-                         out if record else nothing, *models, *tail)
+        kernels.rk4_model_rows(omega, _NO_ORIENTATION, j, tau, tau, tau, h, steps, bound,
+                               out if record else nothing, *models,
+                               None if lag is None else (applied if record else nothing))
     else:
-        tail = () if lag is None else (nothing,)
         for k in range(steps):
             t = t0 + k * h
-            kernels.rk4_rows(omega, _NO_ORIENTATION, j, _rows(torque(t), rows_shape),
-                             _rows(torque(t + 0.5 * h), rows_shape),
-                             _rows(torque(t + h), rows_shape), h, 1, bound, nothing, *models,
-                             *tail)
+            kernels.rk4_model_rows(omega, _NO_ORIENTATION, j, _rows(torque(t), rows_shape),
+                                   _rows(torque(t + 0.5 * h), rows_shape),
+                                   _rows(torque(t + h), rows_shape), h, 1, bound, nothing,
+                                   *models, None if lag is None else nothing)
             if record:
                 out[k + 1] = omega.T
                 if lag is not None:

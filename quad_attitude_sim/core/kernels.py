@@ -26,7 +26,8 @@ scale taken from the bits), and the exact scalar form for the rest (zero, subnor
 huge, NaN, inf).
 
 The fidelity models are optional row arguments of the one RK4 loop (:func:`_chunk`,
-:func:`_step_body`), each None (or omitted) for off:
+:func:`_step_body`), each None for off (:func:`rk4_model_rows`,
+:func:`attitude_task_step_models`):
 
 * ``tensor`` (9, N): the full inertia tensor, rows [J_xy, J_xz, J_yz, d_x, d_y, d_z,
   l_yx, l_zx, l_zy] (kg m^2; the LDL^T factor's pivots in kg m^2 and multipliers,
@@ -53,8 +54,12 @@ the process when it is imported. That changes which loops vectorise, never a res
 Entry points, for code holding N vehicles as rows (the Gymnasium vector env, a fleet
 node):
 
-* :func:`rk4_rows`: the raw kernel, no checks (a wrong shape reads or writes out of
-  bounds);
+* :func:`rk4_rows` (the ideal plant, its signature of before the models) and
+  :func:`rk4_model_rows` (its arguments, then every model's, None for off): the raw
+  kernel, no checks (a wrong shape reads or writes out of bounds); the two are one
+  loop (:func:`_rk4_loop`, inlined), two entry points so that a call without models
+  pays no dispatch for their arguments (numba's dispatcher costs about 70 ns an
+  argument);
 * :func:`rk4`: the same with every row's shape, dtype and layout checked, one
   ValueError line otherwise, and a number accepted for ``time_constant``;
 * :func:`tensor_rows`: the (9, N) rows of N tensors, factorised as
@@ -91,8 +96,9 @@ import numpy as np
 from . import dynamics
 from .dynamics import _CHUNK
 
-__all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'cache_dir', 'compile_all',
-           'normalize_rows', 'rk4', 'rk4_rows', 'tensor_rows']
+__all__ = ['CHUNK', 'attitude_task_observe', 'attitude_task_step', 'attitude_task_step_models',
+           'cache_dir', 'compile_all', 'normalize_rows', 'rk4', 'rk4_model_rows', 'rk4_rows',
+           'tensor_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows (omega, quaternion, inertia, torque: up to 16 rows of
@@ -531,43 +537,29 @@ def _chunk(omega, q, inertia, tensor, actuator, time_constant, t1, t2, t4, distu
     _normalize_after(q, first, last)
 
 
-@numba.njit(**_JIT)
-def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
-             limit, record, tensor=None, actuator=None, time_constant=None, disturbance=None,
-             actuator_record=None):
-    """
-    Advance N bodies by steps RK4 steps of h seconds, in place.
+def _record_lag(actuator_record, actuator, k, first, last):
+    """Write tau_a of bodies first..last after step k into actuator_record, if kept."""
 
-    omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
-    quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
-    after every step (as dynamics.rk4_step_attitude), or a (4, 0) array for no
-    attitude. inertia: (3, N) principal moments, kg m^2 (with tensor: the
-    tensor's diagonal J_xx, J_yy, J_zz). torque_start, torque_mid, torque_end:
-    (3, N) N m at t, t + h/2, t + h of every step; pass one array three times
-    for a zero-order hold (with steps > 1 the torque is held for all of them).
-    With the lag they are the saturated command tau_sat. limit: (3,) rad/s, the
-    per-axis rate clamp after every step (np.inf for none: the same bits as no
-    clamp). record: a (steps + 1, N, 3) array whose rows 1..steps receive omega
-    after each step (row 0 is the caller's), or a (0, N, 3) array to keep only
-    the final state.
 
-    The fidelity models, each None (the default) for off:
+@numba.extending.overload(_record_lag, inline='always', jit_options=_INLINE)
+def _record_lag_cases(actuator_record, actuator, k, first, last):
+    if _absent(actuator_record):
+        return lambda actuator_record, actuator, k, first, last: None
 
-    * tensor: (9, N) rows [J_xy, J_xz, J_yz, d_x, d_y, d_z, l_yx, l_zx, l_zy] of
-      each body's full inertia tensor and its LDL^T factor (kg m^2, kg m^2,
-      dimensionless), the fields of dynamics.InertiaTensor after the diagonal;
-      omega' is then dynamics._tensor_rhs's solve.
-    * actuator: (3, N) the applied torque tau_a in N m, advanced in place in the
-      same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with time_constant (N,)
-      T in s, each > 0; disturbance (3, N) N m is then the unlagged torque held
-      over the steps (None: zero), and actuator_record (steps + 1, N, 3) or (0,
-      N, 3) receives tau_a after each step as record does omega. This is
-      dynamics.rk4_step_lagged's order of operations.
-    * disturbance without the lag: added to the torque at every stage.
+    def store(actuator_record, actuator, k, first, last):
+        if actuator_record.shape[0] > 0:
+            for j in range(first, last):
+                i = numba.uint64(j)
+                actuator_record[k + 1, i, 0] = actuator[0, i]
+                actuator_record[k + 1, i, 1] = actuator[1, i]
+                actuator_record[k + 1, i, 2] = actuator[2, i]
+    return store
 
-    Bodies go in chunks of CHUNK, all steps of a chunk at once, so each chunk's
-    rows stay in cache.
-    """
+
+@numba.njit(inline='always', **_JIT)
+def _rk4_loop(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+              limit, record, tensor, actuator, time_constant, disturbance, actuator_record):
+    """Run the loop of rk4_rows and rk4_model_rows: chunks of bodies, all steps of a chunk."""
     n = omega.shape[1]
     attitude = orientation.shape[1] == n and n > 0
     keep = record.shape[0] > 0
@@ -588,12 +580,59 @@ def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, 
                     record[k + 1, i, 0] = omega[0, i]
                     record[k + 1, i, 1] = omega[1, i]
                     record[k + 1, i, 2] = omega[2, i]
-            if actuator_record is not None and actuator_record.shape[0] > 0:
-                for j in range(first, last):
-                    i = numba.uint64(j)
-                    actuator_record[k + 1, i, 0] = actuator[0, i]
-                    actuator_record[k + 1, i, 1] = actuator[1, i]
-                    actuator_record[k + 1, i, 2] = actuator[2, i]
+            _record_lag(actuator_record, actuator, k, first, last)
+
+
+@numba.njit(**_JIT)
+def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+             limit, record):
+    """
+    Advance N bodies by steps RK4 steps of h seconds, in place: the ideal plant.
+
+    omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
+    quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
+    after every step (as dynamics.rk4_step_attitude), or a (4, 0) array for no
+    attitude. inertia: (3, N) principal moments, kg m^2. torque_start,
+    torque_mid, torque_end: (3, N) N m at t, t + h/2, t + h of every step; pass
+    one array three times for a zero-order hold (with steps > 1 the torque is
+    held for all of them). limit: (3,) rad/s, the per-axis rate clamp after
+    every step (np.inf for none: the same bits as no clamp). record: a
+    (steps + 1, N, 3) array whose rows 1..steps receive omega after each step
+    (row 0 is the caller's), or a (0, N, 3) array to keep only the final state.
+
+    Bodies go in chunks of CHUNK, all steps of a chunk at once, so each chunk's
+    rows stay in cache. :func:`rk4_model_rows` is the same with the fidelity models.
+    """
+    _rk4_loop(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+              limit, record, None, None, None, None, None)
+
+
+@numba.njit(**_JIT)
+def rk4_model_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+                   limit, record, tensor, actuator, time_constant, disturbance,
+                   actuator_record):
+    """
+    Advance N bodies by steps RK4 steps of h seconds, in place, with the fidelity models.
+
+    The arguments of :func:`rk4_rows`, then the models, each None for off:
+
+    * tensor: (9, N) rows [J_xy, J_xz, J_yz, d_x, d_y, d_z, l_yx, l_zx, l_zy] of
+      each body's full inertia tensor and its LDL^T factor (kg m^2, kg m^2,
+      dimensionless), the fields of dynamics.InertiaTensor after the diagonal,
+      which inertia (3, N) then holds; omega' is dynamics._tensor_rhs's solve.
+    * actuator: (3, N) the applied torque tau_a in N m, advanced in place in the
+      same RK4 stages, tau_a' = (tau_sat - tau_a) / T, with time_constant (N,)
+      T in s, each > 0; the torque rows are then tau_sat, disturbance (3, N)
+      N m is the unlagged torque held over the steps (None: zero), and
+      actuator_record (steps + 1, N, 3) or (0, N, 3) receives tau_a after each
+      step as record does omega (None: not kept). This is
+      dynamics.rk4_step_lagged's order of operations.
+    * disturbance without the lag: added to the torque at every stage.
+
+    With every model None it is exactly :func:`rk4_rows`.
+    """
+    _rk4_loop(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
+              limit, record, tensor, actuator, time_constant, disturbance, actuator_record)
 
 
 @numba.njit(inline='always', **_JIT)
@@ -654,38 +693,29 @@ def _lag_disturbance_cases(actuator, disturbance):
     return lambda actuator, disturbance: disturbance
 
 
-@numba.njit(**_JIT)
-def attitude_task_step(omega, orientation, setpoint, inertia, action, active, max_torque,
-                       limit, weights, penalty, h, max_steps, steps, torque, saved, obs,
-                       reward, terminated, truncated, tensor=None, actuator=None,
-                       time_constant=None, disturbance=None):
-    """
-    One step of the attitude-tracking task for N vehicles: torque, RK4, observation, reward.
+def _keep_lag(actuator, saved, i, save):
+    """Save vehicle i's tau_a into saved rows 7..9 (save) or restore it from them."""
 
-    omega (3, N) rad/s and orientation (4, N) [x, y, z, w] are advanced in place by
-    the RK4 of :func:`rk4_rows` (zero-order hold, rate clamp at limit (3,) rad/s)
-    with torque = clip(action, -1, 1) * max_torque (N m), action (N, 3), held
-    over the step; inertia (3, N) kg m^2; setpoint (4, N). Bodies whose
-    active[i] is False (NEXT_STEP auto-reset: their state was just reset) are not
-    advanced, get action 0, reward 0 and no termination. torque (3, N) and saved
-    (7, N), or (10, N) with the lag, are scratch rows.
 
-    The plant's models as in :func:`rk4_rows`, each None for off: tensor (9, N)
-    the factor rows of the full inertia tensor; actuator (3, N) tau_a in N m
-    (advanced in place) with time_constant (N,) s, the lag of the saturated
-    command; disturbance (3, N) N m, held over the step and not lagged. The
-    torque is formed as Simulator.step forms it: the saturated command plus the
-    disturbance (a zero one when there is none), or with the lag the saturated
-    command into the lag and the disturbance beside it.
+@numba.extending.overload(_keep_lag, inline='always', jit_options=_INLINE)
+def _keep_lag_cases(actuator, saved, i, save):
+    if _absent(actuator):
+        return lambda actuator, saved, i, save: None
 
-    Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
-    :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
-    |omega|^2 + weights[2] |action|^2), and on termination penalty (per step)
-    times the steps left to max_steps more, so that ending early never pays;
-    terminated (N,): the state is not finite, or the rate clamp holds an axis
-    (|omega_k| >= limit_k: the vehicle left its rate envelope); steps (N,) counts
-    each vehicle's steps and truncated (N,) is steps >= max_steps.
-    """
+    def keep(actuator, saved, i, save):
+        for a in range(3):
+            if save:
+                saved[7 + a, i] = actuator[a, i]
+            else:
+                actuator[a, i] = saved[7 + a, i]
+    return keep
+
+
+@numba.njit(inline='always', **_JIT)
+def _task_step(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
+               weights, penalty, h, max_steps, steps, torque, saved, obs, reward, terminated,
+               truncated, tensor, actuator, time_constant, disturbance):
+    """Take the step of attitude_task_step and attitude_task_step_models."""
     n = omega.shape[1]
     idle = 0
     for k in range(n):
@@ -703,9 +733,7 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
                     saved[a, i] = omega[a, i]
                 for a in range(4):
                     saved[3 + a, i] = orientation[a, i]
-                if actuator is not None:
-                    for a in range(3):
-                        saved[7 + a, i] = actuator[a, i]
+                _keep_lag(actuator, saved, i, True)
     _chunk(omega, orientation, inertia, tensor, actuator, time_constant, torque, torque, torque,
            _lag_disturbance(actuator, disturbance), 0, n, h, limit[0], limit[1], limit[2])
     if idle:
@@ -716,9 +744,7 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
                     omega[a, i] = saved[a, i]
                 for a in range(4):
                     orientation[a, i] = saved[3 + a, i]
-                if actuator is not None:
-                    for a in range(3):
-                        actuator[a, i] = saved[7 + a, i]
+                _keep_lag(actuator, saved, i, False)
     for k in range(n):
         i = numba.uint64(k)
         ex, ey, ez = _attitude_error(orientation, setpoint, i)
@@ -746,6 +772,56 @@ def attitude_task_step(omega, orientation, setpoint, inertia, action, active, ma
         reward[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
         terminated[i] = out
         truncated[i] = steps[i] >= max_steps
+
+
+@numba.njit(**_JIT)
+def attitude_task_step(omega, orientation, setpoint, inertia, action, active, max_torque,
+                       limit, weights, penalty, h, max_steps, steps, torque, saved, obs,
+                       reward, terminated, truncated):
+    """
+    One step of the attitude-tracking task for N vehicles: torque, RK4, observation, reward.
+
+    omega (3, N) rad/s and orientation (4, N) [x, y, z, w] are advanced in place by
+    the RK4 of :func:`rk4_rows` (zero-order hold, rate clamp at limit (3,) rad/s)
+    with torque = clip(action, -1, 1) * max_torque (N m), action (N, 3), held
+    over the step; inertia (3, N) kg m^2; setpoint (4, N). Bodies whose
+    active[i] is False (NEXT_STEP auto-reset: their state was just reset) are not
+    advanced, get action 0, reward 0 and no termination. torque (3, N) and saved
+    (7, N) are scratch rows. :func:`attitude_task_step_models` is the same with the
+    fidelity models.
+
+    Writes obs (N, 9) float32 = [e (3), omega (3), applied action (3)] with e the
+    :func:`_attitude_error`; reward (N,) = -(weights[0] |e|^2 + weights[1]
+    |omega|^2 + weights[2] |action|^2), and on termination penalty (per step)
+    times the steps left to max_steps more, so that ending early never pays;
+    terminated (N,): the state is not finite, or the rate clamp holds an axis
+    (|omega_k| >= limit_k: the vehicle left its rate envelope); steps (N,) counts
+    each vehicle's steps and truncated (N,) is steps >= max_steps.
+    """
+    _task_step(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
+               weights, penalty, h, max_steps, steps, torque, saved, obs, reward, terminated,
+               truncated, None, None, None, None)
+
+
+@numba.njit(**_JIT)
+def attitude_task_step_models(omega, orientation, setpoint, inertia, action, active,
+                              max_torque, limit, weights, penalty, h, max_steps, steps,
+                              torque, saved, obs, reward, terminated, truncated, tensor,
+                              actuator, time_constant, disturbance):
+    """
+    :func:`attitude_task_step` with the plant's fidelity models, each None for off.
+
+    As in :func:`rk4_model_rows`: tensor (9, N) the factor rows of the full inertia
+    tensor; actuator (3, N) tau_a in N m (advanced in place) with time_constant
+    (N,) s, the lag of the saturated command; disturbance (3, N) N m, held over
+    the step and not lagged. saved has 10 rows with the lag. The torque is formed
+    as Simulator.step forms it: the saturated command plus the disturbance (a zero
+    one when there is none), or with the lag the saturated command into the lag
+    and the disturbance beside it.
+    """
+    _task_step(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
+               weights, penalty, h, max_steps, steps, torque, saved, obs, reward, terminated,
+               truncated, tensor, actuator, time_constant, disturbance)
 
 
 @numba.njit(**_JIT)
@@ -846,16 +922,17 @@ def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=N
         if tensor is None and disturbance is None:
             rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
         else:
-            rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record,
-                     tensor, None, None, disturbance)
+            rk4_model_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound,
+                           record, tensor, None, None, disturbance, None)
         return omega
     _checked('actuator', actuator, 3, n)
     if time_constant is None:
         raise ValueError('actuator (the lag state) needs time_constant (s)')
     lag = _time_constants(time_constant, n)
     held = np.zeros((3, n)) if disturbance is None else disturbance
-    rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record, tensor,
-             actuator, lag, held, _checked_record('actuator_record', actuator_record, steps, n))
+    rk4_model_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record,
+                   tensor, actuator, lag, held,
+                   _checked_record('actuator_record', actuator_record, steps, n))
     return omega
 
 
@@ -914,7 +991,8 @@ def compile_all(task=True, models=False):
                 for u in (None, row.copy()):
                     for d in (None, row):
                         if t is not None or u is not None or d is not None:
-                            attitude_task_step(*args, t, u, None if u is None else lag, d)
+                            attitude_task_step_models(*args, t, u, None if u is None else lag,
+                                                      d)
         attitude_task_observe(omega, q, q.copy(), obs)
     return time.perf_counter() - start
 

@@ -365,7 +365,7 @@ class _Fleet:
         if not self.models:
             self.kernels.attitude_task_step(*args)
         else:
-            self.kernels.attitude_task_step(
+            self.kernels.attitude_task_step_models(
                 *args, self.tensor, self.actuator, self.time_constant,
                 None if self.turbulence is None else self.turbulence.torque)
         if self.turbulence is not None or self.gyro is not None:
