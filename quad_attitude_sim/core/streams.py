@@ -37,12 +37,28 @@ class NormalStreams:
         self._everyone = np.arange(self.n)
 
     def seed(self, index, seeds):
-        """Restart the streams of bodies index (integers) from seeds (integers >= 0)."""
+        """
+        Restart the streams of bodies index (integers, no repeats) from seeds (integers >= 0).
+
+        A restarted body joins the other bodies' step after their next draw (the
+        order of a vector env's auto-reset: reset now, the others step, then all
+        step together): its first draws fill its block from there, so that the draws
+        of all bodies stay one slice. Any other order gives the same numbers.
+        """
         index = np.atleast_1d(np.asarray(index, dtype=np.int64))
         seeds = np.broadcast_to(np.asarray(seeds, dtype=object), index.shape)
+        others = np.ones(self.n, dtype=bool)
+        others[index] = False
+        rest = self._cursor[others]
+        start = self.block
+        if rest.size and np.all(rest == rest[0]):
+            start = min(int(rest[0]) + 1, self.block)
         for i, seed in zip(index.tolist(), seeds.tolist()):
-            self._generators[i] = np.random.default_rng(int(seed))
-        self._cursor[index] = self.block
+            generator = np.random.default_rng(int(seed))
+            self._generators[i] = generator
+            if start < self.block:
+                generator.standard_normal(out=self._buffer[i, start:])
+        self._cursor[index] = start
 
     def select(self, index):
         """Return index as an integer array, or slice(None) when it is every body in order."""
