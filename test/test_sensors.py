@@ -205,3 +205,31 @@ def test_gyro_bank_is_n_gyros_bit_for_bit_whatever_the_order_of_samples_and_rese
     off = GyroBank(2)
     assert not off.active and np.array_equal(off.measure(np.ones((3, 2)), H, [0, 1]),
                                              np.ones((3, 2)))
+
+
+def test_normal_streams_are_each_bodys_default_rng_stream_in_any_order():
+    # Every pattern of draws and re-seeds: all bodies in step, some re-seeded while the
+    # others are in step (they join after the others' next draw), subsets drawing, block
+    # refills crossed; body i's values are always default_rng(seed_i)'s, in order.
+    from quad_attitude_sim.core.streams import NormalStreams
+    n, width = 7, 3
+    streams = NormalStreams(n, width, block=5)
+    seeds = list(range(100, 100 + n))
+    streams.seed(np.arange(n), seeds)
+    expected = [np.random.default_rng(s) for s in seeds]
+    rng = np.random.default_rng(1)
+    for k in range(120):
+        if k % 11 == 3:
+            again = rng.choice(n, size=rng.integers(1, 3), replace=False)
+            new = rng.integers(0, 2**63, size=again.size)
+            streams.seed(again, new)
+            for i, s in zip(again, new):
+                expected[i] = np.random.default_rng(int(s))
+        if k % 4 == 0:
+            index = np.sort(rng.choice(n, size=rng.integers(1, n), replace=False))
+        else:
+            index = np.arange(n)
+        values = streams.draw(index)
+        assert values.shape == (index.size, width)
+        for row, i in zip(values, index):
+            assert tuple(row) == tuple(expected[i].standard_normal(width)), (k, i)
