@@ -115,7 +115,7 @@ _JIT = {'cache': True, 'error_model': 'numpy', 'nogil': True}
 
 # LLVM vectorises a loop over bodies only when it can check at run time, before the
 # loop, that the rows written do not overlap the rows read; each row is a pointer of its
-# own (the row stride is a run-time value), and a fidelity model brings 4 to 16 more
+# own (the row stride is a run-time value), and a fidelity model brings 7 to 16 more
 # rows, so the ideal plant's loops fit LLVM's default limits (8 pointer groups, 128
 # checks) and the models' loops do not. Raised for the process here, before anything is
 # compiled: the checks run once per call and chunk, not per body, and a vectorised loop
