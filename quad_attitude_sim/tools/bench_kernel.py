@@ -50,6 +50,7 @@ CONFIG = {
              'single_steps': 20_000, 'startup_repeats': 5, 'env_n': 4096, 'env_steps': 200,
              'env_repeats': 5, 'single_env_steps': 20_000, 'single_repeats': 5},
     'smoke': {'sizes': (10, 300), 'body_steps': 3_000, 'repeats': 2, 'single_steps': 300,
+              'compile_models': 'one',
               'startup_repeats': 1, 'env_n': 64, 'env_steps': 5, 'env_repeats': 2,
               'single_env_steps': 200, 'single_repeats': 2},
 }
@@ -222,7 +223,8 @@ def bench_kernel_models(sizes, body_steps, repeats):
 
 
 COMPILE_PROGRAM = """
-import json, time
+import json, sys, time
+import numpy as np
 start = time.perf_counter()
 import numba
 imported = time.perf_counter()
@@ -232,7 +234,12 @@ kernels.compile_all(task=False)
 physics = time.perf_counter()
 kernels.compile_all()
 done = time.perf_counter()
-kernels.compile_all(models=True)
+if sys.argv[1] == 'all':
+    kernels.compile_all(models=True)
+else:
+    # The smoke run: one of the models' signatures (all of them take over a minute).
+    one = np.ones((3, 1))
+    kernels.rk4(one.copy(), one, one, 0.01, tensor=kernels.tensor_rows(one, np.zeros(3)))
 models = time.perf_counter()
 s = kernels.rk4_rows.stats
 print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded - imported,
@@ -243,13 +250,18 @@ print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded 
 """
 
 
-def bench_compile():
-    """Return the kernels' compile time (empty cache) and cached load time, fresh processes."""
+def bench_compile(models='all'):
+    """
+    Return the kernels' compile time (empty cache) and cached load time, fresh processes.
+
+    models: 'all' also compiles every signature of the fidelity models
+    (``compile_all(models=True)``), 'one' a single one (the smoke run).
+    """
     with tempfile.TemporaryDirectory(prefix='quad_attitude_sim_numba_') as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         runs = []
         for _ in range(2):
-            out = subprocess.run([sys.executable, '-c', COMPILE_PROGRAM], env=env,
+            out = subprocess.run([sys.executable, '-c', COMPILE_PROGRAM, models], env=env,
                                  capture_output=True, text=True, check=True).stdout
             runs.append(json.loads(out.strip().splitlines()[-1]))
     first, cached = runs
@@ -617,7 +629,7 @@ def run(config, domain, wanted):
         raw['kernel'] = bench_kernel(config['sizes'], config['body_steps'], config['repeats'])
         raw['kernel_models'] = bench_kernel_models(config['sizes'], config['body_steps'],
                                                    config['repeats'])
-        raw['kernel_compile'] = bench_compile()
+        raw['kernel_compile'] = bench_compile(config.get('compile_models', 'all'))
         raw['single_body'] = bench_single_body(config['single_steps'], config['single_repeats'])
     if 'envs' in wanted:
         raw['envs'] = bench_envs(config['env_n'], config['env_steps'], config['env_repeats'],
