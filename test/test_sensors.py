@@ -179,3 +179,57 @@ def test_gyro_switched_on_at_runtime_starts_its_interval_at_the_last_published_s
     r = s.step()          # step 8, published: its interval began at step 6
     assert r.gyro_variance == N * N / (2 * H)
     assert r.measured_angular_velocity != r.angular_velocity
+
+
+def test_gyro_bank_is_n_gyros_bit_for_bit_whatever_the_order_of_samples_and_resets():
+    # Each bank gyro against its own Gyro with the same seed: subsets of the gyros sampled
+    # at different steps, one re-seeded midway (a new episode), block refills crossed.
+    from quad_attitude_sim.core.sensors import GyroBank
+    n, bias = 6, (0.01, -0.02, 0.0)
+    bank = GyroBank(n, N, 0.0004, bias, block=16)
+    seeds = [1, 2, 3, 2**63 - 1, 0, 77]
+    bank.reset(np.arange(n), seeds)
+    singles = [Gyro(N, 0.0004, bias, s) for s in seeds]
+    rng = np.random.default_rng(0)
+    for k in range(150):
+        omega = rng.normal(size=(3, n))
+        index = np.flatnonzero(rng.uniform(size=n) < 0.7)
+        if k == 60:
+            bank.reset([4], [1234])
+            singles[4] = Gyro(N, 0.0004, bias, 1234)
+        measured = bank.measure(omega[:, index], H, index)
+        for c, i in enumerate(index):
+            assert tuple(measured[:, c]) == singles[i].measure(tuple(omega[:, i]), H)
+            assert tuple(bank.bias[:, i]) == singles[i].bias
+    # Off: the truth comes back, and nothing is drawn.
+    off = GyroBank(2)
+    assert not off.active and np.array_equal(off.measure(np.ones((3, 2)), H, [0, 1]),
+                                             np.ones((3, 2)))
+
+
+def test_normal_streams_are_each_bodys_default_rng_stream_in_any_order():
+    # Every pattern of draws and re-seeds: all bodies in step, some re-seeded while the
+    # others are in step (they join after the others' next draw), subsets drawing, block
+    # refills crossed; body i's values are always default_rng(seed_i)'s, in order.
+    from quad_attitude_sim.core.streams import NormalStreams
+    n, width = 7, 3
+    streams = NormalStreams(n, width, block=5)
+    seeds = list(range(100, 100 + n))
+    streams.seed(np.arange(n), seeds)
+    expected = [np.random.default_rng(s) for s in seeds]
+    rng = np.random.default_rng(1)
+    for k in range(120):
+        if k % 11 == 3:
+            again = rng.choice(n, size=rng.integers(1, 3), replace=False)
+            new = rng.integers(0, 2**63, size=again.size)
+            streams.seed(again, new)
+            for i, s in zip(again, new):
+                expected[i] = np.random.default_rng(int(s))
+        if k % 4 == 0:
+            index = np.sort(rng.choice(n, size=rng.integers(1, n), replace=False))
+        else:
+            index = np.arange(n)
+        values = streams.draw(index)
+        assert values.shape == (index.size, width)
+        for row, i in zip(values, index):
+            assert tuple(row) == tuple(expected[i].standard_normal(width)), (k, i)
