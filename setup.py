@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'attitude_sim = quad_attitude_sim.nodes.attitude_sim:main',
             'attitude_controller = quad_attitude_sim.nodes.attitude_controller:main',
+            'fleet_sim = quad_attitude_sim.nodes.fleet_sim:main',
             'study = quad_attitude_sim.tools.study:main',
             'scenario = quad_attitude_sim.nodes.scenario:main',
             'demo = quad_attitude_sim.tools.demo:main',

@@ -65,10 +65,37 @@ class BatchPlant:
         vehicles = list(vehicles)
         if not vehicles:
             raise ValueError('a batch needs at least one vehicle')
-        self.vehicles = vehicles
         self.n = n = len(vehicles)
         self.step_ns = _same('step_size', vehicles, lambda p: p.step_ns)
         self.h = self.step_ns / 1e9
+        self.actuator = None
+        self._configure(vehicles, np.zeros((3, n)))
+        self.omega = np.zeros((3, n))
+        self.orientation = np.zeros((4, n))
+        self.diverged = np.zeros(n, dtype=bool)
+        self._acceleration = np.zeros((3, n))
+        self._energy = np.zeros(n)
+        self._nothing = np.empty((0, n, 3))
+        self._no_limit = np.full(3, np.inf)
+        self.reset()
+
+    def configure(self, vehicles, command):
+        """
+        Take new parameters for the same N vehicles from the next step on; the state stays.
+
+        As a Simulator given new params: an actuator lag switched on starts from the
+        held command (3, N) N m saturated to the new max_torque, the torque acting
+        until now, so the applied torque is continuous; switched off, tau_a is
+        dropped. The step size cannot change.
+        """
+        vehicles = list(vehicles)
+        if len(vehicles) != self.n:
+            raise ValueError(f'{len(vehicles)} vehicles given to a batch of {self.n}')
+        if _same('step_size', vehicles, lambda p: p.step_ns) != self.step_ns:
+            raise ValueError('the step size of a batch cannot change')
+        self._configure(vehicles, np.asarray(command, dtype=float))
+
+    def _configure(self, vehicles, command):
         full = _same('the full inertia tensor (inertia_products non-zero)', vehicles,
                      lambda p: p.inertia_model is not None)
         lagged = _same('the actuator lag (actuator_time_constant > 0)', vehicles,
@@ -77,6 +104,7 @@ class BatchPlant:
         def rows(name):
             return np.array([getattr(p, name) for p in vehicles], dtype=float).T.copy()
 
+        self.vehicles = vehicles
         self.inertia = rows('inertia')
         self.max_torque = rows('max_torque')
         self.limit = rows('max_angular_velocity')
@@ -90,15 +118,10 @@ class BatchPlant:
             self.tensor = np.array(self._model[3:])
         self.time_constant = (np.array([p.actuator_time_constant for p in vehicles])
                               if lagged else None)
-        self.omega = np.zeros((3, n))
-        self.orientation = np.zeros((4, n))
-        self.actuator = np.zeros((3, n)) if lagged else None
-        self.diverged = np.zeros(n, dtype=bool)
-        self._acceleration = np.zeros((3, n))
-        self._energy = np.zeros(n)
-        self._nothing = np.empty((0, n, 3))
-        self._no_limit = np.full(3, np.inf)
-        self.reset()
+        if not lagged:
+            self.actuator = None
+        elif self.actuator is None:
+            self.actuator = np.clip(command, -self.max_torque, self.max_torque)
 
     def reset(self, index=None):
         """Return vehicles index (all by default) to their initial state, as Simulator.reset."""

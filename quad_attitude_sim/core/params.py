@@ -48,6 +48,9 @@ class ParameterSpec:
     # (from, to) for the descriptor's floating_point_range; the rule in
     # validate() is the authority, the range is what `ros2 param describe` shows.
     bounds: tuple = None
+    # Declared with the default's type but no value unless one is given (then None):
+    # "unset" is a value of its own, e.g. a fleet vehicle's override.
+    optional: bool = False
 
 
 PARAMETERS = (

@@ -7,9 +7,7 @@ physics is computed here. Outputs are published lazily (only while subscribed,
 :class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
 """
 
-import math
 import sys
-import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -23,7 +21,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import endpoints, node_main, parameters
+from . import endpoints, node_main, parameters, pacing
 from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator
@@ -46,14 +44,8 @@ WARN_THROTTLE_S = 1.0
 # Wall seconds between status lines and between diagnostics.
 STATUS_PERIOD_S = 1.0
 DIAGNOSTICS_PERIOD_S = 1.0
-# Free run: wall time spent stepping before yielding to the executor, so that
-# subscriptions and services are served at least this often.
-FREE_RUN_SLICE_NS = 1_000_000
-# Paced run: steps a late tick may take to catch up with wall time; beyond that the
-# simulation re-anchors and falls behind real time (reported in diagnostics).
-MAX_CATCH_UP_STEPS = 16
-# Achieved real-time factor below this fraction of the target counts as behind.
-BEHIND_FRACTION = 0.9
+# How steps are timed (shared with fleet_sim): see pacing.
+FREE_RUN_SLICE_NS = pacing.FREE_RUN_SLICE_NS
 
 _STEADY = ClockType.STEADY_TIME
 _NS = 1_000_000_000
@@ -65,18 +57,12 @@ def _vector(v):
     return (v.x, v.y, v.z)
 
 
-def _finite(values):
-    return all(math.isfinite(x) for x in values)
-
-
 class Counters:
     """What the simulator did since start, for diagnostics; plain integers."""
 
     def __init__(self):
         self.saturated_steps = 0
         self.clamped_steps = 0
-        self.timer_overruns = 0
-        self.catch_up_limit_hits = 0
         self.diverged_at = None      # (step, simulated s) when the state first went bad
         self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
         self.accepted = {'torque_cmd': 0, 'disturbance': 0}
@@ -102,6 +88,7 @@ class AttitudeSim(Node):
         self._force_warned = False
         self._divergence_logged = False
         self._steady = Clock(clock_type=_STEADY)
+        self._rate = pacing.RateMeter(0)
 
         self._parameter_sets = parameters.RuntimeSets(self, lambda: self._params,
                                                       self._apply_parameters)
@@ -135,7 +122,7 @@ class AttitudeSim(Node):
         self.create_service(SetBool, '~/pause', self._on_pause)
 
         self._anchor_time()
-        self._step_timer = None
+        self._pacer = pacing.Pacer(self, self._advance, lambda: self.simulator.step_count)
         self._schedule()
         self._mark_diagnostics()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
@@ -188,42 +175,9 @@ class AttitudeSim(Node):
 
     def _schedule(self):
         """Create the step timer for the current mode, rate and pause state."""
-        if self._step_timer is not None:
-            self.destroy_timer(self._step_timer)
-            self._step_timer = None
         p = self._params
-        if p.lockstep or self.paused:
-            return
-        period = 0.0 if p.real_time_factor == 0.0 else p.step_size / p.real_time_factor
-        # Pacing counts steps from here: step n is due n periods after this instant.
-        self._pace = (time.monotonic_ns(), self.simulator.step_count)
-        self._last_tick_ns = None
-        # Wall time, never ROS time: with use_sim_time the node must not wait for a
-        # /clock that it publishes itself.
-        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
-
-    def _on_step_timer(self):
-        p = self._params
-        now = time.monotonic_ns()
-        if p.real_time_factor == 0.0:
-            deadline = now + FREE_RUN_SLICE_NS
-            self._advance()
-            while time.monotonic_ns() < deadline:
-                self._advance()
-            return
-        period_ns = p.step_ns / p.real_time_factor
-        if self._last_tick_ns is not None and now - self._last_tick_ns > 2 * period_ns:
-            self.counters.timer_overruns += 1
-        self._last_tick_ns = now
-        start_ns, start_step = self._pace
-        due = start_step + int((now - start_ns) // period_ns)
-        steps = max(1, due - self.simulator.step_count)
-        if steps > MAX_CATCH_UP_STEPS:
-            self.counters.catch_up_limit_hits += 1
-            steps = MAX_CATCH_UP_STEPS
-            self._pace = (now, self.simulator.step_count + steps)
-        for _ in range(steps):
-            self._advance()
+        self._pacer.schedule(p.step_ns, p.real_time_factor,
+                             running=not (p.lockstep or self.paused))
 
     def _advance(self):
         """Take one step, count what it did, and publish it (every publish_decimation)."""
@@ -277,18 +231,12 @@ class AttitudeSim(Node):
 
     # Inputs ---------------------------------------------------------------
 
-    def _frame_ok(self, frame_id):
-        return frame_id == '' or frame_id == self._params.frame_id
-
     def _check(self, topic, msg, values):
         """Return True when msg may be used; otherwise count and warn (throttled)."""
-        if not _finite(values):
-            kind, why = 'non_finite', f'non-finite value in {values}'
-        elif not self._frame_ok(msg.header.frame_id):
-            kind, why = 'frame_id', (f"frame_id '{msg.header.frame_id[:64]}' is neither "
-                                     f"'{self._params.frame_id}' nor empty")
-        else:
+        problem = pacing.input_problem(msg, values, self._params.frame_id)
+        if problem is None:
             return True
+        kind, why = problem
         rejected = self.counters.rejected
         rejected[f'{topic}.{kind}'] += 1
         self.get_logger().warning(
@@ -334,7 +282,7 @@ class AttitudeSim(Node):
         self._divergence_logged = False
         self._anchor_time()
         self._mark_diagnostics()
-        if self._step_timer is not None:
+        if self._pacer.scheduled:
             self._schedule()
         if self._handshake:
             self._answered_while_paused = False
@@ -369,37 +317,17 @@ class AttitudeSim(Node):
 
     def _make_outputs(self):
         """Create the publishers and reusable messages: one body header, one fixed-frame."""
-        def stamped(msg_type, topic, **kwargs):
-            msg = msg_type()
-            msg.header = self._header
-            return endpoints.create_publisher(self, msg_type, topic, QOS, **kwargs), msg
-
-        outputs = {
-            'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
-            'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
-            'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
+        outputs = make_outputs(self, '', self._header, self._world_header, imu_events=(
             # The handshake's one QoS event handler: a new reader of imu is offered the
             # awaited state (the publisher's matched count, which refresh() reads, counts it
             # by the time the event is handled).
-            'imu': stamped(Imu, 'imu', **({'event_callbacks': PublisherEventCallbacks(
-                matched=self._on_imu_matched)} if self._handshake else {})),
-            'kinetic_energy': (endpoints.create_publisher(self, Float64, 'kinetic_energy', QOS),
-                               Float64()),
-            'pose': stamped(PoseStamped, 'pose'),
-        }
-        outputs['pose'][1].header = self._world_header
+            PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake else None))
         if TFMessage is not None:
             # /tf is global, as TF listeners expect; one transform world -> body, no offset.
             transform = TransformStamped(child_frame_id=self._params.frame_id)
             transform.header = self._world_header
             outputs['tf'] = (endpoints.create_publisher(self, TFMessage, '/tf', QOS),
                              TFMessage(transforms=[transform]))
-        imu = outputs['imu'][1]
-        # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
-        # orientation carries zero covariance, the rate its gyro's white-noise variance
-        # (zero while the gyro model is off).
-        imu.linear_acceleration_covariance[0] = -1.0
-        self._gyro_variance = 0.0
         return outputs
 
     def _publish_clock(self, stamp):
@@ -416,35 +344,10 @@ class AttitudeSim(Node):
         out = self._outputs
         # A subscription matched by now gets this step; the unsubscribed are not even filled.
         out.refresh()
-        for topic, vector in (('angular_velocity', result.angular_velocity),
-                              ('angular_acceleration', result.angular_acceleration),
-                              ('applied_torque', result.applied_torque)):
-            pub, msg = out[topic]
-            if pub.active:
-                v = msg.vector
-                v.x, v.y, v.z = vector
-                pub.publish(msg)
-        pub, imu = out['imu']
-        if pub.active:
-            o = imu.orientation
-            o.x, o.y, o.z, o.w = result.orientation
-            w = imu.angular_velocity
-            # The gyro's reading (the truth while its model is off); angular_velocity is truth.
-            w.x, w.y, w.z = result.measured_angular_velocity
-            if result.gyro_variance != self._gyro_variance:
-                self._gyro_variance = variance = result.gyro_variance
-                covariance = imu.angular_velocity_covariance
-                covariance[0] = covariance[4] = covariance[8] = variance
-            pub.publish(imu)
-        pub, energy = out['kinetic_energy']
-        if pub.active:
-            energy.data = result.kinetic_energy
-            pub.publish(energy)
-        pub, pose = out['pose']
-        if pub.active:
-            o = pose.pose.orientation
-            o.x, o.y, o.z, o.w = result.orientation
-            pub.publish(pose)
+        publish_state(out, result.angular_velocity, result.angular_acceleration,
+                      result.applied_torque, result.orientation,
+                      result.measured_angular_velocity, result.gyro_variance,
+                      result.kinetic_energy)
         if 'tf' in out:
             pub, tf = out['tf']
             # Only transforms sent count against tf_rate: after a spell without listeners,
@@ -468,18 +371,16 @@ class AttitudeSim(Node):
     def _mark_diagnostics(self):
         # What the next diagnostics period is measured from.
         c = self.counters
-        self._diagnostics_mark = (time.monotonic_ns(), self.simulator.time_ns,
-                                  c.saturated_steps, c.clamped_steps)
+        self._rate.mark(self.simulator.time_ns)
+        self._diagnostics_mark = (c.saturated_steps, c.clamped_steps)
 
     def _publish_diagnostics(self):
-        now = time.monotonic_ns()
-        mark_ns, mark_sim_ns, mark_saturated, mark_clamped = self._diagnostics_mark
-        sim_ns = self.simulator.time_ns
+        mark_saturated, mark_clamped = self._diagnostics_mark
         p, c = self._params, self.counters
+        achieved = self._rate.achieved(self.simulator.time_ns)
         self._mark_diagnostics()
-        achieved = (sim_ns - mark_sim_ns) / _NS / max((now - mark_ns) / _NS, 1e-9)
         paced = not (p.lockstep or self.paused or p.real_time_factor == 0.0)
-        behind = paced and achieved < BEHIND_FRACTION * p.real_time_factor
+        behind = paced and achieved < pacing.BEHIND_FRACTION * p.real_time_factor
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
         incompatible = self._qos_peers.check()
@@ -503,14 +404,14 @@ class AttitudeSim(Node):
         age = self.simulator.command_age_ns()
         values = {
             'steps': self.simulator.step_count,
-            'simulated time (s)': sim_ns / _NS,
+            'simulated time (s)': self.simulator.time_ns / _NS,
             'real-time factor (achieved)': f'{achieved:.4g}',
             'real-time factor (target)': ('lockstep' if p.lockstep else
                                           'free run' if p.real_time_factor == 0.0 else
                                           p.real_time_factor),
             'paused': self.paused,
-            'timer overruns': c.timer_overruns,
-            'catch-up limit hits': c.catch_up_limit_hits,
+            'timer overruns': self._pacer.timer_overruns,
+            'catch-up limit hits': self._pacer.catch_up_limit_hits,
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
             **{f'accepted {topic}': n for topic, n in c.accepted.items()},
@@ -544,6 +445,74 @@ class AttitudeSim(Node):
         self.get_logger().info(
             f't = {r.time_ns / _NS:.3f} s  omega = [{wx:+.4f}, {wy:+.4f}, {wz:+.4f}] rad/s  '
             f'KE = {r.kinetic_energy:.6g} J' + ('  (paused)' if self.paused else ''))
+
+
+def make_outputs(node, prefix, header, world_header, imu_events=None):
+    """
+    Return attitude_sim's outputs under prefix ('' or 'uav1/'): {name: (publisher, message)}.
+
+    The body messages share header (frame and stamp), pose shares world_header;
+    imu_events: the imu publisher's PublisherEventCallbacks, if any. Fill and
+    publish them with :func:`publish_state` (fleet_sim's vehicles have the same).
+    """
+    def stamped(msg_type, topic, **kwargs):
+        msg = msg_type()
+        msg.header = header
+        return endpoints.create_publisher(node, msg_type, prefix + topic, QOS, **kwargs), msg
+
+    outputs = {
+        'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
+        'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
+        'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
+        'imu': stamped(Imu, 'imu', event_callbacks=imu_events),
+        'kinetic_energy': (endpoints.create_publisher(node, Float64, prefix + 'kinetic_energy',
+                                                      QOS), Float64()),
+        'pose': stamped(PoseStamped, 'pose'),
+    }
+    outputs['pose'][1].header = world_header
+    # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
+    # orientation carries zero covariance, the rate its gyro's white-noise variance
+    # (zero while the gyro model is off).
+    outputs['imu'][1].linear_acceleration_covariance[0] = -1.0
+    return outputs
+
+
+def publish_state(out, angular_velocity, angular_acceleration, applied_torque, orientation,
+                  measured, gyro_variance, kinetic_energy):
+    """
+    Fill and publish the active outputs of :func:`make_outputs` (refreshed) with one state.
+
+    Vectors are 3 floats (rad/s, rad/s^2, N m), orientation [x, y, z, w]; measured is
+    the gyro's reading for imu (the truth while its model is off) with its variance
+    in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
+    """
+    for topic, vector in (('angular_velocity', angular_velocity),
+                          ('angular_acceleration', angular_acceleration),
+                          ('applied_torque', applied_torque)):
+        pub, msg = out[topic]
+        if pub.active:
+            v = msg.vector
+            v.x, v.y, v.z = vector
+            pub.publish(msg)
+    pub, imu = out['imu']
+    if pub.active:
+        o = imu.orientation
+        o.x, o.y, o.z, o.w = orientation
+        w = imu.angular_velocity
+        w.x, w.y, w.z = measured
+        covariance = imu.angular_velocity_covariance
+        if covariance[0] != gyro_variance:
+            covariance[0] = covariance[4] = covariance[8] = gyro_variance
+        pub.publish(imu)
+    pub, energy = out['kinetic_energy']
+    if pub.active:
+        energy.data = kinetic_energy
+        pub.publish(energy)
+    pub, pose = out['pose']
+    if pub.active:
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = orientation
+        pub.publish(pose)
 
 
 def main(args=None):

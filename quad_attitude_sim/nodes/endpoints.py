@@ -114,9 +114,12 @@ class LazyOutputs:
         return self.outputs.items()
 
     def refresh(self):
-        """Mark each output active when a subscription is matched to it now."""
+        """Mark each output active when a subscription is matched to it now; return any()."""
+        some = False
         for pub in self._lazy:
-            pub.active = pub._matched() > 0
+            some |= (active := pub._matched() > 0)
+            pub.active = active
+        return some
 
     def published(self):
         """Return the names of the active outputs, as of the last refresh."""

@@ -18,6 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
+from rclpy.parameter import Parameter
 
 from .node_main import StartupError
 from ..core.params import ParameterError
@@ -68,9 +69,12 @@ def declare(node, specs, validate):
     """
     values = {}
     for spec in specs:
+        # An optional spec is declared typed but unset (its value None) unless given.
+        value = Parameter.Type.from_parameter_value(spec.default) if spec.optional \
+            else spec.default
         try:
             values[spec.name] = node.declare_parameter(
-                spec.name, spec.default, descriptor(spec)).value
+                spec.name, value, descriptor(spec)).value
         except InvalidParameterTypeException as error:
             raise StartupError(
                 f"parameter '{spec.name}' must be a {type_name(spec.default)}: {error}"

@@ -1,0 +1,297 @@
+"""
+A fleet: N vehicles stepped as one batch, each exactly as a Simulator steps its body.
+
+Free of ROS. :class:`Fleet` is what the fleet_sim node drives: the held
+commands and disturbances of N vehicles, the command watchdog, the gyros and
+the step count and simulated time, around one :class:`.batch.BatchPlant`
+(the compiled kernel). Given the same commands, vehicle i's step results
+are bit for bit those of a :class:`.simulator.Simulator` with vehicle i's
+parameters (a test compares them), its gyro seeded with ``noise_seed + i``.
+
+Parameters (:func:`validate_fleet`, :class:`FleetParams`): attitude_sim's, shared by
+every vehicle (:data:`SHARED`: all but the lockstep pair and tf_rate, which the
+fleet does not have), the vehicle list (:data:`FLEET_PARAMETERS`), and per-vehicle
+overrides ``<name>.<key>`` for the keys of :data:`OVERRIDES`. Each vehicle's set
+is attitude_sim's rules applied to the shared values with its overrides, so a
+rule has one wording; a broken one names the vehicle (``uav1.inertia``).
+
+What a fleet does not keep, unlike a Simulator: the invariant drift of torque-free
+stretches (diagnostics of attitude_sim only). A vehicle reset on its own restarts
+its state, inputs and gyro stream while fleet time goes on.
+"""
+
+from dataclasses import dataclass
+import re
+from typing import NamedTuple
+
+import numpy as np
+
+from .params import ParameterError, ParameterSpec, PARAMETERS, validate
+
+__all__ = ['FLEET_PARAMETERS', 'Fleet', 'FleetParams', 'FleetStep', 'OVERRIDES', 'SHARED',
+           'validate_fleet']
+
+# attitude_sim's parameters that a fleet has, shared by all vehicles.
+_NOT_SHARED = ('lockstep', 'lockstep_handshake', 'tf_rate')
+SHARED = tuple(spec for spec in PARAMETERS if spec.name not in _NOT_SHARED)
+_SHARED_SPECS = {spec.name: spec for spec in SHARED}
+
+DEFAULT_VEHICLE_COUNT = 2
+MAX_VEHICLES = 100_000
+
+FLEET_PARAMETERS = (
+    ParameterSpec(
+        'vehicles', ['uav0'],
+        'Vehicle names, each a namespace of its topics (/<name>/torque_cmd ...): letters, '
+        'digits and underscores, not starting with a digit, no repeats. Give vehicles or '
+        f'vehicle_count, not both; neither: {DEFAULT_VEHICLE_COUNT} vehicles. Read-only.',
+        read_only=True, optional=True),
+    ParameterSpec(
+        'vehicle_count', DEFAULT_VEHICLE_COUNT,
+        'Number of vehicles, named <vehicle_prefix>0 ... <vehicle_prefix>(N-1); an integer '
+        f'from 1 to {MAX_VEHICLES}. Read-only.',
+        read_only=True, bounds=(1, MAX_VEHICLES), optional=True),
+    ParameterSpec(
+        'vehicle_prefix', 'uav',
+        'Name prefix of vehicles given by vehicle_count: a name as for vehicles. Read-only.',
+        read_only=True),
+)
+_FLEET_SPECS = {spec.name: spec for spec in FLEET_PARAMETERS}
+
+# Keys a vehicle may set for itself, as <name>.<key>; unset, the shared value holds.
+OVERRIDES = ('inertia', 'initial_angular_velocity', 'initial_orientation')
+
+_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
+
+
+def override_specs(name):
+    """Return the ParameterSpecs of vehicle name's overrides (optional: unset = shared)."""
+    return tuple(ParameterSpec(
+        f'{name}.{key}', _SHARED_SPECS[key].default,
+        f'Vehicle {name} only: {_SHARED_SPECS[key].description} Unset: the shared {key}.',
+        optional=True) for key in OVERRIDES)
+
+
+def _check_name(parameter, value):
+    if not isinstance(value, str) or not _NAME.match(value):
+        raise ParameterError(parameter, value, 'must be letters, digits and underscores, '
+                             'not starting with a digit')
+    return value
+
+
+def vehicle_names(values):
+    """Return the vehicle names given by values ('vehicles', 'vehicle_count', 'vehicle_prefix')."""
+    names, count = values.get('vehicles'), values.get('vehicle_count')
+    prefix = _check_name('vehicle_prefix', values.get('vehicle_prefix', 'uav'))
+    if names is not None and count is not None:
+        raise ParameterError('vehicle_count', count, 'give vehicles or vehicle_count, not both')
+    if names is None:
+        count = DEFAULT_VEHICLE_COUNT if count is None else count
+        if not isinstance(count, int) or isinstance(count, bool) or not (
+                1 <= count <= MAX_VEHICLES):
+            raise ParameterError('vehicle_count', count,
+                                 f'must be an integer from 1 to {MAX_VEHICLES}')
+        return tuple(f'{prefix}{i}' for i in range(count))
+    if isinstance(names, str) or not hasattr(names, '__len__') or not (
+            1 <= len(names) <= MAX_VEHICLES):
+        raise ParameterError('vehicles', names,
+                             f'must be a list of 1 to {MAX_VEHICLES} vehicle names')
+    names = tuple(_check_name('vehicles', name) for name in names)
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ParameterError('vehicles', list(names), f'names repeat: {", ".join(repeated)}')
+    return names
+
+
+@dataclass(frozen=True)
+class FleetParams:
+    """A validated fleet parameter set; build it with :func:`validate_fleet`."""
+
+    shared: object          # SimParams of the shared values
+    names: tuple            # vehicle names, in batch order
+    overrides: tuple        # per vehicle: {key: value} of the overrides it sets
+    vehicles: tuple         # per vehicle: its SimParams (shared values with its overrides)
+    vehicle_prefix: str
+    by_count: bool          # the names came from vehicle_count
+
+    def as_dict(self):
+        """Return the plain values by parameter name, as :func:`validate_fleet` takes them."""
+        values = {name: value for name, value in self.shared.as_dict().items()
+                  if name in _SHARED_SPECS}
+        values['vehicle_prefix'] = self.vehicle_prefix
+        if self.by_count:
+            values['vehicle_count'] = len(self.names)
+        else:
+            values['vehicles'] = list(self.names)
+        for name, given in zip(self.names, self.overrides):
+            values.update({f'{name}.{key}': list(value) for key, value in given.items()})
+        return values
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed (None unsets an override)."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_fleet(merged)
+
+
+def validate_fleet(values):
+    """
+    Validate a mapping of fleet parameter values and return a :class:`FleetParams`.
+
+    Shared names take attitude_sim's defaults and rules; ``<name>.<key>`` sets
+    vehicle name's key of :data:`OVERRIDES` (None: unset). An unknown name, the
+    lockstep pair among them, is an error; so is any vehicle's broken rule.
+    """
+    names = vehicle_names(values)
+    known = {f'{name}.{key}' for name in names for key in OVERRIDES}
+    shared = {}
+    for key, value in values.items():
+        if key in _SHARED_SPECS:
+            shared[key] = value
+        elif key not in _FLEET_SPECS and key not in known:
+            rule = ('fleet_sim has no lockstep (run attitude_sim per vehicle for it)'
+                    if key in _NOT_SHARED else
+                    f'unknown parameter; known: {", ".join(_SHARED_SPECS)}, '
+                    f'{", ".join(_FLEET_SPECS)} and <vehicle>.{{{", ".join(OVERRIDES)}}}')
+            raise ParameterError(key, value, rule)
+    shared_params = validate(shared)
+    overrides, vehicles = [], []
+    for name in names:
+        given = {key: values[f'{name}.{key}'] for key in OVERRIDES
+                 if values.get(f'{name}.{key}') is not None}
+        try:
+            vehicle = shared_params.with_changes(**given) if given else shared_params
+        except ParameterError as error:
+            raise ParameterError(f'{name}.{error.name}', error.value,
+                                 f'{error.rule} (vehicle {name})') from None
+        overrides.append({key: getattr(vehicle, key) for key in given})
+        vehicles.append(vehicle)
+    _same_models(names, vehicles)
+    return FleetParams(shared_params, names, tuple(overrides), tuple(vehicles),
+                       values.get('vehicle_prefix', 'uav'), values.get('vehicles') is None)
+
+
+def _same_models(names, vehicles):
+    # One arithmetic for the whole batch (see BatchPlant): a full tensor for all or none.
+    full = [p.inertia_model is not None for p in vehicles]
+    if any(full) and not all(full):
+        name = names[full.index(not full[0])]
+        raise ParameterError(f'{name}.inertia', list(vehicles[names.index(name)].inertia),
+                             'with inertia_products set, every vehicle must have a full '
+                             'inertia tensor (products not zero)')
+
+
+def defaults():
+    """Return the validated default fleet set (two study vehicles)."""
+    return validate_fleet({})
+
+
+class FleetStep(NamedTuple):
+    """One fleet step: the plant's :class:`.batch.BatchStep` and what the fleet adds."""
+
+    step: int                   # fleet steps since start or the last fleet reset
+    time_ns: int                # simulated time at the end of the step, ns
+    plant: object               # BatchStep: rows (3, N), (4, N), (N,)
+    command_expired: np.ndarray  # (N,) the command timed out at the start of this step
+    measured_angular_velocity: np.ndarray  # (3, N) rad/s: the gyros' latest samples
+    gyro_variance: float        # (rad/s)^2 of those samples (0 while the gyros are off)
+
+
+_NO_COMMAND = np.iinfo(np.int64).max
+
+
+class Fleet:
+    """N vehicles' held inputs, watchdogs and gyros around one BatchPlant."""
+
+    def __init__(self, params):
+        from .batch import BatchPlant
+        from .sensors import GyroBank
+        self._params = params
+        self.n = n = len(params.names)
+        self.plant = BatchPlant(params.vehicles)
+        shared = params.shared
+        self.gyros = GyroBank(n, shared.gyro_noise_density, shared.gyro_bias_random_walk,
+                              shared.gyro_bias)
+        self.command = np.zeros((3, n))
+        self.disturbance = np.zeros((3, n))
+        # Simulated ns at which each held command arrived; _NO_COMMAND: none held.
+        self.command_time_ns = np.full(n, _NO_COMMAND, dtype=np.int64)
+        self._everyone = np.arange(n)
+        self.reset()
+
+    @property
+    def params(self):
+        """Return the :class:`FleetParams` in use."""
+        return self._params
+
+    @params.setter
+    def params(self, params):
+        # From the next step on; the state stays (as Simulator.params).
+        if params.names != self._params.names:
+            raise ValueError('the vehicles of a fleet cannot change')
+        self.plant.configure(params.vehicles, self.command)
+        g, shared = self.gyros, params.shared
+        g.noise_density = shared.gyro_noise_density
+        g.bias_random_walk = shared.gyro_bias_random_walk
+        # Seeds and the initial bias are initial conditions: they act at the next reset.
+        g.initial_bias = tuple(shared.gyro_bias)
+        self._params = params
+
+    def reset(self, index=None):
+        """Return vehicles index (all, and time to zero, by default) to their initial state."""
+        every = index is None
+        index = np.arange(self.n) if every else np.atleast_1d(index)
+        self.plant.reset(index)
+        self.command[:, index] = 0.0
+        self.disturbance[:, index] = 0.0
+        self.command_time_ns[index] = _NO_COMMAND
+        self.gyros.reset(index, self._params.shared.noise_seed + index)
+        if every:
+            self.time_ns = self.step_count = self._last_sample_ns = 0
+            self._measured = self.plant.omega.copy()
+            self._variance = 0.0
+        else:
+            self._measured[:, index] = self.plant.omega[:, index]
+
+    def command_torque(self, i, torque):
+        """Hold vehicle i's control torque command (3 floats, N m) from now on."""
+        self.command[:, i] = torque
+        self.command_time_ns[i] = self.time_ns
+
+    def apply_disturbance(self, i, torque):
+        """Hold vehicle i's external torque (3 floats, N m), added after saturation."""
+        self.disturbance[:, i] = torque
+
+    def command_age_ns(self):
+        """Return (N,) simulated ns since each held command arrived; -1 where none is held."""
+        held = self.command_time_ns != _NO_COMMAND
+        return np.where(held, self.time_ns - self.command_time_ns, -1)
+
+    def step(self):
+        """Advance every vehicle one RK4 step with its held inputs; return a FleetStep."""
+        p = self._params.shared
+        expired = np.zeros(self.n, dtype=bool)
+        if p.command_timeout > 0.0:
+            # Simulator's integer test, time_ns - command_time_ns >= timeout, per vehicle.
+            held = self.command_time_ns != _NO_COMMAND
+            expired = held & (self.time_ns - self.command_time_ns
+                              >= round(p.command_timeout * 1e9))
+            if expired.any():
+                self.command[:, expired] = 0.0
+                self.command_time_ns[expired] = _NO_COMMAND
+        self.step_count += 1
+        self.time_ns += self.plant.step_ns
+        result = self.plant.step(self.command, self.disturbance)
+        g = self.gyros
+        published = self.step_count % p.publish_decimation == 0
+        if g.active and published:
+            # As Simulator: a sample on published steps, dt since the last published step.
+            dt = (self.time_ns - self._last_sample_ns) / 1e9
+            self._measured = g.measure(result.angular_velocity, dt, self._everyone)
+            self._variance = g.noise_density * g.noise_density / dt
+        elif not g.active:
+            self._measured, self._variance = result.angular_velocity, 0.0
+        if published:
+            self._last_sample_ns = self.time_ns
+        return FleetStep(self.step_count, self.time_ns, result, expired, self._measured,
+                         self._variance)

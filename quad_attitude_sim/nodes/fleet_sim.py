@@ -1,0 +1,366 @@
+"""
+The fleet_sim node: N vehicles in one process, each with attitude_sim's topics.
+
+The rclpy shell around :class:`~..core.fleet.Fleet`, which steps every vehicle
+as one batch through the compiled kernel. Vehicle ``<name>`` has attitude_sim's
+inputs and outputs under ``<name>/`` (relative to the node's namespace, so
+``/uav1/torque_cmd`` at the root), with the same types, QoS and checks, and a
+``<name>/reset`` service; ``~/reset`` and ``~/pause`` act on the whole fleet.
+Outputs are published lazily, per vehicle and topic; /clock (with
+publish_clock) and /diagnostics always. Timing is attitude_sim's
+(:mod:`.pacing`): real time with real_time_factor, or free run. There is no
+lockstep and no /tf (pose carries each vehicle's attitude).
+"""
+
+import sys
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Header
+from std_srvs.srv import SetBool, Trigger
+
+from . import endpoints, node_main, pacing, parameters
+from .attitude_sim import (DIAGNOSTICS_PERIOD_S, make_outputs, publish_state, QOS,
+                           STATUS_PERIOD_S, WARN_THROTTLE_S)
+from .node_main import StartupError
+from ..core import fleet as core_fleet
+from ..core.params import ParameterError
+
+NODE_NAME = 'fleet_sim'
+
+_NS = 1_000_000_000
+_KINDS = ('non_finite', 'frame_id')
+
+
+def _vector(v):
+    return (v.x, v.y, v.z)
+
+
+class Vehicle:
+    """One vehicle's ROS side: its outputs, headers and counters."""
+
+    def __init__(self, index, name):
+        self.index = index
+        self.name = name
+        self.rejected = {f'{topic}.{kind}': 0 for topic in ('torque_cmd', 'disturbance')
+                         for kind in _KINDS}
+        self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.outputs = None
+        self.header = Header()
+        self.world_header = Header()
+
+
+def declare_fleet(node):
+    """Declare the fleet's parameters on node and return its validated FleetParams."""
+    def values_only(values):
+        return values
+
+    given = parameters.declare(node, core_fleet.FLEET_PARAMETERS + core_fleet.SHARED,
+                               values_only)
+    try:
+        names = core_fleet.vehicle_names(given)
+        for name in names:
+            given.update(parameters.declare(node, core_fleet.override_specs(name), values_only))
+        return core_fleet.validate_fleet(given)
+    except ParameterError as error:
+        raise StartupError(str(error)) from None
+
+
+class FleetSim(Node):
+    """Simulate N rigid bodies' attitudes from per-vehicle torque commands over ROS topics."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            self._params = p = declare_fleet(self)
+        except StartupError:
+            self.destroy_node()
+            raise
+        shared = p.shared
+        self.fleet = core_fleet.Fleet(p)
+        self.paused = False
+        self._last = None
+        self._force_warned = False
+        self._diverged_logged = set()
+        self.saturated_steps = [0] * self.fleet.n
+        self.clamped_steps = [0] * self.fleet.n
+        self._stamp = Time()
+        self.vehicles = []
+        inputs = []
+        for i, name in enumerate(p.names):
+            v = Vehicle(i, name)
+            # Every vehicle's headers share one stamp object: one write a step.
+            v.header.stamp = v.world_header.stamp = self._stamp
+            v.header.frame_id, v.world_header.frame_id = shared.frame_id, shared.world_frame_id
+            v.outputs = endpoints.LazyOutputs(make_outputs(
+                self, f'{name}/', v.header, v.world_header))
+            inputs += [
+                endpoints.create_subscription(
+                    self, Vector3Stamped, f'{name}/torque_cmd',
+                    lambda msg, v=v: self._on_torque_cmd(v, msg), QOS),
+                endpoints.create_subscription(
+                    self, WrenchStamped, f'{name}/disturbance',
+                    lambda msg, v=v: self._on_disturbance(v, msg), QOS)]
+            self.create_service(Trigger, f'{name}/reset',
+                                lambda request, response, v=v: self._on_reset(
+                                    request, response, v))
+            self.vehicles.append(v)
+        self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
+            if shared.publish_clock else None
+        self._diagnostics_pub = endpoints.create_publisher(
+            self, DiagnosticArray, '/diagnostics', QOS)
+        self._qos_peers = endpoints.QosPeers(
+            self, [pub for v in self.vehicles for pub in v.outputs.publishers()]
+            + [self._diagnostics_pub], inputs)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        self._parameter_sets = parameters.RuntimeSets(self, lambda: self._params,
+                                                      self._apply_parameters)
+        self._anchor_time()
+        self._pacer = pacing.Pacer(self, self._advance, lambda: self.fleet.step_count)
+        self._schedule()
+        self._rate = pacing.RateMeter(0)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self.create_timer(STATUS_PERIOD_S, self._log_status, clock=steady)
+        mode = ('free run' if shared.real_time_factor == 0.0
+                else f'real-time factor {shared.real_time_factor}')
+        shown = ', '.join(p.names[:4]) + (f', ... {p.names[-1]}' if len(p.names) > 4 else '')
+        self.get_logger().info(
+            f'{len(p.names)} vehicles ({shown}); RK4 step {shared.step_size} s ({mode}); '
+            f'inertia {list(shared.inertia)} kg m^2 unless a vehicle overrides it')
+        models = shared.models()
+        if models != core_fleet.defaults().shared.models():
+            self.get_logger().info(
+                'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+
+    # Parameters -----------------------------------------------------------
+
+    def _apply_parameters(self, old, new):
+        # A whole validated set (every vehicle's), accepted; the next step uses it.
+        self._params = new
+        self.fleet.params = new
+        for v in self.vehicles:
+            v.header.frame_id = new.shared.frame_id
+            v.world_header.frame_id = new.shared.world_frame_id
+        if new.shared.real_time_factor != old.shared.real_time_factor:
+            self._schedule()
+
+    # Time -----------------------------------------------------------------
+
+    def _anchor_time(self):
+        """Fix the ROS time of simulated time zero (at start and at a fleet reset)."""
+        if self._params.shared.publish_clock:
+            self._anchor_ns = 0
+            self._clock_pub.publish(ClockMsg(clock=Time()))
+        else:
+            now = self.get_clock().now().nanoseconds
+            last = getattr(self, '_last_stamp_ns', None)
+            # Never behind the last stamp, so stamps stay monotonic across a reset.
+            self._anchor_ns = now if last is None else max(now, last)
+
+    def _schedule(self):
+        shared = self._params.shared
+        self._pacer.schedule(shared.step_ns, shared.real_time_factor, running=not self.paused)
+
+    def _advance(self):
+        """Take one fleet step, count what it did, and publish it (every publish_decimation)."""
+        result = self.fleet.step()
+        plant = result.plant
+        if plant.saturated.any() or plant.clamped.any() or result.command_expired.any():
+            self._count(result)
+        if plant.diverged.any():
+            self._report_divergence(result)
+        if result.step % self._params.shared.publish_decimation == 0:
+            self._publish(result)
+        self._last = result
+
+    def _count(self, result):
+        plant = result.plant
+        for i in plant.saturated.nonzero()[0].tolist():
+            self.saturated_steps[i] += 1
+        for i in plant.clamped.nonzero()[0].tolist():
+            self.clamped_steps[i] += 1
+        for i in result.command_expired.nonzero()[0].tolist():
+            self.get_logger().warning(
+                f'{self.vehicles[i].name}: torque_cmd expired: none for '
+                f'{self._params.shared.command_timeout} s of simulated time; torque back to '
+                'zero')
+
+    def _report_divergence(self, result):
+        for i in result.plant.diverged.nonzero()[0].tolist():
+            if i not in self._diverged_logged:
+                self._diverged_logged.add(i)
+                self.get_logger().error(
+                    f'{self.vehicles[i].name}: state went non-finite at step {result.step} '
+                    f'(t = {result.time_ns / _NS} s); holding its last finite state until '
+                    f'{self.vehicles[i].name}/reset')
+
+    # Inputs ---------------------------------------------------------------
+
+    def _check(self, v, topic, msg, values):
+        problem = pacing.input_problem(msg, values, self._params.shared.frame_id)
+        if problem is None:
+            return True
+        kind, why = problem
+        v.rejected[f'{topic}.{kind}'] += 1
+        self.get_logger().warning(
+            f'{v.name}: rejected {topic} message: {why}; state and held input unchanged '
+            f'({sum(v.rejected.values())} rejected for {v.name} so far)',
+            throttle_duration_sec=WARN_THROTTLE_S)
+        return False
+
+    def _on_torque_cmd(self, v, msg):
+        torque = _vector(msg.vector)
+        if self._check(v, 'torque_cmd', msg, torque):
+            v.accepted['torque_cmd'] += 1
+            self.fleet.command_torque(v.index, torque)
+
+    def _on_disturbance(self, v, msg):
+        torque, force = _vector(msg.wrench.torque), _vector(msg.wrench.force)
+        if not self._check(v, 'disturbance', msg, force + torque):
+            return
+        if any(force) and not self._force_warned:
+            self._force_warned = True
+            self.get_logger().warning(
+                'disturbance force ignored: attitude only, the torque is applied')
+        v.accepted['disturbance'] += 1
+        self.fleet.apply_disturbance(v.index, torque)
+
+    def rejected(self):
+        """Return each vehicle's rejected message counts by kind, by vehicle name."""
+        return {v.name: dict(v.rejected) for v in self.vehicles}
+
+    # Services -------------------------------------------------------------
+
+    def _on_reset(self, request, response, vehicle=None):
+        if vehicle is None:
+            self.fleet.reset()
+            self._diverged_logged.clear()
+            self._anchor_time()
+            self._rate.mark(0)
+            if self._pacer.scheduled:
+                self._schedule()
+            response.message = f'{self.fleet.n} vehicles reset, t = 0'
+        else:
+            self.fleet.reset(vehicle.index)
+            self._diverged_logged.discard(vehicle.index)
+            p = self._params.vehicles[vehicle.index]
+            response.message = (
+                f'{vehicle.name} reset to omega {list(p.initial_angular_velocity)} rad/s, '
+                f'orientation {list(p.initial_orientation)} (normalised); fleet time goes on '
+                f'(t = {self.fleet.time_ns / _NS} s)')
+        response.success = True
+        return response
+
+    def _on_pause(self, request, response):
+        if request.data != self.paused:
+            self.paused = request.data
+            self._schedule()
+        response.success = True
+        response.message = (f'{"paused" if self.paused else "running"} at t = '
+                            f'{self.fleet.time_ns / _NS} s')
+        return response
+
+    # Output ---------------------------------------------------------------
+
+    def _publish(self, result):
+        stamp_ns = self._anchor_ns + result.time_ns
+        stamp = self._stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, _NS)
+        self._last_stamp_ns = stamp_ns
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+        plant = result.plant
+        rows = None
+        for v in self.vehicles:
+            out = v.outputs
+            if not out.refresh():
+                continue
+            if rows is None:
+                # Python floats for the message setters, made once for all vehicles.
+                rows = (plant.angular_velocity.T.tolist(), plant.angular_acceleration.T.tolist(),
+                        plant.applied_torque.T.tolist(), plant.orientation.T.tolist(),
+                        result.measured_angular_velocity.T.tolist(),
+                        plant.kinetic_energy.tolist())
+            i = v.index
+            publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
+                          result.gyro_variance, rows[5][i])
+
+    def _publish_diagnostics(self):
+        fleet, p = self.fleet, self._params.shared
+        achieved = self._rate.achieved(fleet.time_ns)
+        self._rate.mark(fleet.time_ns)
+        paced = not (self.paused or p.real_time_factor == 0.0)
+        behind = paced and achieved < pacing.BEHIND_FRACTION * p.real_time_factor
+        rejected = [sum(v.rejected.values()) for v in self.vehicles]
+        worst = max(range(fleet.n), key=rejected.__getitem__)
+        diverged = fleet.plant.diverged.nonzero()[0].tolist()
+        incompatible = self._qos_peers.check()
+        if diverged:
+            level = DiagnosticStatus.ERROR
+            message = (f'{len(diverged)} vehicle(s) diverged, held at their last finite state: '
+                       + ', '.join(self.vehicles[i].name for i in diverged[:8]))
+        elif behind or incompatible:
+            level = DiagnosticStatus.WARN
+            message = ', '.join(m for m, on in (('behind real time', behind),
+                                                ('incompatible QoS peer', incompatible)) if on)
+        else:
+            level = DiagnosticStatus.OK
+            message = 'paused' if self.paused else 'running'
+        published = [v.name for v in self.vehicles if v.outputs.published()]
+        values = {
+            'vehicles': fleet.n,
+            'steps': fleet.step_count,
+            'simulated time (s)': fleet.time_ns / _NS,
+            'real-time factor (achieved)': f'{achieved:.4g}',
+            'real-time factor (target)': ('free run' if p.real_time_factor == 0.0
+                                          else p.real_time_factor),
+            'paused': self.paused,
+            'timer overruns': self._pacer.timer_overruns,
+            'catch-up limit hits': self._pacer.catch_up_limit_hits,
+            'rejected messages': sum(rejected),
+            'most rejected': (f'{self.vehicles[worst].name} ({rejected[worst]})'
+                              if rejected[worst] else 'none'),
+            'accepted torque_cmd': sum(v.accepted['torque_cmd'] for v in self.vehicles),
+            'accepted disturbance': sum(v.accepted['disturbance'] for v in self.vehicles),
+            'saturated steps (all vehicles)': sum(self.saturated_steps),
+            'clamped steps (all vehicles)': sum(self.clamped_steps),
+            'diverged vehicles': len(diverged),
+            **{f'model: {name}': text for name, text in p.models().items()},
+            'vehicles publishing': (f'{len(published)}: ' + ', '.join(published[:8])
+                                    + (', ...' if len(published) > 8 else '')
+                                    if published else 'none'),
+            'incompatible QoS peers': '; '.join(incompatible) or 'none',
+        }
+        status = DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}: fleet', message=message,
+            hardware_id=p.frame_id,
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+    def _log_status(self):
+        r = self._last
+        if r is None:
+            return
+        speed = (r.plant.angular_velocity ** 2).sum(axis=0) ** 0.5
+        fastest = int(speed.argmax())
+        self.get_logger().info(
+            f't = {r.time_ns / _NS:.3f} s  {self.fleet.n} vehicles, fastest '
+            f'{self.vehicles[fastest].name} |omega| = {speed[fastest]:.4f} rad/s'
+            + ('  (paused)' if self.paused else ''))
+
+
+def main(args=None):
+    """Run fleet_sim until Ctrl-C or SIGTERM; return the process exit status."""
+    return node_main.run(NODE_NAME, FleetSim, args=args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
