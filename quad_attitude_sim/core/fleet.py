@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .params import ParameterError, ParameterSpec, PARAMETERS, validate
+from .params import ParameterError, PARAMETERS, ParameterSpec, validate
 
 __all__ = ['FLEET_PARAMETERS', 'Fleet', 'FleetParams', 'FleetStep', 'OVERRIDES', 'SHARED',
            'validate_fleet']

@@ -21,7 +21,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
-from . import endpoints, node_main, parameters, pacing
+from . import endpoints, node_main, pacing, parameters
 from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..core import params as sim_params
 from ..core.simulator import Simulator

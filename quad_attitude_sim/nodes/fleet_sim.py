@@ -65,6 +65,11 @@ def declare_fleet(node):
         names = core_fleet.vehicle_names(given)
         for name in names:
             given.update(parameters.declare(node, core_fleet.override_specs(name), values_only))
+        # A value given for a name the fleet does not declare (a vehicle that is not in
+        # the fleet, lockstep) would be ignored silently: validate it with the rest, so
+        # that it is refused with its rule. rclpy keeps the overrides in this attribute.
+        given.update({name: value.value for name, value in node._parameter_overrides.items()
+                      if not node.has_parameter(name) and not name.startswith('qos_overrides.')})
         return core_fleet.validate_fleet(given)
     except ParameterError as error:
         raise StartupError(str(error)) from None
