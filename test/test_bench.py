@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from quad_attitude_sim.tools import bench, bench_closed_loop, bench_kernel
+from quad_attitude_sim.tools import bench, bench_closed_loop, bench_fleet, bench_kernel
 
 
 def positive(value):
@@ -116,6 +116,14 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert {'vector_env step / bare kernel', 'vector_env steps/s / numpy vector env',
             'AttitudeEnv make step / rk4_step_attitude'} <= evaluated
     assert 'single-body switch' in printed
+    # The fleet (issue 14): fleet_sim measured at the smoke sizes, beside one attitude_sim.
+    fleet = report['fleet']
+    assert [row['N'] for row in fleet['tried']] == list(bench_fleet.CONFIG['smoke']['sizes'])
+    assert all(positive(row['real_time_factor']) and positive(row['rss_mb'])
+               and positive(row['observer_received_per_s']) for row in fleet['tried'])
+    assert positive(fleet['attitude_sim_rss_mb'])
+    assert positive(report['ratios'][bench_fleet.RSS_RATIO])
+    assert {bench_fleet.LARGEST, bench_fleet.RSS_RATIO} <= evaluated
     # The table prints each floor and each ratio.
     assert all(name in printed for name in report['floors'])
     assert all(name in printed for name in report['ratios'])

@@ -40,7 +40,11 @@ timer at 80 Hz and at 1 kHz. The node's figures divided by them are the ratios
 that the targets (issue 12) are written in; other benchmarks may add their own
 floors and ratios (``report['floors']``, ``report['ratios']``): the lockstep
 closed loop of attitude_sim and attitude_controller against two bare processes
-bouncing a Vector3Stamped (``tools/bench_closed_loop.py``) is one.
+bouncing a Vector3Stamped (``tools/bench_closed_loop.py``) is one. The
+compiled kernel and the Gymnasium environments (``tools/bench_kernel.py``) and
+the fleet (``tools/bench_fleet.py``: the largest N of vehicles that fleet_sim
+keeps in real time at 80 Hz, every vehicle observed, and its memory against
+one attitude_sim) add theirs.
 
 Prints a table (median, min, max over repeats, each floor and each ratio, the
 targets) and writes the figures as JSON. ``--profile DIR`` instead runs the same
@@ -51,6 +55,7 @@ import argparse
 import cProfile
 import json
 import math
+import operator
 import os
 import platform
 import pstats
@@ -72,7 +77,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from . import bench_closed_loop, bench_floors, bench_kernel, bench_step
+from . import bench_closed_loop, bench_fleet, bench_floors, bench_kernel, bench_step
 from .ros_domain import claim_domain
 from ..core import dynamics, params
 from ..nodes.attitude_sim import QOS
@@ -298,21 +303,29 @@ def bench_batch(sizes, body_steps, repeats):
 
 # Node over DDS --------------------------------------------------------------------
 
-def executable():
-    """Return the installed attitude_sim, found as `ros2 run` finds it."""
-    return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, 'attitude_sim')
+def executable(name='attitude_sim'):
+    """Return an installed executable (attitude_sim), found as `ros2 run` finds it."""
+    return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
 
 
 class NodeProcess:
-    """The attitude_sim executable as a subprocess in its own namespace; stops on exit."""
+    """
+    An executable as a subprocess in its own namespace; stops on exit.
 
-    def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None):
+    By default the installed attitude_sim with its config/params.yaml; name and
+    config choose another executable and config file (None: no params file);
+    program runs Python code instead.
+    """
+
+    def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None,
+                 name='attitude_sim', config='params.yaml'):
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         if program is None:
-            command = [executable(), '--ros-args', '--params-file',
-                       os.path.join(get_package_share_directory(PACKAGE), 'config',
-                                    'params.yaml')]
+            command = [executable(name), '--ros-args']
+            if config is not None:
+                command += ['--params-file', os.path.join(
+                    get_package_share_directory(PACKAGE), 'config', config)]
         else:
             command = [sys.executable, '-c', program, '--ros-args']
         command += ['-r', f'__ns:={namespace}', *ros_args]
@@ -587,6 +600,9 @@ def machine():
     }
 
 
+_RELATIONS = {'<=': operator.le, '>=': operator.ge, '<': operator.lt}
+
+
 def _ratio(value, floor):
     # A floor too small to measure (CPU counted in 10 ms ticks) gives no ratio.
     return value / floor if floor > 0 else math.nan
@@ -657,15 +673,16 @@ def _figures(raw):
                 cpu, floors[f'timer_{tag}_single_threaded_cpu_percent'])
     # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
     values.update(bench_closed_loop.figures(raw, out, floors, ratios))
+    values.update(bench_fleet.add_figures(raw, out, ratios))
     # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
     floors.update(raw.get('floors', {}))
     ratios.update(raw.get('ratios', {}))
     values.update(raw.get('ratios', {}))
     targets = []
-    for name, relation, limit, text in TARGETS + bench_kernel.TARGETS:
+    for name, relation, limit, text in TARGETS + bench_kernel.TARGETS + bench_fleet.TARGETS:
         if name in values:
             value = values[name]
-            met = value <= limit if relation == '<=' else value >= limit
+            met = _RELATIONS[relation](value, limit)
             targets.append({'figure': name, 'value': value, 'target': text, 'met': bool(met)})
     out['floors'] = floors
     out['ratios'] = ratios
@@ -743,11 +760,12 @@ def table(raw, figures):
                               f'{r["commands_sent"]} commands'))
     lines += bench_closed_loop.table_lines(raw, _row)
     lines += bench_kernel.table(raw, ratios)
+    lines += bench_fleet.table(raw)
     lines += ['', 'floors (bare rclpy processes, same run):']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in figures['floors'].items()]
     lines += ['', 'ratios:']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in ratios.items()]
-    lines += ['', 'targets (issues 5, 9, 11 and 12):']
+    lines += ['', 'targets (issues 5, 9, 11, 12 and 14):']
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
@@ -786,7 +804,7 @@ def profile(directory, domain):
 def run(config, domain, only=None):
     """Run the benchmarks named in only (all by default) and return their raw results."""
     wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
-                 + bench_kernel.NAMES)
+                 + bench_kernel.NAMES + bench_fleet.NAMES)
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
@@ -822,6 +840,7 @@ def run(config, domain, only=None):
     if 'closed_loop' in wanted:
         raw['closed_loop'] = bench_closed_loop.run(domain, config['closed_loop'], stats,
                                                    _machine_load)
+    raw.update(bench_fleet.run('smoke' if config is SMOKE else 'full', domain, wanted))
     raw['load_at_end'] = _machine_load()
     return raw
 
@@ -835,7 +854,7 @@ def main(argv=None):
                         help='a moment of each benchmark (for the test suite), no figures')
     parser.add_argument('--only', nargs='+',
                         choices=('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
-                        + bench_kernel.NAMES,
+                        + bench_kernel.NAMES + bench_fleet.NAMES,
                         help='run only these benchmarks')
     parser.add_argument('--domain', type=int,
                         help='ROS_DOMAIN_ID to use (default: claim a free one with a lock file)')
