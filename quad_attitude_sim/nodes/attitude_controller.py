@@ -24,7 +24,7 @@ import math
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import (PublisherEventCallbacks, qos_policy_name_from_kind,
@@ -231,16 +231,11 @@ class AttitudeControllerNode(Node):
             'rate command (rad/s)': [f'{v:.4g}' for v in c.rate_command],
             'integral (N m)': [f'{v:.4g}' for v in c.integral],
         }
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if saturating else DiagnosticStatus.OK,
-            name=f'{self.get_fully_qualified_name()}: control',
-            message='saturating torque' if saturating else (
-                'running' if rate > 0 else 'waiting for imu'),
-            hardware_id=self._params.frame_id,
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array)
+        endpoints.publish_status(
+            self, self._diagnostics_pub, 'control',
+            DiagnosticStatus.WARN if saturating else DiagnosticStatus.OK,
+            'saturating torque' if saturating else ('running' if rate > 0 else 'waiting for imu'),
+            self._params.frame_id, values)
 
 
 def main(args=None):

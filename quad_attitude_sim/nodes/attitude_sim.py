@@ -10,7 +10,7 @@ physics is computed here. Outputs are published lazily (only while subscribed,
 import sys
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TransformStamped, Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
@@ -429,13 +429,8 @@ class AttitudeSim(Node):
             values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
         if p.gyro_active:
             values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
-        status = DiagnosticStatus(
-            level=level, name=f'{self.get_fully_qualified_name()}: simulation',
-            message=message, hardware_id=p.frame_id,
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array)
+        endpoints.publish_status(self, self._diagnostics_pub, 'simulation', level, message,
+                                 p.frame_id, values)
 
     def _log_status(self):
         r = self._last

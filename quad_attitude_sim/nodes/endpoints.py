@@ -11,6 +11,7 @@ Publishers and subscriptions that cost little per step and per wake-up.
   are neither filled nor published; a subscription that matches is served from
   the next step on, because the check runs once per step and costs one C call
   per output (about 0.2 us).
+* :func:`publish_status`: a node's one /diagnostics status.
 * :class:`QosPeers`: what the dropped incompatible-QoS warning used to tell,
   found by polling the ROS graph (once a second, from diagnostics): peers on
   our topics whose QoS can never match ours, each logged once and listed.
@@ -18,11 +19,12 @@ Publishers and subscriptions that cost little per step and per wake-up.
 
 import copy
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import qos_check_compatible, QoSCompatibility
 
 __all__ = ['LazyOutputs', 'LazyPublisher', 'QosPeers', 'create_publisher',
-           'create_subscription']
+           'create_subscription', 'publish_status']
 
 
 def _without_defaults(kind, event_callbacks):
@@ -204,3 +206,18 @@ class QosPeers:
 
 def _describe(qos):
     return f'{qos.reliability.name}, {qos.durability.name}, {qos.history.name} {qos.depth}'
+
+
+def publish_status(node, publisher, suffix, level, message, hardware_id, values):
+    """
+    Publish one DiagnosticStatus on /diagnostics, named '<node's full name>: <suffix>'.
+
+    values: {key: value}, each value shown with str(); stamped with node's clock.
+    """
+    status = DiagnosticStatus(
+        level=level, name=f'{node.get_fully_qualified_name()}: {suffix}', message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    publisher.publish(array)

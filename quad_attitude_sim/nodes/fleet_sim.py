@@ -15,7 +15,7 @@ lockstep and no /tf (pose carries each vehicle's attitude).
 import sys
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -342,13 +342,8 @@ class FleetSim(Node):
                                     if published else 'none'),
             'incompatible QoS peers': '; '.join(incompatible) or 'none',
         }
-        status = DiagnosticStatus(
-            level=level, name=f'{self.get_fully_qualified_name()}: fleet', message=message,
-            hardware_id=p.frame_id,
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array)
+        endpoints.publish_status(self, self._diagnostics_pub, 'fleet', level, message,
+                                 p.frame_id, values)
 
     def _log_status(self):
         r = self._last

@@ -304,7 +304,7 @@ def bench_batch(sizes, body_steps, repeats):
 # Node over DDS --------------------------------------------------------------------
 
 def executable(name='attitude_sim'):
-    """Return an installed executable (attitude_sim), found as `ros2 run` finds it."""
+    """Return the path of an installed program of the package, found as `ros2 run` finds it."""
     return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
 
 
