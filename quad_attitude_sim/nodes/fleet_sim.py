@@ -94,6 +94,7 @@ class FleetSim(Node):
         self.saturated_steps = [0] * self.fleet.n
         self.clamped_steps = [0] * self.fleet.n
         self._stamp = Time()
+        self._last_stamp_ns = None
         self.vehicles = []
         inputs = []
         for i, name in enumerate(p.names):
@@ -164,7 +165,7 @@ class FleetSim(Node):
             self._clock_pub.publish(ClockMsg(clock=Time()))
         else:
             now = self.get_clock().now().nanoseconds
-            last = getattr(self, '_last_stamp_ns', None)
+            last = self._last_stamp_ns
             # Never behind the last stamp, so stamps stay monotonic across a reset.
             self._anchor_ns = now if last is None else max(now, last)
 
