@@ -280,25 +280,13 @@ def numpy_naive_simulate(omega0, inertia, torque, h, steps):
 
 
 def bench_batch(sizes, body_steps, repeats):
-    """Return ns per body and step, project against the naive numpy RK4, for each N."""
-    rng = np.random.default_rng(5)
-    rows = []
-    for n in sizes:
-        steps = max(2, round(body_steps / n))
-        omega0 = rng.uniform(-5.0, 5.0, (n, 3))
-        torque = rng.uniform(-1e-3, 1e-3, (n, 3))
-        variants = {
-            'project': lambda: dynamics.simulate(omega0, STUDY_J, torque, H, steps,
-                                                 record=False)[1],
-            'numpy_naive': lambda: numpy_naive_simulate(omega0, STUDY_J, torque, H, steps),
-        }
-        seconds, finals = _interleaved(variants, repeats)
-        row = {'N': n, 'steps': steps}
-        for name in variants:
-            row[name] = stats([s / (n * steps) * 1e9 for s in seconds[name]])
-        row['same_bits'] = bool(np.array_equal(finals['project'], finals['numpy_naive']))
-        rows.append(row)
-    return rows
+    """
+    Return ns per body and step, project against the naive numpy RK4, for each N.
+
+    Issue 5's figure: since the compiled kernel (issue 11) it is the kernel benchmark's
+    workload without the old in-place loop, run at this benchmark's sizes.
+    """
+    return bench_kernel.bench_kernel(sizes, body_steps, repeats, inplace=False)
 
 
 # Node over DDS --------------------------------------------------------------------
@@ -314,21 +302,25 @@ class NodeProcess:
 
     By default the installed attitude_sim with its config/params.yaml; name and
     config choose another executable and config file (None: no params file);
-    program runs Python code instead.
+    program runs Python code instead; command, a whole command line as it is (no
+    namespace: pass None).
     """
 
     def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None,
-                 name='attitude_sim', config='params.yaml'):
+                 name='attitude_sim', config='params.yaml', command=None):
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        if program is None:
-            command = [executable(name), '--ros-args']
-            if config is not None:
-                command += ['--params-file', os.path.join(
-                    get_package_share_directory(PACKAGE), 'config', config)]
+        if command is not None:
+            command = list(command)
         else:
-            command = [sys.executable, '-c', program, '--ros-args']
-        command += ['-r', f'__ns:={namespace}', *ros_args]
+            if program is None:
+                command = [executable(name), '--ros-args']
+                if config is not None:
+                    command += ['--params-file', os.path.join(
+                        get_package_share_directory(PACKAGE), 'config', config)]
+            else:
+                command = [sys.executable, '-c', program, '--ros-args']
+            command += ['-r', f'__ns:={namespace}', *ros_args]
         if profile_path is not None:
             command = [sys.executable, '-m', 'cProfile', '-o', profile_path] + command
         handle, self._log_path = tempfile.mkstemp(prefix='quad_attitude_sim_bench_',
@@ -340,10 +332,14 @@ class NodeProcess:
                                             stderr=subprocess.STDOUT)
         self.psutil = psutil.Process(self.process.pid)
 
+    def output(self):
+        """Return everything the process printed so far."""
+        with open(self._log_path, errors='replace') as log:
+            return log.read()
+
     def log_tail(self, lines=20):
         """Return the last lines the node printed, for an error message."""
-        with open(self._log_path, errors='replace') as log:
-            return ''.join(log.readlines()[-lines:])
+        return ''.join(self.output().splitlines(keepends=True)[-lines:])
 
     def cpu_seconds(self):
         """Return user + system CPU seconds used so far by all the node's threads."""
@@ -354,6 +350,10 @@ class NodeProcess:
         return self
 
     def __exit__(self, *exc):
+        self.stop()
+
+    def stop(self):
+        """SIGINT the process (kill it after 10 s) and remove its log."""
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGINT)
             try:

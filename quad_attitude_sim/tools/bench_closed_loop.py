@@ -24,13 +24,9 @@ the machine falls on both alike; each figure is the median over its windows.
 import math
 import os
 import re
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.context import Context
@@ -39,7 +35,6 @@ from rclpy.executors import SingleThreadedExecutor
 __all__ = ['BOUNCE_PROGRAM', 'FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
            'run', 'table_lines']
 
-PACKAGE = 'quad_attitude_sim'
 FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
 SMOKE = {'repeats': 1, 'warmup_s': 0.5, 'windows': 2}
 RATE_KEY = 'closed_loop_lockstep_steps_per_s'
@@ -99,42 +94,6 @@ finally:
 """
 
 
-class _Process:
-    """A subprocess on the benchmark's domain with localhost discovery; its output in a file."""
-
-    def __init__(self, domain, command):
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        handle, self.log_path = tempfile.mkstemp(prefix='quad_attitude_sim_bench_cl_',
-                                                 suffix='.log')
-        os.close(handle)
-        with open(self.log_path, 'ab') as log:
-            self.process = subprocess.Popen(command, env=env, stdout=log,
-                                            stderr=subprocess.STDOUT)
-
-    def output(self):
-        with open(self.log_path, errors='replace') as log:
-            return log.read()
-
-    def stop(self):
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        os.unlink(self.log_path)
-
-
-def _installed(name):
-    return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
-
-
-def _config(name):
-    return os.path.join(get_package_share_directory(PACKAGE), 'config', name)
-
-
 def _rates(marks):
     """Return the rate of each window between consecutive (wall ns, count) marks."""
     return [(c1 - c0) / ((t1 - t0) / 1e9) for (t0, c0), (t1, c1) in zip(marks, marks[1:])
@@ -171,12 +130,11 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    remap = ['-r', f'__ns:={namespace}']
-    sim = _Process(domain, [_installed('attitude_sim'), '--ros-args', '--params-file',
-                            _config('params.yaml'), '-p', 'lockstep:=true',
-                            '-p', 'lockstep_handshake:=true', *remap])
-    controller = _Process(domain, [_installed('attitude_controller'), '--ros-args',
-                                   '--params-file', _config('attitude_controller.yaml'), *remap])
+    from .bench import NodeProcess
+    sim = NodeProcess(domain, namespace,
+                      ['-p', 'lockstep:=true', '-p', 'lockstep_handshake:=true'])
+    controller = NodeProcess(domain, namespace, name='attitude_controller',
+                             config='attitude_controller.yaml')
     try:
         processes = (sim, controller)
 
@@ -201,8 +159,10 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
 
 def bench_bounce(domain, warmup_s, windows):
     """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
+    from .bench import NodeProcess
+
     def start(role):
-        return _Process(domain, [sys.executable, '-c', BOUNCE_PROGRAM, role])
+        return NodeProcess(domain, None, command=[sys.executable, '-c', BOUNCE_PROGRAM, role])
     pong = start('pong')
     ping = start('ping')
     try:

@@ -151,8 +151,12 @@ def numpy_inplace_simulate(omega0, inertia, torque, h, steps, chunk=16384):
     return np.ascontiguousarray(omega[0:3].T)
 
 
-def bench_kernel(sizes, body_steps, repeats):
-    """Return ns per body-step of the kernel, naive numpy and the old in-place loop, per N."""
+def bench_kernel(sizes, body_steps, repeats, inplace=True):
+    """
+    Return ns per body-step of the kernel, naive numpy and the old in-place loop, per N.
+
+    inplace=False leaves the old loop out (``make bench``'s batch rows of issue 5).
+    """
     from .bench import numpy_naive_simulate, STUDY_J, H
     rng = np.random.default_rng(11)
     rows = []
@@ -164,14 +168,16 @@ def bench_kernel(sizes, body_steps, repeats):
             'project': lambda: dynamics.simulate(omega0, STUDY_J, torque, H, steps,
                                                  record=False)[1],
             'numpy_naive': lambda: numpy_naive_simulate(omega0, STUDY_J, torque, H, steps),
-            'numpy_inplace': lambda: numpy_inplace_simulate(omega0, STUDY_J, torque, H, steps),
         }
+        if inplace:
+            variants['numpy_inplace'] = lambda: numpy_inplace_simulate(omega0, STUDY_J, torque,
+                                                                       H, steps)
         seconds, finals = _interleaved(variants, repeats)
         row = {'N': n, 'steps': steps}
         for name in variants:
             row[name] = _stats([s / (n * steps) * 1e9 for s in seconds[name]])
-        row['same_bits'] = bool(np.array_equal(finals['project'], finals['numpy_naive'])
-                                and np.array_equal(finals['project'], finals['numpy_inplace']))
+        row['same_bits'] = all(np.array_equal(finals['project'], finals[name])
+                               for name in variants)
         rows.append(row)
     return rows
 

@@ -237,6 +237,29 @@ def _stop(process, wait_s=0.0):
     return process.returncode
 
 
+def _shut_down(processes, executor, recorder, context, bag):
+    """
+    Stop processes ({name: Popen}, in start order) last first, then close the recorder.
+
+    scenario gets STOP_TIMEOUT_S to send its zeros and end; the others are
+    signalled at once. Returns {name: exit status}.
+    """
+    codes = {name: _stop(p, STOP_TIMEOUT_S if name == 'scenario' else 0.0)
+             for name, p in reversed(list(processes.items()))}
+    executor.shutdown()
+    recorder.node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    bag.close()
+    return codes
+
+
+def _check_exits(codes, out):
+    """Raise DemoError naming the first process that exited with a non-zero status."""
+    for name, code in codes.items():
+        if code != 0:
+            raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
+
+
 def _log_tail(process, lines=5):
     with open(process.log.name) as f:
         return ''.join(f.readlines()[-lines:]).strip()
@@ -361,15 +384,9 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
         # The steps that follow the final zeros are still on their way.
         _spin_until(executor, lambda: False, TAIL_S)
     finally:
-        codes = {name: _stop(p, wait_s) for name, p, wait_s in (
-            ('scenario', scen, STOP_TIMEOUT_S), ('attitude_sim', sim, 0.0)) if p is not None}
-        executor.shutdown()
-        recorder.node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        bag.close()
-    for name, code in codes.items():
-        if code != 0:
-            raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
+        codes = _shut_down({name: p for name, p in (('attitude_sim', sim), ('scenario', scen))
+                            if p is not None}, executor, recorder, context, bag)
+    _check_exits(codes, out)
     if not recorder.count('torque_cmd'):
         raise DemoError('no torque_cmd message arrived from scenario')
     origin = recorder.samples['torque_cmd'][0][0]
@@ -476,15 +493,8 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
             raise DemoError('scenario did not end by itself: ' + _log_tail(scen))
         _spin_until(executor, lambda: False, TAIL_S)
     finally:
-        codes = {name: _stop(p, STOP_TIMEOUT_S if name == 'scenario' else 0.0)
-                 for name, p in reversed(list(processes.items()))}
-        executor.shutdown()
-        recorder.node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        bag.close()
-    for name, code in codes.items():
-        if code != 0:
-            raise DemoError(f'{name} exited with status {code}: see {out}/{name}.log')
+        codes = _shut_down(processes, executor, recorder, context, bag)
+    _check_exits(codes, out)
     if not recorder.count('attitude_setpoint'):
         raise DemoError('no attitude_setpoint message arrived from scenario')
     # t = 0 is scenario's start: its first message carries that instant as its stamp.
