@@ -191,11 +191,18 @@ class FleetSim(Node):
             self.saturated_steps[i] += 1
         for i in plant.clamped.nonzero()[0].tolist():
             self.clamped_steps[i] += 1
-        for i in result.command_expired.nonzero()[0].tolist():
+        expired = result.command_expired.nonzero()[0].tolist()
+        if expired:
+            # One line for every vehicle whose command expired at this step.
             self.get_logger().warning(
-                f'{self.vehicles[i].name}: torque_cmd expired: none for '
+                f'{self._names(expired)}: torque_cmd expired: none for '
                 f'{self._params.shared.command_timeout} s of simulated time; torque back to '
                 'zero')
+
+    def _names(self, indices, most=8):
+        """Return the names of vehicles indices, the first `most` of them and a count."""
+        names = ', '.join(self.vehicles[i].name for i in indices[:most])
+        return names + (f' and {len(indices) - most} more' if len(indices) > most else '')
 
     def _report_divergence(self, result):
         for i in result.plant.diverged.nonzero()[0].tolist():
@@ -310,7 +317,7 @@ class FleetSim(Node):
         if diverged:
             level = DiagnosticStatus.ERROR
             message = (f'{len(diverged)} vehicle(s) diverged, held at their last finite state: '
-                       + ', '.join(self.vehicles[i].name for i in diverged[:8]))
+                       + self._names(diverged))
         elif behind or incompatible:
             level = DiagnosticStatus.WARN
             message = ', '.join(m for m, on in (('behind real time', behind),
@@ -318,7 +325,7 @@ class FleetSim(Node):
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
-        published = [v.name for v in self.vehicles if v.outputs.published()]
+        published = [v.index for v in self.vehicles if v.outputs.published()]
         values = {
             'vehicles': fleet.n,
             'steps': fleet.step_count,
@@ -338,8 +345,7 @@ class FleetSim(Node):
             'clamped steps (all vehicles)': sum(self.clamped_steps),
             'diverged vehicles': len(diverged),
             **{f'model: {name}': text for name, text in p.models().items()},
-            'vehicles publishing': (f'{len(published)}: ' + ', '.join(published[:8])
-                                    + (', ...' if len(published) > 8 else '')
+            'vehicles publishing': (f'{len(published)}: ' + self._names(published)
                                     if published else 'none'),
             'incompatible QoS peers': '; '.join(incompatible) or 'none',
         }
