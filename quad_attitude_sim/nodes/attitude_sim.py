@@ -233,7 +233,7 @@ class AttitudeSim(Node):
 
     def _check(self, topic, msg, values):
         """Return True when msg may be used; otherwise count and warn (throttled)."""
-        problem = pacing.input_problem(msg, values, self._params.frame_id)
+        problem = endpoints.input_problem(msg, values, self._params.frame_id)
         if problem is None:
             return True
         kind, why = problem

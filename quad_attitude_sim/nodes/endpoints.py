@@ -12,19 +12,21 @@ Publishers and subscriptions that cost little per step and per wake-up.
   the next step on, because the check runs once per step and costs one C call
   per output (about 0.2 us).
 * :func:`publish_status`: a node's one /diagnostics status.
+* :func:`input_problem`: why an input message of a simulator node must be rejected.
 * :class:`QosPeers`: what the dropped incompatible-QoS warning used to tell,
   found by polling the ROS graph (once a second, from diagnostics): peers on
   our topics whose QoS can never match ours, each logged once and listed.
 """
 
 import copy
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import qos_check_compatible, QoSCompatibility
 
 __all__ = ['LazyOutputs', 'LazyPublisher', 'QosPeers', 'create_publisher',
-           'create_subscription', 'publish_status']
+           'create_subscription', 'input_problem', 'publish_status']
 
 
 def _without_defaults(kind, event_callbacks):
@@ -221,3 +223,18 @@ def publish_status(node, publisher, suffix, level, message, hardware_id, values)
     array = DiagnosticArray(status=[status])
     array.header.stamp = node.get_clock().now().to_msg()
     publisher.publish(array)
+
+
+def input_problem(msg, values, frame_id):
+    """
+    Return (kind, why) when an input must be rejected, or None.
+
+    kind is 'non_finite' (some value is NaN or inf) or 'frame_id' (the header's
+    frame is neither frame_id nor empty).
+    """
+    if not all(math.isfinite(x) for x in values):
+        return 'non_finite', f'non-finite value in {values}'
+    frame = msg.header.frame_id
+    if frame != '' and frame != frame_id:
+        return 'frame_id', f"frame_id '{frame[:64]}' is neither '{frame_id}' nor empty"
+    return None

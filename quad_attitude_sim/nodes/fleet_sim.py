@@ -216,7 +216,7 @@ class FleetSim(Node):
     # Inputs ---------------------------------------------------------------
 
     def _check(self, v, topic, msg, values):
-        problem = pacing.input_problem(msg, values, self._params.shared.frame_id)
+        problem = endpoints.input_problem(msg, values, self._params.shared.frame_id)
         if problem is None:
             return True
         kind, why = problem

@@ -1,5 +1,5 @@
 """
-How a simulation node's steps are timed: real time, free run, pause; and its inputs checked.
+How a simulation node's steps are timed: real time, free run, pause.
 
 Shared by attitude_sim and fleet_sim, so that both keep time the one way:
 
@@ -10,16 +10,13 @@ Shared by attitude_sim and fleet_sim, so that both keep time the one way:
   at 0 it runs free, stepping for :data:`FREE_RUN_SLICE_NS` before yielding to
   the executor. It counts timer overruns and catch-up limit hits.
 * :class:`RateMeter`: the achieved real-time factor between diagnostics.
-* :func:`input_problem`: why an input message must be rejected, or None.
 """
 
-import math
 import time
 
 from rclpy.clock import Clock, ClockType
 
-__all__ = ['BEHIND_FRACTION', 'FREE_RUN_SLICE_NS', 'MAX_CATCH_UP_STEPS', 'Pacer', 'RateMeter',
-           'input_problem']
+__all__ = ['BEHIND_FRACTION', 'FREE_RUN_SLICE_NS', 'MAX_CATCH_UP_STEPS', 'Pacer', 'RateMeter']
 
 # Free run: wall time spent stepping before yielding to the executor, so that
 # subscriptions and services are served at least this often.
@@ -109,18 +106,3 @@ class RateMeter:
         """Return the factor from the mark to now, at simulated time sim_ns."""
         wall_ns, mark_sim_ns = self._mark
         return (sim_ns - mark_sim_ns) / max(time.monotonic_ns() - wall_ns, 1)
-
-
-def input_problem(msg, values, frame_id):
-    """
-    Return (kind, why) when an input must be rejected, or None.
-
-    kind is 'non_finite' (some value is NaN or inf) or 'frame_id' (the header's
-    frame is neither frame_id nor empty).
-    """
-    if not all(math.isfinite(x) for x in values):
-        return 'non_finite', f'non-finite value in {values}'
-    frame = msg.header.frame_id
-    if frame != '' and frame != frame_id:
-        return 'frame_id', f"frame_id '{frame[:64]}' is neither '{frame_id}' nor empty"
-    return None
