@@ -293,3 +293,34 @@ def test_installed_fleet_sim_runs_its_config_and_ends_cleanly_on_sigint(context,
     assert '4 vehicles (uav0, uav1, uav2, uav3)' in output
     # uav2 starts rolling at 0.5 rad/s (its override in the shipped config).
     assert omega[0].vector.x == 0.5
+
+
+def test_publish_clock_stamps_and_pause(fleet):
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import SetBool
+    rig = fleet(vehicle_count=2, publish_clock=True, real_time_factor=4.0)
+    clock = rig.record(Clock, '/clock')
+    omega = rig.record(Vector3Stamped, 'uav1/angular_velocity')
+    assert spin_until(rig.executor, lambda: len(omega) > 20, 10.0)
+    # Stamps are the simulated time from zero on the step grid, as /clock says.
+    for msg in omega:
+        assert stamp_ns(msg) % STEP_NS == 0
+    ticks = {c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clock}
+    assert {stamp_ns(m) for m in omega} <= ticks
+    assert rig.call('fleet_sim/pause', SetBool, SetBool.Request(data=True)).success
+    spin_for(rig.executor, 0.1)
+    paused_at = rig.sim.fleet.step_count
+    spin_for(rig.executor, 0.5)
+    assert rig.sim.fleet.step_count == paused_at
+    assert rig.call('fleet_sim/pause', SetBool, SetBool.Request(data=False)).success
+    assert spin_until(rig.executor, lambda: rig.sim.fleet.step_count > paused_at + 10, 5.0)
+
+    def ns(c):
+        return c.clock.sec * 1_000_000_000 + c.clock.nanosec
+    before, last = len(clock), ns(clock[-1])
+    assert last > 10 * STEP_NS
+    assert rig.call('fleet_sim/reset').success
+    assert rig.sim.fleet.time_ns < 10 * STEP_NS
+    # /clock restarted from zero with the reset: a later tick is before the last one.
+    assert spin_until(rig.executor, lambda: any(ns(c) < last for c in clock[before:]))
+    assert min(ns(c) for c in clock[before:]) == 0
