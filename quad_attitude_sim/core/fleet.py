@@ -32,7 +32,9 @@ __all__ = ['FLEET_PARAMETERS', 'Fleet', 'FleetParams', 'FleetStep', 'OVERRIDES',
            'validate_fleet']
 
 # attitude_sim's parameters that a fleet has, shared by all vehicles.
-_NOT_SHARED = ('lockstep', 'lockstep_handshake', 'tf_rate')
+_NO_LOCKSTEP = 'fleet_sim has no lockstep (run attitude_sim per vehicle for it)'
+_NOT_SHARED = {'lockstep': _NO_LOCKSTEP, 'lockstep_handshake': _NO_LOCKSTEP,
+               'tf_rate': 'fleet_sim has no /tf (each vehicle has pose)'}
 SHARED = tuple(spec for spec in PARAMETERS if spec.name not in _NOT_SHARED)
 _SHARED_SPECS = {spec.name: spec for spec in SHARED}
 
@@ -149,10 +151,9 @@ def validate_fleet(values):
         if key in _SHARED_SPECS:
             shared[key] = value
         elif key not in _FLEET_SPECS and key not in known:
-            rule = ('fleet_sim has no lockstep (run attitude_sim per vehicle for it)'
-                    if key in _NOT_SHARED else
-                    f'unknown parameter; known: {", ".join(_SHARED_SPECS)}, '
-                    f'{", ".join(_FLEET_SPECS)} and <vehicle>.{{{", ".join(OVERRIDES)}}}')
+            rule = _NOT_SHARED.get(key) or (
+                f'unknown parameter; known: {", ".join(_SHARED_SPECS)}, '
+                f'{", ".join(_FLEET_SPECS)} and <vehicle>.{{{", ".join(OVERRIDES)}}}')
             raise ParameterError(key, value, rule)
     shared_params = validate(shared)
     overrides, vehicles = [], []
