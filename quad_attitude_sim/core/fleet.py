@@ -218,7 +218,13 @@ class Fleet:
         # Simulated ns at which each held command arrived; _NO_COMMAND: none held.
         self.command_time_ns = np.full(n, _NO_COMMAND, dtype=np.int64)
         self._everyone = np.arange(n)
+        self._timeouts(params)
         self.reset()
+
+    def _timeouts(self, params):
+        # The watchdog's timeout in integer ns (None: commands never expire), once per set.
+        timeout = params.shared.command_timeout
+        self._timeout_ns = round(timeout * 1e9) if timeout > 0.0 else None
 
     @property
     def params(self):
@@ -236,6 +242,7 @@ class Fleet:
         g.bias_random_walk = shared.gyro_bias_random_walk
         # Seeds and the initial bias are initial conditions: they act at the next reset.
         g.initial_bias = tuple(shared.gyro_bias)
+        self._timeouts(params)
         self._params = params
 
     def reset(self, index=None):
@@ -272,11 +279,10 @@ class Fleet:
         """Advance every vehicle one RK4 step with its held inputs; return a FleetStep."""
         p = self._params.shared
         expired = np.zeros(self.n, dtype=bool)
-        if p.command_timeout > 0.0:
+        if self._timeout_ns is not None:
             # Simulator's integer test, time_ns - command_time_ns >= timeout, per vehicle.
             held = self.command_time_ns != _NO_COMMAND
-            expired = held & (self.time_ns - self.command_time_ns
-                              >= round(p.command_timeout * 1e9))
+            expired = held & (self.time_ns - self.command_time_ns >= self._timeout_ns)
             if expired.any():
                 self.command[:, expired] = 0.0
                 self.command_time_ns[expired] = _NO_COMMAND

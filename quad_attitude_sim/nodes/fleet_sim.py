@@ -17,6 +17,7 @@ import sys
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -91,8 +92,9 @@ class FleetSim(Node):
         self._last = None
         self._force_warned = False
         self._diverged_logged = set()
-        self.saturated_steps = [0] * self.fleet.n
-        self.clamped_steps = [0] * self.fleet.n
+        # Steps each vehicle saturated its command or clamped its rates.
+        self.saturated_steps = np.zeros(self.fleet.n, dtype=np.int64)
+        self.clamped_steps = np.zeros(self.fleet.n, dtype=np.int64)
         self._stamp = Time()
         self._last_stamp_ns = None
         self.vehicles = []
@@ -177,27 +179,22 @@ class FleetSim(Node):
         """Take one fleet step, count what it did, and publish it (every publish_decimation)."""
         result = self.fleet.step()
         plant = result.plant
-        if plant.saturated.any() or plant.clamped.any() or result.command_expired.any():
-            self._count(result)
+        self.saturated_steps += plant.saturated
+        self.clamped_steps += plant.clamped
+        if result.command_expired.any():
+            self._report_expiry(result)
         if plant.diverged.any():
             self._report_divergence(result)
         if result.step % self._params.shared.publish_decimation == 0:
             self._publish(result)
         self._last = result
 
-    def _count(self, result):
-        plant = result.plant
-        for i in plant.saturated.nonzero()[0].tolist():
-            self.saturated_steps[i] += 1
-        for i in plant.clamped.nonzero()[0].tolist():
-            self.clamped_steps[i] += 1
-        expired = result.command_expired.nonzero()[0].tolist()
-        if expired:
-            # One line for every vehicle whose command expired at this step.
-            self.get_logger().warning(
-                f'{self._names(expired)}: torque_cmd expired: none for '
-                f'{self._params.shared.command_timeout} s of simulated time; torque back to '
-                'zero')
+    def _report_expiry(self, result):
+        # One line for every vehicle whose command expired at this step.
+        self.get_logger().warning(
+            f'{self._names(result.command_expired.nonzero()[0].tolist())}: torque_cmd '
+            f'expired: none for {self._params.shared.command_timeout} s of simulated time; '
+            'torque back to zero')
 
     def _names(self, indices, most=8):
         """Return the names of vehicles indices, the first `most` of them and a count."""
@@ -341,8 +338,8 @@ class FleetSim(Node):
                               if rejected[worst] else 'none'),
             'accepted torque_cmd': sum(v.accepted['torque_cmd'] for v in self.vehicles),
             'accepted disturbance': sum(v.accepted['disturbance'] for v in self.vehicles),
-            'saturated steps (all vehicles)': sum(self.saturated_steps),
-            'clamped steps (all vehicles)': sum(self.clamped_steps),
+            'saturated steps (all vehicles)': int(self.saturated_steps.sum()),
+            'clamped steps (all vehicles)': int(self.clamped_steps.sum()),
             'diverged vehicles': len(diverged),
             **{f'model: {name}': text for name, text in p.models().items()},
             'vehicles publishing': (f'{len(published)}: ' + self._names(published)
