@@ -301,30 +301,24 @@ def test_flood_keeps_steps_on_time_latest_command_wins_and_memory_flat(watcher, 
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         w.sampling = True
         assert w.spin_until(lambda: flood.poll() is not None, FLOOD_S + 30)
-        w.sampling = False
         out = flood.stdout.read()
         assert flood.returncode == 0, out
         published, seconds = out.split()[1], out.split()[3]
         rate = int(published) / float(seconds)
         assert w.spin_until(lambda: w.applied == final, 5), (w.applied, final)
-        spin_for(w.executor, 1.2)   # one more diagnostics period
+        spin_for(w.executor, 1.2)   # one more diagnostics period, calm, still sampled
+        w.sampling = False
         rss_after = node.rss_bytes()
         accepted = int(w.values()['accepted torque_cmd']) - accepted_before
     finally:
         code, output, _ = node.finish(signal.SIGINT)
     assert code == 0, output
-    # Steps on time. Stamps are the node's ROS (system) time at start plus simulated time,
-    # so arrival time minus stamp is delivery latency plus how far the node is behind.
-    # Its smallest value over a few messages at each end of the flood filters out the
-    # latency (any one prompt delivery shows it); the node may fall behind by at most
-    # 1 % of the flood's wall time, i.e. its step count stays within 1 % of wall / h.
-    arrival = np.array([a for a, _ in w.samples], dtype=np.int64)
-    stamps = np.array([st for _, st in w.samples], dtype=np.int64)
-    lag = (arrival - stamps) / 1e9
-    window = (arrival[-1] - arrival[0]) / 1e9
-    fell_behind = lag[-20:].min() - lag[:20].min()
-    steps = round((stamps[-1] - stamps[0]) / 1e9 / H)
+    # Steps on time: from before the flood to the calm second after it, the node may fall
+    # behind by at most 1 % of the wall time, i.e. its step count stays within 1 % of
+    # wall / h (a stall within the flood is caught up; see the stall test below).
+    fell_behind, window, steps = fell_behind_s(w.samples)
     assert abs(fell_behind) <= 0.01 * window, (fell_behind, window)
+    assert float(w.values()['fell behind real time (s)']) == 0.0
     # The watcher shares 2 cores with the node and the flood: it may miss a few, not many.
     assert len(w.samples) >= 0.9 * (steps + 1)
     assert rss_after - rss_before < 10 * MB
@@ -334,6 +328,84 @@ def test_flood_keeps_steps_on_time_latest_command_wins_and_memory_flat(watcher, 
            fell_behind_ms=round(1e3 * fell_behind, 2),
            catch_up_limit_hits=w.values().get('catch-up limit hits'),
            rss_growth_MB=round((rss_after - rss_before) / MB, 2))
+
+
+def fell_behind_s(samples, ends=20):
+    """
+    Return (how far the node fell behind real time, wall window, steps) over samples.
+
+    Stamps are the node's ROS (system) time at start plus simulated time, so arrival
+    time minus stamp is delivery latency plus how far the node is behind. Its smallest
+    value over a few messages at each end filters out the latency (any one prompt
+    delivery shows it).
+    """
+    arrival = np.array([a for a, _ in samples], dtype=np.int64)
+    stamps = np.array([st for _, st in samples], dtype=np.int64)
+    lag = (arrival - stamps) / 1e9
+    window = (arrival[-1] - arrival[0]) / 1e9
+    steps = round((stamps[-1] - stamps[0]) / 1e9 / H)
+    return lag[-ends:].min() - lag[:ends].min(), window, steps
+
+
+def stall(node, seconds):
+    """Stop the node's process for seconds (SIGSTOP, SIGCONT); return the wall time."""
+    started = time.monotonic()
+    os.kill(node.pid, signal.SIGSTOP)
+    try:
+        time.sleep(seconds)
+    finally:
+        os.kill(node.pid, signal.SIGCONT)
+    return time.monotonic() - started
+
+
+def test_a_stall_under_a_second_is_caught_up_and_a_longer_one_given_up_and_reported(
+        watcher, namespace):
+    """
+    The pacing counts steps against wall time: the backlog of a stopped process is
+    caught up, 16 steps a tick, up to pacing.CATCH_UP_LIMIT_NS (1 s); past that the
+    backlog beyond one tick is given up, once, and diagnostics report it.
+    """
+    node = start_node(namespace, 'command_timeout:=0.0')
+    w = watcher()
+    try:
+        assert w.spin_until(lambda: w.count > 40 and w.status is not None, 20)
+        w.sampling = True
+        spin_for(w.executor, 0.5)
+        short = stall(node, 0.5)
+        spin_for(w.executor, 1.5)          # caught up, and a diagnostics period after it
+        w.sampling = False
+        caught_up = fell_behind_s(w.samples)[0]
+        values = w.values()
+        assert (values['catch-up limit hits'], values['fell behind real time (s)']) == (
+            '0', '0.0'), values
+        w.samples = []
+        w.sampling = True
+        spin_for(w.executor, 0.5)
+        long = stall(node, 2.0)
+        steps_then = w.count
+        spin_for(w.executor, 1.5)
+        assert w.spin_until(lambda: w.count > steps_then + 40 and int(
+            w.values()['catch-up limit hits']) > 0, 5)
+        spin_for(w.executor, 1.2)          # the next diagnostics, calm
+        w.sampling = False
+        gave_up = fell_behind_s(w.samples)[0]
+        values = w.values()
+        assert node.alive()
+    finally:
+        code, output, _ = node.finish(signal.SIGINT)
+    assert code == 0, output
+    # A step is 12.5 ms: the short stall is caught up to within one step.
+    assert abs(caught_up) <= H, (caught_up, short)
+    # The long one is given up once, all but the 16 steps of the tick that found it
+    # (the process resumes a little after SIGCONT, hence the margin), and the reported
+    # figure is what the stamps show.
+    reported = float(values['fell behind real time (s)'])
+    assert values['catch-up limit hits'] == '1', values
+    assert long - 16 * H - H <= reported <= long + 0.25, (reported, long)
+    assert reported == pytest.approx(gave_up, abs=2 * H), (reported, gave_up)
+    report('stall', short_stall_s=round(short, 3), fell_behind_after_short_ms=round(
+        1e3 * caught_up, 2), long_stall_s=round(long, 3), reported_given_up_s=reported,
+        fell_behind_after_long_s=round(gave_up, 4))
 
 
 def test_long_free_run_stays_finite_flat_in_memory_and_within_the_rk4_energy_bound(

@@ -412,6 +412,7 @@ class AttitudeSim(Node):
             'paused': self.paused,
             'timer overruns': self._pacer.timer_overruns,
             'catch-up limit hits': self._pacer.catch_up_limit_hits,
+            'fell behind real time (s)': self._pacer.given_up_ns / _NS,
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
             **{f'accepted {topic}': n for topic, n in c.accepted.items()},

@@ -333,6 +333,7 @@ class FleetSim(Node):
             'paused': self.paused,
             'timer overruns': self._pacer.timer_overruns,
             'catch-up limit hits': self._pacer.catch_up_limit_hits,
+            'fell behind real time (s)': self._pacer.given_up_ns / _NS,
             'rejected messages': sum(rejected),
             'most rejected': (f'{self.vehicles[worst].name} ({rejected[worst]})'
                               if rejected[worst] else 'none'),

@@ -6,9 +6,12 @@ Shared by attitude_sim and fleet_sim, so that both keep time the one way:
 * :class:`Pacer` owns the step timer on the steady clock (wall time, never ROS
   time: with use_sim_time a node must not wait for a /clock it publishes
   itself). At real_time_factor r it ticks every step_size / r s and takes the
-  steps that are due, catching up at most :data:`MAX_CATCH_UP_STEPS` per tick;
-  at 0 it runs free, stepping for :data:`FREE_RUN_SLICE_NS` before yielding to
-  the executor. It counts timer overruns and catch-up limit hits.
+  steps that are due, at most :data:`MAX_CATCH_UP_STEPS` per tick, so that a
+  late tick's backlog is caught up over the next ticks; a backlog longer than
+  :data:`CATCH_UP_LIMIT_NS` of wall time is given up (the pacing re-anchors and
+  the simulation stays behind real time by what it gave up). At 0 it runs free,
+  stepping for :data:`FREE_RUN_SLICE_NS` before yielding to the executor. It
+  counts timer overruns, catch-up limit hits and the wall time given up.
 * :class:`RateMeter`: the achieved real-time factor between diagnostics.
 """
 
@@ -16,14 +19,19 @@ import time
 
 from rclpy.clock import Clock, ClockType
 
-__all__ = ['BEHIND_FRACTION', 'FREE_RUN_SLICE_NS', 'MAX_CATCH_UP_STEPS', 'Pacer', 'RateMeter']
+__all__ = ['BEHIND_FRACTION', 'CATCH_UP_LIMIT_NS', 'FREE_RUN_SLICE_NS', 'MAX_CATCH_UP_STEPS',
+           'Pacer', 'RateMeter']
 
 # Free run: wall time spent stepping before yielding to the executor, so that
 # subscriptions and services are served at least this often.
 FREE_RUN_SLICE_NS = 1_000_000
-# Paced run: steps a late tick may take to catch up with wall time; beyond that the
-# simulation re-anchors and falls behind real time (reported in diagnostics).
+# Paced run: steps one tick may take, so that a backlog is caught up in bursts
+# with the executor served between them (subscriptions, services, diagnostics).
 MAX_CATCH_UP_STEPS = 16
+# Paced run: the longest backlog (wall time the steps are late) that is caught up.
+# A longer one (the process stopped, or starved of CPU) is given up: the pacing
+# re-anchors and the simulation stays behind real time (reported in diagnostics).
+CATCH_UP_LIMIT_NS = 1_000_000_000
 # Achieved real-time factor below this fraction of the target counts as behind.
 BEHIND_FRACTION = 0.9
 
@@ -36,7 +44,9 @@ class Pacer:
 
     :meth:`schedule` (re)creates the timer for a parameter set (step_ns,
     real_time_factor) and whether the node runs; ``timer_overruns`` and
-    ``catch_up_limit_hits`` count what went late.
+    ``catch_up_limit_hits`` count what went late, ``given_up_ns`` is the wall
+    time of the steps given up by re-anchoring (how far the simulation fell
+    behind real time, in total).
     """
 
     def __init__(self, node, advance, step_count):
@@ -47,6 +57,7 @@ class Pacer:
         self._timer = None
         self.timer_overruns = 0
         self.catch_up_limit_hits = 0
+        self.given_up_ns = 0
 
     @property
     def scheduled(self):
@@ -82,11 +93,15 @@ class Pacer:
         self._last_tick_ns = now
         start_ns, start_step = self._pace
         count = self._step_count()
-        due = start_step + int((now - start_ns) // period_ns)
-        steps = max(1, due - count)
-        if steps > MAX_CATCH_UP_STEPS:
+        # Step n (counted from the anchor) is due n periods after it.
+        backlog = int((now - start_ns) // period_ns) - (count - start_step)
+        steps = min(max(1, backlog), MAX_CATCH_UP_STEPS)
+        late_ns = now - start_ns - (count + 1 - start_step) * period_ns
+        if backlog > steps and late_ns > CATCH_UP_LIMIT_NS:
+            # Too late to catch up: take this tick's steps, give up the rest, and
+            # count steps as due from here on.
             self.catch_up_limit_hits += 1
-            steps = MAX_CATCH_UP_STEPS
+            self.given_up_ns += round((backlog - steps) * period_ns)
             self._pace = (now, count + steps)
         for _ in range(steps):
             advance()
