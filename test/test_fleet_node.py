@@ -6,7 +6,9 @@ start-up checks, which run the installed executable as a subprocess.
 """
 
 import math
+import os
 import signal
+import xml.etree.ElementTree as ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
@@ -16,7 +18,7 @@ import pytest
 from quad_attitude_sim.core import quaternion
 from quad_attitude_sim.nodes.attitude_controller import AttitudeControllerNode
 from quad_attitude_sim.nodes.attitude_sim import QOS
-from quad_attitude_sim.nodes.fleet_sim import FleetSim
+from quad_attitude_sim.nodes.fleet_sim import choose_dds_profile, DDS_PROFILE, FleetSim
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -291,6 +293,9 @@ def test_installed_fleet_sim_runs_its_config_and_ends_cleanly_on_sigint(context,
         probe.destroy_node()
     assert code == 0 and 'Traceback' not in output, output
     assert '4 vehicles (uav0, uav1, uav2, uav3)' in output
+    # No profile of the test's own: the installed one is loaded (and the fleet flies).
+    assert f'Fast DDS profile: {installed_config().replace("params.yaml", DDS_PROFILE)}' in (
+        output)
     # uav2 starts rolling at 0.5 rad/s (its override in the shipped config).
     assert omega[0].vector.x == 0.5
 
@@ -324,3 +329,30 @@ def test_publish_clock_stamps_and_pause(fleet):
     # /clock restarted from zero with the reset: a later tick is before the last one.
     assert spin_until(rig.executor, lambda: any(ns(c) < last for c in clock[before:]))
     assert min(ns(c) for c in clock[before:]) == 0
+
+
+def test_the_fast_dds_profile_is_chosen_only_when_the_user_has_none(tmp_path):
+    share = str(tmp_path / 'share')
+    ours = os.path.join(share, 'config', DDS_PROFILE)
+    cwd = tmp_path / 'cwd'
+    cwd.mkdir()
+    assert choose_dds_profile({}, share, cwd) == ours
+    assert choose_dds_profile({'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}, share, cwd) == ours
+    assert choose_dds_profile({'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}, share, cwd) is None
+    assert choose_dds_profile({'FASTRTPS_DEFAULT_PROFILES_FILE': ''}, share, cwd) is None
+    assert choose_dds_profile({'FASTRTPS_DEFAULT_PROFILES_FILE': '/x.xml'}, share, cwd) is None
+    (cwd / 'DEFAULT_FASTRTPS_PROFILES.xml').write_text('<profiles/>')
+    assert choose_dds_profile({}, share, cwd) is None
+
+
+def test_the_installed_fast_dds_profile_sets_only_the_initial_history_allocation():
+    from harness import installed_config
+    root = ElementTree.parse(installed_config().replace('params.yaml', DDS_PROFILE)).getroot()
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    for kind in ('data_writer', 'data_reader'):
+        (profile,) = root.findall(f'p:{kind}', ns)
+        assert profile.get('is_default_profile') == 'true'
+        # One setting, nothing else: the ROS QoS applies over it unchanged.
+        assert [e.tag.split('}')[1] for e in profile.iter()] == [
+            kind, 'topic', 'resourceLimitsQos', 'allocated_samples']
+        assert profile.find('p:topic/p:resourceLimitsQos/p:allocated_samples', ns).text == '1'

@@ -360,11 +360,9 @@ def stall(node, seconds):
 
 def test_a_stall_under_a_second_is_caught_up_and_a_longer_one_given_up_and_reported(
         watcher, namespace):
-    """
-    The pacing counts steps against wall time: the backlog of a stopped process is
-    caught up, 16 steps a tick, up to pacing.CATCH_UP_LIMIT_NS (1 s); past that the
-    backlog beyond one tick is given up, once, and diagnostics report it.
-    """
+    # The pacing counts steps against wall time: the backlog of a stopped process is
+    # caught up, 16 steps a tick, up to pacing.CATCH_UP_LIMIT_NS (1 s); past that the
+    # backlog beyond one tick is given up, once, and diagnostics report it.
     node = start_node(namespace, 'command_timeout:=0.0')
     w = watcher()
     try:

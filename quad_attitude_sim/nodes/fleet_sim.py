@@ -10,10 +10,17 @@ Outputs are published lazily, per vehicle and topic; /clock (with
 publish_clock) and /diagnostics always. Timing is attitude_sim's
 (:mod:`.pacing`): real time with real_time_factor, or free run. There is no
 lockstep and no /tf (pose carries each vehicle's attitude).
+
+With Fast DDS (the default RMW) and no profile file of the user's, the process
+loads ``config/fleet_sim.fastdds.xml`` (:func:`choose_dds_profile`): endpoints
+start with one sample of history instead of 100, which is most of a vehicle's
+memory.
 """
 
+import os
 import sys
 
+from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
@@ -32,6 +39,12 @@ from ..core import fleet as core_fleet
 from ..core.params import ParameterError
 
 NODE_NAME = 'fleet_sim'
+# The Fast DDS profile of the fleet, in the package's config directory.
+DDS_PROFILE = 'fleet_sim.fastdds.xml'
+# What Fast DDS 2.x (Jazzy) reads a default profile file from: the variable, or this
+# file in the working directory.
+FASTDDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+FASTDDS_WORKING_DIRECTORY_FILE = 'DEFAULT_FASTRTPS_PROFILES.xml'
 
 _NS = 1_000_000_000
 _KINDS = ('non_finite', 'frame_id')
@@ -145,6 +158,9 @@ class FleetSim(Node):
         if models != core_fleet.defaults().shared.models():
             self.get_logger().info(
                 'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+        if os.environ.get(FASTDDS_PROFILE_VARIABLE, '').endswith(DDS_PROFILE):
+            self.get_logger().info(
+                f'Fast DDS profile: {os.environ[FASTDDS_PROFILE_VARIABLE]}')
 
     # Parameters -----------------------------------------------------------
 
@@ -362,8 +378,28 @@ class FleetSim(Node):
             + ('  (paused)' if self.paused else ''))
 
 
+def choose_dds_profile(environ, share_dir=None, cwd='.'):
+    """
+    Return the Fast DDS profile file fleet_sim should load, or None to leave DDS alone.
+
+    None when the RMW is not Fast DDS, or when the user has a profile of their own (the
+    variable is set, or a working-directory default file exists): theirs wins.
+    """
+    if environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    if FASTDDS_PROFILE_VARIABLE in environ or os.path.exists(
+            os.path.join(cwd, FASTDDS_WORKING_DIRECTORY_FILE)):
+        return None
+    share_dir = share_dir or get_package_share_directory('quad_attitude_sim')
+    return os.path.join(share_dir, 'config', DDS_PROFILE)
+
+
 def main(args=None):
     """Run fleet_sim until Ctrl-C or SIGTERM; return the process exit status."""
+    # Before rclpy.init: Fast DDS reads the variable when the first participant is made.
+    profile = choose_dds_profile(os.environ)
+    if profile is not None:
+        os.environ[FASTDDS_PROFILE_VARIABLE] = profile
     return node_main.run(NODE_NAME, FleetSim, args=args)
 
 

@@ -303,13 +303,13 @@ class NodeProcess:
     By default the installed attitude_sim with its config/params.yaml; name and
     config choose another executable and config file (None: no params file);
     program runs Python code instead; command, a whole command line as it is (no
-    namespace: pass None).
+    namespace: pass None); env, variables added to the process's environment.
     """
 
     def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None,
-                 name='attitude_sim', config='params.yaml', command=None):
+                 name='attitude_sim', config='params.yaml', command=None, env=None):
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **(env or {}))
         if command is not None:
             command = list(command)
         else:

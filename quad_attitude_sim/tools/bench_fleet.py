@@ -11,10 +11,14 @@ read over the same window. N grows through ``sizes`` until the factor falls
 below 0.99; the largest N that held it is the figure. One attitude_sim,
 measured the same way in the same run (angular_velocity subscribed), is the
 baseline of the memory target: RSS(N = 100) < 3 x RSS(attitude_sim); the
-figures at N = 100 are also put beside one attitude_sim's CPU.
+figures at N = 100 are also put beside one attitude_sim's CPU. The reference
+N is run once more with Fast DDS's defaults instead of the fleet's profile
+(``config/fleet_sim.fastdds.xml``), to show what the profile saves.
 """
 
 import math
+import os
+import tempfile
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -31,6 +35,10 @@ TARGETS = (
     (LARGEST, '>=', 100, 'N >= 100 in real time'),
     (RSS_RATIO, '<', 3.0, '< 3 x one attitude_sim (reference N = 100)'),
 )
+# A Fast DDS profiles file with no profiles: Fast DDS's defaults, and fleet_sim leaves
+# the variable that names it alone.
+EMPTY_DDS_PROFILES = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
+                      '"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>\n')
 # reference: the N of the memory and CPU figures (100, the issue's; the smoke run's own).
 CONFIG = {
     'full': {'sizes': (25, 50, 100, 150, 200, 300, 400, 800), 'reference': 100,
@@ -43,7 +51,7 @@ def _status(msg):
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
-def _measure(bench, domain, name, n, window_s, settle_s):
+def _measure(bench, domain, name, n, window_s, settle_s, env=None):
     """Run one node (fleet_sim with n vehicles, or attitude_sim); return its figures."""
     namespace = bench._namespace(f'{name}_{n}')
     diagnostics = []
@@ -62,7 +70,8 @@ def _measure(bench, domain, name, n, window_s, settle_s):
         config = None
     else:
         args, topics, config = [], ['angular_velocity'], 'params.yaml'
-    with bench.NodeProcess(domain, namespace, args, name=name, config=config) as node, \
+    with bench.NodeProcess(domain, namespace, args, name=name, config=config,
+                           env=env) as node, \
             bench.Probe(domain, namespace) as probe:
         probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, QOS)
         for topic in topics:
@@ -105,8 +114,16 @@ def run(config, domain, wanted):
         rows.append(_measure(bench, domain, 'fleet_sim', n, c['window_s'], c['settle_s']))
         if rows[-1]['real_time_factor'] < REAL_TIME:
             break
+    # What the fleet's Fast DDS profile saves: the reference N again with a profile file
+    # of no profiles, i.e. Fast DDS's defaults.
+    with tempfile.TemporaryDirectory() as scratch:
+        empty = os.path.join(scratch, 'no_profiles.xml')
+        with open(empty, 'w') as f:
+            f.write(EMPTY_DDS_PROFILES)
+        defaults = _measure(bench, domain, 'fleet_sim', c['reference'], c['window_s'],
+                            c['settle_s'], env={'FASTRTPS_DEFAULT_PROFILES_FILE': empty})
     return {'fleet': {'attitude_sim': single, 'sizes': rows, 'reference': c['reference'],
-                      'load': bench._machine_load()}}
+                      'fast_dds_defaults': defaults, 'load': bench._machine_load()}}
 
 
 def add_figures(raw, out, ratios):
@@ -126,6 +143,9 @@ def add_figures(raw, out, ratios):
         'attitude_sim_rss_mb': r['attitude_sim']['rss_mb'],
         'attitude_sim_cpu_percent': r['attitude_sim']['cpu_percent'],
     }
+    if 'fast_dds_defaults' in r:
+        out['fleet']['rss_mb_at_reference_fast_dds_defaults'] = (
+            r['fast_dds_defaults']['rss_mb'])
     values = {LARGEST: largest}
     if reference is not None:
         out['fleet']['cpu_percent_at_reference'] = reference['cpu_percent']
@@ -155,4 +175,12 @@ def table(raw):
             f'{s["real_time_factor"]:.4f}, RSS {s["rss_mb"]:.1f} MB, observer took '
             f'{s["observer_received_per_s"]:.0f} of {s["expected_per_s"]:.0f} msg/s, ready in '
             f'{s["ready_s"]:.1f} s')
+    if 'fast_dds_defaults' in r:
+        s = r['fast_dds_defaults']
+        label = f'fleet_sim N={s["N"]}, Fast DDS defaults'
+        lines.append(
+            f'{label:<44} {s["cpu_percent"]:>12.4g} '
+            f'{"":>12} {"":>12}  {"% of a core":<14} real-time factor '
+            f'{s["real_time_factor"]:.4f}, RSS {s["rss_mb"]:.1f} MB (without '
+            f'config/fleet_sim.fastdds.xml)')
     return lines
