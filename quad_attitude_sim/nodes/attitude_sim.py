@@ -348,8 +348,9 @@ class AttitudeSim(Node):
                       result.applied_torque, result.orientation,
                       result.measured_angular_velocity, result.gyro_variance,
                       result.kinetic_energy)
-        if 'tf' in out:
-            pub, tf = out['tf']
+        tf_output = out.outputs.get('tf')
+        if tf_output is not None:
+            pub, tf = tf_output
             # Only transforms sent count against tf_rate: after a spell without listeners,
             # the first new one gets a transform at once.
             if pub.active and self._tf_due(stamp_ns):
@@ -482,15 +483,23 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
     the gyro's reading for imu (the truth while its model is off) with its variance
     in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
     """
-    for topic, vector in (('angular_velocity', angular_velocity),
-                          ('angular_acceleration', angular_acceleration),
-                          ('applied_torque', applied_torque)):
-        pub, msg = out[topic]
-        if pub.active:
-            v = msg.vector
-            v.x, v.y, v.z = vector
-            pub.publish(msg)
-    pub, imu = out['imu']
+    outputs = out.outputs
+    pub, msg = outputs['angular_velocity']
+    if pub.active:
+        v = msg.vector
+        v.x, v.y, v.z = angular_velocity
+        pub.send(msg)
+    pub, msg = outputs['angular_acceleration']
+    if pub.active:
+        v = msg.vector
+        v.x, v.y, v.z = angular_acceleration
+        pub.send(msg)
+    pub, msg = outputs['applied_torque']
+    if pub.active:
+        v = msg.vector
+        v.x, v.y, v.z = applied_torque
+        pub.send(msg)
+    pub, imu = outputs['imu']
     if pub.active:
         o = imu.orientation
         o.x, o.y, o.z, o.w = orientation
@@ -499,16 +508,16 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
         covariance = imu.angular_velocity_covariance
         if covariance[0] != gyro_variance:
             covariance[0] = covariance[4] = covariance[8] = gyro_variance
-        pub.publish(imu)
-    pub, energy = out['kinetic_energy']
+        pub.send(imu)
+    pub, energy = outputs['kinetic_energy']
     if pub.active:
         energy.data = kinetic_energy
-        pub.publish(energy)
-    pub, pose = out['pose']
+        pub.send(energy)
+    pub, pose = outputs['pose']
     if pub.active:
         o = pose.pose.orientation
         o.x, o.y, o.z, o.w = orientation
-        pub.publish(pose)
+        pub.send(pose)
 
 
 def main(args=None):

@@ -69,19 +69,24 @@ class LazyPublisher:
 
     ``publish(msg)`` is a no-op while inactive, so code that fills and publishes an
     output unconditionally is lazy too; code that tests :attr:`active` first also
-    saves the filling.
+    saves the filling, and then sends with ``send(msg)``, the handle's own publish:
+    only for the publisher's own message type (rclpy's type check is skipped).
     """
 
-    __slots__ = ('name', 'publisher', 'active', '_matched')
+    __slots__ = ('name', 'publisher', 'active', 'send', '_matched')
 
     def __init__(self, name, publisher):
         self.name = name
         self.publisher = publisher
         self.active = False
-        # The handle's own count: rclpy's Publisher.get_subscription_count wraps the same
-        # call in a guard against destruction from another thread (0.7 us against 0.16 us
-        # here); outputs live as long as their node and are used from its executor only.
-        self._matched = publisher.handle.get_subscription_count
+        # The handle's own calls: rclpy's Publisher.get_subscription_count and publish
+        # wrap the same calls in a guard against destruction from another thread (0.7 us
+        # against 0.16 us for the count; 0.7 us of a publish), and publish adds a type
+        # check. Outputs live as long as their node, are used from its executor only, and
+        # each sends the one message of its own type that it was made with.
+        handle = publisher.handle
+        self._matched = handle.get_subscription_count
+        self.send = handle.publish
 
     def publish(self, msg):
         """Publish msg if some subscription is matched (as of the last refresh)."""
@@ -121,8 +126,10 @@ class LazyOutputs:
         """Mark each output active when a subscription is matched to it now; return any()."""
         some = False
         for pub in self._lazy:
-            some |= (active := pub._matched() > 0)
-            pub.active = active
+            if pub._matched():
+                pub.active = some = True
+            else:
+                pub.active = False
         return some
 
     def published(self):
