@@ -26,7 +26,10 @@ localhost discovery):
   step_size, so a message the probe is too slow to take does not hide a step).
 * ``node_realtime_cpu_percent``, ``timer_jitter_ms``, ``latency_ms``: the
   default 80 Hz (and the same at 1 kHz, step_size 0.001 s, under
-  ``node_realtime_1khz``); CPU of the node process (all its threads) from psutil;
+  ``node_realtime_1khz``); CPU of the node process (all its threads) from psutil,
+  first with angular_velocity subscribed and nothing else (the target's set-up),
+  then, as ``node_realtime_cpu_percent_commanded``, while commands arrive and
+  applied_torque is subscribed too (the latency's set-up);
   |spacing - step_size| of consecutive angular_velocity messages by their DDS
   source timestamps, i.e. when the node published them (the same by arrival
   time at the probe is kept as an extra); and the time from publishing a
@@ -508,11 +511,22 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
     with NodeProcess(domain, namespace, ros_args, profile_path) as node, \
             Probe(domain, namespace) as probe:
         probe.node.create_subscription(Vector3Stamped, 'angular_velocity', on_omega, QOS)
+        probe.spin_until(lambda: omega_arrivals, 30.0, 'angular_velocity', node)
+        load = _machine_load()
+        probe.spin_for(warmup_s)
+        # Phase 1, the CPU target's set-up (issue 12): angular_velocity subscribed, nothing
+        # else, no commands.
+        idle_marks, idle_cpu = [time.monotonic_ns()], [node.cpu_seconds()]
+        for _ in range(windows):
+            probe.spin_for(window_s)
+            idle_marks.append(time.monotonic_ns())
+            idle_cpu.append(node.cpu_seconds())
+        # Phase 2: commands, and applied_torque subscribed to tell which step applied each;
+        # jitter, latency and the CPU of this heavier set-up.
         probe.node.create_subscription(Vector3Stamped, 'applied_torque', on_applied, QOS)
         torque_pub = probe.node.create_publisher(Vector3Stamped, 'torque_cmd', QOS)
-        probe.spin_until(lambda: omega_arrivals and torque_pub.get_subscription_count() > 0,
-                         30.0, 'angular_velocity', node)
-        load = _machine_load()
+        probe.spin_until(lambda: applied_first and torque_pub.get_subscription_count() > 0,
+                         30.0, 'applied_torque', node)
         probe.spin_for(warmup_s)
         command = Vector3Stamped()
         marks, cpu = [time.monotonic_ns()], [node.cpu_seconds()]
@@ -556,13 +570,23 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
     per_window = [within(a, b) for a, b in zip(marks, marks[1:])]
     jitter, latency = within(marks[0], marks[-1])
     arrival_jitter, _ = within(marks[0], marks[-1], arrivals=True)
-    cpu_percent = [(c1 - c0) / ((b - a) / 1e9) * 100.0
-                   for a, b, c0, c1 in zip(marks, marks[1:], cpu, cpu[1:])]
-    seconds = (marks[-1] - marks[0]) / 1e9
+
+    def cpu_percent(marks, cpu):
+        # The whole phase's and each window's.
+        return ((cpu[-1] - cpu[0]) / ((marks[-1] - marks[0]) / 1e9) * 100.0,
+                stats([(c1 - c0) / ((b - a) / 1e9) * 100.0
+                       for a, b, c0, c1 in zip(marks, marks[1:], cpu, cpu[1:])]))
+
+    idle, idle_windows = cpu_percent(idle_marks, idle_cpu)
+    commanded, commanded_windows = cpu_percent(marks, cpu)
+    seconds = (idle_marks[-1] - idle_marks[0]) / 1e9
     return {
         'seconds': seconds,
-        'cpu_percent': (cpu[-1] - cpu[0]) / seconds * 100.0,
-        'cpu_percent_windows': stats(cpu_percent),
+        'cpu_percent': idle,
+        'cpu_percent_windows': idle_windows,
+        'commanded_seconds': (marks[-1] - marks[0]) / 1e9,
+        'cpu_percent_commanded': commanded,
+        'cpu_percent_commanded_windows': commanded_windows,
         'jitter_ms': percentiles(jitter),
         'jitter_p99_windows': stats([percentiles(j)['p99'] for j, _ in per_window if j]),
         'jitter_samples': len(jitter),
@@ -650,12 +674,14 @@ def _figures(raw):
     if 'realtime' in raw:
         r = raw['realtime']
         out['node_realtime_cpu_percent'] = r['cpu_percent']
+        out['node_realtime_cpu_percent_commanded'] = r['cpu_percent_commanded']
         out['timer_jitter_ms'] = r['jitter_ms']
         out['latency_ms'] = r['latency_ms']
         values['timer jitter p99 ms'] = r['jitter_ms']['p99']
         values['latency p99 ms'] = r['latency_ms']['p99']
         r = raw['realtime_1khz']
         out['node_realtime_1khz'] = {'cpu_percent': r['cpu_percent'],
+                                     'cpu_percent_commanded': r['cpu_percent_commanded'],
                                      'timer_jitter_ms': r['jitter_ms'],
                                      'latency_ms': r['latency_ms']}
         for rate, tag, key, ratio in REALTIME_RUNS:
@@ -671,6 +697,8 @@ def _figures(raw):
                 cpu, floors[f'publish_1_topic_{tag}_cpu_percent'])
             ratios[f'node CPU {rate} / SingleThreadedExecutor timer floor {rate}'] = _ratio(
                 cpu, floors[f'timer_{tag}_single_threaded_cpu_percent'])
+            ratios[f'node CPU {rate} commanded, 2 topics / timer floor {rate}'] = _ratio(
+                raw[key]['cpu_percent_commanded'], floor)
     # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
     values.update(bench_closed_loop.figures(raw, out, floors, ratios))
     values.update(bench_fleet.add_figures(raw, out, ratios))
@@ -748,7 +776,14 @@ def table(raw, figures):
             lines.append(_row(f'node {rate} CPU (whole {r["seconds"]:.0f} s: '
                               f'{r["cpu_percent"]:.2f})', r['cpu_percent_windows'],
                               '% of a core', f'{ratios[ratio]:.2f} x floor (whole run); '
-                              'min/max over windows'))
+                              'angular_velocity subscribed; min/max over windows'))
+            commanded = ratios[f'node CPU {rate} commanded, 2 topics / timer floor {rate}']
+            lines.append(_row(f'node {rate} CPU commanded (whole '
+                              f'{r["commanded_seconds"]:.0f} s: '
+                              f'{r["cpu_percent_commanded"]:.2f})',
+                              r['cpu_percent_commanded_windows'], '% of a core',
+                              f'{commanded:.2f} x floor; + applied_torque subscribed, '
+                              'torque_cmd every 0.05 to 0.15 s'))
             lines.append(_row(f'{rate} jitter p99 (whole run: {r["jitter_ms"]["p99"]:.3f})',
                               r['jitter_p99_windows'], 'ms',
                               f'p50 {r["jitter_ms"]["p50"]:.3f} ms, {r["jitter_samples"]} gaps; '
