@@ -474,6 +474,10 @@ def make_outputs(node, prefix, header, world_header, imu_events=None):
     return outputs
 
 
+# The Vector3Stamped outputs of publish_state, in its argument order.
+_VECTOR_OUTPUTS = ('angular_velocity', 'angular_acceleration', 'applied_torque')
+
+
 def publish_state(out, angular_velocity, angular_acceleration, applied_torque, orientation,
                   measured, gyro_variance, kinetic_energy):
     """
@@ -484,21 +488,13 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
     in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
     """
     outputs = out.outputs
-    pub, msg = outputs['angular_velocity']
-    if pub.active:
-        v = msg.vector
-        v.x, v.y, v.z = angular_velocity
-        pub.send(msg)
-    pub, msg = outputs['angular_acceleration']
-    if pub.active:
-        v = msg.vector
-        v.x, v.y, v.z = angular_acceleration
-        pub.send(msg)
-    pub, msg = outputs['applied_torque']
-    if pub.active:
-        v = msg.vector
-        v.x, v.y, v.z = applied_torque
-        pub.send(msg)
+    for topic, vector in zip(_VECTOR_OUTPUTS,
+                             (angular_velocity, angular_acceleration, applied_torque)):
+        pub, msg = outputs[topic]
+        if pub.active:
+            v = msg.vector
+            v.x, v.y, v.z = vector
+            pub.send(msg)
     pub, imu = outputs['imu']
     if pub.active:
         o = imu.orientation
