@@ -380,8 +380,7 @@ class AttitudeSim(Node):
         p, c = self._params, self.counters
         achieved = self._rate.achieved(self.simulator.time_ns)
         self._mark_diagnostics()
-        paced = not (p.lockstep or self.paused or p.real_time_factor == 0.0)
-        behind = paced and achieved < pacing.BEHIND_FRACTION * p.real_time_factor
+        behind = self._pacer.behind(achieved)
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
         incompatible = self._qos_peers.check()
@@ -411,9 +410,7 @@ class AttitudeSim(Node):
                                           'free run' if p.real_time_factor == 0.0 else
                                           p.real_time_factor),
             'paused': self.paused,
-            'timer overruns': self._pacer.timer_overruns,
-            'catch-up limit hits': self._pacer.catch_up_limit_hits,
-            'fell behind real time (s)': self._pacer.given_up_ns / _NS,
+            **self._pacer.status(),
             'saturated steps': c.saturated_steps,
             'clamped steps': c.clamped_steps,
             **{f'accepted {topic}': n for topic, n in c.accepted.items()},

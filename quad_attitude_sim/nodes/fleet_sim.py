@@ -321,8 +321,7 @@ class FleetSim(Node):
         fleet, p = self.fleet, self._params.shared
         achieved = self._rate.achieved(fleet.time_ns)
         self._rate.mark(fleet.time_ns)
-        paced = not (self.paused or p.real_time_factor == 0.0)
-        behind = paced and achieved < pacing.BEHIND_FRACTION * p.real_time_factor
+        behind = self._pacer.behind(achieved)
         rejected = [sum(v.rejected.values()) for v in self.vehicles]
         worst = max(range(fleet.n), key=rejected.__getitem__)
         diverged = fleet.plant.diverged.nonzero()[0].tolist()
@@ -347,9 +346,7 @@ class FleetSim(Node):
             'real-time factor (target)': ('free run' if p.real_time_factor == 0.0
                                           else p.real_time_factor),
             'paused': self.paused,
-            'timer overruns': self._pacer.timer_overruns,
-            'catch-up limit hits': self._pacer.catch_up_limit_hits,
-            'fell behind real time (s)': self._pacer.given_up_ns / _NS,
+            **self._pacer.status(),
             'rejected messages': sum(rejected),
             'most rejected': (f'{self.vehicles[worst].name} ({rejected[worst]})'
                               if rejected[worst] else 'none'),

@@ -64,6 +64,17 @@ class Pacer:
         """Return True while the step timer exists (not paused, not lockstep)."""
         return self._timer is not None
 
+    def behind(self, achieved):
+        """Return True when a paced run achieves less than BEHIND_FRACTION of its target."""
+        return (self._timer is not None and self._factor != 0.0
+                and achieved < BEHIND_FRACTION * self._factor)
+
+    def status(self):
+        """Return the diagnostics values of the pacing: what went late and what was given up."""
+        return {'timer overruns': self.timer_overruns,
+                'catch-up limit hits': self.catch_up_limit_hits,
+                'fell behind real time (s)': self.given_up_ns / _NS}
+
     def schedule(self, step_ns, real_time_factor, running=True):
         """Create the step timer for this rate (none while not running)."""
         if self._timer is not None:
