@@ -356,7 +356,7 @@ class AttitudeSim(Node):
             if pub.active and self._tf_due(stamp_ns):
                 r = tf.transforms[0].transform.rotation
                 r.x, r.y, r.z, r.w = result.orientation
-                pub.publish(tf)
+                pub.send(tf)
         return stamp_ns
 
     def _tf_due(self, stamp_ns):

@@ -65,12 +65,11 @@ def create_subscription(node, msg_type, topic, callback, qos, event_callbacks=No
 
 class LazyPublisher:
     """
-    A publisher that sends only while :attr:`active`, which :meth:`LazyOutputs.refresh` sets.
+    A publisher whose output is filled and sent only while :attr:`active`.
 
-    ``publish(msg)`` is a no-op while inactive, so code that fills and publishes an
-    output unconditionally is lazy too; code that tests :attr:`active` first also
-    saves the filling, and then sends with ``send(msg)``, the handle's own publish:
-    only for the publisher's own message type (rclpy's type check is skipped).
+    :meth:`LazyOutputs.refresh` sets :attr:`active`. Code tests it, fills the output's
+    message, and sends it with ``send(msg)``, the handle's own publish: only for the
+    publisher's own message type (rclpy's type check is skipped).
     """
 
     __slots__ = ('name', 'publisher', 'active', 'send', '_matched')
@@ -87,11 +86,6 @@ class LazyPublisher:
         handle = publisher.handle
         self._matched = handle.get_subscription_count
         self.send = handle.publish
-
-    def publish(self, msg):
-        """Publish msg if some subscription is matched (as of the last refresh)."""
-        if self.active:
-            self.publisher.publish(msg)
 
 
 class LazyOutputs:
