@@ -76,7 +76,7 @@ figures: build
 
 # BENCH_ARGS passes options through, e.g. BENCH_ARGS='--only rk4 batch' or '--profile out/prof'.
 bench: build
-	$(SOURCED) python3 -m $(PKG).tools.bench --out out/bench.json $(BENCH_ARGS)
+	$(SOURCED) python3 -m benchmarks.bench --out out/bench.json $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log

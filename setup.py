@@ -7,7 +7,7 @@ package_name = 'quad_attitude_sim'
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    packages=find_packages(include=[package_name, package_name + '.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -24,13 +24,13 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'attitude_sim = quad_attitude_sim.nodes.attitude_sim:main',
-            'attitude_controller = quad_attitude_sim.nodes.attitude_controller:main',
-            'fleet_sim = quad_attitude_sim.nodes.fleet_sim:main',
-            'study = quad_attitude_sim.tools.study:main',
-            'scenario = quad_attitude_sim.nodes.scenario:main',
-            'demo = quad_attitude_sim.tools.demo:main',
-            'record = quad_attitude_sim.nodes.record:main',
+            'attitude_sim = quad_attitude_sim.ros.attitude_sim:main',
+            'attitude_controller = quad_attitude_sim.ros.attitude_controller:main',
+            'fleet_sim = quad_attitude_sim.ros.fleet_sim:main',
+            'study = quad_attitude_sim.cli.study:main',
+            'scenario = quad_attitude_sim.ros.scenario:main',
+            'demo = quad_attitude_sim.cli.demo:main',
+            'record = quad_attitude_sim.ros.record:main',
         ],
     },
 )

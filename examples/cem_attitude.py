@@ -27,8 +27,9 @@ import time
 import gymnasium
 import numpy as np
 
-from quad_attitude_sim.core import control, params
+from quad_attitude_sim.control import controller as control
 import quad_attitude_sim.envs  # noqa: F401  (registers quad_attitude_sim/Attitude-v0)
+from quad_attitude_sim.sim import params
 
 ENV_ID = 'quad_attitude_sim/Attitude-v0'
 FEEDBACK = 6   # the policy sees [e (3), omega (3)] of the 9 observation values
@@ -64,7 +65,7 @@ def pd_baseline_return(env, seed):
     """
     Return the PD controller's mean return on the episodes of env and seed.
 
-    Issue 9's control law (:class:`quad_attitude_sim.core.control.AttitudeController`
+    Issue 9's control law (:class:`quad_attitude_sim.control.controller.AttitudeController`
     with ``params.controller_defaults()``, the cascade attitude_controller runs):
     one controller per vehicle of the vector env, its setpoint the episode's, fed
     the float64 state at each step's integer time in ns, its torque sent as the

@@ -4,7 +4,7 @@ The attitude-tracking task as Gymnasium environments: one vehicle, and N as one 
 Physics: the simulator's own core. Each step is one zero-order-hold RK4 step of
 Euler's equations and the attitude quaternion with the torque saturated to
 ``max_torque`` and the rate clamp at ``max_angular_velocity``, computed by the
-compiled kernel (:mod:`quad_attitude_sim.core.kernels`) with the arithmetic of
+compiled kernel (:mod:`quad_attitude_sim.physics.compiled`) with the arithmetic of
 ``Simulator.step``, so the states are bit for bit the node's (a test compares
 them). Physics in float64; observations float32.
 
@@ -16,8 +16,8 @@ whose reading is then the observed rates (the reward and the termination keep th
 truth), and ``turbulence`` = {sigma: [3] N m, correlation_time: [3] s}, the turbulence
 profile sampled every step as the disturbance. The plant's models run in the same
 kernel call; the gyro and the turbulence draw from per-vehicle streams
-(:class:`~quad_attitude_sim.core.sensors.GyroBank`,
-:class:`~quad_attitude_sim.core.profiles.TurbulenceBank`) seeded per episode with
+(:class:`~quad_attitude_sim.sim.sensors.GyroBank`,
+:class:`~quad_attitude_sim.sim.profiles.TurbulenceBank`) seeded per episode with
 integers drawn from the ``reset(seed=...)`` generator after the episode's other
 draws, so a vehicle with a model on is bit for bit a Simulator with that model and
 those seeds (tests compare them).
@@ -64,9 +64,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 import numpy as np
 
-from ..core import params as sim_params
-from ..core import profiles, sensors
-from ..core.params import ParameterError
+from ..sim import params as sim_params
+from ..sim import profiles, sensors
+from ..sim.params import ParameterError
 
 __all__ = ['AttitudeEnv', 'AttitudeVectorEnv', 'TaskConfig']
 
@@ -242,8 +242,8 @@ class _Fleet:
     """The state of N vehicles as kernel rows, and one task step through the kernel."""
 
     def __init__(self, config, n):
-        from ..core import kernels    # numba: loaded by the environments only
-        self.kernels = kernels
+        from ..physics import compiled    # numba: loaded by the environments only
+        self.compiled = compiled
         self.config = config
         self.n = n
         sim = config.sim
@@ -326,15 +326,15 @@ class _Fleet:
             # Factorised first: a tensor that is not positive definite changes nothing.
             off = self.products if products is None else products
             try:
-                tensor = self.kernels.tensor_rows(inertia.T,
-                                                  np.broadcast_to(off, inertia.shape).T)
+                tensor = self.compiled.tensor_rows(inertia.T,
+                                                   np.broadcast_to(off, inertia.shape).T)
             except ValueError as error:
                 raise ParameterError('inertia', inertia.tolist(), str(error)) from None
             self.tensor[:, index] = tensor
         q = np.array(np.asarray(orientation, dtype=float).T, order='C')
         r = np.array(np.asarray(setpoint, dtype=float).T, order='C')
-        self.kernels.normalize_rows(q)
-        self.kernels.normalize_rows(r)
+        self.compiled.normalize_rows(q)
+        self.compiled.normalize_rows(r)
         self.omega[:, index] = np.asarray(omega, dtype=float).T
         self.orientation[:, index] = q
         self.setpoint[:, index] = r
@@ -351,8 +351,8 @@ class _Fleet:
             self.turbulence_seed[index] = turbulence_seed
 
     def observe(self):
-        self.kernels.attitude_task_observe(self.omega, self.orientation, self.setpoint,
-                                           self.obs)
+        self.compiled.attitude_task_observe(self.omega, self.orientation, self.setpoint,
+                                            self.obs)
         return self.obs
 
     def step(self, actions):
@@ -363,9 +363,9 @@ class _Fleet:
                 self.h, c.max_steps, self.steps, self.torque, self.saved, self.obs,
                 self.reward, self.terminated, self.truncated)
         if not self.models:
-            self.kernels.attitude_task_step(*args)
+            self.compiled.attitude_task_step(*args)
         else:
-            self.kernels.attitude_task_step_models(
+            self.compiled.attitude_task_step_models(
                 *args, self.tensor, self.actuator, self.time_constant,
                 None if self.turbulence is None else self.turbulence.torque)
         if self.turbulence is not None or self.gyro is not None:

@@ -1,0 +1,171 @@
+"""
+rclpy's own floors for ``make bench``: bare rclpy processes measured beside attitude_sim.
+
+Each floor is a separate process doing the least rclpy work that the node's
+figure involves, spun exactly as the node is spun (``ros/node_main.spin``, so
+the same executor), on the same ROS domain, measured by the same probe:
+
+* publish floor: a node whose only work is publishing, in the node's own free-run
+  slice loop (a zero-period timer whose callback publishes back to back for
+  ``FREE_RUN_SLICE_NS`` and then yields), either 1 Vector3Stamped per iteration
+  or the node's 5 messages (Vector3Stamped x3, Imu, Float64). Each iteration
+  stamps its messages with iteration x step_size, so the probe counts
+  iterations from stamps exactly as it counts the node's steps. With a period,
+  one iteration per tick of a steady timer instead: the CPU a paced node needs
+  to publish one message a step to a subscriber in another process.
+* timer floor: a node whose only work is an empty callback of a steady-clock
+  timer at a given period (CPU percent of a core, all threads); also in rclpy's
+  SingleThreadedExecutor (``rclpy.spin``), the floor a default rclpy node has.
+
+The node's figure divided by its floor is the ratio that ``bench.py`` prints and
+that the targets of issue 12 are written in.
+"""
+
+import time
+
+from geometry_msgs.msg import Vector3Stamped
+from quad_attitude_sim.ros.attitude_sim import FREE_RUN_SLICE_NS, QOS
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64
+
+# The node's five outputs, in the order attitude_sim publishes them.
+FIVE_TOPICS = (('angular_velocity', Vector3Stamped), ('angular_acceleration', Vector3Stamped),
+               ('applied_torque', Vector3Stamped), ('imu', Imu), ('kinetic_energy', Float64))
+
+PUBLISH_FLOOR_PROGRAM = """
+from geometry_msgs.msg import Vector3Stamped
+from quad_attitude_sim.ros import node_main
+from quad_attitude_sim.ros.attitude_sim import QOS
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64
+import sys, time
+
+TOPICS = %(topics)r
+STEP_NS = %(step_ns)d
+SLICE_NS = %(slice_ns)d
+PERIOD = %(period)r
+TYPES = {'Vector3Stamped': Vector3Stamped, 'Imu': Imu, 'Float64': Float64}
+
+
+class Floor(Node):
+    def __init__(self):
+        super().__init__('bench_publish_floor')
+        self.outputs = [(self.create_publisher(TYPES[kind], topic, QOS), TYPES[kind]())
+                        for topic, kind in TOPICS]
+        self.stamped = [msg for _, msg in self.outputs if hasattr(msg, 'header')]
+        self.iteration = 0
+        self.create_timer(PERIOD, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        print('ready', flush=True)
+
+    def iterate(self):
+        self.iteration += 1
+        sec, nanosec = divmod(self.iteration * STEP_NS, 1_000_000_000)
+        for msg in self.stamped:
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        for pub, msg in self.outputs:
+            pub.publish(msg)
+
+    def on_timer(self):
+        deadline = time.monotonic_ns() + SLICE_NS
+        self.iterate()
+        while PERIOD == 0.0 and time.monotonic_ns() < deadline:
+            self.iterate()
+
+
+sys.exit(node_main.run('bench_publish_floor', Floor))
+"""
+
+TIMER_FLOOR_PROGRAM = """
+from quad_attitude_sim.ros import node_main
+import rclpy
+from rclpy.clock import Clock, ClockType
+import sys
+
+
+def make():
+    node = rclpy.create_node('bench_timer_floor')
+    node.create_timer(%(period)r, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    print('ready', flush=True)
+    return node
+
+
+sys.exit(node_main.run('bench_timer_floor', make,
+                       spin=lambda node: node_main.spin(node, %(executor)r)))
+"""
+
+
+def _wait_ready(node, what):
+    deadline = time.monotonic() + 30.0
+    while 'ready' not in node.log_tail():
+        if time.monotonic() > deadline or node.process.poll() is not None:
+            raise RuntimeError(f'{what} did not start:\n{node.log_tail()}')
+        time.sleep(0.05)
+
+
+def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0):
+    """
+    Return iterations per wall second of a bare node publishing topics each iteration.
+
+    period_s 0.0 is the free-run slice loop, else one iteration per timer tick;
+    topics is a tuple of (name, message class) of FIVE_TOPICS; the probe
+    subscribes to all of them and counts iterations from the first one's stamps.
+    """
+    from . import bench
+    arrivals, counts = [], {}
+
+    def on_first(data):
+        arrivals.append((time.monotonic_ns(), bench.stamp_ns_of_raw(data)))
+
+    def counter(topic):
+        counts[topic] = 0
+
+        def count(_):
+            counts[topic] += 1
+        return count
+
+    program = PUBLISH_FLOOR_PROGRAM % {
+        'topics': tuple((name, cls.__name__) for name, cls in topics),
+        'step_ns': bench.STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
+    namespace = bench._namespace(f'publish_floor_{len(topics)}')
+    with bench.NodeProcess(domain, namespace, program=program) as node, \
+            bench.Probe(domain, namespace) as probe:
+        _wait_ready(node, 'publish floor node')
+        (first, first_type), rest = topics[0], topics[1:]
+        probe.node.create_subscription(first_type, first, on_first, QOS, raw=True)
+        for topic, msg_type in rest:
+            probe.node.create_subscription(msg_type, topic, counter(topic), QOS, raw=True)
+        probe.spin_until(lambda: arrivals and all(counts.values()), 30.0, 'floor topics', node)
+        load = bench._machine_load()
+        probe.spin_for(warmup_s)
+        marks, cpu = [time.monotonic_ns()], [node.cpu_seconds()]
+        for _ in range(windows):
+            probe.spin_for(window_s)
+            marks.append(time.monotonic_ns())
+            cpu.append(node.cpu_seconds())
+        rates = [bench._steps_between(arrivals, a, b)[0] / ((b - a) / 1e9)
+                 for a, b in zip(marks, marks[1:])]
+        wall = (marks[-1] - marks[0]) / 1e9
+        return {'iterations_per_s': bench.stats(rates), 'topics': [t for t, _ in topics],
+                'node_cpu_percent': (cpu[-1] - cpu[0]) / wall * 100.0,
+                'load_at_start': load, 'load_at_end': bench._machine_load()}
+
+
+def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
+    """
+    Return the CPU percent of a bare node doing nothing but an empty timer of period_s.
+
+    executor: None spins it as the node is spun; 'single' in the SingleThreadedExecutor.
+    """
+    from . import bench
+    program = TIMER_FLOOR_PROGRAM % {'period': period_s, 'executor': executor}
+    with bench.NodeProcess(domain, bench._namespace('timer_floor'), program=program) as node:
+        _wait_ready(node, 'timer floor node')
+        time.sleep(warmup_s)
+        start, cpu = time.monotonic(), node.cpu_seconds()
+        time.sleep(seconds)
+        if node.process.poll() is not None:
+            raise RuntimeError(f'timer floor node ended early:\n{node.log_tail()}')
+        return {'cpu_percent': (node.cpu_seconds() - cpu) / (time.monotonic() - start) * 100,
+                'seconds': seconds, 'period_s': period_s, 'executor': executor or 'as the node'}

@@ -1,0 +1,1 @@
+"""The user tools: the study, its figures and the demo."""

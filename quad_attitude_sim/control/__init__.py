@@ -1,0 +1,1 @@
+"""Control: the attitude controller and the offline closed loop, free of ROS."""

@@ -1,1 +1,0 @@
-"""ROS-free core: the physics, the integrator, parameters, the stepper and profiles."""

@@ -1,1 +1,0 @@
-"""The rclpy nodes: thin shells over the core."""

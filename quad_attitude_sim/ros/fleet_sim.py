@@ -1,0 +1,404 @@
+"""
+The fleet_sim node: N vehicles in one process, each with attitude_sim's topics.
+
+The rclpy shell around :class:`~..sim.fleet.Fleet`, which steps every vehicle
+as one batch through the compiled kernel. Vehicle ``<name>`` has attitude_sim's
+inputs and outputs under ``<name>/`` (relative to the node's namespace, so
+``/uav1/torque_cmd`` at the root), with the same types, QoS and checks, and a
+``<name>/reset`` service; ``~/reset`` and ``~/pause`` act on the whole fleet.
+Outputs are published lazily, per vehicle and topic; /clock (with
+publish_clock) and /diagnostics always. Timing is attitude_sim's
+(:mod:`.pacing`): real time with real_time_factor, or free run. There is no
+lockstep and no /tf (pose carries each vehicle's attitude).
+
+With Fast DDS (the default RMW) and no profile file of the user's, the process
+loads ``config/fleet_sim.fastdds.xml`` (:func:`choose_dds_profile`): endpoints
+start with one sample of history instead of 100, which is most of a vehicle's
+memory.
+"""
+
+import os
+import sys
+
+from ament_index_python.packages import get_package_share_directory
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Header
+from std_srvs.srv import SetBool, Trigger
+
+from . import endpoints, node_main, pacing, parameters
+from .attitude_sim import (DIAGNOSTICS_PERIOD_S, make_outputs, publish_state, QOS,
+                           STATUS_PERIOD_S, WARN_THROTTLE_S)
+from .node_main import StartupError
+from ..sim import fleet as core_fleet
+from ..sim.params import ParameterError
+
+NODE_NAME = 'fleet_sim'
+# The Fast DDS profile of the fleet, in the package's config directory.
+DDS_PROFILE = 'fleet_sim.fastdds.xml'
+# What Fast DDS 2.x (Jazzy) reads a default profile file from: the variable, or this
+# file in the working directory.
+FASTDDS_PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+FASTDDS_WORKING_DIRECTORY_FILE = 'DEFAULT_FASTRTPS_PROFILES.xml'
+
+_NS = 1_000_000_000
+_KINDS = ('non_finite', 'frame_id')
+
+
+def _vector(v):
+    return (v.x, v.y, v.z)
+
+
+class Vehicle:
+    """One vehicle's ROS side: its outputs, headers and counters."""
+
+    def __init__(self, index, name):
+        self.index = index
+        self.name = name
+        self.rejected = {f'{topic}.{kind}': 0 for topic in ('torque_cmd', 'disturbance')
+                         for kind in _KINDS}
+        self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.outputs = None
+        self.header = Header()
+        self.world_header = Header()
+
+
+def declare_fleet(node):
+    """Declare the fleet's parameters on node and return its validated FleetParams."""
+    def values_only(values):
+        return values
+
+    given = parameters.declare(node, core_fleet.FLEET_PARAMETERS + core_fleet.SHARED,
+                               values_only)
+    try:
+        names = core_fleet.vehicle_names(given)
+        for name in names:
+            given.update(parameters.declare(node, core_fleet.override_specs(name), values_only))
+        # A value given for a name the fleet does not declare (a vehicle that is not in
+        # the fleet, lockstep) would be ignored silently: validate it with the rest, so
+        # that it is refused with its rule. rclpy keeps the overrides in this attribute.
+        given.update({name: value.value for name, value in node._parameter_overrides.items()
+                      if not node.has_parameter(name) and not name.startswith('qos_overrides.')})
+        return core_fleet.validate_fleet(given)
+    except ParameterError as error:
+        raise StartupError(str(error)) from None
+
+
+class FleetSim(Node):
+    """Simulate N rigid bodies' attitudes from per-vehicle torque commands over ROS topics."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            self._params = p = declare_fleet(self)
+        except StartupError:
+            self.destroy_node()
+            raise
+        shared = p.shared
+        self.fleet = core_fleet.Fleet(p)
+        self.paused = False
+        self._last = None
+        self._force_warned = False
+        self._diverged_logged = set()
+        # Steps each vehicle saturated its command or clamped its rates.
+        self.saturated_steps = np.zeros(self.fleet.n, dtype=np.int64)
+        self.clamped_steps = np.zeros(self.fleet.n, dtype=np.int64)
+        self._stamp = Time()
+        self._last_stamp_ns = None
+        self.vehicles = []
+        inputs = []
+        for i, name in enumerate(p.names):
+            v = Vehicle(i, name)
+            # Every vehicle's headers share one stamp object: one write a step.
+            v.header.stamp = v.world_header.stamp = self._stamp
+            v.header.frame_id, v.world_header.frame_id = shared.frame_id, shared.world_frame_id
+            v.outputs = endpoints.LazyOutputs(make_outputs(
+                self, f'{name}/', v.header, v.world_header))
+            inputs += [
+                endpoints.create_subscription(
+                    self, Vector3Stamped, f'{name}/torque_cmd',
+                    lambda msg, v=v: self._on_torque_cmd(v, msg), QOS),
+                endpoints.create_subscription(
+                    self, WrenchStamped, f'{name}/disturbance',
+                    lambda msg, v=v: self._on_disturbance(v, msg), QOS)]
+            self.create_service(Trigger, f'{name}/reset',
+                                lambda request, response, v=v: self._on_reset(
+                                    request, response, v))
+            self.vehicles.append(v)
+        self._clock_pub = endpoints.create_publisher(self, ClockMsg, '/clock', QOS) \
+            if shared.publish_clock else None
+        self._diagnostics_pub = endpoints.create_publisher(
+            self, DiagnosticArray, '/diagnostics', QOS)
+        self._qos_peers = endpoints.QosPeers(
+            self, [pub for v in self.vehicles for pub in v.outputs.publishers()]
+            + [self._diagnostics_pub], inputs)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        self._parameter_sets = parameters.RuntimeSets(self, lambda: self._params,
+                                                      self._apply_parameters)
+        self._anchor_time()
+        self._pacer = pacing.Pacer(self, self._advance, lambda: self.fleet.step_count)
+        self._schedule()
+        self._rate = pacing.RateMeter(0)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self.create_timer(STATUS_PERIOD_S, self._log_status, clock=steady)
+        mode = ('free run' if shared.real_time_factor == 0.0
+                else f'real-time factor {shared.real_time_factor}')
+        shown = ', '.join(p.names[:4]) + (f', ... {p.names[-1]}' if len(p.names) > 4 else '')
+        self.get_logger().info(
+            f'{len(p.names)} vehicles ({shown}); RK4 step {shared.step_size} s ({mode}); '
+            f'inertia {list(shared.inertia)} kg m^2 unless a vehicle overrides it')
+        models = shared.models()
+        if models != core_fleet.defaults().shared.models():
+            self.get_logger().info(
+                'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+        if os.environ.get(FASTDDS_PROFILE_VARIABLE, '').endswith(DDS_PROFILE):
+            self.get_logger().info(
+                f'Fast DDS profile: {os.environ[FASTDDS_PROFILE_VARIABLE]}')
+
+    # Parameters -----------------------------------------------------------
+
+    def _apply_parameters(self, old, new):
+        # A whole validated set (every vehicle's), accepted; the next step uses it.
+        self._params = new
+        self.fleet.params = new
+        for v in self.vehicles:
+            v.header.frame_id = new.shared.frame_id
+            v.world_header.frame_id = new.shared.world_frame_id
+        if new.shared.real_time_factor != old.shared.real_time_factor:
+            self._schedule()
+
+    # Time -----------------------------------------------------------------
+
+    def _anchor_time(self):
+        """Fix the ROS time of simulated time zero (at start and at a fleet reset)."""
+        if self._params.shared.publish_clock:
+            self._anchor_ns = 0
+            self._clock_pub.publish(ClockMsg(clock=Time()))
+        else:
+            now = self.get_clock().now().nanoseconds
+            last = self._last_stamp_ns
+            # Never behind the last stamp, so stamps stay monotonic across a reset.
+            self._anchor_ns = now if last is None else max(now, last)
+
+    def _schedule(self):
+        shared = self._params.shared
+        self._pacer.schedule(shared.step_ns, shared.real_time_factor, running=not self.paused)
+
+    def _advance(self):
+        """Take one fleet step, count what it did, and publish it (every publish_decimation)."""
+        result = self.fleet.step()
+        plant = result.plant
+        self.saturated_steps += plant.saturated
+        self.clamped_steps += plant.clamped
+        if result.command_expired.any():
+            self._report_expiry(result)
+        if plant.diverged.any():
+            self._report_divergence(result)
+        if result.step % self._params.shared.publish_decimation == 0:
+            self._publish(result)
+        self._last = result
+
+    def _report_expiry(self, result):
+        # One line for every vehicle whose command expired at this step.
+        self.get_logger().warning(
+            f'{self._names(result.command_expired.nonzero()[0].tolist())}: torque_cmd '
+            f'expired: none for {self._params.shared.command_timeout} s of simulated time; '
+            'torque back to zero')
+
+    def _names(self, indices, most=8):
+        """Return the names of vehicles indices, the first `most` of them and a count."""
+        names = ', '.join(self.vehicles[i].name for i in indices[:most])
+        return names + (f' and {len(indices) - most} more' if len(indices) > most else '')
+
+    def _report_divergence(self, result):
+        for i in result.plant.diverged.nonzero()[0].tolist():
+            if i not in self._diverged_logged:
+                self._diverged_logged.add(i)
+                self.get_logger().error(
+                    f'{self.vehicles[i].name}: state went non-finite at step {result.step} '
+                    f'(t = {result.time_ns / _NS} s); holding its last finite state until '
+                    f'{self.vehicles[i].name}/reset')
+
+    # Inputs ---------------------------------------------------------------
+
+    def _check(self, v, topic, msg, values):
+        problem = endpoints.input_problem(msg, values, self._params.shared.frame_id)
+        if problem is None:
+            return True
+        kind, why = problem
+        v.rejected[f'{topic}.{kind}'] += 1
+        self.get_logger().warning(
+            f'{v.name}: rejected {topic} message: {why}; state and held input unchanged '
+            f'({sum(v.rejected.values())} rejected for {v.name} so far)',
+            throttle_duration_sec=WARN_THROTTLE_S)
+        return False
+
+    def _on_torque_cmd(self, v, msg):
+        torque = _vector(msg.vector)
+        if self._check(v, 'torque_cmd', msg, torque):
+            v.accepted['torque_cmd'] += 1
+            self.fleet.command_torque(v.index, torque)
+
+    def _on_disturbance(self, v, msg):
+        torque, force = _vector(msg.wrench.torque), _vector(msg.wrench.force)
+        if not self._check(v, 'disturbance', msg, force + torque):
+            return
+        if any(force) and not self._force_warned:
+            self._force_warned = True
+            self.get_logger().warning(
+                'disturbance force ignored: attitude only, the torque is applied')
+        v.accepted['disturbance'] += 1
+        self.fleet.apply_disturbance(v.index, torque)
+
+    def rejected(self):
+        """Return each vehicle's rejected message counts by kind, by vehicle name."""
+        return {v.name: dict(v.rejected) for v in self.vehicles}
+
+    # Services -------------------------------------------------------------
+
+    def _on_reset(self, request, response, vehicle=None):
+        if vehicle is None:
+            self.fleet.reset()
+            self._diverged_logged.clear()
+            self._anchor_time()
+            self._rate.mark(0)
+            if self._pacer.scheduled:
+                self._schedule()
+            response.message = f'{self.fleet.n} vehicles reset, t = 0'
+        else:
+            self.fleet.reset(vehicle.index)
+            self._diverged_logged.discard(vehicle.index)
+            p = self._params.vehicles[vehicle.index]
+            response.message = (
+                f'{vehicle.name} reset to omega {list(p.initial_angular_velocity)} rad/s, '
+                f'orientation {list(p.initial_orientation)} (normalised); fleet time goes on '
+                f'(t = {self.fleet.time_ns / _NS} s)')
+        response.success = True
+        return response
+
+    def _on_pause(self, request, response):
+        if request.data != self.paused:
+            self.paused = request.data
+            self._schedule()
+        response.success = True
+        response.message = (f'{"paused" if self.paused else "running"} at t = '
+                            f'{self.fleet.time_ns / _NS} s')
+        return response
+
+    # Output ---------------------------------------------------------------
+
+    def _publish(self, result):
+        stamp_ns = self._anchor_ns + result.time_ns
+        stamp = self._stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, _NS)
+        self._last_stamp_ns = stamp_ns
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+        plant = result.plant
+        rows = None
+        for v in self.vehicles:
+            out = v.outputs
+            if not out.refresh():
+                continue
+            if rows is None:
+                # Python floats for the message setters, made once for all vehicles.
+                rows = (plant.angular_velocity.T.tolist(), plant.angular_acceleration.T.tolist(),
+                        plant.applied_torque.T.tolist(), plant.orientation.T.tolist(),
+                        result.measured_angular_velocity.T.tolist(),
+                        plant.kinetic_energy.tolist())
+            i = v.index
+            publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
+                          result.gyro_variance, rows[5][i])
+
+    def _publish_diagnostics(self):
+        fleet, p = self.fleet, self._params.shared
+        achieved = self._rate.achieved(fleet.time_ns)
+        self._rate.mark(fleet.time_ns)
+        behind = self._pacer.behind(achieved)
+        rejected = [sum(v.rejected.values()) for v in self.vehicles]
+        worst = max(range(fleet.n), key=rejected.__getitem__)
+        diverged = fleet.plant.diverged.nonzero()[0].tolist()
+        incompatible = self._qos_peers.check()
+        if diverged:
+            level = DiagnosticStatus.ERROR
+            message = (f'{len(diverged)} vehicle(s) diverged, held at their last finite state: '
+                       + self._names(diverged))
+        elif behind or incompatible:
+            level = DiagnosticStatus.WARN
+            message = ', '.join(m for m, on in (('behind real time', behind),
+                                                ('incompatible QoS peer', incompatible)) if on)
+        else:
+            level = DiagnosticStatus.OK
+            message = 'paused' if self.paused else 'running'
+        published = [v.index for v in self.vehicles if v.outputs.published()]
+        values = {
+            'vehicles': fleet.n,
+            'steps': fleet.step_count,
+            'simulated time (s)': fleet.time_ns / _NS,
+            'real-time factor (achieved)': f'{achieved:.4g}',
+            'real-time factor (target)': ('free run' if p.real_time_factor == 0.0
+                                          else p.real_time_factor),
+            'paused': self.paused,
+            **self._pacer.status(),
+            'rejected messages': sum(rejected),
+            'most rejected': (f'{self.vehicles[worst].name} ({rejected[worst]})'
+                              if rejected[worst] else 'none'),
+            'accepted torque_cmd': sum(v.accepted['torque_cmd'] for v in self.vehicles),
+            'accepted disturbance': sum(v.accepted['disturbance'] for v in self.vehicles),
+            'saturated steps (all vehicles)': int(self.saturated_steps.sum()),
+            'clamped steps (all vehicles)': int(self.clamped_steps.sum()),
+            'diverged vehicles': len(diverged),
+            **{f'model: {name}': text for name, text in p.models().items()},
+            'vehicles publishing': (f'{len(published)}: ' + self._names(published)
+                                    if published else 'none'),
+            'incompatible QoS peers': '; '.join(incompatible) or 'none',
+        }
+        endpoints.publish_status(self, self._diagnostics_pub, 'fleet', level, message,
+                                 p.frame_id, values)
+
+    def _log_status(self):
+        r = self._last
+        if r is None:
+            return
+        speed = (r.plant.angular_velocity ** 2).sum(axis=0) ** 0.5
+        fastest = int(speed.argmax())
+        self.get_logger().info(
+            f't = {r.time_ns / _NS:.3f} s  {self.fleet.n} vehicles, fastest '
+            f'{self.vehicles[fastest].name} |omega| = {speed[fastest]:.4f} rad/s'
+            + ('  (paused)' if self.paused else ''))
+
+
+def choose_dds_profile(environ, share_dir=None, cwd='.'):
+    """
+    Return the Fast DDS profile file fleet_sim should load, or None to leave DDS alone.
+
+    None when the RMW is not Fast DDS, or when the user has a profile of their own (the
+    variable is set, or a working-directory default file exists): theirs wins.
+    """
+    if environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    if FASTDDS_PROFILE_VARIABLE in environ or os.path.exists(
+            os.path.join(cwd, FASTDDS_WORKING_DIRECTORY_FILE)):
+        return None
+    share_dir = share_dir or get_package_share_directory('quad_attitude_sim')
+    return os.path.join(share_dir, 'config', DDS_PROFILE)
+
+
+def main(args=None):
+    """Run fleet_sim until Ctrl-C or SIGTERM; return the process exit status."""
+    # Before rclpy.init: Fast DDS reads the variable when the first participant is made.
+    profile = choose_dds_profile(os.environ)
+    if profile is not None:
+        os.environ[FASTDDS_PROFILE_VARIABLE] = profile
+    return node_main.run(NODE_NAME, FleetSim, args=args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""
+The one way this package's executables start and end an rclpy node.
+
+A start-up problem the user must fix is one line on stderr and a non-zero exit
+status (2: rclpy could not start, e.g. a malformed params file; 1: the node
+refused its parameters); Ctrl-C and SIGTERM are a normal end, exit status 0,
+no traceback.
+
+Nodes spin in rclpy's SingleThreadedExecutor; ``QUAD_ATTITUDE_SIM_EXECUTOR=events``
+selects rclpy's EventsExecutor (``rclpy.experimental``, rclpy >= 7.1.4), whose
+wake-ups cost a fraction of the SingleThreadedExecutor's, but whose first-in
+first-out event queue lets a flood of messages delay the step timer (the flood
+test of ``test/test_robustness.py`` falls behind real time with it). In rclpy
+7.1.6 (the Jazzy wheels) it must never be spun without a timeout: ``spin()`` and
+``spin_once()`` without one wait on ``steady_clock::time_point::max()``, which the
+wheel's libstdc++ (built for glibc 2.28, without ``pthread_cond_clockwait``)
+converts to a system-clock deadline that overflows, so the wait returns at once
+and loops with the queue's mutex held: the executor thread burns a core and the
+timer thread can never enqueue a tick (``benchmarks/executor_repro.py`` shows it).
+:func:`spin` therefore spins it in bounded slices.
+"""
+
+import os
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerOptions
+
+
+class StartupError(Exception):
+    """A start-up problem the user must fix; printed as one line, not a traceback."""
+
+
+# Environment variable choosing the executor: 'single' (default) or 'events'.
+EXECUTOR_ENV = 'QUAD_ATTITUDE_SIM_EXECUTOR'
+EXECUTORS = ('single', 'events')
+# Seconds of one bounded EventsExecutor spin (see the module docstring); the loop
+# around it only re-checks the context, so its length costs nothing measurable.
+EVENTS_SPIN_SLICE_S = 1.0
+
+
+def executor_kind():
+    """Return the executor kind chosen by QUAD_ATTITUDE_SIM_EXECUTOR ('single' by default)."""
+    kind = os.environ.get(EXECUTOR_ENV, 'single') or 'single'
+    if kind not in EXECUTORS:
+        raise StartupError(f'{EXECUTOR_ENV}={kind!r}: must be one of {", ".join(EXECUTORS)}')
+    return kind
+
+
+def spin(node, kind=None):
+    """
+    Spin node until its context shuts down, in the executor of executor_kind().
+
+    The EventsExecutor is spun in slices of EVENTS_SPIN_SLICE_S s through
+    spin_until_future_complete with a future that never completes: the one
+    bounded call of rclpy 7.1.6's EventsExecutor that runs every ready callback
+    (spin_once with a timeout returns after one).
+    """
+    kind = kind or executor_kind()
+    if kind == 'single':
+        rclpy.spin(node)
+        return
+    from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
+    executor = EventsExecutor(context=node.context)
+    try:
+        executor.add_node(node)
+        never = Future()
+        while node.context.ok():
+            executor.spin_until_future_complete(never, timeout_sec=EVENTS_SPIN_SLICE_S)
+    finally:
+        executor.shutdown()
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _ignore(signum, frame):
+    pass
+
+
+def run(name, make_node, spin=spin, on_interrupt=None, args=None):
+    """
+    Initialise rclpy, make the node, spin it, and return the process exit status.
+
+    With on_interrupt, rclpy's own signal handlers are not installed: SIGINT and
+    SIGTERM raise KeyboardInterrupt while the context is still valid, and
+    on_interrupt(node) can still publish (a node that must say goodbye). Without
+    it, rclpy's handlers shut the context down and wake the executor at once.
+    """
+    options = SignalHandlerOptions.NO if on_interrupt else SignalHandlerOptions.ALL
+    if not on_interrupt:
+        # rclpy's handler shuts the context down and wakes the executor, then calls the
+        # Python handler it found. Python's default raises KeyboardInterrupt wherever the
+        # main thread happens to be (even half-way through building an rclpy Task,
+        # whose __del__ then prints a traceback at exit); a no-op leaves the end to
+        # rclpy: spin returns once the context is down.
+        signal.signal(signal.SIGINT, _ignore)
+    try:
+        rclpy.init(args=args, signal_handler_options=options)
+    except Exception as error:  # noqa: B902 rcl raises its own types for bad arguments
+        print(f'{name}: cannot start: {error}'.splitlines()[0], file=sys.stderr)
+        return 2
+    if on_interrupt:
+        signal.signal(signal.SIGINT, _interrupt)
+        signal.signal(signal.SIGTERM, _interrupt)
+    node = None
+    try:
+        node = make_node()
+        spin(node)
+    except StartupError as error:
+        print(f'{name}: cannot start: {error}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if node is not None and on_interrupt:
+            on_interrupt(node)
+    except ExternalShutdownException:
+        pass
+    except _rclpy.RCLError:
+        # A signal shut the context down while the executor was mid-wait or a callback
+        # was publishing: rclpy reports that as an error, but it is the requested end.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,1 @@
+"""The simulation around the physics: parameters, the stepper, batches, sensors, profiles."""

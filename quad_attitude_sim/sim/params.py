@@ -1,0 +1,608 @@
+"""
+The simulator's parameters: names, defaults, units and rules, in one place.
+
+The node declares its ROS parameters from ``PARAMETERS``; the node, the study
+tool and the scenario node validate through :func:`validate`. The attitude
+controller's parameters (``CONTROLLER_PARAMETERS``, :class:`ControllerParams`,
+:func:`validate_controller`) live here too and go through the same checkers,
+so a rule shared by both (inertia, max_torque, frame_id) has one wording.
+Nothing here imports rclpy.
+"""
+
+from dataclasses import dataclass, fields
+from functools import cached_property
+import math
+from numbers import Integral, Real
+
+from ..physics import rigid_body
+
+__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
+           'ParameterSpec', 'SimParams', 'node_section', 'validate', 'validate_controller']
+
+# Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
+# rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
+# is never refused for its last bit.
+_TRIANGLE_SLACK = 1e-12
+
+MAX_STEP_SIZE = 0.1
+
+
+class ParameterError(ValueError):
+    """A parameter value breaks a rule; the message names parameter, value and rule."""
+
+    def __init__(self, name, value, rule):
+        self.name = name
+        self.value = value
+        self.rule = rule
+        super().__init__(f"parameter '{name}' = {value!r} is invalid: {rule}")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One ROS parameter: its default, its description (with units) and its range."""
+
+    name: str
+    default: object
+    description: str
+    read_only: bool = False
+    # (from, to) for the descriptor's floating_point_range; the rule in
+    # validate() is the authority, the range is what `ros2 param describe` shows.
+    bounds: tuple = None
+    # Declared with the default's type but no value unless one is given (then None):
+    # "unset" is a value of its own, e.g. a fleet vehicle's override.
+    optional: bool = False
+
+
+PARAMETERS = (
+    ParameterSpec(
+        'inertia', [0.002, 0.002, 0.004],
+        'Principal moments of inertia [J_x, J_y, J_z] in kg m^2; each finite and > 0, and '
+        'J_x + J_y >= J_z (and its permutations), as for any rigid body.'),
+    ParameterSpec(
+        'max_torque', [0.1, 0.1, 0.1],
+        'Per-axis control torque limit in N m; torque_cmd is saturated to +-max_torque. '
+        'Each finite and >= 0.'),
+    ParameterSpec(
+        'max_angular_velocity', [30.0, 30.0, 30.0],
+        'Per-axis rate clamp in rad/s, applied after every step. Each finite and > 0.'),
+    ParameterSpec(
+        'step_size', 0.0125,
+        'RK4 step h in s; one step per timer tick, simulated time advances by exactly h. '
+        'Finite, > 0 and <= 0.1. Read-only.',
+        read_only=True, bounds=(0.0, MAX_STEP_SIZE)),
+    ParameterSpec(
+        'initial_angular_velocity', [0.0, 0.0, 0.0],
+        'Body-frame angular velocity at start, in rad/s. Each finite.'),
+    ParameterSpec(
+        'command_timeout', 0.5,
+        'Simulated seconds after the last torque_cmd at which the torque returns to zero; '
+        '0.0 means commands never expire. Finite and >= 0.'),
+    ParameterSpec(
+        'initial_orientation', [0.0, 0.0, 0.0, 1.0],
+        'Attitude quaternion [x, y, z, w] at start and after reset (body relative to world); '
+        'finite and non-zero, normalised on use.'),
+    ParameterSpec(
+        'real_time_factor', 1.0,
+        'Simulated seconds per wall second: the step timer period is step_size / '
+        'real_time_factor; 0.0 runs as fast as possible. Finite and >= 0.',
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'publish_clock', False,
+        'Publish rosgraph_msgs/Clock on /clock every step, starting from zero; stamps then '
+        'equal the published clock. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'lockstep', False,
+        'No timer: each accepted torque_cmd advances exactly one step, then the state is '
+        'published. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'lockstep_handshake', False,
+        'With lockstep: publish the state that awaits a command (at start once imu has a '
+        'matched subscriber, after ~/reset, on resume) and step only on a torque_cmd whose '
+        "stamp is that state's stamp, as a controller answering imu sends it; any other "
+        'torque_cmd is ignored and counted as stale. Every step is published. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'publish_decimation', 1,
+        'Publish every n-th step (n >= 1); the simulation still steps every step_size.',
+        bounds=(1, 1_000_000)),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'Body frame id stamped on published messages; incoming messages must carry it or '
+        'an empty frame_id. Non-empty.'),
+    ParameterSpec(
+        'world_frame_id', 'world',
+        'Fixed frame of the pose topic (its header.frame_id) and parent frame of the /tf '
+        'transform world_frame_id -> frame_id. Non-empty and not frame_id.'),
+    ParameterSpec(
+        'tf_rate', 50.0,
+        'Upper bound on /tf broadcasts in Hz of simulated time: a transform goes out when at '
+        'least 1/tf_rate s of simulated time passed since the last one; 0.0 = no /tf. Finite '
+        'and >= 0 (Hz).',
+        bounds=(0.0, 1.0e6)),
+    # Plant and sensor fidelity: each is off at its default, which keeps the ideal plant.
+    ParameterSpec(
+        'inertia_products', [0.0, 0.0, 0.0],
+        'Off-diagonal elements [J_xy, J_xz, J_yz] of the body-frame inertia tensor in kg m^2 '
+        '(the diagonal is inertia). Each finite; the tensor must be positive definite and its '
+        'principal moments must satisfy the triangle inequality. [0, 0, 0]: principal axes.'),
+    ParameterSpec(
+        'actuator_time_constant', 0.0,
+        'Time constant T in s of the first-order lag of the applied control torque, '
+        "tau_a' = (tau_sat - tau_a) / T; the disturbance is not lagged. 0.0: the saturated "
+        'command acts at once. Finite, and 0.0 or >= step_size / 2.'),
+    ParameterSpec(
+        'gyro_noise_density', 0.0,
+        'White noise density N of the gyro on imu.angular_velocity in rad/s/sqrt(Hz): '
+        'standard deviation N / sqrt(dt) per sample, dt the publish period. Finite and >= 0.'),
+    ParameterSpec(
+        'gyro_bias_random_walk', 0.0,
+        'Gyro bias random walk B in rad/s^2/sqrt(Hz) (rad/s/sqrt(s)): the bias moves by '
+        'B sqrt(dt) times a standard normal per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'gyro_bias', [0.0, 0.0, 0.0],
+        'Gyro bias in rad/s at start and after reset, added to imu.angular_velocity. '
+        'Each finite.'),
+    ParameterSpec(
+        'noise_seed', 0,
+        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
+        'an integer >= 0.'),
+)
+
+_SPECS = {spec.name: spec for spec in PARAMETERS}
+
+
+def _is_number(value):
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def _vector3(name, value, rule, check, unit):
+    """Return value as a tuple of 3 floats, or raise naming the rule."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ParameterError(name, value, f'must be a list of 3 numbers ({unit})')
+    if len(value) != 3:
+        raise ParameterError(
+            name, list(value), f'must have exactly 3 elements [x, y, z], got {len(value)}')
+    if not all(_is_number(v) for v in value):
+        raise ParameterError(name, list(value), f'must be a list of 3 numbers ({unit})')
+    result = tuple(float(v) for v in value)
+    if not all(check(v) for v in result):
+        raise ParameterError(name, list(value), f'each element must be {rule} ({unit})')
+    return result
+
+
+def _scalar(name, value, rule, check, unit):
+    if not _is_number(value):
+        raise ParameterError(name, value, f'must be a number ({unit})')
+    result = float(value)
+    if not check(result):
+        raise ParameterError(name, value, f'must be {rule} ({unit})')
+    return result
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """A validated, immutable parameter set. Build it with :func:`validate`."""
+
+    inertia: tuple
+    max_torque: tuple
+    max_angular_velocity: tuple
+    step_size: float
+    initial_angular_velocity: tuple
+    command_timeout: float
+    initial_orientation: tuple
+    real_time_factor: float
+    publish_clock: bool
+    lockstep: bool
+    lockstep_handshake: bool
+    publish_decimation: int
+    frame_id: str
+    world_frame_id: str
+    tf_rate: float
+    inertia_products: tuple
+    actuator_time_constant: float
+    gyro_noise_density: float
+    gyro_bias_random_walk: float
+    gyro_bias: tuple
+    noise_seed: int
+
+    @property
+    def step_ns(self):
+        """Return the step in integer nanoseconds, the unit of simulated time."""
+        return round(self.step_size * 1e9)
+
+    @cached_property
+    def inertia_model(self):
+        """
+        Return the plant's inertia: None for principal axes (the ideal plant's own path).
+
+        With a non-zero product of inertia it is the factorised
+        :class:`~.rigid_body.InertiaTensor`, made once per parameter set.
+        """
+        if not any(self.inertia_products):
+            return None
+        return rigid_body.InertiaTensor.of(self.inertia, self.inertia_products)
+
+    def models(self):
+        """Return which fidelity models are on, by name, as short texts with units."""
+        products = self.inertia_products
+        lag = self.actuator_time_constant
+        return {
+            'inertia': (f'full tensor, products {list(products)} kg m^2' if any(products)
+                        else 'principal axes'),
+            'actuator lag': f'T = {lag:g} s' if lag > 0.0 else 'off',
+            'gyro noise': (f'N = {self.gyro_noise_density:g} rad/s/sqrt(Hz), '
+                           f'B = {self.gyro_bias_random_walk:g} rad/s^2/sqrt(Hz), '
+                           f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
+                           if self.gyro_active else 'off'),
+        }
+
+    @property
+    def gyro_active(self):
+        """Return True when imu.angular_velocity differs from the truth (noise or bias)."""
+        return (self.gyro_noise_density > 0.0 or self.gyro_bias_random_walk > 0.0
+                or any(self.gyro_bias))
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate(merged)
+
+
+def _check_inertia(value):
+    jx, jy, jz = _vector3('inertia', value, 'finite and > 0',
+                          lambda v: math.isfinite(v) and v > 0, 'kg m^2')
+    for a, b, c, label in ((jx, jy, jz, 'J_x + J_y >= J_z'),
+                           (jy, jz, jx, 'J_y + J_z >= J_x'),
+                           (jz, jx, jy, 'J_z + J_x >= J_y')):
+        if a + b < c * (1.0 - _TRIANGLE_SLACK):
+            raise ParameterError(
+                'inertia', list(value),
+                f'violates the triangle inequality of a rigid body: {label} '
+                f'({a!r} + {b!r} < {c!r})')
+    return (jx, jy, jz)
+
+
+def _check_step_size(value):
+    return _scalar('step_size', value, f'finite, > 0 and <= {MAX_STEP_SIZE}',
+                   lambda v: math.isfinite(v) and 0.0 < v <= MAX_STEP_SIZE, 's')
+
+
+def _check_orientation(value):
+    return _quaternion('initial_orientation', value)
+
+
+def _quaternion(name, value):
+    """Return value as a tuple of 4 floats [x, y, z, w], finite and not all zero."""
+    sequence = hasattr(value, '__len__') and not isinstance(value, (str, bytes))
+    if not sequence or len(value) != 4 or not all(_is_number(v) for v in value):
+        raise ParameterError(name, list(value) if sequence else value,
+                             'must be a quaternion of 4 numbers [x, y, z, w]')
+    result = tuple(float(v) for v in value)
+    if not all(math.isfinite(v) for v in result) or math.hypot(*result) == 0.0:
+        raise ParameterError(name, list(value), 'must be finite and non-zero')
+    return result
+
+
+def _check_bool(name):
+    def check(value):
+        if not isinstance(value, bool):
+            raise ParameterError(name, value, 'must be true or false')
+        return value
+    return check
+
+
+def _check_decimation(value):
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise ParameterError('publish_decimation', value, 'must be an integer >= 1')
+    return value
+
+
+def _check_frame_id(value, name='frame_id'):
+    if not isinstance(value, str) or not value.strip():
+        raise ParameterError(name, value, 'must be a non-empty string')
+    return value
+
+
+def _check_seed(value):
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+        raise ParameterError('noise_seed', value, 'must be an integer >= 0')
+    return int(value)
+
+
+def _non_negative(name, unit):
+    return lambda v: _scalar(name, v, 'finite and >= 0',
+                             lambda x: math.isfinite(x) and x >= 0, unit)
+
+
+_CHECKS = {
+    'inertia': _check_inertia,
+    'max_torque': lambda v: _vector3(
+        'max_torque', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0, 'N m'),
+    'max_angular_velocity': lambda v: _vector3(
+        'max_angular_velocity', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        'rad/s'),
+    'step_size': _check_step_size,
+    'initial_angular_velocity': lambda v: _vector3(
+        'initial_angular_velocity', v, 'finite', math.isfinite, 'rad/s'),
+    'command_timeout': lambda v: _scalar(
+        'command_timeout', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0, 's'),
+    'initial_orientation': _check_orientation,
+    'real_time_factor': lambda v: _scalar(
+        'real_time_factor', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0,
+        'simulated s per wall s; 0.0 = as fast as possible'),
+    'publish_clock': _check_bool('publish_clock'),
+    'lockstep': _check_bool('lockstep'),
+    'lockstep_handshake': _check_bool('lockstep_handshake'),
+    'publish_decimation': _check_decimation,
+    'frame_id': _check_frame_id,
+    'world_frame_id': lambda v: _check_frame_id(v, 'world_frame_id'),
+    'tf_rate': _non_negative('tf_rate', 'Hz of simulated time; 0.0 = no /tf'),
+    'inertia_products': lambda v: _vector3(
+        'inertia_products', v, 'finite', math.isfinite, 'kg m^2'),
+    'actuator_time_constant': _non_negative('actuator_time_constant', 's'),
+    'gyro_noise_density': _non_negative('gyro_noise_density', 'rad/s/sqrt(Hz)'),
+    'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
+    'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
+    'noise_seed': _check_seed,
+}
+
+
+def _check_inertia_tensor(p):
+    """Check the tensor of inertia and inertia_products: positive definite, a rigid body."""
+    try:
+        tensor = p.inertia_model
+    except ValueError:
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the inertia tensor is not positive '
+            'definite (kg m^2)') from None
+    if tensor is None:
+        return
+    # numpy's symmetric eigensolver, once per parameter set; never in the step.
+    import numpy as np
+    moments = sorted(float(v) for v in np.linalg.eigvalsh(np.array(tensor.matrix())))
+    small, middle, large = moments
+    if small + middle < large * (1.0 - _TRIANGLE_SLACK):
+        raise ParameterError(
+            'inertia_products', list(p.inertia_products),
+            f'with inertia {list(p.inertia)} the principal moments {moments} kg m^2 violate '
+            f'the triangle inequality of a rigid body ({small!r} + {middle!r} < {large!r})')
+
+
+def _check_time_constant(p):
+    """RK4 on the lag is stable and monotone for step_size / T <= 2 (its limit is 2.785)."""
+    lag, h = p.actuator_time_constant, p.step_size
+    if lag != 0.0 and lag < 0.5 * h:
+        raise ParameterError(
+            'actuator_time_constant', lag,
+            f'must be 0.0 or >= step_size / 2 = {0.5 * h!r} s (RK4 on the lag is stable and '
+            'monotone only up to step_size / T = 2; a lag shorter than half a step is 0.0)')
+
+
+def _check_world_frame(p):
+    """Refuse world_frame_id == frame_id: TF tools reject a transform from a frame to itself."""
+    if p.world_frame_id == p.frame_id:
+        raise ParameterError('world_frame_id', p.world_frame_id,
+                             f"must differ from frame_id ('{p.frame_id}')")
+
+
+# Rules between parameters, checked after every value passed its own rule.
+_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant, _check_world_frame)
+
+
+def validate(values):
+    """
+    Validate a mapping of parameter values and return a :class:`SimParams`.
+
+    Missing names take their defaults; an unknown name is an error. The first
+    broken rule raises :class:`ParameterError`; nothing is returned half-built.
+    """
+    unknown = sorted(set(values) - set(_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_SPECS)}')
+    checked = {}
+    for spec in PARAMETERS:
+        checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
+    result = SimParams(**checked)
+    for check in _CROSS_CHECKS:
+        check(result)
+    return result
+
+
+def node_section(document, node):
+    """
+    Return the ``ros__parameters`` mapping of node in a ``--params-file`` document, or None.
+
+    document is the parsed YAML. The keys tried are those rcl matches for a node
+    of that name in any namespace, most specific first: ``node``, ``/node``,
+    ``/**/node`` (what the shipped config files use, so that they still apply
+    with ``__ns:=/uav1``) and ``/**``.
+    """
+    if not isinstance(document, dict):
+        return None
+    for key in (node, '/' + node, '/**/' + node, '/**'):
+        block = document.get(key)
+        if isinstance(block, dict) and isinstance(block.get('ros__parameters'), dict):
+            return block['ros__parameters']
+    return None
+
+
+def defaults():
+    """Return the validated default parameter set (the study's values)."""
+    return validate({})
+
+
+# The attitude controller ---------------------------------------------------------------
+
+CONTROLLER_MODES = ('attitude', 'rate')
+
+CONTROLLER_PARAMETERS = (
+    ParameterSpec(
+        'mode', 'attitude',
+        "Control mode: 'attitude' tracks attitude_setpoint through the attitude P loop; "
+        "'rate' tracks rate_setpoint with the rate PID alone."),
+    ParameterSpec(
+        'attitude_gain', [10.0, 10.0, 5.0],
+        'Attitude P gain per body axis in 1/s: rate setpoint (rad/s) per rad of attitude '
+        'error. Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_gain', [0.07, 0.07, 0.14],
+        'Rate P gain per body axis in N m s/rad (N m per rad/s of rate error). Each finite '
+        'and >= 0.'),
+    ParameterSpec(
+        'rate_integral_gain', [0.28, 0.28, 0.56],
+        'Rate integral gain per body axis in N m/rad (N m per rad/s of rate error per s). '
+        'Each finite and >= 0.'),
+    ParameterSpec(
+        'rate_derivative_gain', [0.0002, 0.0002, 0.0004],
+        'Rate derivative gain per body axis in N m s^2/rad, on the measured rate (not on the '
+        'error), so a setpoint step gives no kick. Each finite and >= 0.'),
+    ParameterSpec(
+        'integral_limit', [0.05, 0.05, 0.05],
+        'Per-axis bound of the rate integral term in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'max_rate_setpoint', [5.0, 5.0, 2.5],
+        'Per-axis limit of the rate setpoint in rad/s, from the attitude loop or from '
+        'rate_setpoint. Each finite and > 0.'),
+    ParameterSpec(
+        'max_torque', [0.1, 0.1, 0.1],
+        'Per-axis saturation of the torque command in N m. Each finite and >= 0.'),
+    ParameterSpec(
+        'inertia', [0.002, 0.002, 0.004],
+        'Principal moments of inertia [J_x, J_y, J_z] in kg m^2 for the gyroscopic '
+        'feed-forward omega x (J omega); each finite and > 0, and J_x + J_y >= J_z (and its '
+        'permutations), as for any rigid body.'),
+    ParameterSpec(
+        'feed_forward', True,
+        'Add the gyroscopic feed-forward omega x (J omega) (N m) to the rate PID output.'),
+    ParameterSpec(
+        'anti_windup', True,
+        'Stop integrating on an axis while its output saturates in the direction the '
+        'integral would grow (conditional integration).'),
+    ParameterSpec(
+        'initial_attitude_setpoint', [0.0, 0.0, 0.0, 1.0],
+        'Attitude setpoint quaternion [x, y, z, w] (body relative to world) at start, until '
+        'attitude_setpoint sets one; finite and non-zero, normalised on use. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'initial_rate_setpoint', [0.0, 0.0, 0.0],
+        'Body rate setpoint in rad/s for rate mode at start, until rate_setpoint sets one. '
+        'Each finite. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'max_update_interval', 0.5,
+        'Longest stamp interval in s that counts as one control period; a longer gap (or a '
+        'stamp that goes back) restarts the time base: that update adds no integral and no '
+        'derivative. Finite and > 0.',
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'Body frame id stamped on torque_cmd; imu and rate_setpoint must carry it or an '
+        'empty frame_id. Non-empty.'),
+)
+
+_CONTROLLER_SPECS = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
+
+
+def _non_negative_vector(name, unit):
+    return lambda v: _vector3(name, v, 'finite and >= 0',
+                              lambda x: math.isfinite(x) and x >= 0, unit)
+
+
+def _check_mode(value):
+    if value not in CONTROLLER_MODES:
+        raise ParameterError('mode', value,
+                             f'must be one of {", ".join(repr(m) for m in CONTROLLER_MODES)}')
+    return value
+
+
+_CONTROLLER_CHECKS = {
+    'mode': _check_mode,
+    'attitude_gain': _non_negative_vector('attitude_gain', '1/s'),
+    'rate_gain': _non_negative_vector('rate_gain', 'N m s/rad'),
+    'rate_integral_gain': _non_negative_vector('rate_integral_gain', 'N m/rad'),
+    'rate_derivative_gain': _non_negative_vector('rate_derivative_gain', 'N m s^2/rad'),
+    'integral_limit': _non_negative_vector('integral_limit', 'N m'),
+    'max_rate_setpoint': lambda v: _vector3(
+        'max_rate_setpoint', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        'rad/s'),
+    # The simulator's own rules, so the two nodes word them alike.
+    'max_torque': _CHECKS['max_torque'],
+    'inertia': _check_inertia,
+    'feed_forward': _check_bool('feed_forward'),
+    'anti_windup': _check_bool('anti_windup'),
+    'initial_attitude_setpoint': lambda v: _quaternion('initial_attitude_setpoint', v),
+    'initial_rate_setpoint': lambda v: _vector3(
+        'initial_rate_setpoint', v, 'finite', math.isfinite, 'rad/s'),
+    'max_update_interval': lambda v: _scalar(
+        'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        's'),
+    'frame_id': _check_frame_id,
+}
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """A validated, immutable controller parameter set; build it with validate_controller()."""
+
+    mode: str
+    attitude_gain: tuple
+    rate_gain: tuple
+    rate_integral_gain: tuple
+    rate_derivative_gain: tuple
+    integral_limit: tuple
+    max_rate_setpoint: tuple
+    max_torque: tuple
+    inertia: tuple
+    feed_forward: bool
+    anti_windup: bool
+    initial_attitude_setpoint: tuple
+    initial_rate_setpoint: tuple
+    max_update_interval: float
+    frame_id: str
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_controller(merged)
+
+
+def validate_controller(values):
+    """
+    Validate a mapping of controller parameter values and return a :class:`ControllerParams`.
+
+    The same contract as :func:`validate`: missing names take their defaults, an
+    unknown name is an error, the first broken rule raises :class:`ParameterError`.
+    """
+    unknown = sorted(set(values) - set(_CONTROLLER_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_CONTROLLER_SPECS)}')
+    return ControllerParams(**{
+        spec.name: _CONTROLLER_CHECKS[spec.name](values.get(spec.name, spec.default))
+        for spec in CONTROLLER_PARAMETERS})
+
+
+def controller_defaults():
+    """Return the validated default controller parameters (tuned for the study's vehicle)."""
+    return validate_controller({})

@@ -1,1 +1,0 @@
-"""Offline and driving tools: the study, figures, the demo and the benchmarks."""

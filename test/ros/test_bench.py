@@ -1,0 +1,136 @@
+"""A moment of every benchmark of `make bench`: they run and report numbers, never a speed."""
+
+import json
+import math
+
+from benchmarks import bench, bench_closed_loop, bench_fleet, bench_kernel
+import pytest
+
+
+def positive(value):
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, capsys):
+    out = tmp_path / 'bench.json'
+    assert bench.main(['--smoke', '--domain', str(ros_domain), '--out', str(out)]) == 0
+    report = json.loads(out.read_text())
+
+    assert set(report['rk4_step_us']) == {'project', 'numpy_baseline', 'plain_float'}
+    assert all(positive(v) for v in report['rk4_step_us'].values())
+    # Issue 12's step figures: the simulator's variants against the bare RK4 step.
+    assert set(report['simulator_step_us']) == {
+        'rk4_step_attitude', 'ideal', 'lag', 'tensor', 'torque_free'}
+    assert all(positive(v) for v in report['simulator_step_us'].values())
+    for name in ('simulator_step / rk4_step_attitude', 'simulator_step lag / rk4_step_attitude',
+                 'simulator_step tensor / rk4_step_attitude',
+                 'simulator_step torque_free / rk4_step_attitude'):
+        assert positive(report['ratios'][name])
+    assert 'simulator_step / rk4_step_attitude' in [t['figure'] for t in report['targets']]
+    # The ideal simulator's trajectory is the bare step's, and nothing saturated or clamped.
+    assert report['raw']['step']['same_bits']
+    assert not report['raw']['step']['saturated_or_clamped']
+    sizes = [row['N'] for row in report['batch_ns_per_body_step']]
+    assert sizes == list(bench.SMOKE['batch_sizes'])
+    for row in report['batch_ns_per_body_step']:
+        assert positive(row['project']) and positive(row['numpy_naive'])
+    assert positive(report['node_free_run_steps_per_s'])
+    assert positive(report['node_free_run_all_topics_subscribed_steps_per_s'])
+    assert positive(report['node_realtime_cpu_percent'])
+    for run in (report, report['node_realtime_1khz']):
+        for key in ('timer_jitter_ms', 'latency_ms'):
+            assert set(run[key]) == {'p50', 'p99'}
+            # A spacing can equal step_size to the nanosecond; a latency cannot be zero.
+            assert all(math.isfinite(v) and v >= 0 for v in run[key].values())
+        assert all(positive(v) for v in run['latency_ms'].values())
+    assert positive(report['node_realtime_1khz']['cpu_percent'])
+
+    # Every floor measured beside the node, and every ratio to one, is a finite number.
+    assert {'publish_1_topic_iterations_per_s', 'publish_5_topics_iterations_per_s',
+            'timer_80hz_cpu_percent', 'timer_1khz_cpu_percent',
+            'timer_80hz_single_threaded_cpu_percent', 'publish_1_topic_80hz_cpu_percent',
+            } <= set(report['floors'])
+    assert all(positive(v) for v in report['floors'].values()), report['floors']
+    for key in (bench.FREE_RUN_RATIO, bench.FREE_RUN_ALL_RATIO, bench.CPU_RATIO,
+                bench.CPU_1KHZ_RATIO):
+        assert positive(report['ratios'][key]), key
+    assert all(positive(v) for v in report['ratios'].values()), report['ratios']
+    # Every target was evaluated, except batch N = 1e5 (not among the smoke sizes).
+    absent = {'batch N=100000 project / numpy_naive'}
+    own = {name for name, *_ in bench.TARGETS}
+    assert [t['figure'] for t in report['targets'] if t['figure'] in own] == [
+        name for name, *_ in bench.TARGETS if name not in absent]
+    assert all(isinstance(t['met'], bool) for t in report['targets'])
+    # The three single-body variants and the two batch variants compute the same numbers.
+    assert report['raw']['rk4']['same_bits']
+    assert all(row['same_bits'] for row in report['raw']['batch'])
+    printed = capsys.readouterr().out
+    assert 'rk4_step project' in printed
+    # Issue 9: the lockstep closed loop, its DDS floor and their ratio, under the key of
+    # the target.
+    cl = bench_closed_loop
+    assert cl.RATIO_KEY == bench.CLOSED_LOOP_RATIO
+    assert positive(report[cl.RATE_KEY])
+    assert positive(report['floors'][cl.FLOOR_KEY])
+    assert report['ratios'][cl.RATIO_KEY] == pytest.approx(
+        report[cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
+    assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
+
+    # Issue 11: the kernel against both numpy baselines, compile and cached load, the single
+    # body, the environments and the node's start-up with and without the kernel.
+    rows = report['kernel_ns_per_body_step']
+    assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
+    assert all(positive(row[k]) for row in rows
+               for k in ('project', 'numpy_naive', 'numpy_inplace'))
+    assert all(row['same_bits'] for row in report['raw']['kernel'])
+    assert all(positive(v) for v in report['kernel_compile_s'].values())
+    assert report['raw']['kernel_compile']['cached_run']['cache_misses'] == 0
+    assert all(positive(v) for v in report['single_body_us'].values())
+    assert report['raw']['single_body']['same_bits']
+    env = report['vector_env']
+    assert all(positive(v) for v in env['step_us'].values())
+    assert all(positive(v) for v in env['env_steps_per_s'].values())
+    assert all(positive(v) for v in env['single_us'].values())
+    # The fidelity models in the kernel and the environments (figures, no targets).
+    rows = report['kernel_models_ns_per_body_step']
+    assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
+    assert all(positive(row[k]) for row in rows
+               for k in ('ideal', 'tensor', 'lag', 'tensor_lag', 'ideal_attitude',
+                         'tensor_lag_attitude'))
+    assert positive(report['kernel_compile_s']['models_compile_s'])
+    models = report['vector_env_models']
+    assert set(models['step_us']) == {'off', *bench_kernel.ENV_MODELS}
+    assert all(positive(v) for v in models['step_us'].values())
+    assert set(models['single_us']) == {'off', 'all'}
+    assert all(positive(v) for v in models['single_us'].values())
+    startup = report['node_startup_s']
+    assert positive(startup['installed']) and positive(startup['kernel_loaded'])
+    assert math.isfinite(startup['growth_s'])
+    assert set(report['single_body_switch']) == {'compiled_call_faster',
+                                                 'startup_growth_below_0_5_s', 'switch'}
+    for name, *_ in bench_kernel.TARGETS:
+        if name in report['ratios']:
+            assert positive(report['ratios'][name])
+    evaluated = {t['figure'] for t in report['targets']}
+    assert {'vector_env step / bare kernel', 'vector_env steps/s / numpy vector env',
+            'AttitudeEnv make step / rk4_step_attitude'} <= evaluated
+    assert 'single-body switch' in printed
+    # The fleet (issue 14): fleet_sim measured at the smoke sizes, beside one attitude_sim.
+    fleet = report['fleet']
+    assert [row['N'] for row in fleet['tried']] == list(bench_fleet.CONFIG['smoke']['sizes'])
+    assert all(positive(row['real_time_factor']) and positive(row['rss_mb'])
+               and positive(row['observer_received_per_s']) for row in fleet['tried'])
+    assert positive(fleet['attitude_sim_rss_mb'])
+    assert positive(report['ratios'][bench_fleet.RSS_RATIO])
+    assert {bench_fleet.LARGEST, bench_fleet.RSS_RATIO} <= evaluated
+    # The table prints each floor and each ratio.
+    assert all(name in printed for name in report['floors'])
+    assert all(name in printed for name in report['ratios'])
+
+
+def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():
+    step = bench.STEP_NS
+    # Arrivals (wall ns, stamp ns): 3 messages reach the probe in (15, 100], but the stamps
+    # say the node went from step 1 to step 10 meanwhile.
+    arrivals = [(10, 1 * step), (20, 2 * step), (70, 7 * step), (100, 10 * step)]
+    assert bench._steps_between(arrivals, 15, 100) == (10 - 1, 3)
