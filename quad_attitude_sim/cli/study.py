@@ -53,7 +53,7 @@ import numpy as np
 
 from . import figures
 from ..control.closed_loop import run_closed_loop, sine_gain, step_response
-from ..physics import quaternion, rigid_body
+from ..physics import integrate, quaternion, rigid_body
 from ..sim import params, profiles, sensors
 from ..sim.simulator import Simulator
 
@@ -230,8 +230,8 @@ def _simulate(setup, omega0, inertia, torque, h, steps, label):
     bodies = shape[0] if len(shape) == 2 else 1
     if setup.progress is not None and steps * bodies > PROGRESS_STEPS:
         torque = _Progress(torque, 0.0, steps * h, label, setup.progress)
-    return rigid_body.simulate(omega0, inertia, torque, h, steps,
-                               max_angular_velocity=setup.max_angular_velocity)
+    return integrate.simulate(omega0, inertia, torque, h, steps,
+                              max_angular_velocity=setup.max_angular_velocity)
 
 
 def _write_csv(path, columns):

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .controller import AttitudeController
-from ..physics import rigid_body
+from ..physics import limits
 from ..sim.simulator import Simulator
 
 __all__ = ['ClosedLoopRun', 'run_closed_loop', 'sine_gain', 'step_response', 'StepResponse']
@@ -133,7 +133,7 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         torque[k] = command
         integral[k] = controller.integral
         saturated[k] = controller.saturated
-        applied[k] = rigid_body.clamp(command, max_torque)
+        applied[k] = limits.clamp(command, max_torque)
         control[k] = current.applied_torque if lagged else applied[k]
         if k == steps:
             break

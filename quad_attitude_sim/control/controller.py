@@ -37,7 +37,8 @@ Units: quaternions [x, y, z, w] (body relative to world), rad/s, N m, s.
 
 import math
 
-from ..physics.rigid_body import normalize_quaternion
+from ..physics import quaternion
+from ..physics.quaternion import normalize_quaternion
 
 __all__ = ['AttitudeController']
 
@@ -169,17 +170,12 @@ class AttitudeController:
 
         bx, by, bz = p.max_rate_setpoint
         if p.mode == 'attitude':
-            qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
-            # q_e = conj(q) (x) q_sp, the rotation to the setpoint in the body frame.
-            sx, sy, sz, sw = self._attitude_setpoint
-            ex = qw * sx - qx * sw - qy * sz + qz * sy
-            ey = qw * sy + qx * sz - qy * sw - qz * sx
-            ez = qw * sz - qx * sy + qy * sx - qz * sw
-            ew = qw * sw + qx * sx + qy * sy + qz * sz
-            if ew < 0.0:      # -q_e is the same rotation the shorter way round
-                ex, ey, ez, ew = -ex, -ey, -ez, -ew
-            s = math.sqrt(ex * ex + ey * ey + ez * ez)
-            scale = 0.0 if s == 0.0 else 2.0 * math.atan2(s, ew) / s
+            # q_e = conj(q) (x) q_sp, the rotation to the setpoint in the body frame, as a
+            # rotation vector (the shorter way round).
+            error = quaternion.shortest(quaternion.multiply(
+                (-qx / norm, -qy / norm, -qz / norm, qw / norm), self._attitude_setpoint))
+            scale = quaternion.rotation_scale(error)
+            ex, ey, ez, _ = error
             kx, ky, kz = p.attitude_gain
             rx = _limit(kx * scale * ex, bx)
             ry = _limit(ky * scale * ey, by)

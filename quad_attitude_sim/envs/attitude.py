@@ -1,12 +1,11 @@
 """
 The attitude-tracking task as Gymnasium environments: one vehicle, and N as one batch.
 
-Physics: the simulator's own core. Each step is one zero-order-hold RK4 step of
-Euler's equations and the attitude quaternion with the torque saturated to
-``max_torque`` and the rate clamp at ``max_angular_velocity``, computed by the
-compiled kernel (:mod:`quad_attitude_sim.physics.compiled`) with the arithmetic of
-``Simulator.step``, so the states are bit for bit the node's (a test compares
-them). Physics in float64; observations float32.
+Physics: the simulator's own plant step. Each step is one zero-order-hold RK4 step
+of Euler's equations and the attitude quaternion with the torque saturated to
+``max_torque`` and the rate clamp at ``max_angular_velocity``, the plant step of
+``Simulator.step`` compiled for N vehicles (:mod:`.task`), so the states are bit for
+bit the node's (a test compares them). Physics in float64; observations float32.
 
 The fidelity models are options, each off by default and each the simulator's own:
 ``inertia_products`` (kg m^2, the full inertia tensor), ``actuator_time_constant`` (s,
@@ -64,13 +63,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 import numpy as np
 
+from . import task
+from ..physics import quaternion
 from ..sim import params as sim_params
 from ..sim import profiles, sensors
 from ..sim.params import ParameterError
 
 __all__ = ['AttitudeEnv', 'AttitudeVectorEnv', 'TaskConfig']
 
-OBSERVATION_SIZE = 9
+OBSERVATION_SIZE = task.OBSERVATION_SIZE
 RENDER_FPS = 20
 
 
@@ -219,16 +220,6 @@ def _rotations(rng, count, max_angle):
     return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
 
 
-def _multiply(p, q):
-    """Hamilton products of (count, 4) quaternions [x, y, z, w]."""
-    px, py, pz, pw = p.T
-    qx, qy, qz, qw = q.T
-    return np.stack([pw * qx + qw * px + py * qz - pz * qy,
-                     pw * qy + qw * py + pz * qx - px * qz,
-                     pw * qz + qw * pz + px * qy - py * qx,
-                     pw * qw - px * qx - py * qy - pz * qz], axis=1)
-
-
 def _observation_space(config):
     limit = np.array(config.sim.max_angular_velocity)
     if config.sim.gyro_active:
@@ -242,7 +233,7 @@ class _Fleet:
     """The state of N vehicles as kernel rows, and one task step through the kernel."""
 
     def __init__(self, config, n):
-        from ..physics import compiled    # numba: loaded by the environments only
+        from ..physics import compiled
         self.compiled = compiled
         self.config = config
         self.n = n
@@ -255,8 +246,7 @@ class _Fleet:
         self.action = np.zeros((n, 3))
         self.active = np.ones(n, dtype=np.bool_)
         self.steps = np.zeros(n, dtype=np.int64)
-        self.torque = np.zeros((3, n))
-        self.saved = np.zeros((7, n))
+        self.saved = np.zeros((10, n))
         self.obs = np.zeros((n, OBSERVATION_SIZE), dtype=np.float32)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=np.bool_)
@@ -274,8 +264,6 @@ class _Fleet:
         lag = sim.actuator_time_constant
         self.actuator = np.zeros((3, n)) if lag > 0.0 else None
         self.time_constant = np.full(n, lag) if lag > 0.0 else None
-        if lag > 0.0:
-            self.saved = np.zeros((10, n))
         self.gyro = None
         if sim.gyro_active:
             self.gyro = sensors.GyroBank(n, sim.gyro_noise_density, sim.gyro_bias_random_walk,
@@ -286,15 +274,16 @@ class _Fleet:
             self.turbulence = profiles.TurbulenceBank(n, *config.turbulence, sim.step_size)
         self.noise_seed = np.zeros(n, dtype=np.uint64)
         self.turbulence_seed = np.zeros(n, dtype=np.uint64)
-        self.models = (self.tensor is not None or self.actuator is not None
-                       or self.turbulence is not None)
+        # The disturbance rows: the turbulence's torque, or zero.
+        self.disturbance = (np.zeros((3, n)) if self.turbulence is None
+                            else self.turbulence.torque)
 
     def draw(self, rng, index):
         """Draw new episodes for the vehicles at index (an integer array) from rng."""
         c = self.config
         count = len(index)
         setpoint = _rotations(rng, count, c.setpoint_angle)
-        start = _multiply(setpoint, _rotations(rng, count, c.initial_angle))
+        start = quaternion.multiply_arrays(setpoint, _rotations(rng, count, c.initial_angle))
         omega = rng.uniform(-c.initial_rate, c.initial_rate, size=(count, 3))
         if c.inertia_range is None:
             inertia = np.broadcast_to(np.array(c.sim.inertia), (count, 3))
@@ -351,23 +340,17 @@ class _Fleet:
             self.turbulence_seed[index] = turbulence_seed
 
     def observe(self):
-        self.compiled.attitude_task_observe(self.omega, self.orientation, self.setpoint,
-                                            self.obs)
+        task.observe_rows(self.omega, self.orientation, self.setpoint, self.obs)
         return self.obs
 
     def step(self, actions):
         np.copyto(self.action, actions)
         c = self.config
-        args = (self.omega, self.orientation, self.setpoint, self.inertia, self.action,
-                self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
-                self.h, c.max_steps, self.steps, self.torque, self.saved, self.obs,
-                self.reward, self.terminated, self.truncated)
-        if not self.models:
-            self.compiled.attitude_task_step(*args)
-        else:
-            self.compiled.attitude_task_step_models(
-                *args, self.tensor, self.actuator, self.time_constant,
-                None if self.turbulence is None else self.turbulence.torque)
+        task.step_rows(self.omega, self.orientation, self.setpoint, self.inertia, self.action,
+                       self.active, self.max_torque, self.limit, self.weights,
+                       c.termination_penalty, self.h, c.max_steps, self.steps, self.saved,
+                       self.obs, self.reward, self.terminated, self.truncated, self.tensor,
+                       self.actuator, self.time_constant, self.disturbance)
         if self.turbulence is not None or self.gyro is not None:
             self._sense(np.flatnonzero(self.active))
 

@@ -1,14 +1,14 @@
 """
 The plant of N vehicles stepped as one batch, each exactly as a Simulator steps its body.
 
-Free of ROS. :class:`BatchPlant` holds the state of N vehicles as the compiled kernel's
-rows (:mod:`.compiled`) and takes one zero-order-hold RK4 step of all of them per
-:meth:`BatchPlant.step`, with the simulator's plant models: torque saturation, the
-disturbance, the full inertia tensor, the actuator lag, the rate clamp, and the hold
-of a diverged vehicle's last finite state. Vehicle i's angular velocity, attitude,
-applied torque, angular acceleration, kinetic energy and flags are bit for bit those
-of a :class:`.simulator.Simulator` made from the same parameters and given the same
-commands and disturbances (a test compares them). What a node adds around a
+Free of ROS. :class:`BatchPlant` holds the state of N vehicles as rows (:mod:`..physics.
+compiled`) and takes one zero-order-hold RK4 step of all of them per
+:meth:`BatchPlant.step`, in one compiled call of the plant step of :mod:`.plant`: torque
+saturation, the disturbance, the full inertia tensor, the actuator lag, the rate clamp,
+and the hold of a diverged vehicle's last finite state. Vehicle i's angular velocity,
+attitude, applied torque, angular acceleration, kinetic energy and flags are bit for
+bit those of a :class:`.simulator.Simulator` made from the same parameters and given the
+same commands and disturbances (a test compares them). What a node adds around a
 Simulator's step (the command watchdog, the gyro's sampling at the published rate,
 the invariants' drift) stays with the node; :class:`.sensors.GyroBank` is the gyro
 for N vehicles.
@@ -16,9 +16,8 @@ for N vehicles.
 Each vehicle is a validated :class:`.params.SimParams` of its own (its inertia,
 products, limits, initial state), with two rules for the batch: one step size for
 all, and each model on for all vehicles or for none (the full tensor: some product
-non-zero; the lag: actuator_time_constant > 0), because the kernel takes one
-arithmetic for the whole batch, as the Simulator takes the principal-axis path for
-zero products.
+non-zero; the lag: actuator_time_constant > 0), because one compiled step serves the
+whole batch.
 
 Units: rad/s, kg m^2, N m, s, J. Arrays are rows: (3, N), (4, N) for quaternions
 [x, y, z, w], (N,) per vehicle.
@@ -26,11 +25,14 @@ Units: rad/s, kg m^2, N m, s, J. Arrays are rows: (3, N), (4, N) for quaternions
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from ..physics import rigid_body
+from . import plant
+from ..physics import compiled, quaternion, rigid_body
+from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
 
-__all__ = ['BatchPlant', 'BatchStep']
+__all__ = ['BatchPlant', 'BatchStep', 'compile_signatures']
 
 
 class BatchStep(NamedTuple):
@@ -47,6 +49,100 @@ class BatchStep(NamedTuple):
     diverged: np.ndarray              # (N,) the state is held at its last finite value
 
 
+# The compiled step -----------------------------------------------------------------------
+
+def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
+                   max_torque, limit, h, saved, acting, applied, saturated, clamped, first,
+                   last):
+    """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
+    for k in range(first, last):
+        i = numba.uint64(k)
+        command_i, max_i = row3(command, i), row3(max_torque, i)
+        applied_i, saturated[i] = plant.saturate(command_i, max_i)
+        dx, dy, dz = row3(disturbance, i)
+        total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
+        omega_i, q_i = row3(omega, i), quaternion_of(q, i)
+        saved[0, i], saved[1, i], saved[2, i] = omega_i
+        saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
+        if actuator is not None:
+            saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
+        new_omega, clamped[i], new_q, control, torque = plant.advance(
+            omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
+            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+            row3(limit, i))
+        omega[0, i], omega[1, i], omega[2, i] = new_omega
+        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
+        if actuator is not None:
+            actuator[0, i], actuator[1, i], actuator[2, i] = control
+        applied[0, i], applied[1, i], applied[2, i] = control
+        acting[0, i], acting[1, i], acting[2, i] = torque
+
+
+def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
+                  energy, clamped, diverged, first, last):
+    """Take the outputs of vehicles first..last, or hold those not finite at their last state."""
+    for k in range(first, last):
+        i = numba.uint64(k)
+        omega_i, q_i = row3(omega, i), quaternion_of(q, i)
+        lag = state_of(actuator, i)
+        a, e = plant.outputs(omega_i, row3(acting, i), principal_of(inertia, i),
+                             tensor_of(inertia, tensor, i))
+        if diverged[i] or not plant.is_finite_state(omega_i, q_i, a, e, lag):
+            diverged[i] = True
+            clamped[i] = False
+            omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
+            q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
+                saved[6, i]
+            if actuator is not None:
+                held = (saved[7, i], saved[8, i], saved[9, i])
+                actuator[0, i], actuator[1, i], actuator[2, i] = held
+                applied[0, i], applied[1, i], applied[2, i] = held
+        else:
+            acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
+            energy[i] = e
+
+
+compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates,
+                 plant.advance, plant.outputs, plant.is_finite_state)
+
+
+@compiled.jit
+def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
+               max_torque, limit, h, saved, acting, applied, acceleration, energy, saturated,
+               clamped, diverged):
+    """
+    One plant step of N vehicles in place: :class:`BatchPlant`'s compiled step.
+
+    omega (3, N) rad/s, q (4, N), actuator (3, N) N m or None: the state, advanced (or
+    held, diverged); command, disturbance (3, N) N m; inertia (3, N) kg m^2 and tensor
+    (9, N) or None (:func:`.compiled.tensor_of`); time_constant (N,) s with the lag;
+    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (10, N), acting (3, N).
+    Written: applied (3, N) N m (the control torque on the body), acceleration (3, N)
+    rad/s^2 and energy (N,) J (kept for held vehicles), saturated, clamped, diverged (N,).
+    """
+    n = omega.shape[1]
+    for first in range(0, n, compiled.CHUNK):
+        last = min(first + compiled.CHUNK, n)
+        _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
+                       time_constant, max_torque, limit, h, saved, acting, applied, saturated,
+                       clamped, first, last)
+        compiled.normalize_chunk(q, first, last)
+        _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
+                      energy, clamped, diverged, first, last)
+
+
+def compile_signatures():
+    """Compile (or load) each signature of :func:`plant_rows` the package uses."""
+    from .params import defaults
+    for products in ([0.0, 0.0, 0.0], [1e-5, 0.0, 0.0]):
+        for lag in (0.0, 0.02):
+            vehicle = defaults().with_changes(inertia_products=products,
+                                              actuator_time_constant=lag)
+            BatchPlant([vehicle]).step(np.zeros((3, 1)))
+
+
+# The batch ---------------------------------------------------------------------------------
+
 def _same(name, vehicles, value_of):
     first = value_of(vehicles[0])
     for i, p in enumerate(vehicles):
@@ -57,11 +153,9 @@ def _same(name, vehicles, value_of):
 
 
 class BatchPlant:
-    """N vehicles' plants as kernel rows; :meth:`step` is N Simulator steps in one call."""
+    """N vehicles' plants as rows; :meth:`step` is N Simulator steps in one compiled call."""
 
     def __init__(self, vehicles):
-        from ..physics import compiled   # numba: loaded by batch users only
-        self._compiled = compiled
         vehicles = list(vehicles)
         if not vehicles:
             raise ValueError('a batch needs at least one vehicle')
@@ -75,8 +169,7 @@ class BatchPlant:
         self.diverged = np.zeros(n, dtype=bool)
         self._acceleration = np.zeros((3, n))
         self._energy = np.zeros(n)
-        self._nothing = np.empty((0, n, 3))
-        self._no_limit = np.full(3, np.inf)
+        self._scratch = (np.zeros((10, n)), np.zeros((3, n)))
         self.reset()
 
     def configure(self, vehicles, command):
@@ -109,13 +202,11 @@ class BatchPlant:
         self.max_torque = rows('max_torque')
         self.limit = rows('max_angular_velocity')
         self.tensor = None
-        self._model = rigid_body.PrincipalInertia.batch(self.inertia.T)
         if full:
             # Each vehicle's factor was made (and checked) when its parameters were
-            # validated; the rows are its fields.
-            models = [p.inertia_model for p in vehicles]
-            self._model = rigid_body.InertiaTensor(*(np.array(f) for f in zip(*models)))
-            self.tensor = np.array(self._model[3:])
+            # validated; the rows are its fields after the diagonal.
+            fields = np.array([tuple(p.inertia_model) for p in vehicles]).T
+            self.tensor = np.ascontiguousarray(fields[3:])
         self.time_constant = (np.array([p.actuator_time_constant for p in vehicles])
                               if lagged else None)
         if not lagged:
@@ -123,40 +214,30 @@ class BatchPlant:
         elif self.actuator is None:
             self.actuator = np.clip(command, -self.max_torque, self.max_torque)
 
+    def _models(self, index):
+        """Return (inertia, tensor) arguments of the plant functions for vehicles index."""
+        j = self.inertia[:, index]
+        tensor = None
+        if self.tensor is not None:
+            tensor = tuple(j) + tuple(self.tensor[:, index])
+        return rigid_body.principal(tuple(j)), tensor
+
     def reset(self, index=None):
         """Return vehicles index (all by default) to their initial state, as Simulator.reset."""
         index = np.arange(self.n) if index is None else np.atleast_1d(index)
         for i in index.tolist():
             p = self.vehicles[i]
             self.omega[:, i] = p.initial_angular_velocity
-            self.orientation[:, i] = rigid_body.normalize_quaternion(p.initial_orientation)
+            self.orientation[:, i] = quaternion.normalize_quaternion(p.initial_orientation)
         if self.actuator is not None:
             self.actuator[:, index] = 0.0
         self.diverged[index] = False
-        zero = np.zeros((3, len(index)))
-        omega = self.omega[:, index]
+        omega = tuple(self.omega[:, index])
         with np.errstate(all='ignore'):
-            self._acceleration[:, index] = self._rate(omega, zero, index)
-            self._energy[index] = self._kinetic(omega, index)
-
-    def _fields(self, index):
-        if index is None:
-            return self._model
-        return type(self._model)(*(f[index] for f in self._model))
-
-    def _rate(self, omega, torque, index=None):
-        """Return omega' (3, k) by the vehicles' Euler equations: Simulator's formulas."""
-        model = self._fields(index)
-        if self.tensor is None:
-            return np.array(rigid_body._principal_rhs(*omega, *torque, model))
-        return np.array(rigid_body._tensor_rhs(*omega, *torque, model))
-
-    def _kinetic(self, omega, index=None):
-        """Return the kinetic energy (k,) in J: Simulator's formulas."""
-        model = self._fields(index)
-        if self.tensor is None:
-            return rigid_body.kinetic_energy(omega.T, np.array(model[:3]).T)
-        return rigid_body.kinetic_energy_tensor(omega, model)
+            # Simulator's formulas on arrays, one vehicle per element.
+            acceleration, energy = plant.outputs(omega, (0.0, 0.0, 0.0), *self._models(index))
+        self._acceleration[:, index] = np.array(acceleration)
+        self._energy[index] = energy
 
     def step(self, command, disturbance=None):
         """
@@ -167,61 +248,22 @@ class BatchPlant:
         saturation (not lagged). Diverged vehicles stay held until :meth:`reset`.
         Returns a :class:`BatchStep` of new arrays.
         """
-        command = np.asarray(command, dtype=float)
+        command = np.ascontiguousarray(command, dtype=float)
         if disturbance is None:
             d = np.zeros((3, self.n))
         else:
-            d = np.asarray(disturbance, dtype=float)
+            d = np.ascontiguousarray(disturbance, dtype=float)
         if command.shape != (3, self.n) or d.shape != (3, self.n):
             raise ValueError(f'command and disturbance must have shape (3, {self.n})')
-        # rigid_body.clamp's rule, NaN kept: np.clip returns the value or the bound.
-        applied = np.clip(command, -self.max_torque, self.max_torque)
-        before = (self.omega.copy(), self.orientation.copy(),
-                  None if self.actuator is None else self.actuator.copy())
-        free = self.omega
-        if self.actuator is None:
-            total = np.ascontiguousarray(applied + d)
-            if self.tensor is None:
-                self._compiled.rk4_rows(free, self.orientation, self.inertia, total, total, total,
-                                        self.h, 1, self._no_limit, self._nothing)
-            else:
-                self._compiled.rk4_model_rows(free, self.orientation, self.inertia, total, total,
-                                              total, self.h, 1, self._no_limit, self._nothing,
-                                              self.tensor, None, None, None, None)
-            acting = total
-        else:
-            s = np.ascontiguousarray(applied)
-            self._compiled.rk4_model_rows(free, self.orientation, self.inertia, s, s, s, self.h, 1,
-                                          self._no_limit, self._nothing, self.tensor,
-                                          self.actuator, self.time_constant,
-                                          np.ascontiguousarray(d), self._nothing)
-            acting = self.actuator + d
-        omega = np.clip(free, -self.limit, self.limit)
-        clamped = np.any(omega != free, axis=0)
-        with np.errstate(all='ignore'):
-            # A diverging vehicle overflows here, silently as on the Simulator's floats.
-            acceleration = self._rate(omega, acting)
-            energy = self._kinetic(omega)
-        state = [omega, self.orientation, acceleration, energy[None]]
-        if self.actuator is not None:
-            state.append(self.actuator)
-        finite = np.all(np.isfinite(np.concatenate(state)), axis=0)
-        held = self.diverged | ~finite
-        self.diverged |= ~finite
-        self.omega = omega
-        if held.any():
-            # Held at the last finite state (and its outputs) until reset, as Simulator.
-            omega[:, held] = before[0][:, held]
-            self.orientation[:, held] = before[1][:, held]
-            if self.actuator is not None:
-                self.actuator[:, held] = before[2][:, held]
-            acceleration[:, held] = self._acceleration[:, held]
-            energy[held] = self._energy[held]
-            clamped &= ~held
-        self._acceleration, self._energy = acceleration, energy
+        applied = np.empty((3, self.n))
+        saturated = np.empty(self.n, dtype=np.bool_)
+        clamped = np.empty(self.n, dtype=np.bool_)
+        plant_rows(self.omega, self.orientation, command, d, self.inertia, self.tensor,
+                   self.actuator, self.time_constant, self.max_torque, self.limit, self.h,
+                   *self._scratch, applied, self._acceleration, self._energy, saturated,
+                   clamped, self.diverged)
         return BatchStep(
-            angular_velocity=omega.copy(), orientation=self.orientation.copy(),
-            applied_torque=(applied if self.actuator is None else self.actuator.copy()),
-            disturbance_torque=d.copy(), angular_acceleration=acceleration.copy(),
-            kinetic_energy=energy.copy(), saturated=np.any(applied != command, axis=0),
-            clamped=clamped, diverged=self.diverged.copy())
+            angular_velocity=self.omega.copy(), orientation=self.orientation.copy(),
+            applied_torque=applied, disturbance_torque=d.copy(),
+            angular_acceleration=self._acceleration.copy(), kinetic_energy=self._energy.copy(),
+            saturated=saturated, clamped=clamped, diverged=self.diverged.copy())

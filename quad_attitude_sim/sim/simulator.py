@@ -8,20 +8,20 @@ RK4 step and returns one :class:`StepResult`, from which every published topic
 of that step is made. The same parameters and the same calls give the same
 bits.
 
-The plant is the ideal one of the study unless a fidelity parameter turns a
-model on (see :meth:`~.params.SimParams.models`): a full inertia tensor
-(:func:`.rigid_body.rk4_step_model`), a first-order actuator lag whose torque
-tau_a is part of the integrated state (:func:`.rigid_body.rk4_step_lagged`), and
-a gyro (:class:`.sensors.Gyro`) whose reading is ``measured_angular_velocity``;
-``angular_velocity`` is always the truth. The ideal plant keeps its own path,
-so its bits do not change.
+The step is the plant's one step (:func:`.rigid_body.step_body` and the rules of
+:mod:`.plant`), interpreted, for one body; the batch kernels compile the same functions.
+The plant is the ideal one of the study unless a fidelity parameter turns a model on
+(see :meth:`~.params.SimParams.models`): a full inertia tensor, a first-order actuator
+lag whose torque tau_a is part of the integrated state, and a gyro
+(:class:`.sensors.Gyro`) whose reading is ``measured_angular_velocity``;
+``angular_velocity`` is always the truth.
 """
 
 import math
 from typing import NamedTuple, Optional
 
-from . import sensors
-from ..physics import rigid_body
+from . import plant, sensors
+from ..physics import quaternion, rigid_body
 
 __all__ = ['Simulator', 'StepResult']
 
@@ -52,24 +52,6 @@ class StepResult(NamedTuple):
     gyro_variance: float = 0.0  # (rad/s)^2, white-noise variance N^2 / dt of that sample
 
 
-def _finite(values):
-    # NaN and inf propagate through a sum, so a finite sum settles it in one test; only a
-    # sum that overflowed, or a non-finite term, is looked at term by term.
-    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
-
-
-def _rate_clamp(free, bounds, limit):
-    """Return (omega, clamped): free (rad/s) under the rate clamp, and whether it acted."""
-    wx, wy, wz = free
-    lx, ly, lz, nx, ny, nz = bounds
-    # Inside the limits the clamp would hand back the same values; a NaN fails every
-    # comparison and goes to the clamp, which keeps it.
-    if nx <= wx <= lx and ny <= wy <= ly and nz <= wz <= lz:
-        return free, False
-    omega = rigid_body.clamp(free, limit)
-    return omega, omega != free
-
-
 def _momentum(omega, inertia, tensor=None):
     if tensor is not None:
         return math.hypot(*rigid_body.angular_momentum_tensor(omega, tensor))
@@ -81,11 +63,10 @@ def _relative(value, reference):
 
 
 # StepResult is built positionally with tuple.__new__: the class's own __new__ with
-# sixteen keywords costs several times more per step. A new field must be added in both
-# places that build it (Simulator.step and Simulator._result), in field order; a test
-# checks that every step fills every field.
+# sixteen keywords costs several times more per step. A new field must be added where
+# it is built (Simulator.step and Simulator._result), in field order; a test checks
+# that every step fills every field.
 _new = tuple.__new__
-_isfinite = math.isfinite
 _NO_DRIFT = (None, None)
 
 
@@ -112,29 +93,22 @@ class Simulator:
         self.reset()
 
     def _configure(self):
-        """Choose the plant's step for the current parameters; make the gyro follow them."""
+        """Take what every step reads of the parameters; make the gyro follow them."""
         p = self._params
         tensor = p.inertia_model
         self._tensor = tensor
-        # None: the ideal plant, today's path. Otherwise the model of the inertia that the
-        # fidelity steps take (the tensor's factor was made once, when p was validated).
-        principal = rigid_body.PrincipalInertia.of(p.inertia)
-        # The ideal step's copy as a plain tuple: CPython unpacks an exact tuple about three
-        # times faster than a NamedTuple.
-        self._principal = tuple(principal)
-        self._model = None
-        if tensor is not None or p.actuator_time_constant > 0.0:
-            self._model = tensor if tensor is not None else principal
-        # What every step reads of p, taken once per parameter set.
+        # The inertia arguments of the step as plain tuples: CPython unpacks an exact
+        # tuple about three times faster than a NamedTuple.
+        self._principal = rigid_body.principal(p.inertia)
+        self._tensor_fields = None if tensor is None else tuple(tensor)
         self._step_ns = p.step_ns
         self._h = p.step_ns / 1e9
-        self._inertia = p.inertia
-        self._rate_limit = limit = p.max_angular_velocity
-        self._rate_bounds = (limit[0], limit[1], limit[2], -limit[0], -limit[1], -limit[2])
+        self._rate_limit = p.max_angular_velocity
         self._timeout_ns = (round(p.command_timeout * 1e9) if p.command_timeout > 0.0
                             else None)
         self._hold(self._command, self._command_time_ns, self._disturbance)
         lag_was_on, self._lag_on = self._lag_on, p.actuator_time_constant > 0.0
+        self._time_constant = p.actuator_time_constant
         if self._lag_on and not lag_was_on:
             # Switched on at runtime: the lag starts from the torque acting now, so the
             # applied torque stays continuous (at start and reset the command is zero).
@@ -152,13 +126,13 @@ class Simulator:
 
     def _hold(self, command, command_time_ns, disturbance):
         """Hold the inputs (N m, ns) and rebuild what every step derives from them."""
-        applied = rigid_body.clamp(command, self._params.max_torque)
+        applied, saturated = plant.saturate(command, self._params.max_torque)
         dx, dy, dz = disturbance
         total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
         timeout = self._timeout_ns
         self._command, self._command_time_ns = command, command_time_ns
         self._disturbance = disturbance
-        self._applied, self._saturated, self._total = applied, applied != command, total
+        self._applied, self._saturated, self._total = applied, saturated, total
         self._torque_free = total == ZERO
         # The first step that starts at or after this simulated time finds the command
         # expired: the same integer test as time_ns - command_time_ns >= timeout.
@@ -197,7 +171,7 @@ class Simulator:
         """Return to the initial state, clear inputs, restart time and the step count."""
         p = self._params
         self.angular_velocity = p.initial_angular_velocity
-        self.orientation = rigid_body.normalize_quaternion(p.initial_orientation)
+        self.orientation = quaternion.normalize_quaternion(p.initial_orientation)
         self._hold(ZERO, None, ZERO)
         # The lagged control torque tau_a (N m), a state when actuator_time_constant > 0.
         self.actuator_torque = ZERO
@@ -214,18 +188,12 @@ class Simulator:
         # The latest drift seen in a torque-free stretch: (energy, momentum), relative.
         self.last_drift = None
         # Outputs of the last finite step, held while diverged: (acceleration, energy).
-        self._held = (self._acceleration(self.angular_velocity, ZERO),
-                      self._energy(self.angular_velocity))
-
-    def _acceleration(self, omega, torque):
-        if self._model is None:
-            return rigid_body.angular_acceleration(omega, self._params.inertia, torque)
-        return rigid_body.angular_acceleration_model(omega, self._model, torque)
+        self._held = plant.outputs(self.angular_velocity, ZERO, self._principal,
+                                   self._tensor_fields)
 
     def _energy(self, omega):
-        if self._tensor is None:
-            return rigid_body.kinetic_energy(omega, self._params.inertia)
-        return rigid_body.kinetic_energy_tensor(omega, self._tensor)
+        wx, wy, wz = omega
+        return rigid_body.energy(wx, wy, wz, self._principal, self._tensor_fields)
 
     @property
     def measured_angular_velocity(self):
@@ -253,44 +221,39 @@ class Simulator:
 
     def step(self):
         """Advance one RK4 step of step_size with the held inputs and return its result."""
-        # The ideal plant's step is most runs' hot loop: it reads what _hold and _configure
-        # derived, keeps values in locals and writes _result's tuple out (same fields).
         time_ns, deadline = self.time_ns, self._deadline_ns
         expired = deadline is not None and time_ns >= deadline
         if expired:
             self._hold(ZERO, None, self._disturbance)
         step = self.step_count = self.step_count + 1
         time_ns = self.time_ns = time_ns + self._step_ns
-        if self._model is not None:
-            return self._step_model(expired)
         if self.diverged:
-            return self._result(self._applied, expired, False, _NO_DRIFT)
-
-        before, total = self.angular_velocity, self._total
-        free, orientation = rigid_body.rk4_step_attitude(
-            before, self.orientation, self._inertia, total, self._h)
-        # _rate_clamp and _finite written out: their calls and the tuple they would need
-        # cost a tenth of the step.
-        wx, wy, wz = free
-        lx, ly, lz, nx, ny, nz = self._rate_bounds
-        if nx <= wx <= lx and ny <= wy <= ly and nz <= wz <= lz:
-            omega, clamped = free, False
+            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
+        before, disturbance = self.angular_velocity, self._disturbance
+        if self._lag_on:
+            ux, uy, uz = self.actuator_torque
+            dx, dy, dz = disturbance
+            lag = (ux, uy, uz, self._time_constant, dx, dy, dz)
+            # Torque-free only if tau_a was zero and stays zero over the whole step.
+            torque_free = (self.actuator_torque == ZERO and self._applied == ZERO
+                           and disturbance == ZERO)
         else:
-            omega = rigid_body.clamp(free, self._rate_limit)
-            clamped = omega != free
-        held = acceleration, energy = rigid_body.acceleration_and_energy(
-            omega, self._principal, total)
-        ax, ay, az = acceleration
-        qx, qy, qz, qw = orientation
-        # omega is in the sum through the energy, 0.5 sum(J_i w_i^2) with every J_i > 0: a
-        # NaN or infinite component makes it NaN or infinite.
-        if not (_isfinite(energy + ax + ay + az + qx + qy + qz + qw)
-                or _finite(omega + orientation + acceleration + (energy,))):
+            lag, torque_free = None, self._torque_free
+        omega, clamped, q, actuator, acting = plant.advance(
+            before, self.orientation, self._applied, self._total, self._h, self._principal,
+            self._tensor_fields, lag, self._rate_limit)
+        orientation = quaternion.normalize(*q)
+        held = acceleration, energy = plant.outputs(omega, acting, self._principal,
+                                                    self._tensor_fields)
+        if not plant.is_finite_state(omega, orientation, acceleration, energy,
+                                     None if lag is None else actuator):
             # Hold the last finite state until reset: nothing non-finite leaves here.
             self.diverged = True
-            return self._result(self._applied, expired, False, _NO_DRIFT)
+            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
         self.angular_velocity, self.orientation, self._held = omega, orientation, held
-        if self._torque_free and not clamped:
+        if self._lag_on:
+            self.actuator_torque = actuator
+        if torque_free and not clamped:
             energy_drift, momentum_drift = self._track_invariants(before, omega, energy)
         else:
             self._invariant_reference = energy_drift = momentum_drift = None
@@ -300,9 +263,9 @@ class Simulator:
         else:
             measured = self._measured = omega
         return _new(StepResult, (
-            step, time_ns, omega, orientation, self._applied, self._disturbance,
-            acceleration, energy, self._saturated, clamped, expired, False, energy_drift,
-            momentum_drift, measured, self._gyro_variance))
+            step, time_ns, omega, orientation, actuator, disturbance, acceleration, energy,
+            self._saturated, clamped, expired, False, energy_drift, momentum_drift, measured,
+            self._gyro_variance))
 
     def current_result(self):
         """
@@ -341,44 +304,6 @@ class Simulator:
             measured_angular_velocity=measured,
             gyro_variance=variance,
         )
-
-    def _step_model(self, expired):
-        """Take the step of a non-ideal plant: a full inertia tensor, an actuator lag, or both."""
-        if self.diverged:
-            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
-        lag = self._params.actuator_time_constant
-        before = self.angular_velocity
-        actuator = self.actuator_torque
-        applied, disturbance = self._applied, self._disturbance
-        if lag > 0.0:
-            free, orientation, actuator = rigid_body.rk4_step_lagged(
-                before, self.orientation, actuator, self._model, applied, disturbance,
-                lag, self._h)
-            # Torque-free only if tau_a was zero and stays zero over the whole step.
-            torque_free = (self.actuator_torque == ZERO and applied == ZERO
-                           and disturbance == ZERO)
-        else:
-            free, orientation = rigid_body.rk4_step_model(
-                before, self.orientation, self._model, self._total, self._h)
-            actuator = applied
-            torque_free = self._torque_free
-        omega, clamped = _rate_clamp(free, self._rate_bounds, self._rate_limit)
-        acceleration = self._acceleration(omega, (
-            actuator[0] + disturbance[0], actuator[1] + disturbance[1],
-            actuator[2] + disturbance[2]))
-        energy = self._energy(omega)
-        if not _finite(omega + orientation + actuator + acceleration + (energy,)):
-            self.diverged = True
-            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
-        self.angular_velocity, self.orientation = omega, orientation
-        self.actuator_torque = actuator
-        self._held = (acceleration, energy)
-        if torque_free and not clamped:
-            drift = self._track_invariants(before, omega, energy)
-        else:
-            self._invariant_reference = None
-            drift = _NO_DRIFT
-        return self._result(self._applied_now(), expired, clamped, drift)
 
     def _applied_now(self):
         # The control torque acting at the end of the step: tau_a when lagged.

@@ -4,7 +4,7 @@ import math
 
 from harness import spin_until, stamp_ns, STEP_NS
 import pytest
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import limits, rigid_body
 from quad_attitude_sim.ros.attitude_sim import AttitudeSim
 from quad_attitude_sim.sim import params
 from rclpy.parameter import Parameter
@@ -17,7 +17,7 @@ def core_trajectory(omega0, schedule, steps, limit=(30.0, 30.0, 30.0)):
     """Return omega after each step k = 1..steps; schedule(k) is the torque over step k."""
     omega, out = tuple(omega0), {}
     for k in range(1, steps + 1):
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, schedule(k), 0.0125), limit)
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, schedule(k), 0.0125), limit)
         out[k] = omega
     return out
 

@@ -2,7 +2,7 @@
 
 from harness import installed_config, NodeProcess, spin_for, spin_until
 import pytest
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import limits, rigid_body
 from quad_attitude_sim.ros.attitude_sim import AttitudeSim, StartupError
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.sensors import Gyro
@@ -41,7 +41,7 @@ def test_imu_carries_the_seeded_gyro_and_angular_velocity_the_truth(rig):
     compared = 0
     omega = (1.0, -2.0, 0.5)
     for k in range(1, last + 1):
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, (0.0, 0.0, 0.0), H), (30.0,) * 3)
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, (0.0, 0.0, 0.0), H), (30.0,) * 3)
         if k in truth:
             assert truth[k] == omega, f'step {k}: angular_velocity is not the truth'
         if k in imu and k in truth:
@@ -93,7 +93,7 @@ def test_full_inertia_node_follows_the_tensor_core(rig):
     for k in range(1, k0 + 21):
         torque = (0.02, 0.01, -0.01) if k > k0 else (0.0, 0.0, 0.0)
         omega, q = rigid_body.rk4_step_model(omega, q, tensor, torque, H)
-        omega = rigid_body.clamp(omega, (30.0,) * 3)
+        omega = limits.clamp(omega, (30.0,) * 3)
         expected[k] = omega
     got = r.received()
     assert len(got) >= 20

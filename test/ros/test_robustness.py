@@ -18,7 +18,7 @@ from geometry_msgs.msg import Vector3Stamped
 from harness import installed_config, NodeProcess, Probe, spin_for, spin_until, stamp_ns
 import numpy as np
 import pytest
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import integrate, limits, rigid_body
 from quad_attitude_sim.ros.attitude_sim import QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -109,9 +109,9 @@ def test_bad_messages_are_rejected_counted_and_leave_the_trajectory_of_the_good_
         if kind == 'disturbance':
             disturbance = payload[0]
             continue
-        applied = rigid_body.clamp(payload[0], (0.1, 0.1, 0.1))
+        applied = limits.clamp(payload[0], (0.1, 0.1, 0.1))
         total = tuple(a + d for a, d in zip(applied, disturbance))
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, total, H), (30.0,) * 3)
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, total, H), (30.0,) * 3)
         core.append(omega)
     assert got == core
     report('bad messages', rejected=bad, accepted=len(good), seconds=round(
@@ -434,14 +434,14 @@ def test_long_free_run_stays_finite_flat_in_memory_and_within_the_rk4_energy_bou
     # times the largest one-step energy error, estimated by step doubling (16/15 of the
     # difference between one step of h and two of h/2) over one period of the motion,
     # with a factor 2 for the estimate, plus rounding of n * 8 eps.
-    _, final = rigid_body.simulate(omega0, inertia, (0.0, 0.0, 0.0), H, steps, record=False)
+    _, final = integrate.simulate(omega0, inertia, (0.0, 0.0, 0.0), H, steps, record=False)
     energy0 = rigid_body.kinetic_energy(omega0, inertia)
     core_drift = abs(rigid_body.kinetic_energy(final, inertia) - energy0) / energy0
     assert drift == pytest.approx(core_drift, rel=1e-3, abs=1e-15)
-    _, path = rigid_body.simulate(omega0, inertia, (0.0, 0.0, 0.0), H, 1000)
-    one = np.array(rigid_body.rk4_step(path[:-1], inertia, np.zeros(3), H))
-    half = rigid_body.rk4_step(path[:-1], inertia, np.zeros(3), H / 2)
-    two = np.array(rigid_body.rk4_step(half, inertia, np.zeros(3), H / 2))
+    _, path = integrate.simulate(omega0, inertia, (0.0, 0.0, 0.0), H, 1000)
+    one = np.array(integrate.rk4_step(path[:-1], inertia, np.zeros(3), H))
+    half = integrate.rk4_step(path[:-1], inertia, np.zeros(3), H / 2)
+    two = np.array(integrate.rk4_step(half, inertia, np.zeros(3), H / 2))
     energy = rigid_body.kinetic_energy
     local = np.abs(energy(one, inertia) - energy(two, inertia))
     bound = steps * (2 * 16 / 15 * local.max() / energy0 + 8 * EPS)
@@ -527,7 +527,7 @@ def test_lockstep_runs_are_bit_identical_across_processes_and_restarts(watcher, 
     assert first == second == restarted
     omega, core = (1.0, -2.0, 0.5), []
     for c in commands:
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, c, H), (30.0,) * 3)
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, c, H), (30.0,) * 3)
         core.append(omega)
     assert first == core
     report('determinism', runs=3, steps=len(first), identical='bit for bit')

@@ -8,7 +8,7 @@ import time
 from ament_index_python.packages import get_package_share_directory
 from harness import Probe, spin_for, spin_until, stamp_ns, STEP_NS
 import pytest
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import limits, rigid_body
 from quad_attitude_sim.ros.attitude_sim import AttitudeSim
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -35,7 +35,7 @@ def core_states(omega0, steps, torque=(0.0, 0.0, 0.0), q0=(0.0, 0.0, 0.0, 1.0)):
     omega, q, out = tuple(omega0), q0, []
     for _ in range(steps):
         free, q = rigid_body.rk4_step_attitude(omega, q, J, torque, H)
-        omega = rigid_body.clamp(free, (30.0, 30.0, 30.0))
+        omega = limits.clamp(free, (30.0, 30.0, 30.0))
         out.append((omega, q))
     return out
 
@@ -102,8 +102,8 @@ def test_lockstep_takes_one_step_per_command_and_repeats_exactly(rig):
     assert trajectories[0] == trajectories[1]
     omega, expected = (1.0, -2.0, 0.5), []
     for c in commands:
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, rigid_body.clamp(c, (0.1,) * 3), H),
-                                 (30.0,) * 3)
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, limits.clamp(c, (0.1,) * 3), H),
+                             (30.0,) * 3)
         expected.append(omega)
     assert trajectories[0] == expected
 

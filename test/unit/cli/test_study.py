@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quad_attitude_sim.cli import study
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import integrate, rigid_body
 from quad_attitude_sim.sim import profiles
 
 EPS = np.finfo(float).eps
@@ -92,8 +92,8 @@ def test_control_authority_batch_equals_single_runs_and_the_clamp_is_off(tmp_pat
     assert header == ['t [s]', 'omega_x_T0.01 [rad/s]', 'omega_x_T0.05 [rad/s]',
                       'omega_x_T0.1 [rad/s]']
     for i, T in enumerate(study.CONTROL_TORQUES):
-        _, single = rigid_body.simulate(study.STUDY_OMEGA0, study.STUDY_INERTIA,
-                                        (T, -T, T / 2), study.STUDY_STEP, 200)
+        _, single = integrate.simulate(study.STUDY_OMEGA0, study.STUDY_INERTIA,
+                                       (T, -T, T / 2), study.STUDY_STEP, 200)
         assert np.array_equal(data[:, 1 + i], single[:, 0])
     # The study's run goes past the node's envelope (30.5 rad/s at T = 0.1 N m) ...
     assert r.numbers['omega_x_peak'][2] > 30.0
@@ -112,8 +112,8 @@ def test_sensitivity_batch_equals_single_runs_and_flags_the_non_rigid_body(tmp_p
     assert header == ['t [s]', 'omega_x_Jx0.001 [rad/s]', 'omega_x_Jx0.002 [rad/s]',
                       'omega_x_Jx0.004 [rad/s]']
     for i, jx in enumerate(study.SENSITIVITY_JX):
-        _, single = rigid_body.simulate(study.STUDY_OMEGA0, (jx, 0.002, 0.004),
-                                        study.SENSITIVITY_TORQUE, study.STUDY_STEP, 200)
+        _, single = integrate.simulate(study.STUDY_OMEGA0, (jx, 0.002, 0.004),
+                                       study.SENSITIVITY_TORQUE, study.STUDY_STEP, 200)
         assert np.array_equal(data[:, 1 + i], single[:, 0])
         assert r.numbers['omega_x_final'][i] == single[-1, 0]
     notes = [s for s in r.summary if s.startswith('note:')]
@@ -161,8 +161,8 @@ def test_timeseries_writes_figs_2_to_5_and_energy_follows_the_work_of_the_torque
                       'domega_x_dt [rad/s^2]', 'domega_y_dt [rad/s^2]',
                       'domega_z_dt [rad/s^2]', 'kinetic_energy [J]']
     sinusoid = profiles.from_dict({'profile': 'sinusoid'})
-    t, omega = rigid_body.simulate(study.TIMESERIES_OMEGA0, study.STUDY_INERTIA, sinusoid,
-                                   study.STUDY_STEP, 200)
+    t, omega = integrate.simulate(study.TIMESERIES_OMEGA0, study.STUDY_INERTIA, sinusoid,
+                                  study.STUDY_STEP, 200)
     assert np.array_equal(data[:, 1:4], omega)
     assert np.array_equal(omega[0], [0.0, 0.0, 0.5])
     assert np.array_equal(data[:, 4:7], sinusoid.sample(t))

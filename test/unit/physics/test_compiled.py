@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import compiled, integrate, limits, quaternion, rigid_body
 
 STUDY_J = (0.002, 0.002, 0.004)
 H = 0.0125
@@ -34,7 +34,7 @@ def single_run(omega, inertia, torque, steps, limit, q=None):
             w = rigid_body.rk4_step(w, tuple(inertia), tuple(torque), H)
         else:
             w, q = rigid_body.rk4_step_attitude(w, q, tuple(inertia), tuple(torque), H)
-        w = rigid_body.clamp(w, limit)
+        w = limits.clamp(w, limit)
         trail.append(w)
     return np.array(trail), q
 
@@ -42,15 +42,15 @@ def single_run(omega, inertia, torque, steps, limit, q=None):
 def test_zero_order_hold_with_clamp_and_per_body_inertia_across_chunks():
     # Three chunks, the last a short one; the clamp acts (rates start beyond 30 rad/s) and
     # every body has its own inertia and torque.
-    n = 2 * rigid_body._CHUNK + 7
+    n = 2 * compiled.CHUNK + 7
     omega, inertia, torque, _ = bodies(n, 1)
     limit = (30.0, 25.0, 30.0)
-    _, trail = rigid_body.simulate(omega, inertia, torque, H, 9, max_angular_velocity=limit)
-    _, last = rigid_body.simulate(omega, inertia, torque, H, 9, max_angular_velocity=limit,
-                                  record=False)
+    _, trail = integrate.simulate(omega, inertia, torque, H, 9, max_angular_velocity=limit)
+    _, last = integrate.simulate(omega, inertia, torque, H, 9, max_angular_velocity=limit,
+                                 record=False)
     assert np.array_equal(last, trail[-1])
     clamped = 0
-    for i in (0, 1, rigid_body._CHUNK - 1, rigid_body._CHUNK, 2 * rigid_body._CHUNK, n - 1,
+    for i in (0, 1, compiled.CHUNK - 1, compiled.CHUNK, 2 * compiled.CHUNK, n - 1,
               *range(3, n, 4099)):
         single, _ = single_run(omega[i], inertia[i], torque[i], 9, limit)
         assert np.array_equal(trail[:, i], single), i
@@ -62,7 +62,7 @@ def test_no_clamp_is_the_unclamped_arithmetic_even_for_huge_rates():
     omega, inertia, torque, _ = bodies(64, 2)
     omega *= 1e3
     with np.errstate(all='ignore'):
-        _, trail = rigid_body.simulate(omega, inertia, torque, H, 5)
+        _, trail = integrate.simulate(omega, inertia, torque, H, 5)
         for i in range(64):
             single = [tuple(omega[i])]
             for _ in range(5):
@@ -81,14 +81,14 @@ def test_time_varying_torque_at_stage_times_equals_single_runs():
         return 0.05 * np.sin(7.0 * t + phase)
 
     limit = (30.0, 30.0, 30.0)
-    _, trail = rigid_body.simulate(omega, inertia, torque, 0.01, 40, max_angular_velocity=limit,
-                                   t0=0.3)
+    _, trail = integrate.simulate(omega, inertia, torque, 0.01, 40, max_angular_velocity=limit,
+                                  t0=0.3)
     for i in range(0, n, 7):
-        _, single = rigid_body.simulate(omega[i], inertia[i], lambda t, i=i: torque(t)[i], 0.01,
-                                        40, max_angular_velocity=limit, t0=0.3)
+        _, single = integrate.simulate(omega[i], inertia[i], lambda t, i=i: torque(t)[i], 0.01,
+                                       40, max_angular_velocity=limit, t0=0.3)
         assert np.array_equal(trail[:, i], single)
     # The one-step form: torque_of_t returning (N, 3).
-    step = rigid_body.rk4_step_timed(omega, inertia, torque, 0.3, 0.01)
+    step = integrate.rk4_step_timed(omega, inertia, torque, 0.3, 0.01)
     for i in (0, n - 1):
         assert tuple(step[i]) == rigid_body.rk4_step_timed(
             tuple(omega[i]), tuple(inertia[i]), lambda t, i=i: torque(t)[i], 0.3, 0.01)
@@ -97,14 +97,14 @@ def test_time_varying_torque_at_stage_times_equals_single_runs():
 def test_batch_attitude_step_equals_the_single_body_attitude_step():
     n = 3000
     omega, inertia, torque, q = bodies(n, 4)
-    new_omega, new_q = rigid_body.rk4_step_attitude(omega, q, inertia, torque, H)
+    new_omega, new_q = integrate.rk4_step_attitude(omega, q, inertia, torque, H)
     assert new_omega.shape == (n, 3) and new_q.shape == (n, 4)
     for i in range(0, n, 37):
         w, qi = rigid_body.rk4_step_attitude(tuple(omega[i]), tuple(q[i]), tuple(inertia[i]),
                                              tuple(torque[i]), H)
         assert tuple(new_omega[i]) == w and tuple(new_q[i]) == qi
     # Shared (3,) inertia and torque broadcast; one quaternion for all.
-    shared_omega, shared_q = rigid_body.rk4_step_attitude(omega, q[0], STUDY_J, torque[0], H)
+    shared_omega, shared_q = integrate.rk4_step_attitude(omega, q[0], STUDY_J, torque[0], H)
     w, qi = rigid_body.rk4_step_attitude(tuple(omega[5]), tuple(q[0]), STUDY_J,
                                          tuple(torque[0]), H)
     assert tuple(shared_omega[5]) == w and tuple(shared_q[5]) == qi
@@ -139,7 +139,7 @@ def test_renormalisation_is_math_hypot_bit_for_bit_at_every_scale():
     rows = np.ascontiguousarray(q.T)
     compiled.normalize_rows(rows)
     for i in range(len(q)):
-        expected = rigid_body.normalize_quaternion(tuple(q[i]))
+        expected = quaternion.normalize_quaternion(tuple(q[i]))
         got = tuple(rows[:, i])
         assert got == expected or (all(map(math.isnan, got))
                                    and all(map(math.isnan, expected))), (i, q[i])
@@ -148,9 +148,9 @@ def test_renormalisation_is_math_hypot_bit_for_bit_at_every_scale():
 def test_a_diverging_body_stays_visible_and_leaves_the_others_alone():
     omega = np.array([[1e200, 1e200, 0.0], [1.0, -2.0, 0.5]])
     inertia = (0.002, 0.003, 0.004)
-    _, last = rigid_body.simulate(omega, inertia, (0.0, 0.0, 0.0), H, 3, record=False)
+    _, last = integrate.simulate(omega, inertia, (0.0, 0.0, 0.0), H, 3, record=False)
     assert not np.all(np.isfinite(last[0]))
-    _, single = rigid_body.simulate(omega[1], inertia, (0.0, 0.0, 0.0), H, 3)
+    _, single = integrate.simulate(omega[1], inertia, (0.0, 0.0, 0.0), H, 3)
     assert np.array_equal(last[1], single[-1])
 
 
@@ -163,19 +163,19 @@ def _modules_after(code):
 
 def test_importing_dynamics_and_stepping_one_body_never_loads_numba():
     assert _modules_after(
-        'from quad_attitude_sim.physics import rigid_body\n'
+        'from quad_attitude_sim.physics import integrate, rigid_body\n'
         'from quad_attitude_sim.sim import params, simulator\n'
         'rigid_body.rk4_step((1.0, 2.0, 3.0), (0.002, 0.002, 0.004), (0.0, 0.0, 0.0), 0.01)\n'
-        'rigid_body.simulate((1.0, 2.0, 3.0), (0.002, 0.002, 0.004), (0.1, 0.0, 0.0), 0.01, 5)\n'
+        'integrate.simulate((1.0, 2.0, 3.0), (0.002, 0.002, 0.004), (0.1, 0.0, 0.0), 0.01, 5)\n'
         'simulator.Simulator(params.defaults()).step()') == '[]'
     # A batch call is what loads it (so the check above can fail).
     assert "'numba'" in _modules_after(
-        'import numpy as np\nfrom quad_attitude_sim.physics import rigid_body\n'
-        'rigid_body.rk4_step(np.zeros((2, 3)), (0.002, 0.002, 0.004), (0.0, 0.0, 0.0), 0.01)')
+        'import numpy as np\nfrom quad_attitude_sim.physics import integrate\n'
+        'integrate.rk4_step(np.zeros((2, 3)), (0.002, 0.002, 0.004), (0.0, 0.0, 0.0), 0.01)')
 
 
 def test_a_second_process_loads_the_kernels_from_the_cache():
-    code = ('from quad_attitude_sim.physics import compiled\ncompiled.compile_all()\n'
+    code = ('from quad_attitude_sim.physics import compiled\ncompiled.compile_signatures()\n'
             's = compiled.rk4_rows.stats\n'
             'print(sum(s.cache_hits.values()), sum(s.cache_misses.values()),'
             ' compiled.cache_dir())')
@@ -192,7 +192,7 @@ def test_a_second_process_loads_the_kernels_from_the_cache():
 def test_batch_step_keeps_any_leading_shape(shape):
     rng = np.random.default_rng(8)
     omega = rng.uniform(-5, 5, shape)
-    step = rigid_body.rk4_step(omega, STUDY_J, (0.01, 0.0, -0.01), H)
+    step = integrate.rk4_step(omega, STUDY_J, (0.01, 0.0, -0.01), H)
     assert step.shape == shape
     flat = omega.reshape(-1, 3)
     assert tuple(step.reshape(-1, 3)[-1]) == rigid_body.rk4_step(tuple(flat[-1]), STUDY_J,
@@ -257,7 +257,7 @@ def single_model_run(omega, q, model, torque, steps, limit, lag=None):
             w, q, u = rigid_body.rk4_step_lagged(w, q, u, model, tuple(torque), tuple(lag[2]),
                                                  float(lag[0]), H)
             applied.append(u)
-        w = rigid_body.clamp(w, limit)
+        w = limits.clamp(w, limit)
         trail.append(w)
     return np.array(trail), q, np.array(applied)
 
@@ -287,7 +287,7 @@ def test_models_across_chunks_with_clamp_and_per_body_models_equal_single_runs(t
     # Three chunks, the last a short one; every body its own inertia, products, lag T,
     # initial tau_a, torque and disturbance; the clamp acts; the attitude rides along.
     from quad_attitude_sim.physics import compiled
-    n = 2 * rigid_body._CHUNK + 7
+    n = 2 * compiled.CHUNK + 7
     steps = 9
     limit = (30.0, 25.0, 30.0)
     (omega, inertia, torque, q, products, time_constant, actuator,
@@ -301,7 +301,7 @@ def test_models_across_chunks_with_clamp_and_per_body_models_equal_single_runs(t
     compiled.rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
                  orientation=rows['orientation'], limit=limit, record=record, **models)
     clamped = 0
-    for i in (0, 1, rigid_body._CHUNK - 1, rigid_body._CHUNK, 2 * rigid_body._CHUNK, n - 1,
+    for i in (0, 1, compiled.CHUNK - 1, compiled.CHUNK, 2 * compiled.CHUNK, n - 1,
               *range(3, n, 4099)):
         model = model_of(inertia[i], None if products is None else products[i])
         trail, qi, tau_a = single_model_run(
@@ -318,14 +318,14 @@ def test_models_across_chunks_with_clamp_and_per_body_models_equal_single_runs(t
 
 def test_models_over_many_steps_and_through_simulate_equal_single_runs():
     # 150 steps of tensor + lag with the quaternion (the checked entry point), and the same
-    # bodies through rigid_body.simulate (no attitude there), against single bodies.
+    # bodies through integrate.simulate (no attitude there), against single bodies.
     from quad_attitude_sim.physics import compiled
     n, steps, limit = 300, 150, (30.0, 30.0, 30.0)
     (omega, inertia, torque, q, products, time_constant, actuator,
      disturbance), rows, models = model_rows(n, 22, True, True)
     compiled.rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
                  orientation=rows['orientation'], limit=limit, **models)
-    t, trail, applied = rigid_body.simulate(
+    t, trail, applied = integrate.simulate(
         omega, inertia, torque, H, steps, max_angular_velocity=limit, inertia_products=products,
         actuator_time_constant=time_constant, actuator_torque0=actuator, disturbance=disturbance)
     assert t.shape == (steps + 1,) and trail.shape == applied.shape == (steps + 1, n, 3)
@@ -339,7 +339,7 @@ def test_models_over_many_steps_and_through_simulate_equal_single_runs():
         assert tuple(rows['actuator'][:, i]) == tuple(tau_a[-1])
         assert np.array_equal(trail[:, i], single) and np.array_equal(applied[:, i], tau_a)
     # One body through simulate takes the same path.
-    _, one, one_applied = rigid_body.simulate(
+    _, one, one_applied = integrate.simulate(
         omega[5], inertia[5], torque[5], H, steps, max_angular_velocity=limit,
         inertia_products=products[5], actuator_time_constant=float(time_constant[5]),
         actuator_torque0=actuator[5], disturbance=disturbance[5])
@@ -420,7 +420,6 @@ def stage_time_reference(omega, model, torque_of_t, t0, steps, lag=None):
     Without the lag: rk4_step_model's stages with tau(t), tau(t + h/2) at stages 2 and 3,
     tau(t + h). With lag = (T, tau_a0): the lag's stages take those as tau_sat.
     """
-    rhs = rigid_body._model_rhs(model)
     w = tuple(omega)
     u = None if lag is None else tuple(lag[1])
     half, sixth = 0.5 * H, H / 6.0
@@ -441,7 +440,7 @@ def stage_time_reference(omega, model, torque_of_t, t0, steps, lag=None):
             else:
                 g.append(tuple((si - ui) / lag[0] for si, ui in zip(s, us[-1])))
                 tau = tuple(ui + 0.0 for ui in us[-1])
-            a.append(rhs(*ws[-1], *tau, model))
+            a.append(rigid_body.angular_acceleration_model(ws[-1], model, tau))
         w = tuple(x + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
                   for x, a1, a2, a3, a4 in zip(w, *a))
         if lag is not None:
@@ -462,7 +461,7 @@ def test_models_with_torque_at_the_stage_times_equal_the_documented_stage_order(
     kwargs = {'inertia_products': products}
     if lagged:
         kwargs.update(actuator_time_constant=time_constant, actuator_torque0=actuator)
-    final = rigid_body.simulate(omega, inertia, torque, H, steps, t0=0.3, record=False, **kwargs)
+    final = integrate.simulate(omega, inertia, torque, H, steps, t0=0.3, record=False, **kwargs)
     for i in range(0, n, 7):
         model = rigid_body.InertiaTensor.of(inertia[i], products[i])
         w, u = stage_time_reference(omega[i], model, lambda t, i=i: torque(t)[i], 0.3, steps,
@@ -471,10 +470,10 @@ def test_models_with_torque_at_the_stage_times_equal_the_documented_stage_order(
         if lagged:
             assert tuple(final[2][i]) == u
     # A callable that holds its value gives the zero-order hold's bits.
-    held = rigid_body.simulate(omega, inertia, lambda t: 0.01 * np.ones((n, 3)), H, 5,
-                               record=False, **kwargs)
-    zoh = rigid_body.simulate(omega, inertia, 0.01 * np.ones((n, 3)), H, 5, record=False,
-                              **kwargs)
+    held = integrate.simulate(omega, inertia, lambda t: 0.01 * np.ones((n, 3)), H, 5,
+                              record=False, **kwargs)
+    zoh = integrate.simulate(omega, inertia, 0.01 * np.ones((n, 3)), H, 5, record=False,
+                             **kwargs)
     assert all(np.array_equal(a, b) for a, b in zip(held, zoh))
 
 
@@ -494,9 +493,9 @@ def test_batch_model_steps_equal_single_steps_with_shared_and_per_body_models():
 
     for model, single in ((per_body, own), (shared, lambda i: shared),
                           (principal, lambda i: rigid_body.PrincipalInertia.of(inertia[i]))):
-        w, qq = rigid_body.rk4_step_model(omega, q, model, torque, H)
-        w2, q2, u2 = rigid_body.rk4_step_lagged(omega, q, actuator, model, torque, disturbance,
-                                                time_constant, H)
+        w, qq = integrate.rk4_step_model(omega, q, model, torque, H)
+        w2, q2, u2 = integrate.rk4_step_lagged(omega, q, actuator, model, torque, disturbance,
+                                               time_constant, H)
         for i in range(0, n, 19):
             assert (tuple(w[i]), tuple(qq[i])) == rigid_body.rk4_step_model(
                 tuple(omega[i]), tuple(q[i]), single(i), tuple(torque[i]), H)
@@ -504,12 +503,12 @@ def test_batch_model_steps_equal_single_steps_with_shared_and_per_body_models():
                 tuple(omega[i]), tuple(q[i]), tuple(actuator[i]), single(i), tuple(torque[i]),
                 tuple(disturbance[i]), float(time_constant[i]), H)
     with pytest.raises(ValueError, match='finite and > 0 s'):
-        rigid_body.rk4_step_lagged(omega, q, actuator, shared, torque, disturbance,
-                                   np.where(np.arange(n) == 3, 0.0, 0.02), H)
+        integrate.rk4_step_lagged(omega, q, actuator, shared, torque, disturbance,
+                                  np.where(np.arange(n) == 3, 0.0, 0.02), H)
     # A PrincipalInertia batch without the lag is the ideal plant's attitude step.
     assert all(np.array_equal(a, b) for a, b in zip(
-        rigid_body.rk4_step_model(omega, q, principal, torque, H),
-        rigid_body.rk4_step_attitude(omega, q, inertia, torque, H)))
+        integrate.rk4_step_model(omega, q, principal, torque, H),
+        integrate.rk4_step_attitude(omega, q, inertia, torque, H)))
 
 
 def test_tensor_rows_are_the_single_body_factor_and_refuse_a_bad_tensor():

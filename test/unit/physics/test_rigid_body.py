@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import compiled, integrate, limits, quaternion, rigid_body
 
 STUDY_J = (0.002, 0.002, 0.004)
 OMEGA0 = (1.0, -2.0, 0.5)
@@ -14,7 +14,7 @@ EPS = np.finfo(float).eps
 
 
 def final(omega0, inertia, torque, h, duration, **kw):
-    _, omega = rigid_body.simulate(omega0, inertia, torque, h, round(duration / h), **kw)
+    _, omega = integrate.simulate(omega0, inertia, torque, h, round(duration / h), **kw)
     return omega[-1]
 
 
@@ -61,8 +61,8 @@ def test_timed_torque_model_evaluates_stage_times():
     # A torque linear in time is integrated exactly by the stage-time model when the
     # body cannot couple (omega stays on one axis): omega_x(t) = (a t + b t^2 / 2) / J_x.
     a, b, h = 0.02, 0.3, 0.05
-    _, omega = rigid_body.simulate((0.0, 0.0, 0.0), STUDY_J, lambda t: (a + b * t, 0.0, 0.0),
-                                   h, 20)
+    _, omega = integrate.simulate((0.0, 0.0, 0.0), STUDY_J, lambda t: (a + b * t, 0.0, 0.0),
+                                  h, 20)
     t = 20 * h
     assert omega[-1][0] == pytest.approx((a * t + b * t * t / 2) / STUDY_J[0], rel=1e-13)
     # A zero-order hold of the same torque cannot do that.
@@ -89,7 +89,7 @@ def test_axisymmetric_torque_free_body_matches_closed_form(h):
     jx, jz, wz = 0.002, 0.004, 20.0
     lam = (jz - jx) / jx * wz
     n = 80
-    t, omega = rigid_body.simulate((1.0, -2.0, wz), (jx, jx, jz), (0.0, 0.0, 0.0), h, n)
+    t, omega = integrate.simulate((1.0, -2.0, wz), (jx, jx, jz), (0.0, 0.0, 0.0), h, n)
     z0 = complex(1.0, -2.0)
     exact = z0 * np.exp(1j * lam * t)
     error = np.abs(omega[:, 0] + 1j * omega[:, 1] - exact)
@@ -111,8 +111,8 @@ def test_torque_free_run_conserves_energy_and_momentum_to_rk4_order(inertia):
     J = np.array(inertia)
     drifts = []
     for step in (h, h / 2):
-        _, omega = rigid_body.simulate(OMEGA0, inertia, (0.0, 0.0, 0.0), step,
-                                       round(duration / step))
+        _, omega = integrate.simulate(OMEGA0, inertia, (0.0, 0.0, 0.0), step,
+                                      round(duration / step))
         energy = rigid_body.kinetic_energy(omega, J)
         momentum = np.linalg.norm(rigid_body.angular_momentum(omega, J), axis=1)
         drifts.append((np.max(np.abs(energy - energy[0])) / energy[0],
@@ -136,13 +136,13 @@ def test_batch_equals_single_runs_bit_for_bit():
     inertia[::3] = (0.001, 0.002, 0.0025)
     torque = rng.uniform(-0.1, 0.1, (n, 3))
     limit = (30.0, 30.0, 30.0)
-    _, batch = rigid_body.simulate(omega0, inertia, torque, 0.0125, 40, max_angular_velocity=limit)
+    _, batch = integrate.simulate(omega0, inertia, torque, 0.0125, 40, max_angular_velocity=limit)
     for i in range(0, n, 1999):
-        _, single = rigid_body.simulate(omega0[i], inertia[i], torque[i], 0.0125, 40,
-                                        max_angular_velocity=limit)
+        _, single = integrate.simulate(omega0[i], inertia[i], torque[i], 0.0125, 40,
+                                       max_angular_velocity=limit)
         assert np.array_equal(batch[:, i], single)
     # The one-step functions broadcast the same way and give the same bits.
-    step = rigid_body.rk4_step(omega0, inertia, torque, 0.0125)
+    step = integrate.rk4_step(omega0, inertia, torque, 0.0125)
     for i in (0, 1, n - 1):
         assert tuple(step[i]) == rigid_body.rk4_step(tuple(omega0[i]), tuple(inertia[i]),
                                                      tuple(torque[i]), 0.0125)
@@ -158,9 +158,9 @@ def test_batch_with_timed_torque_equals_single_runs():
     def torque(t):
         return np.array([[0.1 * math.sin(t), 0.0, 0.05]] * 3)
 
-    _, batch = rigid_body.simulate(omega0, STUDY_J, torque, 0.01, 50)
+    _, batch = integrate.simulate(omega0, STUDY_J, torque, 0.01, 50)
     for i in range(3):
-        _, single = rigid_body.simulate(omega0[i], STUDY_J, lambda t: torque(t)[0], 0.01, 50)
+        _, single = integrate.simulate(omega0[i], STUDY_J, lambda t: torque(t)[0], 0.01, 50)
         assert np.array_equal(batch[:, i], single)
 
 
@@ -168,47 +168,47 @@ def test_batch_with_shared_inertia_and_torque_equals_single_runs_bit_for_bit():
     # Shared (3,) inputs take the batch loop's broadcast-column path; the odd N leaves a
     # short last chunk; record=False must end on the very same bits.
     rng = np.random.default_rng(11)
-    n = 2 * rigid_body._CHUNK + 5
+    n = 2 * compiled.CHUNK + 5
     omega0 = rng.uniform(-30, 30, (n, 3))
     limit = (30.0, 25.0, 30.0)
     for torque in (TAU, rng.uniform(-0.1, 0.1, (n, 3))):
-        _, batch = rigid_body.simulate(omega0, STUDY_J, torque, 0.0125, 12,
-                                       max_angular_velocity=limit)
-        _, last = rigid_body.simulate(omega0, STUDY_J, torque, 0.0125, 12,
-                                      max_angular_velocity=limit, record=False)
+        _, batch = integrate.simulate(omega0, STUDY_J, torque, 0.0125, 12,
+                                      max_angular_velocity=limit)
+        _, last = integrate.simulate(omega0, STUDY_J, torque, 0.0125, 12,
+                                     max_angular_velocity=limit, record=False)
         assert np.array_equal(last, batch[-1])
-        for i in (0, 1, rigid_body._CHUNK, n - 1):
+        for i in (0, 1, compiled.CHUNK, n - 1):
             tau = torque if len(torque) == 3 else torque[i]
-            _, single = rigid_body.simulate(omega0[i], STUDY_J, tau, 0.0125, 12,
-                                            max_angular_velocity=limit)
+            _, single = integrate.simulate(omega0[i], STUDY_J, tau, 0.0125, 12,
+                                           max_angular_velocity=limit)
             assert np.array_equal(batch[:, i], single)
 
 
 def test_simulate_does_not_modify_inputs_and_record_false_gives_the_last_state():
     omega0 = np.array([[1.0, 2.0, 3.0]])
     kept = omega0.copy()
-    t_all, every = rigid_body.simulate(omega0, STUDY_J, TAU, 0.01, 10)
-    t_end, last = rigid_body.simulate(omega0, STUDY_J, TAU, 0.01, 10, record=False)
+    t_all, every = integrate.simulate(omega0, STUDY_J, TAU, 0.01, 10)
+    t_end, last = integrate.simulate(omega0, STUDY_J, TAU, 0.01, 10, record=False)
     assert np.array_equal(omega0, kept)
     assert np.array_equal(last, every[-1])
     assert t_end == pytest.approx(t_all[-1]) and t_all[-1] == pytest.approx(0.1)
 
 
 def test_clamp_limits_each_axis_and_keeps_nan_visible():
-    assert rigid_body.clamp((40.0, -40.0, 5.0), (30.0, 30.0, 30.0)) == (30.0, -30.0, 5.0)
-    assert rigid_body.clamp((0.2, -0.2, 0.05), (0.1, 0.1, 0.0)) == (0.1, -0.1, 0.0)
-    assert rigid_body.clamp((40.0, 0.0, 0.0), None) == (40.0, 0.0, 0.0)
-    assert math.isnan(rigid_body.clamp((math.nan, 0.0, 0.0), (1.0, 1.0, 1.0))[0])
-    batch = rigid_body.clamp(np.array([[40.0, -40.0, 5.0]]), (30.0, 30.0, 30.0))
+    assert limits.clamp((40.0, -40.0, 5.0), (30.0, 30.0, 30.0)) == (30.0, -30.0, 5.0)
+    assert limits.clamp((0.2, -0.2, 0.05), (0.1, 0.1, 0.0)) == (0.1, -0.1, 0.0)
+    assert limits.clamp((40.0, 0.0, 0.0), None) == (40.0, 0.0, 0.0)
+    assert math.isnan(limits.clamp((math.nan, 0.0, 0.0), (1.0, 1.0, 1.0))[0])
+    batch = limits.clamp(np.array([[40.0, -40.0, 5.0]]), (30.0, 30.0, 30.0))
     assert batch.tolist() == [[30.0, -30.0, 5.0]]
 
 
 def test_simulate_rate_clamp_holds_the_envelope():
     # Full torque on x for 2 s would reach ~100 rad/s; the clamp holds it at 30.
-    _, omega = rigid_body.simulate((0.0, 0.0, 0.0), STUDY_J, (0.1, 0.0, 0.0), 0.0125, 160,
-                                   max_angular_velocity=(30.0, 30.0, 30.0))
+    _, omega = integrate.simulate((0.0, 0.0, 0.0), STUDY_J, (0.1, 0.0, 0.0), 0.0125, 160,
+                                  max_angular_velocity=(30.0, 30.0, 30.0))
     assert omega[:, 0].max() == 30.0
-    _, free = rigid_body.simulate((0.0, 0.0, 0.0), STUDY_J, (0.1, 0.0, 0.0), 0.0125, 160)
+    _, free = integrate.simulate((0.0, 0.0, 0.0), STUDY_J, (0.1, 0.0, 0.0), 0.0125, 160)
     assert free[-1, 0] == pytest.approx(0.1 * 2.0 / 0.002)
 
 
@@ -220,14 +220,14 @@ def test_energy_and_momentum_formulas():
 
 def test_shape_errors_are_reported():
     with pytest.raises(ValueError, match='broadcast'):
-        rigid_body.simulate(np.zeros((2, 3, 3)), STUDY_J, TAU, 0.01, 1)
+        integrate.simulate(np.zeros((2, 3, 3)), STUDY_J, TAU, 0.01, 1)
     with pytest.raises(ValueError, match='steps'):
-        rigid_body.simulate(OMEGA0, STUDY_J, TAU, 0.01, -1)
+        integrate.simulate(OMEGA0, STUDY_J, TAU, 0.01, -1)
 
 
 def test_attitude_step_leaves_omega_bit_identical():
     rng = np.random.default_rng(3)
-    q = rigid_body.normalize_quaternion((0.1, -0.2, 0.3, 0.9))
+    q = quaternion.normalize_quaternion((0.1, -0.2, 0.3, 0.9))
     for _ in range(200):
         omega = tuple(rng.uniform(-30, 30, 3))
         torque = tuple(rng.uniform(-0.1, 0.1, 3))
@@ -263,9 +263,9 @@ def test_quaternion_matches_closed_form_rotation_about_one_axis(axis):
 
 
 def test_normalize_quaternion_and_its_failure_value():
-    assert rigid_body.normalize_quaternion((0.0, 0.0, 0.0, 2.0)) == (0.0, 0.0, 0.0, 1.0)
-    assert all(math.isnan(c) for c in rigid_body.normalize_quaternion((0.0, 0.0, 0.0, 0.0)))
-    assert all(math.isnan(c) for c in rigid_body.normalize_quaternion((math.inf, 0, 0, 1.0)))
+    assert quaternion.normalize_quaternion((0.0, 0.0, 0.0, 2.0)) == (0.0, 0.0, 0.0, 1.0)
+    assert all(math.isnan(c) for c in quaternion.normalize_quaternion((0.0, 0.0, 0.0, 0.0)))
+    assert all(math.isnan(c) for c in quaternion.normalize_quaternion((math.inf, 0, 0, 1.0)))
 
 
 def test_core_modules_never_import_rclpy():

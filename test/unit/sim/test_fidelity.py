@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import quaternion, rigid_body
 from quad_attitude_sim.physics.quaternion import multiply
 from quad_attitude_sim.physics.rigid_body import InertiaTensor, PrincipalInertia
 
@@ -77,7 +77,7 @@ def test_principal_model_is_bit_for_bit_the_ideal_step():
     # principal right-hand side gives exactly rk4_step_attitude's bits.
     rng = np.random.default_rng(1)
     model = PrincipalInertia.of((0.002, 0.003, 0.004))
-    q = rigid_body.normalize_quaternion((0.1, -0.2, 0.3, 0.9))
+    q = quaternion.normalize_quaternion((0.1, -0.2, 0.3, 0.9))
     for _ in range(200):
         omega, torque = tuple(rng.uniform(-30, 30, 3)), tuple(rng.uniform(-0.1, 0.1, 3))
         assert rigid_body.rk4_step_model(omega, q, model, torque, 0.0125) == \
@@ -93,13 +93,13 @@ def test_tensor_body_is_the_principal_body_seen_in_a_rotated_frame(inertia):
     # by rounding alone. Each step rounds about a hundred operations, each within eps,
     # the solve amplifies by at most cond(J); the local errors add over n steps (the
     # torque-free body is not chaotic): |omega'_n - R omega_n| <= 16 n cond(J) eps |omega|.
-    q_r = rigid_body.normalize_quaternion((0.3, -0.5, 0.2, 0.8))
+    q_r = quaternion.normalize_quaternion((0.3, -0.5, 0.2, 0.8))
     r = rotation(q_r)
     model = rotated_tensor(inertia, q_r)
     assert min(abs(model.jxy), abs(model.jxz), abs(model.jyz)) > 1e-5   # really off-axis
     condition = np.linalg.cond(np.array(model.matrix()))
     conj_r = (-q_r[0], -q_r[1], -q_r[2], q_r[3])
-    omega, q = OMEGA0, rigid_body.normalize_quaternion((0.1, 0.2, -0.3, 0.9))
+    omega, q = OMEGA0, quaternion.normalize_quaternion((0.1, 0.2, -0.3, 0.9))
     omega_r, q_rot = tuple(r @ OMEGA0), multiply(q, conj_r)
     torque, torque_r = (0.01, -0.02, 0.005), tuple(r @ (0.01, -0.02, 0.005))
     worst = 0.0
@@ -216,7 +216,7 @@ def lagged_final(model, time_constant, h, duration):
     # The study's J in axes turned by about 25 degrees: all three products non-zero. Its
     # rates run higher (18 rad/s at 1 s), so h = 0.2 s (omega h near 4) lies outside RK4's
     # asymptotic range there and the fit starts at 0.1 s.
-    (rotated_tensor(STUDY_J, rigid_body.normalize_quaternion((0.2, -0.1, 0.1, 1.0))),
+    (rotated_tensor(STUDY_J, quaternion.normalize_quaternion((0.2, -0.1, 0.1, 1.0))),
      (0.1, 0.05, 0.025, 0.0125)),
 ])
 def test_convergence_of_the_extended_system_is_fourth_order(model, steps):

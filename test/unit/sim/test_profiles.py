@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import integrate
 from quad_attitude_sim.sim import profiles
 from quad_attitude_sim.sim.params import ParameterError
 
@@ -82,7 +82,7 @@ def test_gust_gives_rk4_exactly_its_impulse_on_a_grid_through_its_edges():
     # impulse tau (end - start) / J_y = 5 rad/s; a closed one would give 5 (1 + h / 0.3).
     g = make(profile='gust')
     n, h = 200, 0.01
-    _, omega = rigid_body.simulate((0.0, 0.0, 0.0), J, g, h, n)
+    _, omega = integrate.simulate((0.0, 0.0, 0.0), J, g, h, n)
     assert abs(omega[-1][1] - 5.0) <= n * 4 * EPS * 5.0
     assert omega[-1][0] == 0.0 and omega[-1][2] == 0.0
 
@@ -109,18 +109,18 @@ def test_yaml_block_describes_the_same_profile():
 
 def test_constant_profile_in_simulate_equals_the_zero_order_hold_bit_for_bit():
     tau = (0.1, -0.1, 0.05)
-    _, held = rigid_body.simulate((1.0, -2.0, 0.5), J, tau, 0.01, 100)
-    _, timed = rigid_body.simulate((1.0, -2.0, 0.5), J, make(profile='constant', torque=tau),
-                                   0.01, 100)
+    _, held = integrate.simulate((1.0, -2.0, 0.5), J, tau, 0.01, 100)
+    _, timed = integrate.simulate((1.0, -2.0, 0.5), J, make(profile='constant', torque=tau),
+                                  0.01, 100)
     assert np.array_equal(held, timed)
 
 
 def test_profile_drives_a_batch_as_it_drives_single_bodies():
     s = make(profile='sinusoid')
     omega0 = np.array([[0.0, 0.0, 0.5], [1.0, -2.0, 0.5], [3.0, 0.0, -1.0]])
-    _, batch = rigid_body.simulate(omega0, J, s, 0.01, 150)
+    _, batch = integrate.simulate(omega0, J, s, 0.01, 150)
     for i, w0 in enumerate(omega0):
-        _, single = rigid_body.simulate(w0, J, s, 0.01, 150)
+        _, single = integrate.simulate(w0, J, s, 0.01, 150)
         assert np.array_equal(batch[:, i], single)
 
 
@@ -254,9 +254,9 @@ def test_turbulence_is_a_function_of_time_reproducible_by_seed():
 def test_turbulence_drives_a_batch_as_it_drives_single_bodies():
     p = turbulence(sigma=[0.02, 0.02, 0.02], seed=4)
     omega0 = np.array([[0.0, 0.0, 0.5], [1.0, -2.0, 0.5]])
-    _, batch = rigid_body.simulate(omega0, J, p, 0.01, 300)
+    _, batch = integrate.simulate(omega0, J, p, 0.01, 300)
     for i, w0 in enumerate(omega0):
-        _, single = rigid_body.simulate(w0, J, p, 0.01, 300)
+        _, single = integrate.simulate(w0, J, p, 0.01, 300)
         assert np.array_equal(batch[:, i], single)
 
 

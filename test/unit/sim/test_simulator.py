@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import limits, rigid_body
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.simulator import Simulator
 
@@ -21,8 +21,8 @@ def test_each_step_is_one_zero_order_hold_rk4_step_of_the_core():
     omega = (1.0, -2.0, 0.5)
     for k in range(1, 41):
         result = sim.step()
-        omega = rigid_body.clamp(rigid_body.rk4_step(omega, J, (0.05, -0.02, 0.01), 0.0125),
-                                 (30.0, 30.0, 30.0))
+        omega = limits.clamp(rigid_body.rk4_step(omega, J, (0.05, -0.02, 0.01), 0.0125),
+                             (30.0, 30.0, 30.0))
         assert result.angular_velocity == omega
         assert result.step == k
         assert result.time_ns == k * 12_500_000
@@ -167,14 +167,14 @@ def test_drift_matches_its_definition():
 def test_zero_products_and_zero_lag_take_the_ideal_path_bit_for_bit():
     sim = make(initial_angular_velocity=[1.0, -2.0, 0.5], command_timeout=0.0,
                inertia_products=[0.0, 0.0, 0.0], actuator_time_constant=0.0)
-    assert sim._model is None
+    assert sim._tensor_fields is None and not sim._lag_on
     sim.command_torque((0.05, -0.02, 0.01))
     sim.apply_disturbance((0.0, 0.01, 0.0))
     omega, q = (1.0, -2.0, 0.5), (0.0, 0.0, 0.0, 1.0)
     for _ in range(40):
         result = sim.step()
         omega, q = rigid_body.rk4_step_attitude(omega, q, J, (0.05, -0.01, 0.01), 0.0125)
-        omega = rigid_body.clamp(omega, (30.0, 30.0, 30.0))
+        omega = limits.clamp(omega, (30.0, 30.0, 30.0))
         assert (result.angular_velocity, result.orientation) == (omega, q)
         assert result.applied_torque == (0.05, -0.02, 0.01)
 
@@ -235,13 +235,13 @@ def test_runtime_switch_between_ideal_and_fidelity_plants_keeps_the_state():
     sim = make(command_timeout=0.0, initial_angular_velocity=[1.0, -2.0, 0.5])
     first = sim.step()
     sim.params = sim.params.with_changes(inertia_products=[0.0004, 0.0, 0.0])
-    assert sim._model is not None and sim.angular_velocity == first.angular_velocity
+    assert sim._tensor_fields is not None and sim.angular_velocity == first.angular_velocity
     second = sim.step()
     assert second.angular_velocity == rigid_body.rk4_step_model(
         first.angular_velocity, first.orientation, sim.params.inertia_model,
         (0.0, 0.0, 0.0), 0.0125)[0]
     sim.params = sim.params.with_changes(inertia_products=[0.0, 0.0, 0.0])
-    assert sim._model is None
+    assert sim._tensor_fields is None and not sim._lag_on
 
 
 def test_lag_switched_on_at_runtime_starts_from_the_torque_acting_now():

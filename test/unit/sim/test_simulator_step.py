@@ -14,8 +14,8 @@ import struct
 
 import pytest
 
-from quad_attitude_sim.physics import rigid_body
-from quad_attitude_sim.sim import params, simulator
+from quad_attitude_sim.physics import limits, quaternion, rigid_body
+from quad_attitude_sim.sim import params, plant
 from quad_attitude_sim.sim.simulator import Simulator, StepResult
 
 ZERO = (0.0, 0.0, 0.0)
@@ -44,7 +44,7 @@ class Reference:
     def reset(self):
         p = self.p
         self.omega = p.initial_angular_velocity
-        self.q = rigid_body.normalize_quaternion(p.initial_orientation)
+        self.q = quaternion.normalize_quaternion(p.initial_orientation)
         self.command, self.command_time, self.disturbance = ZERO, None, ZERO
         self.step_count = self.time_ns = 0
         self.invariants = None
@@ -61,13 +61,13 @@ class Reference:
                    self.time_ns - self.command_time >= round(p.command_timeout * 1e9))
         if expired:
             self.command, self.command_time = ZERO, None
-        applied = rigid_body.clamp(self.command, p.max_torque)
+        applied = limits.clamp(self.command, p.max_torque)
         total = tuple(a + d for a, d in zip(applied, self.disturbance))
         self.step_count += 1
         self.time_ns += p.step_ns
         before = self.omega
         free, q = rigid_body.rk4_step_attitude(before, self.q, p.inertia, total, p.step_ns / 1e9)
-        omega = rigid_body.clamp(free, p.max_angular_velocity)
+        omega = limits.clamp(free, p.max_angular_velocity)
         clamped = omega != free
         energy = rigid_body.kinetic_energy(omega, p.inertia)
         self.omega, self.q = omega, q
@@ -107,7 +107,7 @@ def test_step_equals_a_step_that_rebuilds_everything_through_random_inputs(seed)
             # Sometimes exactly the negative of the saturated command: a zero total torque
             # with a command held, which is a torque-free stretch.
             if rng.random() < 0.5:
-                torque = tuple(-a for a in rigid_body.clamp(ref.command, ref.p.max_torque))
+                torque = tuple(-a for a in limits.clamp(ref.command, ref.p.max_torque))
                 seen['cancelled'] += 1
             else:
                 torque = tuple(rng.choice((0.0, rng.uniform(-0.05, 0.05))) for _ in range(3))
@@ -191,7 +191,7 @@ def test_every_step_fills_every_field_of_its_result(changes):
         assert isinstance(r.kinetic_energy, float) and isinstance(r.gyro_variance, float)
 
 
-def test_acceleration_and_energy_are_the_two_core_functions_bit_for_bit():
+def test_plant_outputs_are_the_two_core_functions_bit_for_bit():
     rng = random.Random(7)
 
     def value():
@@ -201,19 +201,27 @@ def test_acceleration_and_energy_are_the_two_core_functions_bit_for_bit():
         omega = (value(), value(), value())
         inertia = tuple(rng.uniform(1e-4, 1e-1) for _ in range(3))
         torque = (value(), value(), value())
-        model = rigid_body.PrincipalInertia.of(inertia)
-        assert bits(rigid_body.acceleration_and_energy(omega, model, torque)) == bits(
+        model = rigid_body.principal(inertia)
+        assert bits(plant.outputs(omega, torque, model, None)) == bits(
             (rigid_body.angular_acceleration(omega, inertia, torque),
              rigid_body.kinetic_energy(omega, inertia)))
 
 
+def _finite(values):
+    """Return plant.is_finite_state of 11 values (omega, q, acceleration, energy) or 14 (lag)."""
+    v = tuple(values)
+    return plant.is_finite_state(v[0:3], v[3:7], v[7:10], v[10],
+                                 v[11:14] if len(v) == 14 else None)
+
+
 def test_finiteness_test_by_sum_agrees_with_the_test_term_by_term():
     rng = random.Random(11)
-    for n in (1, 3, 11, 16):
+    for n in (11, 14):
         for _ in range(5000):
             values = tuple(rng.choice(SPECIAL) if rng.random() < 0.2 else rng.uniform(-9, 9)
                            for _ in range(n))
-            assert simulator._finite(values) == all(math.isfinite(v) for v in values)
+            assert _finite(values) == all(math.isfinite(v) for v in values)
     # Finite terms whose sum overflows are finite; opposite infinities sum to NaN.
-    assert simulator._finite((1e308, 1e308, 1e308))
-    assert not simulator._finite((math.inf, -math.inf)) and not simulator._finite((math.nan,))
+    assert _finite((1e308,) * 11)
+    assert not _finite((math.inf, -math.inf) + (0.0,) * 9)
+    assert not _finite((math.nan,) + (0.0,) * 13)

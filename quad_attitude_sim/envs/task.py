@@ -1,0 +1,188 @@
+"""
+The attitude-tracking task for N vehicles as rows: action, plant step, observation, reward.
+
+The task of :mod:`.attitude`'s environments, per vehicle (plain Python, compiled over the
+rows here with the plant step of :mod:`..sim.plant`, so a vehicle steps bit for bit as a
+Simulator with the same models):
+
+* the torque is the action clipped to [-1, 1] (NaN stays NaN) times ``max_torque``,
+  saturated to ``max_torque`` (:func:`..sim.plant.saturate`), plus the disturbance;
+* one zero-order-hold RK4 step with the rate clamp at ``limit``;
+* observation (9,) float32: ``[e (3), omega (3), applied action (3)]`` with e
+  :func:`..physics.quaternion.error_vector` of the attitude from its setpoint; all
+  zero for a vehicle whose state is not finite;
+* reward: -(w_e |e|^2 + w_omega |omega|^2 + w_u |u|^2), and on termination the
+  penalty times the steps left until ``max_steps`` more;
+* terminated: the state is not finite, or the rate clamp holds an axis (|omega_k| >=
+  limit_k); truncated: ``max_steps`` steps taken.
+
+A vehicle whose ``active`` flag is False (the NEXT_STEP auto-reset: its state was just
+reset) is not advanced, has action 0, reward 0 and no termination.
+
+Rows: omega (3, N) rad/s, orientation and setpoint (4, N) [x, y, z, w], inertia (3, N)
+kg m^2, action (N, 3), the models' rows as in :func:`..physics.compiled.rk4_model_rows`.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from ..physics import compiled, quaternion
+from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, tensor_of
+from ..sim import plant
+
+__all__ = ['OBSERVATION_SIZE', 'command', 'compile_signatures', 'observe_rows', 'reward',
+           'step_rows']
+
+OBSERVATION_SIZE = 9
+
+
+def command(u, active):
+    """Return the action u clipped to [-1, 1] (NaN stays NaN), or 0 for an idle vehicle."""
+    if not active:
+        return 0.0
+    if u > 1.0:
+        return 1.0
+    if u < -1.0:
+        return -1.0
+    return u
+
+
+def reward(error, omega, action, weights):
+    """Return the cost-based reward -(w0 |e|^2 + w1 |omega|^2 + w2 |u|^2) of one step."""
+    ex, ey, ez = error
+    wx, wy, wz = omega
+    ux, uy, uz = action
+    return -(weights[0] * (ex * ex + ey * ey + ez * ez)
+             + weights[1] * (wx * wx + wy * wy + wz * wz)
+             + weights[2] * (ux * ux + uy * uy + uz * uz))
+
+
+compiled.jitable(command, reward)
+
+
+def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, disturbance, action,
+                   active, max_torque, limit, h, saved, first, last):
+    """Take the plant step of the active vehicles first..last; keep the idle ones' state."""
+    lx, ly, lz = limit[0], limit[1], limit[2]
+    for k in range(first, last):
+        i = numba.uint64(k)
+        on = active[i]
+        ux = command(action[i, 0], on) * max_torque[0]
+        uy = command(action[i, 1], on) * max_torque[1]
+        uz = command(action[i, 2], on) * max_torque[2]
+        applied, _ = plant.saturate((ux, uy, uz),
+                                    (max_torque[0], max_torque[1], max_torque[2]))
+        dx, dy, dz = row3(disturbance, i)
+        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
+        omega_i, q_i = row3(omega, i), quaternion_of(q, i)
+        saved[0, i], saved[1, i], saved[2, i] = omega_i
+        saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
+        if actuator is not None:
+            saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
+        new_omega, _, new_q, control, _ = plant.advance(
+            omega_i, q_i, applied, total, h, principal_of(inertia, i),
+            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+            (lx, ly, lz))
+        omega[0, i], omega[1, i], omega[2, i] = new_omega
+        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
+        if actuator is not None:
+            actuator[0, i], actuator[1, i], actuator[2, i] = control
+
+
+def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, penalty,
+                  max_steps, steps, saved, obs, rewards, terminated, truncated, first, last):
+    """Restore the idle vehicles, then observe, reward and end the episodes of first..last."""
+    for k in range(first, last):
+        i = numba.uint64(k)
+        if not active[i]:
+            omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
+            q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
+                saved[6, i]
+            if actuator is not None:
+                actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], \
+                    saved[9, i]
+        ex, ey, ez = quaternion.error_vector(quaternion_of(q, i), quaternion_of(setpoint, i))
+        wx, wy, wz = omega[0, i], omega[1, i], omega[2, i]
+        ux = command(action[i, 0], active[i])
+        uy = command(action[i, 1], active[i])
+        uz = command(action[i, 2], active[i])
+        finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz)
+        if not finite:
+            # Nothing non-finite leaves: the observation of a diverged vehicle is zero.
+            ex, ey, ez, wx, wy, wz, ux, uy, uz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = wx, wy, wz
+        obs[i, 6], obs[i, 7], obs[i, 8] = ux, uy, uz
+        if not active[i]:
+            rewards[i] = 0.0
+            terminated[i] = False
+            truncated[i] = steps[i] >= max_steps
+            continue
+        steps[i] += 1
+        out = not finite or (abs(wx) >= limit[0]) or (abs(wy) >= limit[1]) or (
+            abs(wz) >= limit[2])
+        cost = -reward((ex, ey, ez), (wx, wy, wz), (ux, uy, uz), weights)
+        rewards[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
+        terminated[i] = out
+        truncated[i] = steps[i] >= max_steps
+
+
+compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates, plant.advance)
+
+
+@compiled.jit
+def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
+              weights, penalty, h, max_steps, steps, saved, obs, rewards, terminated,
+              truncated, tensor, actuator, time_constant, disturbance):
+    """
+    Take one step of the task for N vehicles in place (see the module documentation).
+
+    omega, orientation (and actuator, the lag's tau_a) are advanced; setpoint (4, N);
+    inertia (3, N) kg m^2; action (N, 3); active (N,) bool; max_torque (3,) N m; limit
+    (3,) rad/s, the rate clamp and the termination bound; weights (3,) of the reward;
+    penalty per step left; h s; max_steps; steps (N,) int64, counted here. Scratch: saved
+    (10, N). Written: obs (N, 9) float32, rewards (N,), terminated, truncated (N,) bool.
+    The models: tensor (9, N) or None, actuator (3, N) with time_constant (N,) or None,
+    disturbance (3, N) N m (zeros for none).
+    """
+    n = omega.shape[1]
+    for first in range(0, n, compiled.CHUNK):
+        last = min(first + compiled.CHUNK, n)
+        _advance_chunk(omega, orientation, inertia, tensor, actuator, time_constant,
+                       disturbance, action, active, max_torque, limit, h, saved, first, last)
+        compiled.normalize_chunk(orientation, first, last)
+        _settle_chunk(omega, orientation, setpoint, actuator, action, active, limit, weights,
+                      penalty, max_steps, steps, saved, obs, rewards, terminated, truncated,
+                      first, last)
+
+
+@compiled.jit
+def observe_rows(omega, orientation, setpoint, obs):
+    """Write the task's observation (N, 9) of vehicles at rest on their actions (a reset)."""
+    for k in range(omega.shape[1]):
+        i = numba.uint64(k)
+        ex, ey, ez = quaternion.error_vector(quaternion_of(orientation, i),
+                                             quaternion_of(setpoint, i))
+        obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
+        obs[i, 3], obs[i, 4], obs[i, 5] = omega[0, i], omega[1, i], omega[2, i]
+        obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
+
+
+def compile_signatures():
+    """Compile (or load) each signature of this module's kernels that the package uses."""
+    omega, q = np.zeros((3, 1)), np.zeros((4, 1))
+    q[3] = 1.0
+    obs = np.zeros((1, OBSERVATION_SIZE), dtype=np.float32)
+    flags = np.ones(1, dtype=np.bool_)
+    tensor = np.zeros((9, 1))
+    tensor[3:6] = 1.0
+    for t in (None, tensor):
+        for lagged in (False, True):
+            step_rows(omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 3)), flags,
+                      np.ones(3), np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
+                      np.zeros(1, dtype=np.int64), np.zeros((10, 1)), obs, np.zeros(1),
+                      flags.copy(), flags.copy(), t, np.zeros((3, 1)) if lagged else None,
+                      np.ones(1) if lagged else None, np.zeros((3, 1)))
+    observe_rows(omega, q, q.copy(), obs)

@@ -1,0 +1,333 @@
+"""
+Many RK4 steps of one body or a batch, and the single steps of :mod:`.rigid_body` for N.
+
+:func:`simulate` integrates a trajectory: one body in the interpreter with
+:func:`.rigid_body.step_body`, N bodies in the compiled kernel (:mod:`.compiled`, loaded
+on the first batch call only), which gives body i the bits of the single-body run.
+:func:`rk4_step`, :func:`rk4_step_timed`, :func:`rk4_step_attitude`,
+:func:`rk4_step_model` and :func:`rk4_step_lagged` are the functions of the same names in
+:mod:`.rigid_body` for arrays with a leading axis of N bodies (any argument may be one
+body's and is broadcast), each one kernel call.
+
+Units: rad/s, kg m^2, N m, s. Arrays: (N, 3) vectors, (N, 4) quaternions [x, y, z, w].
+"""
+
+import math
+
+import numpy as np
+
+from . import limits, rigid_body
+
+__all__ = ['rk4_step', 'rk4_step_attitude', 'rk4_step_lagged', 'rk4_step_model',
+           'rk4_step_timed', 'simulate']
+
+_NO_LIMIT = np.full(3, np.inf)
+
+
+def _compiled():
+    # Imported on the first batch call: loading numba takes about half a second, which
+    # nothing that steps one body should pay.
+    from . import compiled
+    return compiled
+
+
+def _rows(value, shape):
+    """Return value broadcast to shape (M, k) as C-contiguous (k, M) rows, a new array."""
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), shape).T, order='C')
+
+
+def _no_record(n):
+    return np.empty((0, n, 3))
+
+
+def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.0,
+             record=True, *, inertia_products=None, actuator_time_constant=0.0,
+             actuator_torque0=None, disturbance=None):
+    """
+    Integrate a body or a batch for a number of RK4 steps and return the trajectory.
+
+    omega0: initial rad/s, (3,) or (N, 3). inertia: kg m^2, (3,) or (N, 3).
+    torque: N m, either constant ((3,) or (N, 3), zero-order hold) or a callable
+    torque(t) returning (3,) or (N, 3), evaluated at the RK4 stage times.
+    h: step in s; steps: number of steps. max_angular_velocity: 3 limits in
+    rad/s for the per-axis clamp after each step, or None for no clamp.
+    Step k ends at t0 + (k + 1) * h, computed as a product so time does not drift.
+
+    Returns (t, omega): t of shape (steps + 1,) in s, omega of shape
+    (steps + 1, 3) or (steps + 1, N, 3) in rad/s, row 0 being omega0. With
+    record=False only the final state is kept: t is the final time and omega
+    has shape (3,) or (N, 3).
+
+    The fidelity models (keyword arguments, each off by default):
+
+    * inertia_products: [J_xy, J_xz, J_yz] in kg m^2, (3,) or (N, 3): inertia is
+      then the diagonal of the full tensor (:class:`.rigid_body.InertiaTensor`).
+      All zero is the principal-axis body, on its own path; in a batch with any
+      product non-zero every body takes the tensor's arithmetic.
+    * actuator_time_constant: T in s, a number or (N,) (0 is no lag; when on,
+      every T > 0): torque is then the saturated command tau_sat, followed by the
+      applied torque tau_a' = (tau_sat - tau_a) / T from actuator_torque0 (N m,
+      (3,) or (N, 3), default zero). Returns (t, omega, actuator_torque),
+      actuator_torque shaped as omega.
+    * disturbance: N m, (3,) or (N, 3), held over every step and not lagged;
+      without the lag it adds to torque at every stage.
+    """
+    omega0 = np.asarray(omega0, dtype=float)
+    inertia = np.asarray(inertia, dtype=float)
+    timed = callable(torque)
+    probe = np.asarray(torque(t0) if timed else torque, dtype=float)
+    extra = [np.asarray(v, dtype=float) for v in (inertia_products, actuator_torque0,
+                                                  disturbance) if v is not None]
+    shape = np.broadcast_shapes(omega0.shape, inertia.shape, probe.shape,
+                                *(v.shape for v in extra))
+    if shape[-1:] != (3,) or len(shape) > 2:
+        raise ValueError(
+            f'omega0, inertia and torque must broadcast to (3,) or (N, 3), got {shape}')
+    steps = int(steps)
+    if steps < 0:
+        raise ValueError(f'steps must be >= 0, got {steps}')
+    limit = None
+    if max_angular_velocity is not None:
+        limit = tuple(float(v) for v in max_angular_velocity)
+        if len(limit) != 3:
+            raise ValueError('max_angular_velocity must have 3 values')
+    lag = np.asarray(actuator_time_constant, dtype=float)
+    lagged = bool(np.any(lag != 0.0))
+    if actuator_torque0 is not None and not lagged:
+        raise ValueError('actuator_torque0 needs actuator_time_constant > 0')
+    full = inertia_products is not None and bool(np.any(np.asarray(inertia_products) != 0.0))
+    if lagged:
+        n = shape[0] if len(shape) == 2 else 1
+        if lag.ndim > 1 or (lag.ndim == 1 and lag.shape != (n,)):
+            raise ValueError(f'actuator_time_constant must be a number or ({n},) s')
+        if not np.all(np.isfinite(lag) & (lag > 0.0)):
+            raise ValueError('actuator_time_constant must be finite and > 0 s for every body '
+                             '(0 for no lag at all)')
+    models = (inertia_products if full else None, lag if lagged else None,
+              actuator_torque0, disturbance)
+    if len(shape) == 2:
+        return _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape,
+                               *models)
+    return _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, *models)
+
+
+def _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, products, lag,
+                  actuator0, disturbance):
+    """Run :func:`simulate` for one body in the interpreter, step by step."""
+    w = tuple(map(float, omega0))
+    j = tuple(map(float, inertia))
+    tensor = None if products is None else tuple(rigid_body.InertiaTensor.of(j, products))
+    model = rigid_body.principal(j)
+    d = (0.0, 0.0, 0.0) if disturbance is None else tuple(map(float, disturbance))
+    u = time_constant = None
+    if lag is not None:
+        u = (0.0, 0.0, 0.0) if actuator0 is None else tuple(map(float, actuator0))
+        time_constant = float(lag.reshape(-1)[0])
+    out = np.empty((steps + 1, 3)) if record else None
+    applied = np.empty((steps + 1, 3)) if record and u is not None else None
+    if record:
+        out[0] = w
+        if applied is not None:
+            applied[0] = u
+    held = tuple(map(float, torque)) if not callable(torque) else None
+    for k in range(steps):
+        if held is None:
+            t = t0 + k * h
+            start, mid, end = (tuple(map(float, torque(s))) for s in (t, t + 0.5 * h, t + h))
+        else:
+            start = mid = end = held
+        if u is None:
+            if disturbance is not None:
+                # Without the lag the disturbance is part of the torque at every stage.
+                start, mid, end = ((s[0] + d[0], s[1] + d[1], s[2] + d[2])
+                                   for s in (start, mid, end))
+            w = rigid_body.step_body(w, None, start, mid, end, h, model, tensor, None)[0]
+        else:
+            w, _, lag = rigid_body.step_body(w, None, start, mid, end, h, model, tensor,
+                                             (u[0], u[1], u[2], time_constant, d[0], d[1],
+                                              d[2]))
+            u = (lag[0], lag[1], lag[2])
+        if limit is not None:
+            w = limits.clamp(w, limit)
+        if record:
+            out[k + 1] = w
+            if applied is not None:
+                applied[k + 1] = u
+    if not record:
+        result = (t0 + steps * h, np.array(w))
+        return result if u is None else result + (np.array(u),)
+    result = (t0 + h * np.arange(steps + 1), out)
+    return result if u is None else result + (applied,)
+
+
+def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape, products,
+                    lag, actuator0, disturbance):
+    """
+    Run :func:`simulate` for N bodies in the compiled kernel.
+
+    The state is held as (3, N) rows. A zero-order hold is one kernel call for all steps
+    (chunk by chunk, so the rows stay in cache); a callable torque is evaluated here at
+    the stage times of every step, and each step is one kernel call.
+    """
+    compiled = _compiled()
+    n = shape[0]
+    omega = _rows(omega0, shape)
+    j = _rows(inertia, shape)
+    bound = _NO_LIMIT if limit is None else np.array(limit, dtype=float)
+    h = float(h)
+    tensor = None if products is None else compiled.tensor_rows(j, _rows(products, shape))
+    d = None if disturbance is None else _rows(disturbance, shape)
+    u = time_constant = None
+    if lag is not None:
+        u = _rows(np.zeros(3) if actuator0 is None else actuator0, shape)
+        time_constant = np.array(np.broadcast_to(lag, (n,)), dtype=float)
+        d = np.zeros((3, n)) if d is None else d
+    out = np.empty((steps + 1,) + shape) if record else None
+    applied = np.empty((steps + 1,) + shape) if record and u is not None else None
+    if record:
+        out[0] = omega.T
+        if applied is not None:
+            applied[0] = u.T
+    plain = tensor is None and u is None and d is None
+
+    def run(t1, t2, t4, count, keep, keep_lag):
+        if plain:
+            compiled.rk4_rows(omega, compiled.NO_ORIENTATION, j, t1, t2, t4, h, count,
+                              bound, keep)
+        else:
+            compiled.rk4_model_rows(omega, compiled.NO_ORIENTATION, j, t1, t2, t4, h,
+                                    count, bound, keep, tensor, u, time_constant, d,
+                                    keep_lag)
+
+    nothing = _no_record(n)
+    if not callable(torque):
+        tau = _rows(torque, shape)
+        run(tau, tau, tau, steps, out if record else nothing,
+            None if u is None else (applied if record else nothing))
+    else:
+        for k in range(steps):
+            t = t0 + k * h
+            run(_rows(torque(t), shape), _rows(torque(t + 0.5 * h), shape),
+                _rows(torque(t + h), shape), 1, nothing, None if u is None else nothing)
+            if record:
+                out[k + 1] = omega.T
+                if applied is not None:
+                    applied[k + 1] = u.T
+    if not record:
+        result = (t0 + steps * h, np.ascontiguousarray(omega.T))
+        return result if u is None else result + (np.ascontiguousarray(u.T),)
+    result = (t0 + h * np.arange(steps + 1), out)
+    return result if u is None else result + (applied,)
+
+
+# One step of N bodies --------------------------------------------------------------------
+
+def _lead(values, quaternions=()):
+    """Return (leading shape, N) of arrays (..., 3) and quaternion arrays (..., 4)."""
+    for v in values:
+        if v.shape[-1:] != (3,):
+            raise ValueError(f'expected 3 components on the last axis, got shape {v.shape}')
+    for q in quaternions:
+        if q.shape[-1:] != (4,):
+            raise ValueError(f'expected 4 quaternion components, got shape {q.shape}')
+    lead = np.broadcast_shapes(*(v.shape[:-1] for v in values + quaternions))
+    return lead, math.prod(lead)
+
+
+def _to_rows(value, lead, n, k):
+    return _rows(np.broadcast_to(value, lead + (k,)).reshape(n, k), (n, k))
+
+
+def _from_rows(rows, lead, k):
+    return np.ascontiguousarray(rows.T).reshape(lead + (k,))
+
+
+def _model_rows(model, lead, n):
+    """Return (inertia (3, n), tensor (9, n) or None) rows of a shared or per-body model."""
+    if not isinstance(model, (rigid_body.InertiaTensor, rigid_body.PrincipalInertia)):
+        raise ValueError('model must be an InertiaTensor or a PrincipalInertia')
+    fields = [np.broadcast_to(np.asarray(f, dtype=float), lead).reshape(n) for f in model]
+    inertia = np.array(fields[:3])
+    if isinstance(model, rigid_body.PrincipalInertia):
+        return inertia, None
+    return inertia, np.array(fields[3:])
+
+
+def _step(omega, inertia, start, mid, end, h, orientation=None, model=None, lag=None):
+    """One RK4 step of a batch in the kernel; returns omega (and the quaternion, tau_a)."""
+    vectors = [np.asarray(v, dtype=float) for v in (omega, start, mid, end)]
+    if model is None:
+        vectors.append(np.asarray(inertia, dtype=float))
+    if lag is not None:
+        vectors += [np.asarray(lag[0], dtype=float), np.asarray(lag[1], dtype=float)]
+    quaternions = () if orientation is None else (np.asarray(orientation, dtype=float),)
+    lead, n = _lead(tuple(vectors), quaternions)
+    if model is not None:
+        lead = np.broadcast_shapes(lead, np.shape(model[0]))
+    if lag is not None:
+        lead = np.broadcast_shapes(lead, np.shape(lag[2]))
+    n = math.prod(lead)
+    w, t1, t2, t4 = (_to_rows(v, lead, n, 3) for v in vectors[:4])
+    if model is None:
+        j, tensor = _to_rows(vectors[4], lead, n, 3), None
+    else:
+        j, tensor = _model_rows(model, lead, n)
+    compiled = _compiled()
+    q = compiled.NO_ORIENTATION if orientation is None else _to_rows(quaternions[0], lead,
+                                                                     n, 4)
+    if lag is None and tensor is None:
+        compiled.rk4_rows(w, q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n))
+        u = None
+    else:
+        u = d = time_constant = None
+        if lag is not None:
+            u, d = _to_rows(vectors[-2], lead, n, 3), _to_rows(vectors[-1], lead, n, 3)
+            time_constant = np.array(np.broadcast_to(np.asarray(lag[2], dtype=float), lead)
+                                     .reshape(n))
+            if not np.all(np.isfinite(time_constant) & (time_constant > 0.0)):
+                raise ValueError('time_constant must be finite and > 0 s for every body')
+        compiled.rk4_model_rows(w, q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n),
+                                tensor, u, time_constant, d, None)
+    out = (_from_rows(w, lead, 3),)
+    if orientation is not None:
+        out += (_from_rows(q, lead, 4),)
+    if u is not None:
+        out += (_from_rows(u, lead, 3),)
+    return out
+
+
+def rk4_step(omega, inertia, torque, h):
+    """:func:`.rigid_body.rk4_step` for N bodies: omega, inertia, torque (N, 3) or (3,)."""
+    return _step(omega, inertia, torque, torque, torque, h)[0]
+
+
+def rk4_step_timed(omega, inertia, torque_of_t, t, h):
+    """:func:`.rigid_body.rk4_step_timed` for N bodies; torque_of_t returns (N, 3) N m."""
+    return _step(omega, inertia, torque_of_t(t), torque_of_t(t + 0.5 * h),
+                 torque_of_t(t + h), h)[0]
+
+
+def rk4_step_attitude(omega, orientation, inertia, torque, h):
+    """:func:`.rigid_body.rk4_step_attitude` for N bodies; returns (omega, orientation)."""
+    return _step(omega, inertia, torque, torque, torque, h, orientation)
+
+
+def rk4_step_model(omega, orientation, model, torque, h):
+    """
+    :func:`.rigid_body.rk4_step_model` for N bodies; returns (omega, orientation).
+
+    model: one :class:`.rigid_body.InertiaTensor` or :class:`.rigid_body.PrincipalInertia`
+    for all, or one made by their ``batch`` with a model per body.
+    """
+    return _step(omega, None, torque, torque, torque, h, orientation, model)
+
+
+def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturbance,
+                    time_constant, h):
+    """
+    :func:`.rigid_body.rk4_step_lagged` for N bodies; returns (omega, orientation, tau_a).
+
+    time_constant: a number or (N,) s, each > 0; the model as in :func:`rk4_step_model`.
+    """
+    return _step(omega, None, command, command, command, h, orientation, model,
+                 (actuator_torque, disturbance, time_constant))

@@ -1,0 +1,111 @@
+"""
+The rules of a plant step around the RK4 step, one body at a time, free of ROS and numba.
+
+One plant step is: the command saturated to max_torque (:func:`saturate`), the RK4 step
+and the rate clamp (:func:`advance`: :func:`.rigid_body.step_body`, :func:`clamp_rates`),
+the quaternion renormalised (:func:`.quaternion.normalize`), the outputs at the new
+state (:func:`outputs`), and the divergence hold: a step whose state is not finite
+(:func:`is_finite_state`) is not taken, the body keeps its last finite state until reset.
+:class:`.simulator.Simulator` calls these functions as they are; the batch kernels of
+:mod:`.batch` and :mod:`..envs.task` compile them, so N bodies in a batch follow the same
+rules, bit for bit.
+
+Units: N m, rad/s, rad/s^2, J. Vectors are 3 floats in the body frame.
+"""
+
+import math
+
+from ..physics import rigid_body
+from ..physics.limits import clip
+
+__all__ = ['advance', 'clamp_rates', 'is_finite_state', 'outputs', 'saturate']
+
+
+def saturate(command, limit):
+    """
+    Return (applied, saturated): command (N m) limited per axis to +-limit (N m).
+
+    saturated is True when some axis was cut (a NaN command counts as cut).
+    """
+    cx, cy, cz = command
+    lx, ly, lz = limit
+    ax, ay, az = clip(cx, lx), clip(cy, ly), clip(cz, lz)
+    return (ax, ay, az), (ax != cx) or (ay != cy) or (az != cz)
+
+
+def clamp_rates(free, limit):
+    """
+    Return (omega, clamped): the rates free (rad/s) limited per axis to +-limit (rad/s).
+
+    clamped is True when the clamp changed some axis; a NaN rate stays NaN.
+    """
+    fx, fy, fz = free
+    lx, ly, lz = limit
+    if -lx <= fx <= lx and -ly <= fy <= ly and -lz <= fz <= lz:
+        # Inside the limits clip gives every value back (a NaN fails and is clipped).
+        return free, False
+    wx, wy, wz = clip(fx, lx), clip(fy, ly), clip(fz, lz)
+    return (wx, wy, wz), (wx != fx) or (wy != fy) or (wz != fz)
+
+
+def advance(omega, q, applied, total, h, inertia, tensor, lag, limit):
+    """
+    Take the RK4 step and the rate clamp of one body; return (omega, clamped, q, tau_a, torque).
+
+    applied: the saturated command (N m); total: applied plus the disturbance (N m), the
+    torque on the body without the lag. inertia, tensor, lag: as in
+    :func:`.rigid_body.step_body` (with the lag, the command is applied and lag carries
+    tau_a, T and the disturbance). limit: the rate clamp (rad/s). Returns the clamped
+    omega (rad/s), whether the clamp acted, q not yet normalised (None without attitude),
+    the control torque on the body at the end of the step (tau_a, or applied without the
+    lag, N m) and the torque acting then (tau_a plus the disturbance, or total, N m).
+    """
+    torque = total if lag is None else applied
+    free, new_q, new_lag = rigid_body.step_body(omega, q, torque, torque, torque, h, inertia,
+                                                tensor, lag)
+    if lag is None:
+        control, acting = applied, total
+    else:
+        control = (new_lag[0], new_lag[1], new_lag[2])
+        acting = (new_lag[0] + lag[4], new_lag[1] + lag[5], new_lag[2] + lag[6])
+    new_omega, clamped = clamp_rates(free, limit)
+    return new_omega, clamped, new_q, control, acting
+
+
+def outputs(omega, torque, inertia, tensor):
+    """
+    Return (angular acceleration (rad/s^2), kinetic energy (J)) of state omega under torque.
+
+    inertia and tensor as in :func:`.rigid_body.step_body`: principal axes, or the full
+    tensor's fields (tensor not None).
+    """
+    wx, wy, wz = omega
+    tx, ty, tz = torque
+    return (rigid_body.euler_rates(wx, wy, wz, tx, ty, tz, inertia, tensor),
+            rigid_body.energy(wx, wy, wz, inertia, tensor))
+
+
+def is_finite_state(omega, q, acceleration, energy, lag):
+    """
+    Return True when every value of a step's state is finite.
+
+    omega, acceleration: 3 floats; q: 4 floats; energy: a float; lag: the applied
+    torque (3 floats), or None. NaN and inf carry through a sum, so a finite sum settles
+    it at once; a sum that overflowed, or a non-finite value, is looked at value by value.
+    """
+    wx, wy, wz = omega
+    qx, qy, qz, qw = q
+    ax, ay, az = acceleration
+    total = energy + ax + ay + az + wx + wy + wz + qx + qy + qz + qw
+    if lag is not None:
+        total += lag[0] + lag[1] + lag[2]
+    if math.isfinite(total):
+        return True
+    values_finite = (math.isfinite(energy) and math.isfinite(ax) and math.isfinite(ay)
+                     and math.isfinite(az) and math.isfinite(wx) and math.isfinite(wy)
+                     and math.isfinite(wz) and math.isfinite(qx) and math.isfinite(qy)
+                     and math.isfinite(qz) and math.isfinite(qw))
+    if lag is not None:
+        values_finite = (values_finite and math.isfinite(lag[0]) and math.isfinite(lag[1])
+                         and math.isfinite(lag[2]))
+    return values_finite
