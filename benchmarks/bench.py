@@ -12,7 +12,7 @@ on every variant alike):
 * ``simulator_step_us``: :meth:`Simulator.step` (torque held, nothing saturated;
   ideal plant, and as extra rows the lag, the tensor, a torque-free run) against
   bare :func:`rigid_body.rk4_step_attitude`, the same way (``benchmarks/bench_step.py``).
-* ``batch_ns_per_body_step``: :func:`rigid_body.simulate` on N bodies
+* ``batch_ns_per_body_step``: :func:`integrate.simulate` on N bodies
   (``record=False``) against a straightforward numpy RK4 over (N, 3) arrays
   that allocates temporaries freely.
 

@@ -4,7 +4,7 @@ Benchmarks of the compiled batch kernel and the Gymnasium environments (issue 11
 Called by :mod:`.bench` (``make bench``); every figure has a baseline measured in
 the same run, repeats interleaved:
 
-* ``kernel_ns_per_body_step``: :func:`rigid_body.simulate` on N bodies (the kernel)
+* ``kernel_ns_per_body_step``: :func:`integrate.simulate` on N bodies (the kernel)
   against the naive numpy RK4 of :mod:`.bench` and against the numpy in-place
   loop that was the package's batch path before the kernel (kept here, as
   :func:`numpy_inplace_simulate`, as a baseline only); all give the same bits.
@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from quad_attitude_sim.physics import rigid_body
+from quad_attitude_sim.physics import integrate, rigid_body
 
 ENV_ID = 'quad_attitude_sim/Attitude-v0'
 
@@ -165,7 +165,7 @@ def bench_kernel(sizes, body_steps, repeats, inplace=True):
         omega0 = rng.uniform(-5.0, 5.0, (n, 3))
         torque = rng.uniform(-1e-3, 1e-3, (n, 3))
         variants = {
-            'project': lambda: rigid_body.simulate(omega0, STUDY_J, torque, H, steps,
+            'project': lambda: integrate.simulate(omega0, STUDY_J, torque, H, steps,
                                                    record=False)[1],
             'numpy_naive': lambda: numpy_naive_simulate(omega0, STUDY_J, torque, H, steps),
         }
@@ -186,7 +186,7 @@ def bench_kernel_models(sizes, body_steps, repeats):
     """
     Return ns per body-step of the kernel with the fidelity models against the ideal plant.
 
-    Omega only through :func:`rigid_body.simulate` (as ``kernel_ns_per_body_step``), and
+    Omega only through :func:`integrate.simulate` (as ``kernel_ns_per_body_step``), and
     with the attitude through :func:`compiled.rk4` on rows; interleaved repeats per N.
     """
     from quad_attitude_sim.physics import compiled
@@ -207,7 +207,7 @@ def bench_kernel_models(sizes, body_steps, repeats):
         u = np.zeros((3, n))
 
         def simulate(**models):
-            return lambda: rigid_body.simulate(omega0, STUDY_J, torque, H, steps, record=False,
+            return lambda: integrate.simulate(omega0, STUDY_J, torque, H, steps, record=False,
                                                **models)[1]
 
         variants = {
@@ -236,16 +236,12 @@ import numba
 imported = time.perf_counter()
 from quad_attitude_sim.physics import compiled
 loaded = time.perf_counter()
-compiled.compile_all(task=False)
+compiled.compile_signatures()
 physics = time.perf_counter()
-compiled.compile_all()
 done = time.perf_counter()
 if sys.argv[1] == 'all':
-    compiled.compile_all(models=True)
-else:
-    # The smoke run: one of the models' signatures (all of them take over a minute).
-    one = np.ones((3, 1))
-    compiled.rk4(one.copy(), one, one, 0.01, tensor=compiled.tensor_rows(one, np.zeros(3)))
+    from quad_attitude_sim.cli import warm
+    warm.warm()
 models = time.perf_counter()
 s = compiled.rk4_rows.stats
 print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded - imported,
@@ -284,7 +280,7 @@ def bench_single_body(steps, repeats):
     """Return us per single-body step: compiled kernel calls against the plain-float path."""
     from quad_attitude_sim.physics import compiled
     from .bench import OMEGA0, STUDY_J, TORQUE, H
-    compiled.compile_all()
+    compiled.compile_signatures()
     inf = np.full(3, np.inf)
     nothing = np.empty((0, 1, 3))
     no_q = np.empty((4, 0))
@@ -362,7 +358,7 @@ def bench_single_body(steps, repeats):
 KERNEL_NODE_PROGRAM = """
 import sys
 from quad_attitude_sim.physics import compiled
-compiled.compile_all(task=False)
+compiled.compile_signatures()
 from quad_attitude_sim.ros.attitude_sim import main
 sys.exit(main())
 """
@@ -381,7 +377,7 @@ def bench_node_startup(domain, repeats):
     from .bench import NodeProcess, Probe, _namespace, QOS, PACKAGE
     params_file = os.path.join(get_package_share_directory(PACKAGE), 'config', 'params.yaml')
     subprocess.run([sys.executable, '-c', 'from quad_attitude_sim.physics import compiled; '
-                    'compiled.compile_all()'], check=True)
+                    'compiled.compile_signatures()'], check=True)
     seconds = {'installed': [], 'kernel_loaded': []}
     cpu = {'installed': [], 'kernel_loaded': []}
     for k in range(repeats):
