@@ -166,7 +166,7 @@ def bench_kernel(sizes, body_steps, repeats, inplace=True):
         torque = rng.uniform(-1e-3, 1e-3, (n, 3))
         variants = {
             'project': lambda: integrate.simulate(omega0, STUDY_J, torque, H, steps,
-                                                   record=False)[1],
+                                                  record=False)[1],
             'numpy_naive': lambda: numpy_naive_simulate(omega0, STUDY_J, torque, H, steps),
         }
         if inplace:
@@ -208,7 +208,7 @@ def bench_kernel_models(sizes, body_steps, repeats):
 
         def simulate(**models):
             return lambda: integrate.simulate(omega0, STUDY_J, torque, H, steps, record=False,
-                                               **models)[1]
+                                              **models)[1]
 
         variants = {
             'ideal': simulate(),
