@@ -81,10 +81,10 @@ def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, disturban
         saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
         if actuator is not None:
             saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        new_omega, _, new_q, control, _ = plant.advance(
+        new_omega, _, new_q, _, _, control, _ = plant.advance(
             omega_i, q_i, applied, total, h, principal_of(inertia, i),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            (lx, ly, lz))
+            None, (lx, ly, lz))
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:

@@ -249,6 +249,8 @@ def _ordinary_scale(ax, ay, az, aw):
 
 
 jitable(rigid_body.step_body, rigid_body.euler_rates, rigid_body.energy, rigid_body.momentum,
+        rigid_body.rotor_rates, rigid_body.rotor_torque, rigid_body._stage_rotors,
+        rigid_body._advance4,
         quaternion.rate, quaternion.normalize, quaternion.multiply, quaternion.conjugate,
         quaternion.error_vector, quaternion.shortest, quaternion.rotation_scale,
         quaternion.rotation_vector, quaternion.rotate,
@@ -406,11 +408,12 @@ def _chunk(omega, q, inertia, t1, t2, t4, h, lx, ly, lz, tensor, actuator, time_
     """Take one RK4 step of bodies first..last in place, rates clamped to +-limit."""
     for k in range(first, last):
         i = numba.uint64(k)
-        new_omega, new_q, new_lag = rigid_body.step_body(
+        new_omega, new_q, new_lag, _ = rigid_body.step_body(
             row3(omega, i), quaternion_of(q, i), stage_torque(t1, actuator, disturbance, i),
             stage_torque(t2, actuator, disturbance, i),
             stage_torque(t4, actuator, disturbance, i), h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i))
+            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+            None)
         omega[0, i] = limits.clip(new_omega[0], lx)
         omega[1, i] = limits.clip(new_omega[1], ly)
         omega[2, i] = limits.clip(new_omega[2], lz)

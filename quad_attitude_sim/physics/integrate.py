@@ -141,11 +141,11 @@ def _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, products
                 # Without the lag the disturbance is part of the torque at every stage.
                 start, mid, end = ((s[0] + d[0], s[1] + d[1], s[2] + d[2])
                                    for s in (start, mid, end))
-            w = rigid_body.step_body(w, None, start, mid, end, h, model, tensor, None)[0]
+            w = rigid_body.step_body(w, None, start, mid, end, h, model, tensor, None, None)[0]
         else:
-            w, _, lag = rigid_body.step_body(w, None, start, mid, end, h, model, tensor,
-                                             (u[0], u[1], u[2], time_constant, d[0], d[1],
-                                              d[2]))
+            w, _, lag, _ = rigid_body.step_body(w, None, start, mid, end, h, model, tensor,
+                                                (u[0], u[1], u[2], time_constant, d[0], d[1],
+                                                 d[2]), None)
             u = (lag[0], lag[1], lag[2])
         if limit is not None:
             w = limits.clamp(w, limit)

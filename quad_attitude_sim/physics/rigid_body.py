@@ -41,6 +41,8 @@ __all__ = [
     'rk4_step_lagged',
     'rk4_step_model',
     'rk4_step_timed',
+    'rotor_rates',
+    'rotor_torque',
     'step_body',
 ]
 
@@ -224,9 +226,49 @@ def euler_rates(wx, wy, wz, tx, ty, tz, inertia, tensor):
     return ax, ay, az
 
 
-def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor, lag):
+def rotor_rates(speeds, commands, time_constants):
+    """Return each rotor's w' = (w_c - w) / T (rad/s^2) of 4 speeds towards 4 commands."""
+    w1, w2, w3, w4 = speeds
+    c1, c2, c3, c4 = commands
+    t1, t2, t3, t4 = time_constants
+    return ((c1 - w1) / t1, (c2 - w2) / t2, (c3 - w3) / t3, (c4 - w4) / t4)
+
+
+def rotor_torque(wx, wy, wz, speeds, mixer, gyroscopic):
     """
-    Advance one body by one classical RK4 step of h s; return (omega, q, lag).
+    Return the torque (N m) of 4 rotors at speeds w (rad/s) on a body turning at omega.
+
+    mixer: rows (b_x, b_y, b_z) of 4 coefficients each, rotor i's torque per w_i^2
+    (N m s^2): sum_i b_i w_i^2, in rotor order. gyroscopic: J_r s_i per rotor (kg m^2,
+    s_i = +1 for a rotor spinning counter-clockwise seen from above): the rotors' angular
+    momentum is h_r = (sum_i J_r s_i w_i) z, and its torque on the body -omega x h_r.
+    """
+    w1, w2, w3, w4 = speeds
+    q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    bx, by, bz = mixer
+    g1, g2, g3, g4 = gyroscopic
+    spin = g1 * w1 + g2 * w2 + g3 * w3 + g4 * w4
+    return ((bx[0] * q1 + bx[1] * q2 + bx[2] * q3 + bx[3] * q4) - spin * wy,
+            (by[0] * q1 + by[1] * q2 + by[2] * q3 + by[3] * q4) + spin * wx,
+            bz[0] * q1 + bz[1] * q2 + bz[2] * q3 + bz[3] * q4)
+
+
+def _stage_rotors(wx, wy, wz, speeds, commands, time_constants, mixer, gyroscopic, d):
+    """Return (rotor rates, torque on the body (N m)) at one RK4 stage of the rotors."""
+    tx, ty, tz = rotor_torque(wx, wy, wz, speeds, mixer, gyroscopic)
+    return (rotor_rates(speeds, commands, time_constants),
+            (tx + d[0], ty + d[1], tz + d[2]))
+
+
+def _advance4(values, rates, step):
+    """Return values + step * rates for 4 values (an RK4 stage of the rotor speeds)."""
+    return (values[0] + step * rates[0], values[1] + step * rates[1],
+            values[2] + step * rates[2], values[3] + step * rates[3])
+
+
+def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor, lag, rotors):
+    """
+    Advance one body by one classical RK4 step of h s; return (omega, q, lag, rotors).
 
     The study's equations (5)-(9) for the state (omega, q, tau_a), each part there only
     when its model is on:
@@ -252,11 +294,16 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
 
     with h/2 = 0.5 * h and h/6 = h / 6.0 taken once and 2 a as 2.0 * a; with the lag,
     g_k = (s_k - u_k) / T (a division) and u_k advance the same way beside w_k, and f
-    takes u_k + d. The quaternion's stages b_k are taken at (q + c b_{k-1}, w_k).
+    takes u_k + d; the rotor speeds advance the same way. The quaternion's stages b_k are
+    taken at (q + c b_{k-1}, w_k).
     """
     wx, wy, wz = omega
     half = 0.5 * h
-    if lag is None:
+    if rotors is not None:
+        r1, commands, time_constants, mixer, gyroscopic, disturbance = rotors
+        k1, (tx, ty, tz) = _stage_rotors(wx, wy, wz, r1, commands, time_constants, mixer,
+                                         gyroscopic, disturbance)
+    elif lag is None:
         tx, ty, tz = torque_start
     else:
         ux, uy, uz, time_constant, dx, dy, dz = lag
@@ -267,7 +314,11 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
         tx, ty, tz = ux + dx, uy + dy, uz + dz
     a1x, a1y, a1z = euler_rates(wx, wy, wz, tx, ty, tz, inertia, tensor)
     w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
-    if lag is None:
+    if rotors is not None:
+        r2 = _advance4(r1, k1, half)
+        k2, (tx, ty, tz) = _stage_rotors(w2x, w2y, w2z, r2, commands, time_constants, mixer,
+                                         gyroscopic, disturbance)
+    elif lag is None:
         tx, ty, tz = torque_mid
     else:
         sx, sy, sz = torque_mid
@@ -278,7 +329,11 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
         tx, ty, tz = u2x + dx, u2y + dy, u2z + dz
     a2x, a2y, a2z = euler_rates(w2x, w2y, w2z, tx, ty, tz, inertia, tensor)
     w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
-    if lag is not None:
+    if rotors is not None:
+        r3 = _advance4(r1, k2, half)
+        k3, (tx, ty, tz) = _stage_rotors(w3x, w3y, w3z, r3, commands, time_constants, mixer,
+                                         gyroscopic, disturbance)
+    elif lag is not None:
         u3x, u3y, u3z = ux + half * g2x, uy + half * g2y, uz + half * g2z
         g3x = (sx - u3x) / time_constant
         g3y = (sy - u3y) / time_constant
@@ -286,7 +341,11 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
         tx, ty, tz = u3x + dx, u3y + dy, u3z + dz
     a3x, a3y, a3z = euler_rates(w3x, w3y, w3z, tx, ty, tz, inertia, tensor)
     w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
-    if lag is None:
+    if rotors is not None:
+        r4 = _advance4(r1, k3, h)
+        k4, (tx, ty, tz) = _stage_rotors(w4x, w4y, w4z, r4, commands, time_constants, mixer,
+                                         gyroscopic, disturbance)
+    elif lag is None:
         tx, ty, tz = torque_end
     else:
         sx, sy, sz = torque_end
@@ -323,7 +382,15 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
         new_lag = (ux + sixth * (g1x + 2.0 * g2x + 2.0 * g3x + g4x),
                    uy + sixth * (g1y + 2.0 * g2y + 2.0 * g3y + g4y),
                    uz + sixth * (g1z + 2.0 * g2z + 2.0 * g3z + g4z), time_constant, dx, dy, dz)
-    return new_omega, new_q, new_lag
+    if rotors is None:
+        new_rotors = rotors
+    else:
+        new_rotors = ((r1[0] + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+                       r1[1] + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+                       r1[2] + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+                       r1[3] + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])),
+                      commands, time_constants, mixer, gyroscopic, disturbance)
+    return new_omega, new_q, new_lag, new_rotors
 
 
 # The step for one body, by model ------------------------------------------------------
@@ -337,7 +404,7 @@ def rk4_step(omega, inertia, torque, h):
     """
     jx, jy, jz = inertia
     return step_body(omega, None, torque, torque, torque, h,
-                     (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None)[0]
+                     (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None, None)[0]
 
 
 def rk4_step_timed(omega, inertia, torque_of_t, t, h):
@@ -350,7 +417,7 @@ def rk4_step_timed(omega, inertia, torque_of_t, t, h):
     start = tuple(torque_of_t(t))
     mid = tuple(torque_of_t(t + 0.5 * h))
     end = tuple(torque_of_t(t + h))
-    return step_body(tuple(omega), None, start, mid, end, h, principal(inertia), None,
+    return step_body(tuple(omega), None, start, mid, end, h, principal(inertia), None, None,
                      None)[0]
 
 
@@ -363,8 +430,8 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     (omega, orientation); omega is exactly what :func:`rk4_step` gives.
     """
     jx, jy, jz = inertia
-    new_omega, q, _ = step_body(omega, orientation, torque, torque, torque, h,
-                                (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None)
+    new_omega, q, _, _ = step_body(omega, orientation, torque, torque, torque, h,
+                                   (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None, None)
     return new_omega, quaternion.normalize(*q)
 
 
@@ -387,8 +454,8 @@ def rk4_step_model(omega, orientation, model, torque, h):
     bit :func:`rk4_step_attitude`'s.
     """
     inertia, tensor = _models(model)
-    new_omega, q, _ = step_body(tuple(omega), tuple(orientation), tuple(torque),
-                                tuple(torque), tuple(torque), h, inertia, tensor, None)
+    new_omega, q, _, _ = step_body(tuple(omega), tuple(orientation), tuple(torque),
+                                   tuple(torque), tuple(torque), h, inertia, tensor, None, None)
     return new_omega, quaternion.normalize(*q)
 
 
@@ -407,8 +474,8 @@ def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturb
     ux, uy, uz = actuator_torque
     dx, dy, dz = disturbance
     s = tuple(command)
-    new_omega, q, lag = step_body(tuple(omega), tuple(orientation), s, s, s, h, inertia,
-                                  tensor, (ux, uy, uz, time_constant, dx, dy, dz))
+    new_omega, q, lag, _ = step_body(tuple(omega), tuple(orientation), s, s, s, h, inertia,
+                                     tensor, (ux, uy, uz, time_constant, dx, dy, dz), None)
     return new_omega, quaternion.normalize(*q), (lag[0], lag[1], lag[2])
 
 

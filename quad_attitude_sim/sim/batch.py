@@ -66,10 +66,10 @@ def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, ti
         saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
         if actuator is not None:
             saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        new_omega, clamped[i], new_q, control, torque = plant.advance(
+        new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
             omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            row3(limit, i))
+            None, row3(limit, i))
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:

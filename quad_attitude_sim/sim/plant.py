@@ -48,28 +48,35 @@ def clamp_rates(free, limit):
     return (wx, wy, wz), (wx != fx) or (wy != fy) or (wz != fz)
 
 
-def advance(omega, q, applied, total, h, inertia, tensor, lag, limit):
+def advance(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
     """
-    Take the RK4 step and the rate clamp of one body; return (omega, clamped, q, tau_a, torque).
+    Take the RK4 step and the rate clamp of one body; return the new state and torques.
 
     applied: the saturated command (N m); total: applied plus the disturbance (N m), the
-    torque on the body without the lag. inertia, tensor, lag: as in
+    torque on the body without the lag or the rotors. inertia, tensor, lag, rotors: as in
     :func:`.rigid_body.step_body` (with the lag, the command is applied and lag carries
-    tau_a, T and the disturbance). limit: the rate clamp (rad/s). Returns the clamped
-    omega (rad/s), whether the clamp acted, q not yet normalised (None without attitude),
-    the control torque on the body at the end of the step (tau_a, or applied without the
-    lag, N m) and the torque acting then (tau_a plus the disturbance, or total, N m).
+    tau_a, T and the disturbance; with the rotors, the rotors give the torque). limit:
+    the rate clamp (rad/s). Returns (omega, clamped, q, lag, rotors, control, acting):
+    the clamped omega (rad/s), whether the clamp acted, q not yet normalised (None
+    without attitude), lag and rotors advanced (None when off), the control torque at
+    the end of the step (tau_a, the rotors' torque at the new state, or applied; N m)
+    and the torque acting then (control plus the disturbance, or total; N m).
     """
     torque = total if lag is None else applied
-    free, new_q, new_lag = rigid_body.step_body(omega, q, torque, torque, torque, h, inertia,
-                                                tensor, lag)
-    if lag is None:
+    free, new_q, new_lag, new_rotors = rigid_body.step_body(omega, q, torque, torque, torque,
+                                                            h, inertia, tensor, lag, rotors)
+    new_omega, clamped = clamp_rates(free, limit)
+    if rotors is not None:
+        speeds, _, _, mixer, gyroscopic, d = new_rotors
+        wx, wy, wz = new_omega
+        control = rigid_body.rotor_torque(wx, wy, wz, speeds, mixer, gyroscopic)
+        acting = (control[0] + d[0], control[1] + d[1], control[2] + d[2])
+    elif lag is None:
         control, acting = applied, total
     else:
         control = (new_lag[0], new_lag[1], new_lag[2])
         acting = (new_lag[0] + lag[4], new_lag[1] + lag[5], new_lag[2] + lag[6])
-    new_omega, clamped = clamp_rates(free, limit)
-    return new_omega, clamped, new_q, control, acting
+    return new_omega, clamped, new_q, new_lag, new_rotors, control, acting
 
 
 def outputs(omega, torque, inertia, tensor):

@@ -239,9 +239,9 @@ class Simulator:
                            and disturbance == ZERO)
         else:
             lag, torque_free = None, self._torque_free
-        omega, clamped, q, actuator, acting = plant.advance(
+        omega, clamped, q, _, _, actuator, acting = plant.advance(
             before, self.orientation, self._applied, self._total, self._h, self._principal,
-            self._tensor_fields, lag, self._rate_limit)
+            self._tensor_fields, lag, None, self._rate_limit)
         orientation = quaternion.normalize(*q)
         held = acceleration, energy = plant.outputs(omega, acting, self._principal,
                                                     self._tensor_fields)
