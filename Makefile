@@ -31,12 +31,13 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help demo run test stress bench figures build clean
+.PHONY: help demo run test test-unit stress bench figures build clean
 
 help:
 	@echo 'make demo     build, then run attitude_sim and scenario over DDS and plot Figs. 2-5'
 	@echo '              from the recorded topics into out/demo/ (DEMO_ARGS="--duration 20")'
 	@echo 'make test     build, then run the whole test suite (colcon test)'
+	@echo 'make test-unit  build, then the quick layer: test/unit and test/lint (no DDS)'
 	@echo 'make run      build, then run the attitude_sim node with config/params.yaml'
 	@echo 'make figures  build, then run `study all` and copy its figures into docs/'
 	@echo 'make stress   the long robustness runs: 10 s flood, 1,000,000 free-run steps'
@@ -63,12 +64,23 @@ demo: build
 run: build
 	$(SOURCED) exec install/$(PKG)/lib/$(PKG)/attitude_sim --ros-args --params-file $(PARAMS)
 
+# colcon test runs pytest from this directory, which imports the package from this source
+# tree: its kernels are compiled into the tree's own numba cache first, as build does for
+# the installed copy, so that no test waits for a compile.
 test: build
+	$(SOURCED) python3 -m $(PKG).cli.warm
 	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
 		--pytest-args -p no:cacheprovider
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
 
+test-unit: build
+	$(SOURCED) python3 -m $(PKG).cli.warm
+	$(SOURCED) colcon test --packages-select $(PKG) --event-handlers console_direct+ \
+		--pytest-args -p no:cacheprovider test/unit test/lint
+	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
+
 stress: build
+	$(SOURCED) python3 -m $(PKG).cli.warm
 	$(SOURCED) QUAD_ATTITUDE_SIM_STRESS=1 colcon test --packages-select $(PKG) \
 		--event-handlers console_direct+ --pytest-args -p no:cacheprovider -s -k test_robustness
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose

@@ -950,20 +950,10 @@ def run_plant(sim_params, command, steps, disturbance=None):
     return out
 
 
-def _quaternion_product(a, b):
-    """Hamilton product a (x) b of arrays of quaternions [x, y, z, w] (..., 4)."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
-
-
 def attitude_error(q, reference):
     """Return the rotation angle (rad) from reference to q, row by row ((n, 4) each)."""
     conj = reference * np.array([-1.0, -1.0, -1.0, 1.0])
-    e = _quaternion_product(conj, q)
+    e = quaternion.multiply_arrays(conj, q)
     return 2.0 * np.arctan2(np.linalg.norm(e[:, :3], axis=1), np.abs(e[:, 3]))
 
 
@@ -982,7 +972,7 @@ def integrate_rates(q0, rates, h):
         else:
             axis = np.asarray(w) / np.linalg.norm(w)
             turn = np.append(math.sin(0.5 * angle) * axis, math.cos(0.5 * angle))
-        q = _quaternion_product(out[-1], turn)
+        q = quaternion.multiply_arrays(out[-1], turn)
         out.append(q / np.linalg.norm(q))
     return np.array(out)
 

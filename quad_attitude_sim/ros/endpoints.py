@@ -10,10 +10,10 @@ Publishers and subscriptions that cost little per step and per wake-up.
 * :class:`LazyOutputs`: lazy publishing. Outputs with no matched subscription
   are neither filled nor published; a subscription that matches is served from
   the next step on, because the check runs once per step and costs one C call
-  per output (about 0.2 us).
+  per output.
 * :func:`publish_status`: a node's one /diagnostics status.
 * :func:`input_problem`: why an input message of a simulator node must be rejected.
-* :class:`QosPeers`: what the dropped incompatible-QoS warning used to tell,
+* :class:`QosPeers`: the incompatible-QoS warning without its event handler,
   found by polling the ROS graph (once a second, from diagnostics): peers on
   our topics whose QoS can never match ours, each logged once and listed.
 """

@@ -7,17 +7,11 @@ refused its parameters); Ctrl-C and SIGTERM are a normal end, exit status 0,
 no traceback.
 
 Nodes spin in rclpy's SingleThreadedExecutor; ``QUAD_ATTITUDE_SIM_EXECUTOR=events``
-selects rclpy's EventsExecutor (``rclpy.experimental``, rclpy >= 7.1.4), whose
-wake-ups cost a fraction of the SingleThreadedExecutor's, but whose first-in
-first-out event queue lets a flood of messages delay the step timer (the flood
-test of ``test/test_robustness.py`` falls behind real time with it). In rclpy
-7.1.6 (the Jazzy wheels) it must never be spun without a timeout: ``spin()`` and
-``spin_once()`` without one wait on ``steady_clock::time_point::max()``, which the
-wheel's libstdc++ (built for glibc 2.28, without ``pthread_cond_clockwait``)
-converts to a system-clock deadline that overflows, so the wait returns at once
-and loops with the queue's mutex held: the executor thread burns a core and the
-timer thread can never enqueue a tick (``benchmarks/executor_repro.py`` shows it).
-:func:`spin` therefore spins it in bounded slices.
+selects rclpy's EventsExecutor (``rclpy.experimental``), which wakes up for less but
+serves events first in, first out, so a flood of messages can delay the step timer.
+rclpy 7.1.6's EventsExecutor must not be spun without a timeout (it then busy-waits
+and never serves the timer; ``benchmarks/executor_repro.py`` reproduces it), so
+:func:`spin` spins it in bounded slices.
 """
 
 import os

@@ -97,8 +97,8 @@ class Simulator:
         p = self._params
         tensor = p.inertia_model
         self._tensor = tensor
-        # The inertia arguments of the step as plain tuples: CPython unpacks an exact
-        # tuple about three times faster than a NamedTuple.
+        # The inertia arguments of the step as plain tuples, which CPython unpacks faster
+        # than NamedTuples.
         self._principal = rigid_body.principal(p.inertia)
         self._tensor_fields = None if tensor is None else tuple(tensor)
         self._step_ns = p.step_ns
