@@ -120,7 +120,8 @@ class Recorder:
     For each topic, ``samples[topic]`` is a list of (arrival ns on the
     recorder's clock, header stamp ns or None, values tuple). Every message of
     the topics and of bag_only (topic -> message type, default BAG_ONLY) also
-    goes into bag (a :class:`.bag.BagWriter`), the arrival time as its log time.
+    goes into bag (a :class:`.bag.BagWriter`), the arrival time as its log time,
+    each channel with its publishers' offered QoS and type hash.
     """
 
     def __init__(self, context, bag, namespace='', topics=None, bag_only=None):
@@ -134,12 +135,16 @@ class Recorder:
         for topic, kind in kinds.items():
             # Serialised as DDS carried it: the bag stores these bytes, the CSV decodes them.
             name = self.node.resolve_topic_name(topic)
-            bag.add_topic(name, bags.type_name_of(kind))
+            # The publishers' QoS and type hash are asked when the channel is written.
+            bag.add_topic(name, bags.type_name_of(kind), self._publishers(name))
             then = (self._callback(topic, kind, self.topics[topic][1])
                     if topic in self.topics else None)
             self.node.create_subscription(
                 kind, topic, bags.recording_callback(bag, name, clock, then), RECORD_QOS,
                 raw=True)
+
+    def _publishers(self, name):
+        return lambda: self.node.get_publishers_info_by_topic(name)
 
     def _callback(self, topic, kind, read):
         store = self.samples[topic]
@@ -245,6 +250,8 @@ def _shut_down(processes, executor, recorder, context, bag):
     scenario gets STOP_TIMEOUT_S to send its zeros and end; the others are
     signalled at once. Returns {name: exit status}.
     """
+    # A topic that had no message yet gets its channel while its publishers still exist.
+    bag.write_channels()
     codes = {name: _stop(p, STOP_TIMEOUT_S if name == 'scenario' else 0.0)
              for name, p in reversed(list(processes.items()))}
     executor.shutdown()

@@ -6,9 +6,11 @@
 Each topic's type comes from the graph: the recorder subscribes once a
 publisher of the topic shows up (so it may start before the publishers) and
 stores the serialised messages as they arrived, in the bag format of
-:mod:`quad_attitude_sim.ros.bag`. It runs until Ctrl-C, SIGTERM or
-``--duration`` s of wall time, showing a progress line about once a second,
-and always ends with a finished file (summary and indexes written). The open
+:mod:`quad_attitude_sim.ros.bag`, with the publishers' offered QoS and
+type hash on each channel so that ``ros2 bag play`` offers what they did.
+It runs until Ctrl-C, SIGTERM or ``--duration`` s of wall time, showing a
+progress line about once a second, and always ends with a finished file
+(summary and indexes written). The open
 chunk is written out every ``--flush-period`` s, so a recorder killed with
 SIGKILL leaves a file that streaming readers read up to its last flushed chunk.
 """
@@ -114,7 +116,8 @@ class Record(Node):
                 self.get_logger().warning(f'{topic} is published with several types {types}; '
                                           f'recording {types[0]}')
             try:
-                self.bag.add_topic(topic, types[0])
+                # Their QoS and type hash go into the channel, as rosbag2 records them.
+                self.bag.add_topic(topic, types[0], publishers)
                 msg_type = bags.message_class(types[0])
             except bags.BagError as error:
                 self.get_logger().error(f'{topic} not recorded: {error}')

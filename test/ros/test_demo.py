@@ -17,9 +17,10 @@ from quad_attitude_sim.cli.demo import (BAG_ONLY, CLOSED_LOOP_BAG_ONLY, CLOSED_L
 from quad_attitude_sim.cli.study import TIMESERIES_OMEGA0
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
+from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.sim import params, profiles
 from rclpy.serialization import deserialize_message
-from test_bag import fields, installed_msg
+from test_bag import check_rosbag2_metadata, fields, installed_msg
 
 PACKAGE = 'quad_attitude_sim'
 DURATION_S = 1.0
@@ -122,6 +123,9 @@ def check_bag(out, namespace, stdout, csv_topics, bag_only, origin):
               for i, c in summary.channels.items()}
     assert counts == {name: len(messages.get(name, [])) for name in topics}
     kinds = {t: k for t, (k, _, _) in csv_topics.items()} | bag_only
+    # Every publisher of the demo offers attitude_sim's QoS; ros2 bag play offers it again.
+    check_rosbag2_metadata(path, QOS, {name: f'{kinds[t].__module__.split(".")[0]}/msg/'
+                                       f'{kinds[t].__name__}' for name, t in topics.items()})
     bag = {topic: [(r, deserialize_message(r.data, kinds[topic])) for _, _, r, _ in messages[name]]
            for name, topic in topics.items()}
     origin_ns = origin(bag)

@@ -15,6 +15,7 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
+from test_bag import check_rosbag2_metadata
 
 SIM_TOPICS = ('angular_velocity', 'pose', 'imu', 'kinetic_energy')
 
@@ -85,6 +86,8 @@ def test_ctrl_c_ends_a_recording_of_the_simulator_with_a_finished_file(tmp_path,
     assert {items[0][1] for items in found.values()} == {
         'geometry_msgs/msg/Vector3Stamped', 'geometry_msgs/msg/PoseStamped',
         'sensor_msgs/msg/Imu', 'std_msgs/msg/Float64'}
+    # What ros2 bag play would offer: attitude_sim's QoS on every topic, its type hashes.
+    check_rosbag2_metadata(path, QOS, {t: items[0][1] for t, items in found.items()})
 
 
 def publish_values(context, namespace, topic, values, subscribers=1):
