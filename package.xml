@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>quad_attitude_sim</name>
-  <version>0.1.0</version>
+  <version>0.4.0</version>
   <description>
     Quadrotor attitude dynamics simulator: Euler's rotational equations integrated with
     classical RK4, as a ROS 2 node driven by torque commands, with the reference study's
@@ -34,7 +34,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
-  <!-- The compiled batch kernel (core/kernels.py) and the Gymnasium environments (envs/);
+  <!-- The compiled batch loop (physics/compiled.py) and the Gymnasium environments (envs/);
        the nodes import neither. -->
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>
@@ -46,5 +46,7 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- The documentation (Sphinx with MyST Markdown) lives in docs/, not rosdoc2's doc/. -->
+    <rosdoc2>rosdoc2.yaml</rosdoc2>
   </export>
 </package>

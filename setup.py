@@ -6,7 +6,7 @@ package_name = 'quad_attitude_sim'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.4.0',
     packages=find_packages(include=[package_name, package_name + '.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
