@@ -1,5 +1,6 @@
 # Every target does all set-up on a fresh machine: `make demo` (the main job), `make test`,
-# `make run` (the node alone) and `make figures` (docs/ figures of `study all`).
+# `make run` (the node alone), `make figures` (docs/figures/, the figures of `study all`),
+# `make docs` (the HTML documentation) and `make linkcheck` (its external links).
 # Where ROS 2 Jazzy is sourced (ROS_DISTRO=jazzy) it is used as it is; with no ROS
 # sourced, a virtual environment .venv/ gets pinned wheels from requirements.txt.
 
@@ -31,20 +32,22 @@ endif
 # Sourcing install/setup.bash is what makes the package's own installed files visible.
 SOURCED := $(ACTIVATE) source install/setup.bash &&
 
-.PHONY: help demo run test stress bench figures build clean
+.PHONY: help demo run test stress bench figures docs linkcheck build clean
 
 help:
 	@echo 'make demo     build, then run attitude_sim and scenario over DDS and plot Figs. 2-5'
 	@echo '              from the recorded topics into out/demo/ (DEMO_ARGS="--duration 20")'
 	@echo 'make test     build, then run the whole test suite (colcon test)'
 	@echo 'make run      build, then run the attitude_sim node with config/params.yaml'
-	@echo 'make figures  build, then run `study all` and copy its figures into docs/'
+	@echo 'make figures  build, then run `study all` and copy its figures into docs/figures/'
+	@echo 'make docs     build the HTML documentation from docs/ into out/docs/html/'
+	@echo 'make linkcheck  check the external links of the documentation (needs the network)'
 	@echo 'make stress   the long robustness runs: 10 s flood, 1,000,000 free-run steps'
 	@echo 'make bench    build, then run the benchmarks; table on stdout, figures in out/bench.json'
 
 $(VENV)/.installed: requirements.txt
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; \
-sys.exit(0 if (3, 10) <= v <= (3, 13) else "ROS 2 Jazzy wheels need CPython 3.10 to 3.13, " \
+sys.exit(0 if (3, 11) <= v <= (3, 13) else "the pinned wheels need CPython 3.11 to 3.13, " \
 "found %d.%d: set PYTHON=python3.X" % v)'
 	$(PYTHON) -m venv $(VENV)
 	touch $(VENV)/COLCON_IGNORE
@@ -70,9 +73,20 @@ stress: build
 		--event-handlers console_direct+ --pytest-args -p no:cacheprovider -s -k test_robustness
 	$(ACTIVATE) colcon test-result --test-result-base build/$(PKG) --verbose
 
+# docs/figures/ holds only the generated figures; a page's own images live beside it.
 figures: build
 	$(SOURCED) install/$(PKG)/lib/$(PKG)/study all --quiet --out out/study
-	rm -f docs/*.png && mkdir -p docs && cp out/study/*.png docs/
+	mkdir -p docs/figures && rm -f docs/figures/*.png && cp out/study/*.png docs/figures/
+
+# Warnings are errors (a broken link, an orphan page, a missing image), as in the tests.
+SPHINX := python3 -m sphinx -W -n --keep-going -q
+
+docs: $(ENV_READY)
+	$(ACTIVATE) $(SPHINX) -b html docs out/docs/html
+	@echo 'documentation in out/docs/html/index.html'
+
+linkcheck: $(ENV_READY)
+	$(ACTIVATE) $(SPHINX) -b linkcheck docs out/docs/linkcheck
 
 # BENCH_ARGS passes options through, e.g. BENCH_ARGS='--only rk4 batch' or '--profile out/prof'.
 bench: build

@@ -1,0 +1,142 @@
+"""
+The documentation: the Sphinx build with warnings as errors, rosdoc2's view of it, the README.
+
+A broken internal link, an orphan page, a missing image or a bad cross-reference is a
+Sphinx warning, and `-W -n` makes every warning an error that names its page; the tests
+here build the pages as they are, and once each with such a fault put in, to see that
+the build fails on it and says where.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DOCS = os.path.join(ROOT, 'docs')
+README = os.path.join(ROOT, 'README.md')
+README_MAX_LINES = 250
+# Sphinx extensions rosdoc2 keeps from a package's conf.py (rosdoc2's sphinx_builder.py):
+# those shipped with Sphinx, the math ones, MyST and the theme it installs.
+ROSDOC2_EXTENSIONS = re.compile(r'sphinx\.ext\.[a-z_]+\Z|myst_parser\Z|sphinx_rtd_theme\Z')
+# Words of the work around the project, not of the software: none belongs in its pages.
+CHATTER = re.compile(r'\bissues? \d+|\bthe lead\b|\bbefore the merge\b|\bthis round\b|'
+                     r'\bWIP\b', re.IGNORECASE)
+
+try:
+    import myst_parser  # noqa: F401
+    import sphinx  # noqa: F401
+    import sphinx_rtd_theme  # noqa: F401
+except ImportError:
+    # The wheels set-up pins them (requirements.txt); a system ROS may not have them.
+    if not os.environ.get('ROS_DISTRO'):
+        raise
+    pytest.skip('Sphinx, myst-parser or sphinx-rtd-theme is not installed in this ROS '
+                'environment (pip install -r requirements.txt installs them)',
+                allow_module_level=True)
+
+
+def pages():
+    """Return the Markdown pages of docs/, relative to it."""
+    found = []
+    for folder, _, files in os.walk(DOCS):
+        found += [os.path.relpath(os.path.join(folder, f), DOCS) for f in files
+                  if f.endswith('.md')]
+    return sorted(found)
+
+
+def build(source, out, builder='html'):
+    """Run sphinx-build as `make docs` does; return (exit status, its output)."""
+    done = subprocess.run([sys.executable, '-m', 'sphinx', '-W', '-n', '--keep-going', '-q',
+                           '-b', builder, source, out], capture_output=True, text=True,
+                          timeout=300)
+    return done.returncode, done.stdout + done.stderr
+
+
+def test_the_docs_build_with_warnings_as_errors_and_every_page_and_figure_is_there(tmp_path):
+    code, output = build(DOCS, str(tmp_path / 'html'))
+    assert code == 0, output
+    assert output.strip() == '', output
+    html = tmp_path / 'html'
+    for page in pages():
+        assert (html / page.replace('.md', '.html')).is_file(), page
+    # Every image a page shows was copied next to it: the file exists and is a PNG.
+    for page in html.glob('*.html'):
+        for src in re.findall(r'<img[^>]+src="([^"]+)"', page.read_text()):
+            image = html / src
+            assert image.is_file(), (page.name, src)
+            assert image.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', (page.name, src)
+
+
+@pytest.mark.parametrize('page, fault, words', [
+    ('fidelity.md', '![a figure](figures/no_such_figure.png)', 'no_such_figure.png'),
+    ('fleet.md', 'See [the missing page](no_such_page.md).', 'no_such_page'),
+    ('study.md', 'See {doc}`no_such_document`.', 'no_such_document'),
+    ('orphan.md', None, 'toctree'),
+])
+def test_a_missing_figure_a_broken_link_or_an_orphan_page_fails_naming_the_page(
+        tmp_path, page, fault, words):
+    source = tmp_path / 'docs'
+    shutil.copytree(DOCS, source)
+    if fault is None:
+        (source / page).write_text('# An orphan\n\nIn no table of contents.\n')
+    else:
+        with open(source / page, 'a') as f:
+            f.write(f'\n{fault}\n')
+    code, output = build(str(source), str(tmp_path / 'html'))
+    assert code != 0, output
+    lines = [line for line in output.splitlines() if words in line]
+    assert lines, output
+    # Sphinx names the page (and the line) the fault is on.
+    assert any(page in line for line in lines), output
+
+
+def test_rosdoc2_builds_the_sphinx_project_in_docs_as_it_is():
+    with open(os.path.join(ROOT, 'rosdoc2.yaml')) as f:
+        attic, config = list(yaml.safe_load_all(f))
+    assert attic == {'type': 'rosdoc2 config', 'version': 1}
+    sphinx_builders = [b['sphinx'] for b in config['builders'] if 'sphinx' in b]
+    assert len(sphinx_builders) == 1
+    sourcedir = sphinx_builders[0]['sphinx_sourcedir']
+    assert os.path.normpath(os.path.join(ROOT, sourcedir)) == DOCS
+    assert config['settings']['never_run_doxygen'] is True
+    # rosdoc2 runs the project's conf.py from a copy of docs/, without the repository
+    # around it, removes extensions it does not allow, and selects its theme.
+    with open(os.path.join(DOCS, 'conf.py')) as f:
+        text = f.read()
+    namespace = {'__file__': '/nonexistent/wrapped_sphinx_directory/conf.py'}
+    exec(compile(text, 'conf.py', 'exec'), namespace)
+    assert all(ROSDOC2_EXTENSIONS.match(e) for e in namespace['extensions'])
+    assert namespace['html_theme'] == 'sphinx_rtd_theme'
+    assert namespace['root_doc'] == 'index'
+
+
+@pytest.mark.parametrize('path', [README] + [os.path.join(DOCS, p) for p in pages()],
+                         ids=os.path.basename)
+def test_no_page_carries_issue_numbers_or_working_chatter(path):
+    with open(path) as f:
+        found = [(i + 1, m.group(0)) for i, line in enumerate(f)
+                 for m in CHATTER.finditer(line)]
+    assert found == [], found
+
+
+def test_the_readme_is_a_short_front_door_whose_links_lead_somewhere():
+    with open(README) as f:
+        text = f.read()
+    lines = text.splitlines()
+    assert len(lines) <= README_MAX_LINES, len(lines)
+    # No benchmark log: no dated runs, no load averages, no run-to-run tables.
+    assert not re.search(r'\b20\d\d-\d\d-\d\d\b|load average|full run', text)
+    for target in re.findall(r'\]\(([^)#\s]+)(?:#[^)]*)?\)', text):
+        if re.match(r'[a-z]+://', target):
+            continue
+        assert os.path.exists(os.path.join(ROOT, target)), target
+    # The two commands that do everything on a fresh clone.
+    assert 'make demo' in text and 'make test' in text
+    # One figure, from the docs' own.
+    images = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
+    assert len(images) == 1 and images[0].startswith('docs/figures/')
