@@ -1,4 +1,4 @@
-"""The release metadata: package.xml, setup.py and CHANGELOG.rst agree, read as bloom reads them."""
+"""The release metadata: package.xml, setup.py and CHANGELOG.rst agree, as bloom reads them."""
 
 import ast
 import os
