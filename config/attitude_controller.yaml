@@ -1,5 +1,5 @@
 # attitude_controller parameters: the defaults, tuned for the study's vehicle (SI units).
-# J = (0.002, 0.002, 0.004) kg m^2, max torque 0.1 N m, h = 0.0125 s; see README.md.
+# J = (0.002, 0.002, 0.004) kg m^2, max torque 0.1 N m, h = 0.0125 s; see docs/closed_loop.md.
 /**/attitude_controller:       # any namespace, so the pair runs in /uav1 alike
   ros__parameters:
     mode: attitude                                  # attitude (attitude_setpoint) or rate (rate_setpoint)

@@ -16,7 +16,7 @@
     frame_id: base_link                       # body frame of all messages
     world_frame_id: world                     # fixed frame of pose and parent frame on /tf
     tf_rate: 50.0                             # Hz of simulated time, upper bound on /tf; 0.0 = off
-    # Plant and sensor fidelity, all off: the study's ideal plant (README "Fidelity").
+    # Plant and sensor fidelity, all off: the study's ideal plant (docs/fidelity.md).
     inertia_products: [0.0, 0.0, 0.0]         # kg m^2, [J_xy, J_xz, J_yz] of the tensor
     actuator_time_constant: 0.0               # s, first-order torque lag; 0.0 = none
     gyro_noise_density: 0.0                   # rad/s/sqrt(Hz), white noise on imu

@@ -32,5 +32,8 @@ myst_heading_anchors = 3
 html_theme = 'sphinx_rtd_theme'
 html_title = 'quad_attitude_sim'
 html_show_sourcelink = False
+# Long table cells wrap (the theme keeps them on one line otherwise).
+html_static_path = ['_static']
+html_css_files = ['custom.css']
 
 linkcheck_timeout = 20
