@@ -15,6 +15,8 @@ settings: {
 builders:
     - sphinx: {
         name: 'quad_attitude_sim',
+        ## At the root of the package's documentation (rosdoc2 0.2 needs it stated).
+        output_dir: '',
         ## The Sphinx project (conf.py, index.md and every page) lives in docs/.
         sphinx_sourcedir: 'docs/',
       }
