@@ -376,8 +376,8 @@ class BagWriter:
         channel = self._writer.register_channel(
             topic=topic, message_encoding=MessageEncoding.CDR,
             schema_id=self._schemas[type_name], metadata={
-                # rosbag2 writes a channel's QoS with its default (latest) encoding.
-                'offered_qos_profiles': offered_qos_profiles(qos),
+                # Encoded for the bag's declared version, as rosbag2's own bags of it are.
+                'offered_qos_profiles': offered_qos_profiles(qos, self.version),
                 'topic_type_hash': self._topic_metadata[topic][1]})
         self._channels[topic] = (channel, type_name)
         return channel

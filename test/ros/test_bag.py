@@ -396,6 +396,13 @@ def test_a_bag_of_live_publishers_carries_their_qos_hash_and_rosbag2s_metadata(
         assert entry['topic_metadata']['type_description_hash'] == hash_string
         assert entry['message_count'] == count == {'latched': 2, 'lossy': 1,
                                                    'silent': 0}[topic.rsplit('/', 1)[1]]
+    # The enums are spelled for the declared version: integers below 9, rmw's names from 9.
+    with open(path, 'rb') as f:
+        texts = [c.metadata['offered_qos_profiles']
+                 for c in make_reader(f).get_summary().channels.values()]
+    spelled = {type(entry[key]) for text in texts for entry in yaml.safe_load(text)
+               for key in ('history', 'reliability', 'durability', 'liveliness')}
+    assert spelled == ({int} if version < 9 else {str})
     lossy_offer = [q for q in channels[f'{namespace}/lossy'][0] if q['reliability'] == 2]
     assert lossy_offer and lossy_offer[0]['lifespan'] == (2, 500_000_000)
     assert {q['durability'] for q in channels[f'{namespace}/latched'][0]} == {1}
