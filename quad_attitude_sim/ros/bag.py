@@ -161,8 +161,9 @@ def type_hash(type_name):
     Return the type hash ('RIHS01_...') of a message type from its installed definition.
 
     rosidl installs ``share/<pkg>/msg/<Name>.json`` beside the ``.msg``; its
-    ``type_hashes`` list holds the type's own hash first, the value rclpy gives as
-    ``topic_type_hash`` for a publisher of the type. '' where the file is missing.
+    ``type_hashes`` list holds the hash of the type and of each type it uses. The
+    type's own is the value rclpy gives as ``topic_type_hash`` for a publisher of
+    it. '' where the file is missing.
     """
     cls = message_class(type_name)
     try:
