@@ -140,3 +140,14 @@ def test_the_readme_is_a_short_front_door_whose_links_lead_somewhere():
     # One figure, from the docs' own.
     images = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
     assert len(images) == 1 and images[0].startswith('docs/figures/')
+
+
+def test_make_figures_replaces_only_the_generated_figures():
+    with open(os.path.join(ROOT, 'Makefile')) as f:
+        makefile = f.read()
+    recipe = re.search(r'^figures:.*\n((?:\t.*\n)+)', makefile, re.MULTILINE).group(1)
+    removed = [word for command in re.findall(r'\brm\b([^&;\n]*)', recipe)
+               for word in command.split() if not word.startswith('-')]
+    # What it deletes is docs/figures/'s own PNGs, where it copies study all's figures.
+    assert removed == ['docs/figures/*.png'], removed
+    assert 'cp out/study/*.png docs/figures/' in recipe
