@@ -247,6 +247,7 @@ class _Fleet:
         self.active = np.ones(n, dtype=np.bool_)
         self.steps = np.zeros(n, dtype=np.int64)
         self.saved = np.zeros((10, n))
+        self.scratch = np.zeros((2, 3, n))
         self.obs = np.zeros((n, OBSERVATION_SIZE), dtype=np.float32)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=np.bool_)
@@ -349,8 +350,8 @@ class _Fleet:
         task.step_rows(self.omega, self.orientation, self.setpoint, self.inertia, self.action,
                        self.active, self.max_torque, self.limit, self.weights,
                        c.termination_penalty, self.h, c.max_steps, self.steps, self.saved,
-                       self.obs, self.reward, self.terminated, self.truncated, self.tensor,
-                       self.actuator, self.time_constant, self.disturbance)
+                       self.scratch, self.obs, self.reward, self.terminated, self.truncated,
+                       self.tensor, self.actuator, self.time_constant, self.disturbance)
         if self.turbulence is not None or self.gyro is not None:
             self._sense(np.flatnonzero(self.active))
 

@@ -62,47 +62,64 @@ def reward(error, omega, action, weights):
 compiled.jitable(command, reward)
 
 
-def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, disturbance, action,
-                   active, max_torque, limit, h, saved, first, last):
-    """Take the plant step of the active vehicles first..last; keep the idle ones' state."""
-    lx, ly, lz = limit[0], limit[1], limit[2]
+def _torque_chunk(action, active, max_torque, disturbance, applied, total, first, last):
+    """Write the saturated command and the torque on the body (N m) of vehicles first..last."""
+    limit = (max_torque[0], max_torque[1], max_torque[2])
     for k in range(first, last):
         i = numba.uint64(k)
         on = active[i]
-        ux = command(action[i, 0], on) * max_torque[0]
-        uy = command(action[i, 1], on) * max_torque[1]
-        uz = command(action[i, 2], on) * max_torque[2]
-        applied, _ = plant.saturate((ux, uy, uz),
-                                    (max_torque[0], max_torque[1], max_torque[2]))
-        dx, dy, dz = row3(disturbance, i)
-        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
-        omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-        saved[0, i], saved[1, i], saved[2, i] = omega_i
-        saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
-        if actuator is not None:
-            saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        new_omega, _, new_q, _, _, control, _ = plant.advance(
-            omega_i, q_i, applied, total, h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None, (lx, ly, lz))
-        omega[0, i], omega[1, i], omega[2, i] = new_omega
-        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
-        if actuator is not None:
-            actuator[0, i], actuator[1, i], actuator[2, i] = control
+        command_i = (command(action[i, 0], on) * limit[0], command(action[i, 1], on) * limit[1],
+                     command(action[i, 2], on) * limit[2])
+        applied_i, _ = plant.saturate(command_i, limit)
+        applied[0, i], applied[1, i], applied[2, i] = applied_i
+        total[0, i] = applied_i[0] + disturbance[0, i]
+        total[1, i] = applied_i[1] + disturbance[1, i]
+        total[2, i] = applied_i[2] + disturbance[2, i]
 
 
-def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, penalty,
-                  max_steps, steps, saved, obs, rewards, terminated, truncated, first, last):
-    """Restore the idle vehicles, then observe, reward and end the episodes of first..last."""
+def _keep_idle(omega, q, actuator, active, saved, first, last, save):
+    """Save (save True) or restore the state of the idle vehicles first..last in saved rows."""
     for k in range(first, last):
         i = numba.uint64(k)
-        if not active[i]:
+        if active[i]:
+            continue
+        if save:
+            saved[0, i], saved[1, i], saved[2, i] = omega[0, i], omega[1, i], omega[2, i]
+            saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q[0, i], q[1, i], q[2, i], \
+                q[3, i]
+            if actuator is not None:
+                saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], \
+                    actuator[2, i]
+        else:
             omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
             q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
                 saved[6, i]
             if actuator is not None:
                 actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], \
                     saved[9, i]
+
+
+def _step_chunk(omega, q, inertia, tensor, actuator, time_constant, disturbance, applied,
+                total, limit, h, first, last):
+    """Take the plant step (RK4 and rate clamp) of vehicles first..last in place."""
+    rate_limit = (limit[0], limit[1], limit[2])
+    for k in range(first, last):
+        i = numba.uint64(k)
+        new_omega, _, new_q, _, _, control, _ = plant.advance(
+            row3(omega, i), quaternion_of(q, i), row3(applied, i), row3(total, i), h,
+            principal_of(inertia, i), tensor_of(inertia, tensor, i),
+            lag_of(actuator, time_constant, disturbance, i), None, rate_limit)
+        omega[0, i], omega[1, i], omega[2, i] = new_omega
+        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
+        if actuator is not None:
+            actuator[0, i], actuator[1, i], actuator[2, i] = control
+
+
+def _settle_chunk(omega, q, setpoint, action, active, limit, weights, penalty, max_steps,
+                  steps, obs, rewards, terminated, truncated, first, last):
+    """Observe, reward and end the episodes of vehicles first..last."""
+    for k in range(first, last):
+        i = numba.uint64(k)
         ex, ey, ez = quaternion.error_vector(quaternion_of(q, i), quaternion_of(setpoint, i))
         wx, wy, wz = omega[0, i], omega[1, i], omega[2, i]
         ux = command(action[i, 0], active[i])
@@ -129,12 +146,13 @@ def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, 
         truncated[i] = steps[i] >= max_steps
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates, plant.advance)
+compiled.jitable(_torque_chunk, _keep_idle, _step_chunk, _settle_chunk, plant.saturate,
+                 plant.clamp_rates, plant.advance)
 
 
 @compiled.jit
 def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
-              weights, penalty, h, max_steps, steps, saved, obs, rewards, terminated,
+              weights, penalty, h, max_steps, steps, saved, scratch, obs, rewards, terminated,
               truncated, tensor, actuator, time_constant, disturbance):
     """
     Take one step of the task for N vehicles in place (see the module documentation).
@@ -143,19 +161,28 @@ def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque,
     inertia (3, N) kg m^2; action (N, 3); active (N,) bool; max_torque (3,) N m; limit
     (3,) rad/s, the rate clamp and the termination bound; weights (3,) of the reward;
     penalty per step left; h s; max_steps; steps (N,) int64, counted here. Scratch: saved
-    (10, N). Written: obs (N, 9) float32, rewards (N,), terminated, truncated (N,) bool.
-    The models: tensor (9, N) or None, actuator (3, N) with time_constant (N,) or None,
+    (10, N), scratch (2, 3, N). Written: obs (N, 9) float32, rewards (N,), terminated and
+    truncated (N,) bool. The models: tensor (9, N) or None, actuator (3, N) with time_constant (N,) or None,
     disturbance (3, N) N m (zeros for none).
     """
     n = omega.shape[1]
+    idle = 0
+    for k in range(n):
+        if not active[numba.uint64(k)]:
+            idle += 1
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
-        _advance_chunk(omega, orientation, inertia, tensor, actuator, time_constant,
-                       disturbance, action, active, max_torque, limit, h, saved, first, last)
+        _torque_chunk(action, active, max_torque, disturbance, scratch[0], scratch[1], first,
+                      last)
+        if idle:
+            _keep_idle(omega, orientation, actuator, active, saved, first, last, True)
+        _step_chunk(omega, orientation, inertia, tensor, actuator, time_constant, disturbance,
+                    scratch[0], scratch[1], limit, h, first, last)
         compiled.normalize_chunk(orientation, first, last)
-        _settle_chunk(omega, orientation, setpoint, actuator, action, active, limit, weights,
-                      penalty, max_steps, steps, saved, obs, rewards, terminated, truncated,
-                      first, last)
+        if idle:
+            _keep_idle(omega, orientation, actuator, active, saved, first, last, False)
+        _settle_chunk(omega, orientation, setpoint, action, active, limit, weights, penalty,
+                      max_steps, steps, obs, rewards, terminated, truncated, first, last)
 
 
 @compiled.jit
@@ -182,7 +209,8 @@ def compile_signatures():
         for lagged in (False, True):
             step_rows(omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 3)), flags,
                       np.ones(3), np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
-                      np.zeros(1, dtype=np.int64), np.zeros((10, 1)), obs, np.zeros(1),
-                      flags.copy(), flags.copy(), t, np.zeros((3, 1)) if lagged else None,
+                      np.zeros(1, dtype=np.int64), np.zeros((10, 1)), np.zeros((2, 3, 1)), obs,
+                      np.zeros(1), flags.copy(), flags.copy(), t,
+                      np.zeros((3, 1)) if lagged else None,
                       np.ones(1) if lagged else None, np.zeros((3, 1)))
     observe_rows(omega, q, q.copy(), obs)
