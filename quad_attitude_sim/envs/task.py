@@ -162,8 +162,8 @@ def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque,
     (3,) rad/s, the rate clamp and the termination bound; weights (3,) of the reward;
     penalty per step left; h s; max_steps; steps (N,) int64, counted here. Scratch: saved
     (10, N), scratch (2, 3, N). Written: obs (N, 9) float32, rewards (N,), terminated and
-    truncated (N,) bool. The models: tensor (9, N) or None, actuator (3, N) with time_constant (N,) or None,
-    disturbance (3, N) N m (zeros for none).
+    truncated (N,) bool. The models: tensor (9, N) or None, actuator (3, N) with
+    time_constant (N,) or None, disturbance (3, N) N m (zeros for none).
     """
     n = omega.shape[1]
     idle = 0
