@@ -11,7 +11,7 @@ on every variant alike):
   the floor for Python. Each is timed over a trajectory of many steps.
 * ``simulator_step_us``: :meth:`Simulator.step` (torque held, nothing saturated;
   ideal plant, and as extra rows the lag, the tensor, a torque-free run) against
-  bare :func:`rigid_body.rk4_step_attitude`, the same way (``benchmarks/bench_step.py``).
+  bare :func:`rigid_body.rk4_step_attitude`, the same way (``benchmarks/step.py``).
 * ``batch_ns_per_body_step``: :func:`rigid_body.simulate` on N bodies
   (``record=False``) against a straightforward numpy RK4 over (N, 3) arrays
   that allocates temporaries freely.
@@ -36,16 +36,16 @@ localhost discovery):
   torque_cmd to receiving the first angular_velocity of the step that applied
   it (identified by the applied_torque of the same stamp).
 
-Floors (``benchmarks/bench_floors.py``): bare rclpy processes spun as the node is
+Floors (``benchmarks/floors.py``): bare rclpy processes spun as the node is
 spun, measured right beside it in the same run: publishing 1 Vector3Stamped, or
 the node's 5 messages, per iteration in the node's free-run slice loop; an empty
 timer at 80 Hz and at 1 kHz. The node's figures divided by them are the ratios
 that the targets (issue 12) are written in; other benchmarks may add their own
 floors and ratios (``report['floors']``, ``report['ratios']``): the lockstep
 closed loop of attitude_sim and attitude_controller against two bare processes
-bouncing a Vector3Stamped (``benchmarks/bench_closed_loop.py``) is one. The
-compiled kernel and the Gymnasium environments (``benchmarks/bench_kernel.py``) and
-the fleet (``benchmarks/bench_fleet.py``: the largest N of vehicles that fleet_sim
+bouncing a Vector3Stamped (``benchmarks/closed_loop.py``) is one. The
+compiled kernel and the Gymnasium environments (``benchmarks/kernel.py``) and
+the fleet (``benchmarks/fleet.py``: the largest N of vehicles that fleet_sim
 keeps in real time at 80 Hz, every vehicle observed, and its memory against
 one attitude_sim) add theirs.
 
@@ -84,7 +84,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from . import bench_closed_loop, bench_fleet, bench_floors, bench_kernel, bench_step
+from . import closed_loop, fleet, floors, kernel, step
 
 PACKAGE = 'quad_attitude_sim'
 STUDY_J = (0.002, 0.002, 0.004)
@@ -103,8 +103,8 @@ CPU_1KHZ_RATIO = 'node CPU 1 kHz / timer floor 1 kHz'
 # The rates of the real-time runs, with the keys of their raw results.
 REALTIME_RUNS = (('80 Hz', '80hz', 'realtime', CPU_RATIO),
                  ('1 kHz', '1khz', 'realtime_1khz', CPU_1KHZ_RATIO))
-# Written by the lockstep closed-loop benchmark (issue 9, benchmarks/bench_closed_loop.py).
-CLOSED_LOOP_RATIO = bench_closed_loop.RATIO_KEY
+# Written by the lockstep closed-loop benchmark (issue 9, benchmarks/closed_loop.py).
+CLOSED_LOOP_RATIO = closed_loop.RATIO_KEY
 
 # Targets (issues 5 and 12): (figure, relation, limit, what it says). The node's are
 # ratios to rclpy floors of the same run; jitter and latency are absolute.
@@ -112,7 +112,7 @@ TARGETS = (
     ('rk4_step project / numpy_baseline', '<=', 0.1, 'project <= numpy_baseline / 10'),
     ('rk4_step project / plain_float', '<=', 2.5, 'project <= 2.5 x plain_float'),
     ('batch N=100000 project / numpy_naive', '<=', 0.5, 'project <= numpy_naive / 2'),
-    (bench_step.RATIO, '<=', 1.5, '<= 1.5 x bare rk4_step_attitude'),
+    (step.RATIO, '<=', 1.5, '<= 1.5 x bare rk4_step_attitude'),
     (FREE_RUN_RATIO, '>=', 0.5, '>= 0.5 x bare node publishing 1 Vector3Stamped'),
     (FREE_RUN_ALL_RATIO, '>=', 0.7, '>= 0.7 x bare node publishing the same 5'),
     (CLOSED_LOOP_RATIO, '>=', 0.8, '>= 0.8 x two-process Vector3Stamped bounce'),
@@ -132,7 +132,7 @@ FULL = {
     'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
     'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 8.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 5.0,
-    'closed_loop': bench_closed_loop.FULL,
+    'closed_loop': closed_loop.FULL,
 }
 # A moment of each, for the smoke test: it proves the benchmarks run, not how fast.
 SMOKE = {
@@ -142,7 +142,7 @@ SMOKE = {
     # An empty 80 Hz timer uses about 2 % of a core: 2 s are enough CPU ticks to count.
     'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 2.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 0.6,
-    'closed_loop': bench_closed_loop.SMOKE,
+    'closed_loop': closed_loop.SMOKE,
 }
 
 
@@ -290,7 +290,7 @@ def bench_batch(sizes, body_steps, repeats):
     Issue 5's figure: since the compiled kernel (issue 11) it is the kernel benchmark's
     workload without the old in-place loop, run at this benchmark's sizes.
     """
-    return bench_kernel.bench_kernel(sizes, body_steps, repeats, inplace=False)
+    return kernel.bench_kernel(sizes, body_steps, repeats, inplace=False)
 
 
 # Node over DDS --------------------------------------------------------------------
@@ -646,7 +646,7 @@ def _figures(raw):
         ratios['rk4_step project / plain_float'] = (r['project']['median'] /
                                                     r['plain_float']['median'])
     if 'step' in raw:
-        out['simulator_step_us'], step_ratios = bench_step.figures(raw['step'], stats)
+        out['simulator_step_us'], step_ratios = step.figures(raw['step'], stats)
         ratios.update(step_ratios)
     if 'batch' in raw:
         out['batch_ns_per_body_step'] = [
@@ -655,7 +655,7 @@ def _figures(raw):
         for row in raw['batch']:
             ratios[f'batch N={row["N"]} project / numpy_naive'] = (
                 row['project']['median'] / row['numpy_naive']['median'])
-    bench_kernel.add_figures(raw, out, ratios)
+    kernel.add_figures(raw, out, ratios)
     floors = {}
     if 'free_run' in raw:
         r = raw['free_run']
@@ -701,14 +701,14 @@ def _figures(raw):
             ratios[f'node CPU {rate} commanded, 2 topics / timer floor {rate}'] = _ratio(
                 raw[key]['cpu_percent_commanded'], floor)
     # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
-    values.update(bench_closed_loop.figures(raw, out, floors, ratios))
-    values.update(bench_fleet.add_figures(raw, out, ratios))
+    values.update(closed_loop.figures(raw, out, floors, ratios))
+    values.update(fleet.add_figures(raw, out, ratios))
     # Floors and ratios of benchmarks registered elsewhere (raw['floors'], raw['ratios']).
     floors.update(raw.get('floors', {}))
     ratios.update(raw.get('ratios', {}))
     values.update(raw.get('ratios', {}))
     targets = []
-    for name, relation, limit, text in TARGETS + bench_kernel.TARGETS + bench_fleet.TARGETS:
+    for name, relation, limit, text in TARGETS + kernel.TARGETS + fleet.TARGETS:
         if name in values:
             value = values[name]
             met = _RELATIONS[relation](value, limit)
@@ -739,7 +739,7 @@ def table(raw, figures):
         lines.append(_row('rk4_step plain_float (floor)', r['plain_float'], 'us/step',
                           f'same bits: {r["same_bits"]}'))
     if 'step' in raw:
-        lines += bench_step.rows(raw['step'], ratios, stats, _row)
+        lines += step.rows(raw['step'], ratios, stats, _row)
     for row in raw.get('batch', []):
         n = row['N']
         lines.append(_row(f'batch N={n} project', row['project'], 'ns/body-step',
@@ -794,9 +794,9 @@ def table(raw, figures):
                               r['latency_p99_windows'], 'ms',
                               f'p50 {r["latency_ms"]["p50"]:.3f} ms, {r["latency_samples"]} of '
                               f'{r["commands_sent"]} commands'))
-    lines += bench_closed_loop.table_lines(raw, _row)
-    lines += bench_kernel.table(raw, ratios)
-    lines += bench_fleet.table(raw)
+    lines += closed_loop.table_lines(raw, _row)
+    lines += kernel.table(raw, ratios)
+    lines += fleet.table(raw)
     lines += ['', 'floors (bare rclpy processes, same run):']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in figures['floors'].items()]
     lines += ['', 'ratios:']
@@ -805,7 +805,7 @@ def table(raw, figures):
     for t in figures['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')
-    lines.append(bench_kernel.switch_verdict(figures))
+    lines.append(kernel.switch_verdict(figures))
     return '\n'.join(lines)
 
 
@@ -821,8 +821,8 @@ def profile(directory, domain):
     os.makedirs(directory, exist_ok=True)
     core = [
         ('rk4_step', lambda: project_steps(50_000, OMEGA0, STUDY_J, TORQUE, H)),
-        ('simulator_step', lambda: bench_step.simulator_steps(
-            bench_step.make_simulator({}), TORQUE, 20_000)),
+        ('simulator_step', lambda: step.simulator_steps(
+            step.make_simulator({}), TORQUE, 20_000)),
         ('batch_N100000', lambda: bench_batch([100_000], 4_000_000, 1)),
     ]
     for name, run in core:
@@ -840,11 +840,11 @@ def profile(directory, domain):
 def run(config, domain, only=None):
     """Run the benchmarks named in only (all by default) and return their raw results."""
     wanted = set(only or ('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
-                 + bench_kernel.NAMES + bench_fleet.NAMES)
+                 + kernel.NAMES + fleet.NAMES)
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
-        raw['step'] = bench_step.bench_simulator_step(config['step_steps'],
+        raw['step'] = step.bench_simulator_step(config['step_steps'],
                                                       config['step_repeats'], _interleaved)
     if 'batch' in wanted:
         raw['batch'] = bench_batch(config['batch_sizes'], config['batch_body_steps'],
@@ -852,11 +852,11 @@ def run(config, domain, only=None):
     if 'free_run' in wanted:
         # Floors right before and right after the node, with the same windows.
         free = (config['free_warmup_s'], config['free_windows'], config['free_window_s'])
-        raw['publish_floor_1'] = bench_floors.bench_publish_floor(
-            domain, bench_floors.FIVE_TOPICS[:1], *free)
+        raw['publish_floor_1'] = floors.bench_publish_floor(
+            domain, floors.FIVE_TOPICS[:1], *free)
         raw['free_run'] = bench_node_free_run(domain, *free)
-        raw['publish_floor_5'] = bench_floors.bench_publish_floor(
-            domain, bench_floors.FIVE_TOPICS, *free)
+        raw['publish_floor_5'] = floors.bench_publish_floor(
+            domain, floors.FIVE_TOPICS, *free)
     if 'realtime' in wanted:
         raw['realtime'] = bench_node_realtime(domain, config['rt_warmup_s'],
                                               config['rt_windows'], config['rt_window_s'])
@@ -864,19 +864,19 @@ def run(config, domain, only=None):
             domain, config['rt_warmup_s'], config['rt_1khz_windows'],
             config['rt_1khz_window_s'], step_size=STEP_1KHZ)
         for tag, period in (('80hz', H), ('1khz', STEP_1KHZ)):
-            raw[f'timer_floor_{tag}'] = bench_floors.bench_timer_floor(
+            raw[f'timer_floor_{tag}'] = floors.bench_timer_floor(
                 domain, period, config['rt_warmup_s'], config['floor_s'])
-            raw[f'timer_floor_{tag}_single'] = bench_floors.bench_timer_floor(
+            raw[f'timer_floor_{tag}_single'] = floors.bench_timer_floor(
                 domain, period, config['rt_warmup_s'], config['floor_s'], executor='single')
-            raw[f'publish_floor_{tag}'] = bench_floors.bench_publish_floor(
-                domain, bench_floors.FIVE_TOPICS[:1], config['rt_warmup_s'], 1,
+            raw[f'publish_floor_{tag}'] = floors.bench_publish_floor(
+                domain, floors.FIVE_TOPICS[:1], config['rt_warmup_s'], 1,
                 config['floor_s'], period_s=period)
-    raw.update(bench_kernel.run(bench_kernel.CONFIG['smoke' if config is SMOKE else 'full'],
+    raw.update(kernel.run(kernel.CONFIG['smoke' if config is SMOKE else 'full'],
                                 domain, wanted))
     if 'closed_loop' in wanted:
-        raw['closed_loop'] = bench_closed_loop.run(domain, config['closed_loop'], stats,
+        raw['closed_loop'] = closed_loop.run(domain, config['closed_loop'], stats,
                                                    _machine_load)
-    raw.update(bench_fleet.run('smoke' if config is SMOKE else 'full', domain, wanted))
+    raw.update(fleet.run('smoke' if config is SMOKE else 'full', domain, wanted))
     raw['load_at_end'] = _machine_load()
     return raw
 
@@ -890,7 +890,7 @@ def main(argv=None):
                         help='a moment of each benchmark (for the test suite), no figures')
     parser.add_argument('--only', nargs='+',
                         choices=('rk4', 'batch', 'free_run', 'realtime', 'closed_loop')
-                        + bench_kernel.NAMES + bench_fleet.NAMES,
+                        + kernel.NAMES + fleet.NAMES,
                         help='run only these benchmarks')
     parser.add_argument('--domain', type=int,
                         help='ROS_DOMAIN_ID to use (default: claim a free one with a lock file)')

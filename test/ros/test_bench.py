@@ -3,7 +3,9 @@
 import json
 import math
 
-from benchmarks import bench, bench_closed_loop, bench_fleet, bench_kernel
+from benchmarks import bench
+from benchmarks import closed_loop as bench_closed_loop, fleet as bench_fleet
+from benchmarks import kernel as bench_kernel
 import pytest
 
 
