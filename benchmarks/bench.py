@@ -844,8 +844,8 @@ def run(config, domain, only=None):
     raw = {'machine': machine(), 'load_at_start': _machine_load()}
     if 'rk4' in wanted:
         raw['rk4'] = bench_rk4_step(config['rk4_steps'], config['rk4_repeats'])
-        raw['step'] = step.bench_simulator_step(config['step_steps'],
-                                                      config['step_repeats'], _interleaved)
+        raw['step'] = step.bench_simulator_step(config['step_steps'], config['step_repeats'],
+                                                _interleaved)
     if 'batch' in wanted:
         raw['batch'] = bench_batch(config['batch_sizes'], config['batch_body_steps'],
                                    config['batch_repeats'])
@@ -871,11 +871,11 @@ def run(config, domain, only=None):
             raw[f'publish_floor_{tag}'] = floors.bench_publish_floor(
                 domain, floors.FIVE_TOPICS[:1], config['rt_warmup_s'], 1,
                 config['floor_s'], period_s=period)
-    raw.update(kernel.run(kernel.CONFIG['smoke' if config is SMOKE else 'full'],
-                                domain, wanted))
+    raw.update(kernel.run(kernel.CONFIG['smoke' if config is SMOKE else 'full'], domain,
+                          wanted))
     if 'closed_loop' in wanted:
         raw['closed_loop'] = closed_loop.run(domain, config['closed_loop'], stats,
-                                                   _machine_load)
+                                             _machine_load)
     raw.update(fleet.run('smoke' if config is SMOKE else 'full', domain, wanted))
     raw['load_at_end'] = _machine_load()
     return raw
