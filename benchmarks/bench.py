@@ -62,24 +62,18 @@ import operator
 import os
 import platform
 import pstats
-import signal
 import struct
-import subprocess
 import sys
-import tempfile
 import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 import psutil
 from quad_attitude_sim.physics import rigid_body
 from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.ros.domain import claim_domain
+from quad_attitude_sim.ros.testing import installed_config, NodeProcess, Probe
 from quad_attitude_sim.sim import params
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
@@ -295,110 +289,15 @@ def bench_batch(sizes, body_steps, repeats):
 
 # Node over DDS --------------------------------------------------------------------
 
-def executable(name='attitude_sim'):
-    """Return the path of an installed program of the package, found as `ros2 run` finds it."""
-    return os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
+def probe_node(domain, namespace):
+    """Return a bare probe node in a private context on domain: no publisher, no subscription."""
+    return Probe(namespace=namespace, domain=domain, name='bench_probe', record=False,
+                 inputs=False)
 
 
-class NodeProcess:
-    """
-    An executable as a subprocess in its own namespace; stops on exit.
-
-    By default the installed attitude_sim with its config/params.yaml; name and
-    config choose another executable and config file (None: no params file);
-    program runs Python code instead; command, a whole command line as it is (no
-    namespace: pass None); env, variables added to the process's environment.
-    """
-
-    def __init__(self, domain, namespace, ros_args=(), profile_path=None, program=None,
-                 name='attitude_sim', config='params.yaml', command=None, env=None):
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', **(env or {}))
-        if command is not None:
-            command = list(command)
-        else:
-            if program is None:
-                command = [executable(name), '--ros-args']
-                if config is not None:
-                    command += ['--params-file', os.path.join(
-                        get_package_share_directory(PACKAGE), 'config', config)]
-            else:
-                command = [sys.executable, '-c', program, '--ros-args']
-            command += ['-r', f'__ns:={namespace}', *ros_args]
-        if profile_path is not None:
-            command = [sys.executable, '-m', 'cProfile', '-o', profile_path] + command
-        handle, self._log_path = tempfile.mkstemp(prefix='quad_attitude_sim_bench_',
-                                                  suffix='.log')
-        os.close(handle)
-        # Appending, so that reading the log here never moves where the node writes.
-        with open(self._log_path, 'ab') as log:
-            self.process = subprocess.Popen(command, env=env, stdout=log,
-                                            stderr=subprocess.STDOUT)
-        self.psutil = psutil.Process(self.process.pid)
-
-    def output(self):
-        """Return everything the process printed so far."""
-        with open(self._log_path, errors='replace') as log:
-            return log.read()
-
-    def log_tail(self, lines=20):
-        """Return the last lines the node printed, for an error message."""
-        return ''.join(self.output().splitlines(keepends=True)[-lines:])
-
-    def cpu_seconds(self):
-        """Return user + system CPU seconds used so far by all the node's threads."""
-        times = self.psutil.cpu_times()
-        return times.user + times.system
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-
-    def stop(self):
-        """SIGINT the process (kill it after 10 s) and remove its log."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        os.unlink(self._log_path)
-
-
-class Probe:
-    """A node in a private rclpy context of this process: subscribes, publishes, spins."""
-
-    def __init__(self, domain, namespace):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node('bench_probe', namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, predicate, timeout_s, what, node=None):
-        """Spin until predicate() holds; raise naming what was awaited on timeout."""
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                tail = '' if node is None else f'; node output:\n{node.log_tail()}'
-                raise RuntimeError(f'benchmark probe: no {what} within {timeout_s} s{tail}')
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+def program(code, *args):
+    """Return the command line that runs Python code (a string) with args, then --ros-args."""
+    return [sys.executable, '-c', code, *args, '--ros-args']
 
 
 def _namespace(name):
@@ -453,8 +352,9 @@ def bench_node_free_run(domain, warmup_s, windows, window_s, profile_path=None):
 
     namespace = _namespace('free_run')
     result = {}
-    with NodeProcess(domain, namespace, ['-p', 'real_time_factor:=0.0'],
-                     profile_path) as node, Probe(domain, namespace) as probe:
+    with NodeProcess('--params-file', installed_config(), '-p', 'real_time_factor:=0.0',
+                     namespace=namespace, domain=domain, profile_path=profile_path) as node, \
+            probe_node(domain, namespace) as probe:
         probe.node.create_subscription(Vector3Stamped, 'angular_velocity', on_omega, QOS,
                                        raw=True)
         probe.spin_until(lambda: arrivals, 30.0, 'angular_velocity', node)
@@ -509,8 +409,9 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
     rng = np.random.default_rng(9)
     namespace = _namespace('realtime')
     ros_args = () if step_size == H else ('-p', f'step_size:={float(step_size)!r}')
-    with NodeProcess(domain, namespace, ros_args, profile_path) as node, \
-            Probe(domain, namespace) as probe:
+    with NodeProcess('--params-file', installed_config(), *ros_args, namespace=namespace,
+                     domain=domain, profile_path=profile_path) as node, \
+            probe_node(domain, namespace) as probe:
         probe.node.create_subscription(Vector3Stamped, 'angular_velocity', on_omega, QOS)
         probe.spin_until(lambda: omega_arrivals, 30.0, 'angular_velocity', node)
         load = _machine_load()

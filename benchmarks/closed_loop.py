@@ -28,6 +28,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from quad_attitude_sim.ros.testing import installed_config, NodeProcess
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -103,7 +104,7 @@ def _rates(marks):
 def _wait(predicate, timeout_s, what, processes, spin=None):
     deadline = time.monotonic() + timeout_s
     while not predicate():
-        if time.monotonic() > deadline or any(p.process.poll() is not None for p in processes):
+        if time.monotonic() > deadline or any(not p.alive() for p in processes):
             logs = '\n'.join(p.output()[-2000:] for p in processes)
             raise RuntimeError(f'closed-loop benchmark: no {what} within {timeout_s} s:\n{logs}')
         if spin is None:
@@ -130,11 +131,10 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    from .bench import NodeProcess
-    sim = NodeProcess(domain, namespace,
-                      ['-p', 'lockstep:=true', '-p', 'lockstep_handshake:=true'])
-    controller = NodeProcess(domain, namespace, name='attitude_controller',
-                             config='attitude_controller.yaml')
+    sim = NodeProcess('--params-file', installed_config(), '-p', 'lockstep:=true', '-p',
+                      'lockstep_handshake:=true', namespace=namespace, domain=domain)
+    controller = NodeProcess('--params-file', installed_config('attitude_controller.yaml'),
+                             name='attitude_controller', namespace=namespace, domain=domain)
     try:
         processes = (sim, controller)
 
@@ -159,10 +159,8 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
 
 def bench_bounce(domain, warmup_s, windows):
     """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
-    from .bench import NodeProcess
-
     def start(role):
-        return NodeProcess(domain, None, command=[sys.executable, '-c', BOUNCE_PROGRAM, role])
+        return NodeProcess(command=[sys.executable, '-c', BOUNCE_PROGRAM, role], domain=domain)
     pong = start('pong')
     ping = start('ping')
     try:

@@ -23,8 +23,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
-
 from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.testing import installed_config, NodeProcess
 
 NAMES = ('fleet',)
 REAL_TIME = 0.99
@@ -70,9 +70,10 @@ def _measure(bench, domain, name, n, window_s, settle_s, env=None):
         config = None
     else:
         args, topics, config = [], ['angular_velocity'], 'params.yaml'
-    with bench.NodeProcess(domain, namespace, args, name=name, config=config,
-                           env=env) as node, \
-            bench.Probe(domain, namespace) as probe:
+    if config is not None:
+        args = ['--params-file', installed_config(config)] + args
+    with NodeProcess(*args, name=name, namespace=namespace, domain=domain, env=env) as node, \
+            bench.probe_node(domain, namespace) as probe:
         probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, QOS)
         for topic in topics:
             probe.node.create_subscription(Vector3Stamped, topic, count, QOS, raw=True)
@@ -92,7 +93,7 @@ def _measure(bench, domain, name, n, window_s, settle_s, env=None):
         probe.spin_until(lambda: len(diagnostics) > mark, 5.0, 'diagnostics', node)
         t1, s1 = diagnostics[-1]
         cpu1, got1 = node.cpu_seconds(), received[0]
-        rss = node.psutil.memory_info().rss
+        rss = node.rss_bytes()
     wall = t1 - t0
     simulated = float(s1['simulated time (s)']) - float(s0['simulated time (s)'])
     return {'N': n, 'real_time_factor': simulated / wall, 'wall_s': wall,

@@ -25,6 +25,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from quad_attitude_sim.ros.attitude_sim import FREE_RUN_SLICE_NS, QOS
+from quad_attitude_sim.ros.testing import NodeProcess
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
@@ -96,14 +97,6 @@ sys.exit(node_main.run('bench_timer_floor', make,
 """
 
 
-def _wait_ready(node, what):
-    deadline = time.monotonic() + 30.0
-    while 'ready' not in node.log_tail():
-        if time.monotonic() > deadline or node.process.poll() is not None:
-            raise RuntimeError(f'{what} did not start:\n{node.log_tail()}')
-        time.sleep(0.05)
-
-
 def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0):
     """
     Return iterations per wall second of a bare node publishing topics each iteration.
@@ -129,9 +122,9 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
         'topics': tuple((name, cls.__name__) for name, cls in topics),
         'step_ns': bench.STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
     namespace = bench._namespace(f'publish_floor_{len(topics)}')
-    with bench.NodeProcess(domain, namespace, program=program) as node, \
-            bench.Probe(domain, namespace) as probe:
-        _wait_ready(node, 'publish floor node')
+    with NodeProcess(command=bench.program(program), namespace=namespace,
+                     domain=domain) as node, bench.probe_node(domain, namespace) as probe:
+        node.wait_for('ready')
         (first, first_type), rest = topics[0], topics[1:]
         probe.node.create_subscription(first_type, first, on_first, QOS, raw=True)
         for topic, msg_type in rest:
@@ -160,12 +153,13 @@ def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
     """
     from . import bench
     program = TIMER_FLOOR_PROGRAM % {'period': period_s, 'executor': executor}
-    with bench.NodeProcess(domain, bench._namespace('timer_floor'), program=program) as node:
-        _wait_ready(node, 'timer floor node')
+    with NodeProcess(command=bench.program(program), namespace=bench._namespace('timer_floor'),
+                     domain=domain) as node:
+        node.wait_for('ready')
         time.sleep(warmup_s)
         start, cpu = time.monotonic(), node.cpu_seconds()
         time.sleep(seconds)
-        if node.process.poll() is not None:
+        if not node.alive():
             raise RuntimeError(f'timer floor node ended early:\n{node.log_tail()}')
         return {'cpu_percent': (node.cpu_seconds() - cpu) / (time.monotonic() - start) * 100,
                 'seconds': seconds, 'period_s': period_s, 'executor': executor or 'as the node'}

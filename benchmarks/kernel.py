@@ -377,9 +377,9 @@ def bench_node_startup(domain, repeats):
     (warm cache: it is loaded once before timing). Interleaved repeats.
     """
     from geometry_msgs.msg import Vector3Stamped
-    from ament_index_python.packages import get_package_share_directory
-    from .bench import NodeProcess, Probe, _namespace, QOS, PACKAGE
-    params_file = os.path.join(get_package_share_directory(PACKAGE), 'config', 'params.yaml')
+    from quad_attitude_sim.ros.testing import installed_config, NodeProcess
+    from .bench import _namespace, probe_node, program as command, QOS
+    params_file = installed_config()
     subprocess.run([sys.executable, '-c', 'from quad_attitude_sim.physics import compiled; '
                     'compiled.compile_all()'], check=True)
     seconds = {'installed': [], 'kernel_loaded': []}
@@ -388,14 +388,14 @@ def bench_node_startup(domain, repeats):
         for name in seconds:
             namespace = _namespace(f'startup_{name}_{k}')
             arrived = []
-            with Probe(domain, namespace) as probe:
+            with probe_node(domain, namespace) as probe:
                 probe.node.create_subscription(Vector3Stamped, 'angular_velocity',
                                                lambda _: arrived.append(time.monotonic()),
                                                QOS, raw=True)
-                program = None if name == 'installed' else KERNEL_NODE_PROGRAM
-                args = () if program is None else ('--params-file', params_file)
+                run = None if name == 'installed' else command(KERNEL_NODE_PROGRAM)
                 start = time.monotonic()
-                with NodeProcess(domain, namespace, args, program=program) as node:
+                with NodeProcess('--params-file', params_file, command=run, namespace=namespace,
+                                 domain=domain) as node:
                     probe.spin_until(lambda: arrived, 60.0, 'angular_velocity', node)
                     # CPU seconds of the node so far: its start-up work, which other load on
                     # the machine stretches in wall time but does not add to.
