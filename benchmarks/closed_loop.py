@@ -28,10 +28,9 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from quad_attitude_sim.ros.testing import installed_config, NodeProcess
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from quad_attitude_sim.ros.testing import installed_config, NodeProcess, Probe
+
+from .common import machine_load, stats, table_row
 
 __all__ = ['BOUNCE_PROGRAM', 'FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
            'run', 'table_lines']
@@ -125,12 +124,8 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
                 steps = next(int(kv.value) for kv in status.values if kv.key == 'steps')
                 marks.append((time.monotonic_ns(), steps))
 
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('bench_closed_loop_probe', context=context)
-    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    probe = Probe(domain=domain, name='bench_closed_loop_probe', record=False, inputs=False)
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     sim = NodeProcess('--params-file', installed_config(), '-p', 'lockstep:=true', '-p',
                       'lockstep_handshake:=true', namespace=namespace, domain=domain)
     controller = NodeProcess('--params-file', installed_config('attitude_controller.yaml'),
@@ -139,7 +134,7 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
         processes = (sim, controller)
 
         def spin():
-            executor.spin_once(timeout_sec=0.05)
+            probe.executor.spin_once(timeout_sec=0.05)
         _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, START_TIMEOUT_S,
               'steps in attitude_sim diagnostics', processes, spin)
         deadline = time.monotonic() + warmup_s
@@ -152,9 +147,7 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
     finally:
         controller.stop()
         sim.stop()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        probe.close()
 
 
 def bench_bounce(domain, warmup_s, windows):
@@ -179,14 +172,15 @@ def bench_bounce(domain, warmup_s, windows):
         pong.stop()
 
 
-def run(domain, config, stats, load):
-    """Run the loop and the floor alternately; return the raw results (stats: median etc.)."""
+def run(domain, config):
+    """Run the loop and the floor alternately; return the raw results (median etc.)."""
     loop, floor = [], []
     for i in range(config['repeats']):
         floor += bench_bounce(domain, config['warmup_s'], config['windows'])
         loop += bench_lockstep(domain, config['warmup_s'], config['windows'], i)
     return {'lockstep_steps_per_s': stats(loop), 'bounce_round_trips_per_s': stats(floor),
-            'windows': config['windows'], 'repeats': config['repeats'], 'load_at_end': load()}
+            'windows': config['windows'], 'repeats': config['repeats'],
+            'load_at_end': machine_load()}
 
 
 def figures(raw, out, floors, ratios):
@@ -207,13 +201,13 @@ def figures(raw, out, floors, ratios):
     return added
 
 
-def table_lines(raw, row):
+def table_lines(raw):
     """Return the table lines of the closed-loop benchmark (row formats one figure)."""
     if 'closed_loop' not in raw:
         return []
     r = raw['closed_loop']
     ratio = r['lockstep_steps_per_s']['median'] / r['bounce_round_trips_per_s']['median']
-    return [row('closed loop lockstep (sim + controller)', r['lockstep_steps_per_s'],
-                'steps/s', f'{ratio:.3f} x the bounce floor'),
-            row('vector3 bounce, 2 bare rclpy processes', r['bounce_round_trips_per_s'],
-                'round trips/s', f'floor; {r["repeats"]} x {r["windows"]} windows each')]
+    return [table_row('closed loop lockstep (sim + controller)', r['lockstep_steps_per_s'],
+                      'steps/s', f'{ratio:.3f} x the bounce floor'),
+            table_row('vector3 bounce, 2 bare rclpy processes', r['bounce_round_trips_per_s'],
+                      'round trips/s', f'floor; {r["repeats"]} x {r["windows"]} windows each')]

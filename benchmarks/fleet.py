@@ -26,6 +26,8 @@ from geometry_msgs.msg import Vector3Stamped
 from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.ros.testing import installed_config, NodeProcess
 
+from .common import H, machine_load, probe_node, unique_namespace
+
 NAMES = ('fleet',)
 REAL_TIME = 0.99
 RSS_RATIO = 'fleet RSS at reference N / attitude_sim RSS'
@@ -51,9 +53,9 @@ def _status(msg):
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
-def _measure(bench, domain, name, n, window_s, settle_s, env=None):
+def _measure(domain, name, n, window_s, settle_s, env=None):
     """Run one node (fleet_sim with n vehicles, or attitude_sim); return its figures."""
-    namespace = bench._namespace(f'{name}_{n}')
+    namespace = unique_namespace(f'{name}_{n}')
     diagnostics = []
     received = [0]
 
@@ -73,7 +75,7 @@ def _measure(bench, domain, name, n, window_s, settle_s, env=None):
     if config is not None:
         args = ['--params-file', installed_config(config)] + args
     with NodeProcess(*args, name=name, namespace=namespace, domain=domain, env=env) as node, \
-            bench.probe_node(domain, namespace) as probe:
+            probe_node(domain, namespace) as probe:
         probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, QOS)
         for topic in topics:
             probe.node.create_subscription(Vector3Stamped, topic, count, QOS, raw=True)
@@ -99,7 +101,7 @@ def _measure(bench, domain, name, n, window_s, settle_s, env=None):
     return {'N': n, 'real_time_factor': simulated / wall, 'wall_s': wall,
             'cpu_percent': (cpu1 - cpu0) / wall * 100.0, 'rss_mb': rss / 2**20,
             'observer_received_per_s': (got1 - got0) / wall,
-            'expected_per_s': len(topics) / bench.H, 'ready_s': ready_s,
+            'expected_per_s': len(topics) / H, 'ready_s': ready_s,
             'timer_overruns': int(s1['timer overruns'])}
 
 
@@ -107,12 +109,11 @@ def run(config, domain, wanted):
     """Run the fleet benchmark if wanted; return its raw results by name."""
     if 'fleet' not in wanted:
         return {}
-    from . import bench
     c = CONFIG[config]
-    single = _measure(bench, domain, 'attitude_sim', 1, c['window_s'], c['settle_s'])
+    single = _measure(domain, 'attitude_sim', 1, c['window_s'], c['settle_s'])
     rows = []
     for n in c['sizes']:
-        rows.append(_measure(bench, domain, 'fleet_sim', n, c['window_s'], c['settle_s']))
+        rows.append(_measure(domain, 'fleet_sim', n, c['window_s'], c['settle_s']))
         if rows[-1]['real_time_factor'] < REAL_TIME:
             break
     # What the fleet's Fast DDS profile saves: the reference N again with a profile file
@@ -121,10 +122,10 @@ def run(config, domain, wanted):
         empty = os.path.join(scratch, 'no_profiles.xml')
         with open(empty, 'w') as f:
             f.write(EMPTY_DDS_PROFILES)
-        defaults = _measure(bench, domain, 'fleet_sim', c['reference'], c['window_s'],
+        defaults = _measure(domain, 'fleet_sim', c['reference'], c['window_s'],
                             c['settle_s'], env={'FASTRTPS_DEFAULT_PROFILES_FILE': empty})
     return {'fleet': {'attitude_sim': single, 'sizes': rows, 'reference': c['reference'],
-                      'fast_dds_defaults': defaults, 'load': bench._machine_load()}}
+                      'fast_dds_defaults': defaults, 'load': machine_load()}}
 
 
 def add_figures(raw, out, ratios):

@@ -29,6 +29,9 @@ from quad_attitude_sim.ros.testing import NodeProcess
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from .common import (machine_load, probe_node, program as command, stamp_ns_of_raw, stats,
+                     STEP_NS, steps_between, unique_namespace)
+
 # The node's five outputs, in the order attitude_sim publishes them.
 FIVE_TOPICS = (('angular_velocity', Vector3Stamped), ('angular_acceleration', Vector3Stamped),
                ('applied_torque', Vector3Stamped), ('imu', Imu), ('kinetic_energy', Float64))
@@ -105,11 +108,10 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
     topics is a tuple of (name, message class) of FIVE_TOPICS; the probe
     subscribes to all of them and counts iterations from the first one's stamps.
     """
-    from . import bench
     arrivals, counts = [], {}
 
     def on_first(data):
-        arrivals.append((time.monotonic_ns(), bench.stamp_ns_of_raw(data)))
+        arrivals.append((time.monotonic_ns(), stamp_ns_of_raw(data)))
 
     def counter(topic):
         counts[topic] = 0
@@ -120,29 +122,29 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
 
     program = PUBLISH_FLOOR_PROGRAM % {
         'topics': tuple((name, cls.__name__) for name, cls in topics),
-        'step_ns': bench.STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
-    namespace = bench._namespace(f'publish_floor_{len(topics)}')
-    with NodeProcess(command=bench.program(program), namespace=namespace,
-                     domain=domain) as node, bench.probe_node(domain, namespace) as probe:
+        'step_ns': STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
+    namespace = unique_namespace(f'publish_floor_{len(topics)}')
+    with NodeProcess(command=command(program), namespace=namespace,
+                     domain=domain) as node, probe_node(domain, namespace) as probe:
         node.wait_for('ready')
         (first, first_type), rest = topics[0], topics[1:]
         probe.node.create_subscription(first_type, first, on_first, QOS, raw=True)
         for topic, msg_type in rest:
             probe.node.create_subscription(msg_type, topic, counter(topic), QOS, raw=True)
         probe.spin_until(lambda: arrivals and all(counts.values()), 30.0, 'floor topics', node)
-        load = bench._machine_load()
+        load = machine_load()
         probe.spin_for(warmup_s)
         marks, cpu = [time.monotonic_ns()], [node.cpu_seconds()]
         for _ in range(windows):
             probe.spin_for(window_s)
             marks.append(time.monotonic_ns())
             cpu.append(node.cpu_seconds())
-        rates = [bench._steps_between(arrivals, a, b)[0] / ((b - a) / 1e9)
+        rates = [steps_between(arrivals, a, b)[0] / ((b - a) / 1e9)
                  for a, b in zip(marks, marks[1:])]
         wall = (marks[-1] - marks[0]) / 1e9
-        return {'iterations_per_s': bench.stats(rates), 'topics': [t for t, _ in topics],
+        return {'iterations_per_s': stats(rates), 'topics': [t for t, _ in topics],
                 'node_cpu_percent': (cpu[-1] - cpu[0]) / wall * 100.0,
-                'load_at_start': load, 'load_at_end': bench._machine_load()}
+                'load_at_start': load, 'load_at_end': machine_load()}
 
 
 def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
@@ -151,9 +153,8 @@ def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
 
     executor: None spins it as the node is spun; 'single' in the SingleThreadedExecutor.
     """
-    from . import bench
     program = TIMER_FLOOR_PROGRAM % {'period': period_s, 'executor': executor}
-    with NodeProcess(command=bench.program(program), namespace=bench._namespace('timer_floor'),
+    with NodeProcess(command=command(program), namespace=unique_namespace('timer_floor'),
                      domain=domain) as node:
         node.wait_for('ready')
         time.sleep(warmup_s)

@@ -3,8 +3,8 @@
 import json
 import math
 
-from benchmarks import bench
-from benchmarks import closed_loop as bench_closed_loop, fleet as bench_fleet
+from benchmarks import bench, common
+from benchmarks import closed_loop as bench_closed_loop, envs as bench_envs, fleet as bench_fleet
 from benchmarks import kernel as bench_kernel
 import pytest
 
@@ -101,7 +101,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
                          'tensor_lag_attitude'))
     assert positive(report['kernel_compile_s']['models_compile_s'])
     models = report['vector_env_models']
-    assert set(models['step_us']) == {'off', *bench_kernel.ENV_MODELS}
+    assert set(models['step_us']) == {'off', *bench_envs.ENV_MODELS}
     assert all(positive(v) for v in models['step_us'].values())
     assert set(models['single_us']) == {'off', 'all'}
     assert all(positive(v) for v in models['single_us'].values())
@@ -110,7 +110,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert math.isfinite(startup['growth_s'])
     assert set(report['single_body_switch']) == {'compiled_call_faster',
                                                  'startup_growth_below_0_5_s', 'switch'}
-    for name, *_ in bench_kernel.TARGETS:
+    for name, *_ in bench_kernel.TARGETS + bench_envs.TARGETS:
         if name in report['ratios']:
             assert positive(report['ratios'][name])
     evaluated = {t['figure'] for t in report['targets']}
@@ -131,8 +131,8 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
 
 
 def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():
-    step = bench.STEP_NS
+    step = common.STEP_NS
     # Arrivals (wall ns, stamp ns): 3 messages reach the probe in (15, 100], but the stamps
     # say the node went from step 1 to step 10 meanwhile.
     arrivals = [(10, 1 * step), (20, 2 * step), (70, 7 * step), (100, 10 * step)]
-    assert bench._steps_between(arrivals, 15, 100) == (10 - 1, 3)
+    assert common.steps_between(arrivals, 15, 100) == (10 - 1, 3)
