@@ -24,15 +24,14 @@ the machine falls on both alike; each figure is the median over its windows.
 import math
 import os
 import re
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from quad_attitude_sim.ros.testing import installed_config, NodeProcess, Probe
 
-from .common import machine_load, stats, table_row
+from .common import machine_load, program, stats, table_row
 
-__all__ = ['BOUNCE_PROGRAM', 'FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
+__all__ = ['FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
            'run', 'table_lines']
 
 FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
@@ -43,55 +42,6 @@ FLOOR_KEY = 'vector3_bounce_round_trips_per_s'
 RATIO_KEY = 'lockstep closed loop / bounce floor'
 START_TIMEOUT_S = 30.0
 REPORT_PERIOD_S = 1.0
-
-# The floor: 'ping' sends the first message once its writer matched a reader; each side
-# answers every message it takes, holding the answer until its own writer has matched
-# (as attitude_controller does), and 'ping' prints its count about once a second.
-BOUNCE_PROGRAM = f"""
-import sys, time
-import rclpy
-from geometry_msgs.msg import Vector3Stamped
-from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-role = sys.argv[1]
-rclpy.init(args=sys.argv)
-node = rclpy.create_node('bench_bounce_' + role)
-qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=10)
-state = {{'matched': 0, 'held': None, 'count': 0, 'kicked': False}}
-def on_matched(info):
-    state['matched'] = info.current_count
-    if not info.current_count:
-        return
-    if role == 'ping' and not state['kicked']:
-        state['kicked'] = True
-        pub.publish(Vector3Stamped())
-    elif state['held'] is not None:
-        pub.publish(state['held'])
-        state['held'] = None
-out_topic, in_topic = ('ping', 'pong') if role == 'ping' else ('pong', 'ping')
-pub = node.create_publisher(Vector3Stamped, out_topic, qos,
-                            event_callbacks=PublisherEventCallbacks(matched=on_matched))
-def on_message(msg):
-    state['count'] += 1
-    if state['matched']:
-        pub.publish(msg)
-    else:
-        state['held'] = msg
-node.create_subscription(Vector3Stamped, in_topic, on_message, qos)
-if role == 'ping':
-    node.create_timer({REPORT_PERIOD_S!r}, lambda: print(
-        'count', time.monotonic_ns(), state['count'], flush=True),
-        clock=Clock(clock_type=ClockType.STEADY_TIME))
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-finally:
-    rclpy.try_shutdown()
-"""
 
 
 def _rates(marks):
@@ -153,7 +103,8 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
 def bench_bounce(domain, warmup_s, windows):
     """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
     def start(role):
-        return NodeProcess(command=[sys.executable, '-c', BOUNCE_PROGRAM, role], domain=domain)
+        return NodeProcess(command=program('bounce', role, '--report-period',
+                                           repr(REPORT_PERIOD_S)), domain=domain)
     pong = start('pong')
     ping = start('ping')
     try:

@@ -8,7 +8,8 @@ What the benchmarks share: the workload, statistics, timing, the machine, stamps
   round-robin, so that load on the machine falls on every variant alike),
   :func:`ratio_of`, :data:`RELATIONS` (a target's relation), :func:`table_row`.
 * :func:`machine`, :func:`machine_load`: what the figures were measured on.
-* Processes and probes: :func:`probe_node`, :func:`program`, :func:`unique_namespace`.
+* Processes and probes: :func:`probe_node`, :func:`program` (a child program of
+  ``benchmarks/programs/``), :func:`unique_namespace`.
 * Counting steps from stamps: :func:`stamp_ns_of_raw`, :func:`steps_between`.
 """
 
@@ -36,6 +37,8 @@ STEP_NS = DEFAULTS.step_ns
 H = STEP_NS / 1e9
 
 RELATIONS = {'<=': operator.le, '>=': operator.ge, '<': operator.lt}
+# The child programs that benchmarks run as processes.
+PROGRAMS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'programs')
 
 
 # Statistics and timing ----------------------------------------------------------
@@ -122,9 +125,14 @@ def probe_node(domain, namespace):
                  inputs=False)
 
 
-def program(code, *args):
-    """Return the command line that runs Python code (a string) with args, then --ros-args."""
-    return [sys.executable, '-c', code, *args, '--ros-args']
+def program_path(name):
+    """Return the path of the child program benchmarks/programs/<name>.py."""
+    return os.path.join(PROGRAMS, f'{name}.py')
+
+
+def program(name, *args):
+    """Return the command line that runs child program name with args, then --ros-args."""
+    return [sys.executable, program_path(name), *args, '--ros-args']
 
 
 def unique_namespace(name):

@@ -35,50 +35,12 @@ import os
 import subprocess
 import sys
 
+from .common import program_path
+
 # Ways of spinning the EventsExecutor, by name.
 MODES = ('spin', 'spin_once', 'spin_once_timeout', 'spin_until_future_timeout')
 CLOCKS = ('ros', 'steady', 'system')
 PERIOD_S = 0.0125
-
-CHILD = """
-import os, sys, threading, time
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.experimental import EventsExecutor
-from rclpy.task import Future
-
-mode, clock, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
-rclpy.init()
-node = rclpy.create_node('executor_repro')
-ticks = [0]
-kwargs = {} if clock == 'ros' else {'clock': Clock(clock_type={
-    'steady': ClockType.STEADY_TIME, 'system': ClockType.SYSTEM_TIME}[clock])}
-node.create_timer(%(period)r, lambda: ticks.__setitem__(0, ticks[0] + 1), **kwargs)
-executor = EventsExecutor()
-executor.add_node(node)
-
-
-def report():
-    start_cpu = time.process_time()
-    time.sleep(seconds)
-    cpu = (time.process_time() - start_cpu) / seconds * 100.0
-    print(f'ticks {ticks[0]} cpu {cpu:.1f}', flush=True)
-    # An unbounded spin never returns: end the process from here.
-    os._exit(0)
-
-
-threading.Thread(target=report, daemon=True).start()
-never = Future()
-while True:
-    if mode == 'spin':
-        executor.spin()
-    elif mode == 'spin_once':
-        executor.spin_once()
-    elif mode == 'spin_once_timeout':
-        executor.spin_once(timeout_sec=0.1)
-    else:
-        executor.spin_until_future_complete(never, timeout_sec=0.1)
-""" % {'period': PERIOD_S}
 
 
 def run_case(mode, clock, seconds=1.0):
@@ -87,8 +49,10 @@ def run_case(mode, clock, seconds=1.0):
         raise ValueError(f'mode must be one of {MODES}, clock one of {CLOCKS}')
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # The child ends itself; the kill is for a child that hangs before its report.
-    done = subprocess.run([sys.executable, '-c', CHILD, mode, clock, str(seconds)], env=env,
-                          capture_output=True, text=True, timeout=seconds + 30.0)
+    child = [sys.executable, program_path('events_timer'), mode, clock, str(seconds),
+             repr(PERIOD_S)]
+    done = subprocess.run(child, env=env, capture_output=True, text=True,
+                          timeout=seconds + 30.0)
     for line in done.stdout.splitlines():
         if line.startswith('ticks '):
             _, ticks, _, cpu = line.split()

@@ -29,75 +29,12 @@ from quad_attitude_sim.ros.testing import NodeProcess
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from .common import (machine_load, probe_node, program as command, stamp_ns_of_raw, stats,
+from .common import (machine_load, probe_node, program, stamp_ns_of_raw, stats,
                      STEP_NS, steps_between, unique_namespace)
 
 # The node's five outputs, in the order attitude_sim publishes them.
 FIVE_TOPICS = (('angular_velocity', Vector3Stamped), ('angular_acceleration', Vector3Stamped),
                ('applied_torque', Vector3Stamped), ('imu', Imu), ('kinetic_energy', Float64))
-
-PUBLISH_FLOOR_PROGRAM = """
-from geometry_msgs.msg import Vector3Stamped
-from quad_attitude_sim.ros import node_main
-from quad_attitude_sim.ros.attitude_sim import QOS
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from sensor_msgs.msg import Imu
-from std_msgs.msg import Float64
-import sys, time
-
-TOPICS = %(topics)r
-STEP_NS = %(step_ns)d
-SLICE_NS = %(slice_ns)d
-PERIOD = %(period)r
-TYPES = {'Vector3Stamped': Vector3Stamped, 'Imu': Imu, 'Float64': Float64}
-
-
-class Floor(Node):
-    def __init__(self):
-        super().__init__('bench_publish_floor')
-        self.outputs = [(self.create_publisher(TYPES[kind], topic, QOS), TYPES[kind]())
-                        for topic, kind in TOPICS]
-        self.stamped = [msg for _, msg in self.outputs if hasattr(msg, 'header')]
-        self.iteration = 0
-        self.create_timer(PERIOD, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        print('ready', flush=True)
-
-    def iterate(self):
-        self.iteration += 1
-        sec, nanosec = divmod(self.iteration * STEP_NS, 1_000_000_000)
-        for msg in self.stamped:
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        for pub, msg in self.outputs:
-            pub.publish(msg)
-
-    def on_timer(self):
-        deadline = time.monotonic_ns() + SLICE_NS
-        self.iterate()
-        while PERIOD == 0.0 and time.monotonic_ns() < deadline:
-            self.iterate()
-
-
-sys.exit(node_main.run('bench_publish_floor', Floor))
-"""
-
-TIMER_FLOOR_PROGRAM = """
-from quad_attitude_sim.ros import node_main
-import rclpy
-from rclpy.clock import Clock, ClockType
-import sys
-
-
-def make():
-    node = rclpy.create_node('bench_timer_floor')
-    node.create_timer(%(period)r, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
-    print('ready', flush=True)
-    return node
-
-
-sys.exit(node_main.run('bench_timer_floor', make,
-                       spin=lambda node: node_main.spin(node, %(executor)r)))
-"""
 
 
 def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0):
@@ -120,11 +57,11 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
             counts[topic] += 1
         return count
 
-    program = PUBLISH_FLOOR_PROGRAM % {
-        'topics': tuple((name, cls.__name__) for name, cls in topics),
-        'step_ns': STEP_NS, 'slice_ns': FREE_RUN_SLICE_NS, 'period': float(period_s)}
+    command = program('publish_floor', ','.join(f'{name}:{cls.__name__}' for name, cls in topics),
+                      '--step-ns', str(STEP_NS), '--slice-ns', str(FREE_RUN_SLICE_NS),
+                      '--period', repr(float(period_s)))
     namespace = unique_namespace(f'publish_floor_{len(topics)}')
-    with NodeProcess(command=command(program), namespace=namespace,
+    with NodeProcess(command=command, namespace=namespace,
                      domain=domain) as node, probe_node(domain, namespace) as probe:
         node.wait_for('ready')
         (first, first_type), rest = topics[0], topics[1:]
@@ -153,8 +90,9 @@ def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):
 
     executor: None spins it as the node is spun; 'single' in the SingleThreadedExecutor.
     """
-    program = TIMER_FLOOR_PROGRAM % {'period': period_s, 'executor': executor}
-    with NodeProcess(command=command(program), namespace=unique_namespace('timer_floor'),
+    command = program('timer_floor', '--period', repr(float(period_s)),
+                      *(('--executor', executor) if executor else ()))
+    with NodeProcess(command=command, namespace=unique_namespace('timer_floor'),
                      domain=domain) as node:
         node.wait_for('ready')
         time.sleep(warmup_s)

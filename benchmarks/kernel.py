@@ -31,7 +31,7 @@ import numpy as np
 from quad_attitude_sim.physics import rigid_body
 
 from .baselines import numpy_inplace_simulate, numpy_naive_simulate
-from .common import H, interleaved, OMEGA0, stats, STUDY_J, table_row, TORQUE
+from .common import H, interleaved, OMEGA0, program_path, stats, STUDY_J, table_row, TORQUE
 
 CONFIG = {
     'full': {'sizes': (1_000, 100_000, 1_000_000), 'body_steps': 8_000_000, 'repeats': 3,
@@ -136,34 +136,6 @@ def bench_kernel_models(sizes, body_steps, repeats):
     return rows
 
 
-COMPILE_PROGRAM = """
-import json, sys, time
-import numpy as np
-start = time.perf_counter()
-import numba
-imported = time.perf_counter()
-from quad_attitude_sim.physics import compiled
-loaded = time.perf_counter()
-compiled.compile_all(task=False)
-physics = time.perf_counter()
-compiled.compile_all()
-done = time.perf_counter()
-if sys.argv[1] == 'all':
-    compiled.compile_all(models=True)
-else:
-    # The smoke run: one of the models' signatures (all of them take over a minute).
-    one = np.ones((3, 1))
-    compiled.rk4(one.copy(), one, one, 0.01, tensor=compiled.tensor_rows(one, np.zeros(3)))
-models = time.perf_counter()
-s = compiled.rk4_rows.stats
-print(json.dumps({'numba_import_s': imported - start, 'module_import_s': loaded - imported,
-                  'physics_s': physics - loaded, 'kernels_s': done - loaded,
-                  'models_s': models - done,
-                  'cache_hits': sum(s.cache_hits.values()),
-                  'cache_misses': sum(s.cache_misses.values())}))
-"""
-
-
 def bench_compile(models='all'):
     """
     Return the kernels' compile time (empty cache) and cached load time, fresh processes.
@@ -175,7 +147,8 @@ def bench_compile(models='all'):
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         runs = []
         for _ in range(2):
-            out = subprocess.run([sys.executable, '-c', COMPILE_PROGRAM, models], env=env,
+            child = [sys.executable, program_path('compile_kernels'), models]
+            out = subprocess.run(child, env=env,
                                  capture_output=True, text=True, check=True).stdout
             runs.append(json.loads(out.strip().splitlines()[-1]))
     first, cached = runs

@@ -39,7 +39,7 @@ from quad_attitude_sim.ros.testing import installed_config, NodeProcess, stamp_n
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from .common import (H, machine_load, percentiles, probe_node, program, ratio_of,
+from .common import (H, machine_load, percentiles, probe_node, program, program_path, ratio_of,
                      stamp_ns_of_raw, stats, steps_between, table_row, unique_namespace)
 
 # Ratio keys of the node against its floors (report['ratios']).
@@ -227,15 +227,6 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
     }
 
 
-KERNEL_NODE_PROGRAM = """
-import sys
-from quad_attitude_sim.physics import compiled
-compiled.compile_all(task=False)
-from quad_attitude_sim.ros.attitude_sim import main
-sys.exit(main())
-"""
-
-
 def bench_node_startup(domain, repeats):
     """
     Return seconds from process start to the first angular_velocity at a probe.
@@ -245,8 +236,9 @@ def bench_node_startup(domain, repeats):
     (warm cache: it is loaded once before timing). Interleaved repeats.
     """
     params_file = installed_config()
-    subprocess.run([sys.executable, '-c', 'from quad_attitude_sim.physics import compiled; '
-                    'compiled.compile_all()'], check=True)
+    # The kernels into numba's cache, from the same (installed) package as the node's.
+    subprocess.run([sys.executable, program_path('compile_kernels'), 'none'], check=True,
+                   stdout=subprocess.DEVNULL)
     seconds = {'installed': [], 'kernel_loaded': []}
     cpu = {'installed': [], 'kernel_loaded': []}
     for k in range(repeats):
@@ -257,7 +249,7 @@ def bench_node_startup(domain, repeats):
                 probe.node.create_subscription(Vector3Stamped, 'angular_velocity',
                                                lambda _: arrived.append(time.monotonic()),
                                                QOS, raw=True)
-                run = None if name == 'installed' else program(KERNEL_NODE_PROGRAM)
+                run = None if name == 'installed' else program('kernel_node')
                 start = time.monotonic()
                 with NodeProcess('--params-file', params_file, command=run, namespace=namespace,
                                  domain=domain) as node:
