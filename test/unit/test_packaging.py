@@ -1,0 +1,59 @@
+"""What setup.py installs: the package, and neither the benchmarks nor their programs."""
+
+import glob
+import hashlib
+import os
+import runpy
+
+from ament_index_python.packages import get_package_prefix
+import setuptools
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PACKAGE = 'quad_attitude_sim'
+
+
+def digest(path):
+    with open(path, 'rb') as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def setup_arguments(monkeypatch):
+    """Return the keyword arguments setup.py passes to setuptools.setup (run in the repo)."""
+    given = {}
+    monkeypatch.chdir(REPO)
+    monkeypatch.setattr(setuptools, 'setup', lambda **kwargs: given.update(kwargs))
+    runpy.run_path(os.path.join(REPO, 'setup.py'), run_name='__main__')
+    return given
+
+
+def test_setup_py_installs_the_package_and_no_benchmarks_package(monkeypatch):
+    arguments = setup_arguments(monkeypatch)
+    packages = arguments['packages']
+    assert PACKAGE in packages and 'benchmarks' not in packages
+    assert all(p == PACKAGE or p.startswith(PACKAGE + '.') for p in packages), packages
+    # Every sub-package of the source tree is installed (nothing is left out by the filter).
+    source = {os.path.relpath(os.path.dirname(f), REPO).replace(os.sep, '.')
+              for f in glob.glob(os.path.join(REPO, PACKAGE, '**', '__init__.py'),
+                                 recursive=True)}
+    assert set(packages) == source
+    files = [f for _, names in arguments['data_files'] for f in names]
+    assert not [f for f in files if f.startswith('benchmarks')], files
+
+
+def test_the_installed_package_holds_no_benchmark_module():
+    prefix = get_package_prefix(PACKAGE)
+    [site] = glob.glob(os.path.join(prefix, 'lib', 'python3*', 'site-packages'))
+    assert os.path.isdir(os.path.join(site, PACKAGE))
+    assert 'benchmarks' not in os.listdir(site)
+    installed = [os.path.join(root, name) for root, _, names in os.walk(prefix)
+                 for name in names]
+    assert not [f for f in installed if 'benchmarks' in f.split(os.sep)]
+    modules = [f for f in installed if f.endswith('.py')]
+    assert not [f for f in modules if os.path.basename(f).startswith('bench')]
+    # Nor a benchmark module, or one of its programs, copied under another name.
+    benchmarks = glob.glob(os.path.join(REPO, 'benchmarks', '**', '*.py'), recursive=True)
+    assert len(benchmarks) > 5
+    ours = {digest(f): os.path.relpath(f, REPO) for f in benchmarks
+            if os.path.getsize(f) > 200}
+    copies = [(f, ours[digest(f)]) for f in modules if digest(f) in ours]
+    assert not copies
