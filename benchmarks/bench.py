@@ -38,10 +38,10 @@ from . import closed_loop, envs, fleet, floors, kernel, node, step
 from .common import H, machine, machine_load, OMEGA0, RELATIONS, STUDY_J, TORQUE
 from .node import CPU_1KHZ_RATIO, CPU_RATIO, FREE_RUN_ALL_RATIO, FREE_RUN_RATIO, STEP_1KHZ
 
-# Written by the lockstep closed-loop benchmark (issue 9, benchmarks/closed_loop.py).
+# Written by the lockstep closed-loop benchmark (closed_loop.py).
 CLOSED_LOOP_RATIO = closed_loop.RATIO_KEY
 
-# Targets (issues 5 and 12): (figure, relation, limit, what it says). The node's are
+# Targets: (figure, relation, limit, what it says). The node's are
 # ratios to rclpy floors of the same run; jitter and latency are absolute.
 TARGETS = (
     ('rk4_step project / numpy_baseline', '<=', 0.1, 'project <= numpy_baseline / 10'),
@@ -134,7 +134,7 @@ def figures(raw):
     kernel.add_figures(raw, out, ratios)
     envs.add_figures(raw, out, ratios)
     values = node.figures(raw, out, floors_, ratios)
-    # The lockstep closed loop (issue 9): its floor, its rate and their ratio.
+    # The lockstep closed loop: its floor, its rate and their ratio.
     closed_loop.figures(raw, out, floors_, ratios)
     values.update(fleet.add_figures(raw, out, ratios))
     values.update(ratios)
@@ -165,7 +165,7 @@ def table(raw, report):
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in report['floors'].items()]
     lines += ['', 'ratios:']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in ratios.items()]
-    lines += ['', 'targets (issues 5, 9, 11, 12 and 14):']
+    lines += ['', 'targets:']
     for t in report['targets']:
         lines.append(f'  {"met   " if t["met"] else "MISSED"}  {t["figure"]:<40} '
                      f'{t["value"]:>10.4g}   {t["target"]}')

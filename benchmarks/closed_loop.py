@@ -12,7 +12,7 @@ The closed-loop benchmark of ``make bench``: the lockstep loop against its DDS f
   first one. Both start the way the loop does (the first message once the
   writers have matched), so there is exactly one message in flight.
 * The ratio of the two (``report['ratios']['lockstep closed loop / bounce
-  floor']``, the key of issue 12's target in ``bench.TARGETS``): the loop costs a
+  floor']``, the key of a target in ``bench.TARGETS``): the loop costs a
   simulator step, a control update and the imu publish per round trip on top
   of DDS. Target >= 0.8.
 
@@ -38,7 +38,7 @@ FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
 SMOKE = {'repeats': 1, 'warmup_s': 0.5, 'windows': 2}
 RATE_KEY = 'closed_loop_lockstep_steps_per_s'
 FLOOR_KEY = 'vector3_bounce_round_trips_per_s'
-# The ratio's key is the one bench.TARGETS evaluates (issue 12's lockstep target).
+# The ratio's key is the one bench.TARGETS evaluates (the lockstep target).
 RATIO_KEY = 'lockstep closed loop / bounce floor'
 START_TIMEOUT_S = 30.0
 REPORT_PERIOD_S = 1.0

@@ -4,8 +4,7 @@ Why rclpy 7.1.6's EventsExecutor never fired attitude_sim's timers: a minimal re
 ``python -m benchmarks.executor_repro`` runs, each in a process of
 its own, an rclpy node whose only work is a 80 Hz timer, spun by the
 EventsExecutor in one way, on one clock, for one second, and prints the ticks
-it got and the CPU the process used. What this machine printed (rclpy 7.1.6 from
-the wheels):
+it got and the CPU the process used. With rclpy 7.1.6 from the wheels it shows:
 
 * ``spin()`` and ``spin_once()`` without a timeout: no tick, one core busy, on
   every clock (ROS, steady, system). The clock passed to ``create_timer`` has

@@ -1,5 +1,5 @@
 """
-The fleet benchmark (issue 14), part of ``make bench`` (``--only fleet``).
+The fleet benchmark, part of ``make bench`` (``--only fleet``).
 
 The installed fleet_sim runs as a subprocess at the default 80 Hz with
 vehicle_count N, and one observer process (this one: the benchmark's probe
@@ -41,7 +41,7 @@ TARGETS = (
 # the variable that names it alone.
 EMPTY_DDS_PROFILES = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
                       '"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>\n')
-# reference: the N of the memory and CPU figures (100, the issue's; the smoke run's own).
+# reference: the N of the memory and CPU figures (100, the target's; the smoke run's own).
 CONFIG = {
     'full': {'sizes': (25, 50, 100, 150, 200, 300, 400, 800), 'reference': 100,
              'window_s': 10.0, 'settle_s': 2.0},

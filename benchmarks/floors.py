@@ -18,7 +18,7 @@ the same executor), on the same ROS domain, measured by the same probe:
   SingleThreadedExecutor (``rclpy.spin``), the floor a default rclpy node has.
 
 The node's figure divided by its floor is the ratio that ``bench.py`` prints and
-that the targets of issue 12 are written in.
+that the node's targets are written in.
 """
 
 import time

@@ -40,7 +40,7 @@ CONFIG = {
               'compile_models': 'one', 'single_repeats': 2},
 }
 
-# Issue 11's targets: (ratio, relation, limit, what it says).
+# Targets: (ratio, relation, limit, what it says).
 TARGETS = (
     ('kernel N=100000 numpy_naive / project', '>=', 7.0, '>= 7 x faster than naive numpy'),
     ('kernel N=1000000 numpy_naive / project', '>=', 7.0, '>= 7 x faster than naive numpy'),
@@ -48,7 +48,8 @@ TARGETS = (
     ('kernel N=1000000 numpy_inplace / project', '>=', 2.0, '>= 2 x the old in-place loop'),
     ('kernel N=1000 numpy_inplace / project', '>=', 1.0, 'no slower than the old loop'),
 )
-# The issue's two conditions for one compiled RK4 serving single bodies too.
+# The start-up condition for one compiled RK4 serving single bodies too (the other: the
+# compiled call is faster than the plain-float one).
 SWITCH_STARTUP_LIMIT_S = 0.5
 
 
@@ -367,7 +368,7 @@ def switch_verdict(figures):
     v = figures.get('single_body_switch')
     if not v:
         return ''
-    return ('single-body switch (issue 11): compiled call faster: '
+    return ('single-body switch: compiled call faster: '
             f'{v["compiled_call_faster"]}; start-up growth < {SWITCH_STARTUP_LIMIT_S} s: '
             f'{v["startup_growth_below_0_5_s"]} -> '
             + ('both hold' if v['switch'] else 'keep the plain-float single-body path'))

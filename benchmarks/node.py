@@ -142,7 +142,7 @@ def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.
         probe.spin_until(lambda: omega_arrivals, 30.0, 'angular_velocity', node)
         load = machine_load()
         probe.spin_for(warmup_s)
-        # Phase 1, the CPU target's set-up (issue 12): angular_velocity subscribed, nothing
+        # Phase 1, the CPU target's set-up: angular_velocity subscribed, nothing
         # else, no commands.
         idle_marks, idle_cpu = [time.monotonic_ns()], [node.cpu_seconds()]
         for _ in range(windows):
