@@ -59,6 +59,7 @@ class AttitudeControllerNode(Node):
         try:
             self._params = parameters.declare(self, core_params.CONTROLLER_PARAMETERS,
                                               core_params.validate_controller)
+            parameters.check_overrides(self)
         except StartupError:
             self.destroy_node()
             raise

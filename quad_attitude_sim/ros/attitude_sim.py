@@ -76,6 +76,7 @@ class AttitudeSim(Node):
         super().__init__(NODE_NAME, **node_kwargs)
         try:
             self._params = parameters.declare(self, sim_params.PARAMETERS, sim_params.validate)
+            parameters.check_overrides(self)
         except StartupError:
             self.destroy_node()
             raise

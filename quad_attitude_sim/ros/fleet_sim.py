@@ -68,6 +68,21 @@ class Vehicle:
         self.world_header = Header()
 
 
+# What fleet_sim takes, in words (its declared names include every vehicle's overrides).
+KNOWN_TEXT = (', '.join(spec.name for spec in core_fleet.FLEET_PARAMETERS + core_fleet.SHARED)
+              + f' and <vehicle>.{{{", ".join(core_fleet.OVERRIDES)}}}')
+
+
+def _fleet_rule(name, value):
+    """Return the fleet's own rule for an undeclared name (e.g. lockstep), or None."""
+    try:
+        core_fleet.validate_fleet({name: value})
+    except ParameterError as error:
+        if not error.rule.startswith('unknown parameter'):
+            return error.rule
+    return None
+
+
 def declare_fleet(node):
     """Declare the fleet's parameters on node and return its validated FleetParams."""
     def values_only(values):
@@ -79,11 +94,10 @@ def declare_fleet(node):
         names = core_fleet.vehicle_names(given)
         for name in names:
             given.update(parameters.declare(node, core_fleet.override_specs(name), values_only))
-        # A value given for a name the fleet does not declare (a vehicle that is not in
-        # the fleet, lockstep) would be ignored silently: validate it with the rest, so
-        # that it is refused with its rule. rclpy keeps the overrides in this attribute.
-        given.update({name: value.value for name, value in node._parameter_overrides.items()
-                      if not node.has_parameter(name) and not name.startswith('qos_overrides.')})
+        # A value given for a name the fleet does not declare (a misspelling, a vehicle
+        # that is not in the fleet, lockstep) would be ignored silently: refused, with the
+        # fleet's own rule where it has one.
+        parameters.check_overrides(node, known_text=KNOWN_TEXT, explain=_fleet_rule)
         return core_fleet.validate_fleet(given)
     except ParameterError as error:
         raise StartupError(str(error)) from None

@@ -40,6 +40,13 @@ EXECUTORS = ('single', 'events')
 # Seconds of one bounded EventsExecutor spin (see the module docstring); the loop
 # around it only re-checks the context, so its length costs nothing measurable.
 EVENTS_SPIN_SLICE_S = 1.0
+# The arguments run() started rclpy with (None until it did), for arguments().
+_arguments = None
+
+
+def arguments():
+    """Return the command-line arguments run() started rclpy with (sys.argv before it did)."""
+    return sys.argv if _arguments is None else _arguments
 
 
 def executor_kind():
@@ -92,6 +99,8 @@ def run(name, make_node, spin=spin, on_interrupt=None, args=None):
     on_interrupt(node) can still publish (a node that must say goodbye). Without
     it, rclpy's handlers shut the context down and wake the executor at once.
     """
+    global _arguments
+    _arguments = list(sys.argv if args is None else args)
     options = SignalHandlerOptions.NO if on_interrupt else SignalHandlerOptions.ALL
     if not on_interrupt:
         # rclpy's handler shuts the context down and wakes the executor, then calls the

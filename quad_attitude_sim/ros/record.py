@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 
 from . import bag as bags
-from . import node_main
+from . import node_main, parameters
 from .node_main import StartupError
 
 NODE_NAME = 'record'
@@ -78,6 +78,12 @@ class Record(Node):
 
     def __init__(self, args, stream=sys.stdout, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            parameters.check_overrides(
+                self, known_text='none (its options are command-line arguments: record --help)')
+        except StartupError:
+            self.destroy_node()
+            raise
         self._args = args
         self._stream = stream
         self._tty = stream.isatty()

@@ -28,7 +28,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
-from . import node_main
+from . import node_main, parameters
 from .attitude_sim import QOS
 from .node_main import StartupError
 from ..sim import profiles
@@ -55,6 +55,8 @@ SETTINGS = {
 }
 # Parameters every rclpy node declares by itself.
 _BUILTIN = ('use_sim_time', 'start_type_description_service')
+# What configure() takes, in words.
+KNOWN_TEXT = ', '.join(list(SETTINGS) + [f'{t}.profile, {t}.<value>' for t in CHANNELS])
 # Seconds to wait for subscribers to acknowledge the final zeros.
 FLUSH_TIMEOUT_S = 1.0
 
@@ -91,6 +93,12 @@ def _is_number(value):
     return isinstance(value, Real) and not isinstance(value, bool)
 
 
+def _known(name):
+    """Return True when name is a setting or a topic's value (as configure() reads names)."""
+    topic, _, key = name.partition('.')
+    return name in SETTINGS or (bool(key) and topic in CHANNELS)
+
+
 def configure(values):
     """
     Validate flat parameter values by name and return a :class:`ScenarioConfig`.
@@ -110,8 +118,7 @@ def configure(values):
         elif name in settings:
             settings[name] = value
         else:
-            raise ParameterError(name, value, 'unknown parameter; known: ' + ', '.join(
-                list(SETTINGS) + [f'{t}.profile, {t}.<value>' for t in CHANNELS]))
+            raise ParameterError(name, value, f'unknown parameter; known: {KNOWN_TEXT}')
     made = {}
     for topic, block in blocks.items():
         # YAML 1.1 (ROS parameter files, -p values) reads an unquoted off as false.
@@ -214,18 +221,26 @@ class Scenario(Node):
     """Publish each topic that is on from its profile, in the node's clock."""
 
     def __init__(self, **node_kwargs):
-        # Overrides are declared as given, so every name can be checked: a typo is an
-        # error rather than a silently ignored value.
+        # Overrides are declared as given: a topic's value names depend on its profile.
+        # A name that is no setting and no topic's is refused (or, from a params file
+        # section for every node, warned about) by the nodes' one check.
         super().__init__(NODE_NAME, automatically_declare_parameters_from_overrides=True,
                          **node_kwargs)
-        given = {name: self.get_parameter(name).value
-                 for name in self.list_parameters([], 0).names
-                 if name not in _BUILTIN and not name.startswith('qos_overrides.')}
         try:
+            ignored = parameters.check_overrides(
+                self, known=_known, names=parameter_values(configure({})), known_text=KNOWN_TEXT)
+            for name in ignored:
+                self.undeclare_parameter(name)
+            given = {name: self.get_parameter(name).value
+                     for name in self.list_parameters([], 0).names
+                     if name not in _BUILTIN and not name.startswith('qos_overrides.')}
             self.config = configure(given)
         except ParameterError as error:
             self.destroy_node()
             raise StartupError(str(error)) from None
+        except StartupError:
+            self.destroy_node()
+            raise
         for name, value in parameter_values(self.config).items():
             if not self.has_parameter(name):
                 self.declare_parameter(name, value)
