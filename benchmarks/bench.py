@@ -66,7 +66,7 @@ FULL = {
     'rk4_steps': 20_000, 'rk4_repeats': 7, 'step_steps': 5_000, 'step_repeats': 31,
     'batch_sizes': (1_000, 100_000, 1_000_000), 'batch_body_steps': 4_000_000,
     'batch_repeats': 5,
-    'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
+    'free_rounds': 3, 'free_warmup_s': 1.0, 'free_windows': 5, 'free_window_s': 1.0,
     'rt_warmup_s': 1.0, 'rt_windows': 4, 'rt_window_s': 5.0, 'floor_s': 8.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 5.0, 'startup_repeats': 5,
     'closed_loop': closed_loop.FULL,
@@ -75,7 +75,7 @@ FULL = {
 SMOKE = {
     'rk4_steps': 300, 'rk4_repeats': 2, 'step_steps': 300, 'step_repeats': 2,
     'batch_sizes': (10, 300), 'batch_body_steps': 3_000, 'batch_repeats': 2,
-    'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
+    'free_rounds': 1, 'free_warmup_s': 0.2, 'free_windows': 2, 'free_window_s': 0.3,
     # An empty 80 Hz timer uses about 2 % of a core: 2 s are enough CPU ticks to count.
     'rt_warmup_s': 0.2, 'rt_windows': 2, 'rt_window_s': 0.6, 'floor_s': 2.0,
     'rt_1khz_windows': 2, 'rt_1khz_window_s': 0.6, 'startup_repeats': 1,
@@ -95,13 +95,9 @@ def run(config, domain, only=None):
         raw['batch'] = kernel.bench_batch(config['batch_sizes'], config['batch_body_steps'],
                                           config['batch_repeats'])
     if 'free_run' in wanted:
-        # Floors right before and right after the node, with the same windows.
-        free = (config['free_warmup_s'], config['free_windows'], config['free_window_s'])
-        raw['publish_floor_1'] = floors.bench_publish_floor(
-            domain, floors.FIVE_TOPICS[:1], *free)
-        raw['free_run'] = node.bench_node_free_run(domain, *free)
-        raw['publish_floor_5'] = floors.bench_publish_floor(
-            domain, floors.FIVE_TOPICS, *free)
+        raw.update(node.bench_free_run_and_floors(
+            domain, config['free_rounds'], config['free_warmup_s'], config['free_windows'],
+            config['free_window_s']))
     if 'realtime' in wanted:
         raw['realtime'] = node.bench_node_realtime(domain, config['rt_warmup_s'],
                                                    config['rt_windows'], config['rt_window_s'])

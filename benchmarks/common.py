@@ -6,7 +6,8 @@ What the benchmarks share: the workload, statistics, timing, the machine, stamps
   (``STEP_NS`` ns, ``H`` s).
 * :func:`stats`, :func:`percentiles`, :func:`interleaved` (variants timed
   round-robin, so that load on the machine falls on every variant alike),
-  :func:`ratio_of`, :data:`RELATIONS` (a target's relation), :func:`table_row`.
+  :func:`over_rounds` (repeated measurements as one), :func:`ratio_of`,
+  :data:`RELATIONS` (a target's relation), :func:`table_row`.
 * :func:`machine`, :func:`machine_load`: what the figures were measured on.
 * Processes and probes: :func:`probe_node`, :func:`program` (a child program of
   ``benchmarks/programs/``), :func:`unique_namespace`.
@@ -78,6 +79,24 @@ def interleaved(variants, repeats, warmup=1):
             results[name] = run()
             seconds[name].append(time.perf_counter() - start)
     return seconds, results
+
+
+def over_rounds(rounds, keys):
+    """
+    Return the figures of repeated rounds of one measurement as one: the stats over rounds.
+
+    For each of keys, the stats of the rounds' figures (a figure is a number, or the
+    median of a stats dict); other entries are the first round's, ``load_at_end`` the
+    last round's, and ``rounds`` keeps every round.
+    """
+    out = dict(rounds[0])
+    for key in keys:
+        out[key] = stats([r[key]['median'] if isinstance(r[key], dict) else r[key]
+                          for r in rounds])
+    if 'load_at_end' in rounds[-1]:
+        out['load_at_end'] = rounds[-1]['load_at_end']
+    out['rounds'] = rounds
+    return out
 
 
 def ratio_of(value, floor):

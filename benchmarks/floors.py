@@ -7,12 +7,24 @@ the same executor), on the same ROS domain, measured by the same probe:
 
 * publish floor: a node whose only work is publishing, in the node's own free-run
   slice loop (a zero-period timer whose callback publishes back to back for
-  ``FREE_RUN_SLICE_NS`` and then yields), either 1 Vector3Stamped per iteration
-  or the node's 5 messages (Vector3Stamped x3, Imu, Float64). Each iteration
-  stamps its messages with iteration x step_size, so the probe counts
-  iterations from stamps exactly as it counts the node's steps. With a period,
-  one iteration per tick of a steady timer instead: the CPU a paced node needs
-  to publish one message a step to a subscriber in another process.
+  ``FREE_RUN_SLICE_NS`` and then yields to the executor), either 1 Vector3Stamped
+  per iteration or the node's 5 messages (Vector3Stamped x3, Imu, Float64),
+  published as the node publishes them, through the publisher's handle. Each
+  iteration stamps its messages with iteration x step_size, so the probe counts
+  iterations from stamps exactly as it counts the node's steps. It includes what
+  the node's free run must do besides stepping: stamp, publish, serve the
+  executor every slice. With a period, one iteration per tick of a steady timer
+  instead: the CPU a paced node needs to publish one message a step to a
+  subscriber in another process.
+* publish floor without an executor: the same iterations back to back, the
+  executor never spun: rclpy's cheapest way to publish, by a node that serves
+  nothing (no subscription, service or timer could ever run). Against it the
+  node's free run shows what the executor and the simulation cost together.
+
+Each publish floor also reports its process's CPU (percent of a core, all
+threads) and its iterations per CPU second: on a shared machine a process's share
+of a core changes from one measurement to the next, and the wall rate with it,
+while the cost of an iteration in CPU seconds changes much less.
 * timer floor: a node whose only work is an empty callback of a steady-clock
   timer at a given period (CPU percent of a core, all threads); also in rclpy's
   SingleThreadedExecutor (``rclpy.spin``), the floor a default rclpy node has.
@@ -21,6 +33,7 @@ The node's figure divided by its floor is the ratio that ``bench.py`` prints and
 that the node's targets are written in.
 """
 
+import math
 import time
 
 from geometry_msgs.msg import Vector3Stamped
@@ -37,13 +50,16 @@ FIVE_TOPICS = (('angular_velocity', Vector3Stamped), ('angular_acceleration', Ve
                ('applied_torque', Vector3Stamped), ('imu', Imu), ('kinetic_energy', Float64))
 
 
-def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0):
+def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.0,
+                        executor=True):
     """
     Return iterations per wall second of a bare node publishing topics each iteration.
 
     period_s 0.0 is the free-run slice loop, else one iteration per timer tick;
-    topics is a tuple of (name, message class) of FIVE_TOPICS; the probe
-    subscribes to all of them and counts iterations from the first one's stamps.
+    executor=False: no executor at all, iterations back to back. topics is a tuple
+    of (name, message class) of FIVE_TOPICS; the probe subscribes to all of them and
+    counts iterations from the first one's stamps. Also the process's CPU (percent
+    of a core, all threads) and iterations per CPU second of it.
     """
     arrivals, counts = [], {}
 
@@ -59,7 +75,7 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
 
     command = program('publish_floor', ','.join(f'{name}:{cls.__name__}' for name, cls in topics),
                       '--step-ns', str(STEP_NS), '--slice-ns', str(FREE_RUN_SLICE_NS),
-                      '--period', repr(float(period_s)))
+                      '--period', repr(float(period_s)), *(() if executor else ('--no-executor',)))
     namespace = unique_namespace(f'publish_floor_{len(topics)}')
     with NodeProcess(command=command, namespace=namespace,
                      domain=domain) as node, probe_node(domain, namespace) as probe:
@@ -79,9 +95,12 @@ def bench_publish_floor(domain, topics, warmup_s, windows, window_s, period_s=0.
         rates = [steps_between(arrivals, a, b)[0] / ((b - a) / 1e9)
                  for a, b in zip(marks, marks[1:])]
         wall = (marks[-1] - marks[0]) / 1e9
+        cpu_s = cpu[-1] - cpu[0]
+        iterations = steps_between(arrivals, marks[0], marks[-1])[0]
         return {'iterations_per_s': stats(rates), 'topics': [t for t, _ in topics],
-                'node_cpu_percent': (cpu[-1] - cpu[0]) / wall * 100.0,
-                'load_at_start': load, 'load_at_end': machine_load()}
+                'node_cpu_percent': cpu_s / wall * 100.0,
+                'iterations_per_cpu_s': iterations / cpu_s if cpu_s > 0 else math.nan,
+                'executor': executor, 'load_at_start': load, 'load_at_end': machine_load()}
 
 
 def bench_timer_floor(domain, period_s, warmup_s, seconds, executor=None):

@@ -28,6 +28,7 @@ The node's figures are divided by the floors of :mod:`.floors`, measured beside
 it in the same run (:func:`figures`).
 """
 
+import math
 import subprocess
 import sys
 import time
@@ -39,8 +40,10 @@ from quad_attitude_sim.ros.testing import installed_config, NodeProcess, stamp_n
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from .common import (H, machine_load, percentiles, probe_node, program, program_path, ratio_of,
-                     stamp_ns_of_raw, stats, steps_between, table_row, unique_namespace)
+from .common import (H, machine_load, over_rounds, percentiles, probe_node, program,
+                     program_path, ratio_of, stamp_ns_of_raw, stats, steps_between, table_row,
+                     unique_namespace)
+from .floors import bench_publish_floor, FIVE_TOPICS
 
 # Ratio keys of the node against its floors (report['ratios']).
 FREE_RUN_RATIO = 'node free run / publish floor 1 topic'
@@ -60,7 +63,8 @@ def bench_node_free_run(domain, warmup_s, windows, window_s, profile_path=None):
 
     Phase 1: the probe subscribes to angular_velocity only (the topic it counts);
     phase 2: it subscribes to all five output topics, so that every publish of
-    every step is delivered to a reader in another process.
+    every step is delivered to a reader in another process. Each phase also gives
+    the node's CPU (percent of a core, all threads) and steps per CPU second of it.
     """
     arrivals = []
 
@@ -106,13 +110,47 @@ def bench_node_free_run(domain, warmup_s, windows, window_s, profile_path=None):
                 rates.append(steps / ((b - a) / 1e9))
                 received.append(got / ((b - a) / 1e9))
             wall = (marks[-1] - marks[0]) / 1e9
+            cpu_s = cpu[-1] - cpu[0]
+            steps = steps_between(arrivals, marks[0], marks[-1])[0]
             result[phase] = {
                 'steps_per_s': stats(rates),
                 'probe_received_angular_velocity_per_s': stats(received),
-                'node_cpu_percent': (cpu[-1] - cpu[0]) / wall * 100.0,
+                'node_cpu_percent': cpu_s / wall * 100.0,
+                'steps_per_cpu_s': steps / cpu_s if cpu_s > 0 else math.nan,
                 'load_at_start': load, 'load_at_end': machine_load(),
             }
     return result
+
+
+def bench_free_run_and_floors(domain, rounds, warmup_s, windows, window_s):
+    """
+    Measure the free run and its publish floors alternately, rounds times; return raw results.
+
+    Each round: the 1-topic floor, the same floor without an executor, the node
+    (:func:`bench_node_free_run`), the 5-topic floor, each over the same windows.
+    A figure is the stats over rounds of the rounds' medians (:func:`over_rounds`),
+    so that load on the machine, which changes a process's share of a core from
+    one measurement to the next, falls on node and floors alike.
+    """
+    free = (warmup_s, windows, window_s)
+    measured = {'publish_floor_1': [], 'publish_floor_1_no_executor': [], 'free_run': [],
+                'publish_floor_5': []}
+    for _ in range(rounds):
+        measured['publish_floor_1'].append(bench_publish_floor(
+            domain, FIVE_TOPICS[:1], *free))
+        measured['publish_floor_1_no_executor'].append(bench_publish_floor(
+            domain, FIVE_TOPICS[:1], *free, executor=False))
+        measured['free_run'].append(bench_node_free_run(domain, *free))
+        measured['publish_floor_5'].append(bench_publish_floor(
+            domain, FIVE_TOPICS, *free))
+    floor_keys = ('iterations_per_s', 'iterations_per_cpu_s', 'node_cpu_percent')
+    node_keys = ('steps_per_s', 'steps_per_cpu_s', 'node_cpu_percent',
+                 'probe_received_angular_velocity_per_s')
+    raw = {name: over_rounds(values, floor_keys) for name, values in measured.items()
+           if name != 'free_run'}
+    raw['free_run'] = {phase: over_rounds([r[phase] for r in measured['free_run']], node_keys)
+                       for phase in measured['free_run'][0]}
+    return raw
 
 
 def bench_node_realtime(domain, warmup_s, windows, window_s, command_period_s=0.1,
@@ -294,6 +332,25 @@ def figures(raw, out, floors, ratios):
         ratios[FREE_RUN_ALL_RATIO] = ratio_of(
             out['node_free_run_all_topics_subscribed_steps_per_s'],
             floors['publish_5_topics_iterations_per_s'])
+        # The same per CPU second of each process (no targets): what a step costs against
+        # what an iteration costs, whatever share of a core each process got.
+        for phase, floor, name in (('angular_velocity_subscribed', 'publish_floor_1', '1 topic'),
+                                   ('all_topics_subscribed', 'publish_floor_5', '5 topics')):
+            per_cpu = floors[f'publish_{name.replace(" ", "_")}_iterations_per_cpu_s'] = raw[
+                floor]['iterations_per_cpu_s']['median']
+            ratios[f'node free run per CPU second / publish floor {name} per CPU second'] = (
+                ratio_of(r[phase]['steps_per_cpu_s']['median'], per_cpu))
+        # The floor with no executor at all: rclpy's cheapest publishing (no targets).
+        bare = raw['publish_floor_1_no_executor']
+        floors['publish_1_topic_no_executor_iterations_per_s'] = bare['iterations_per_s'][
+            'median']
+        floors['publish_1_topic_no_executor_iterations_per_cpu_s'] = bare[
+            'iterations_per_cpu_s']['median']
+        ratios['node free run / publish floor 1 topic without executor'] = ratio_of(
+            out['node_free_run_steps_per_s'], bare['iterations_per_s']['median'])
+        ratios['node free run per CPU second / floor without executor per CPU second'] = (
+            ratio_of(r['angular_velocity_subscribed']['steps_per_cpu_s']['median'],
+                     bare['iterations_per_cpu_s']['median']))
     if 'realtime' in raw:
         r = raw['realtime']
         out['node_realtime_cpu_percent'] = r['cpu_percent']
@@ -342,16 +399,26 @@ def table(raw, ratios):
                  'publish_floor_1', FREE_RUN_RATIO),
                 ('all_topics_subscribed', 'all 5 topics subscribed', 'publish_floor_5',
                  FREE_RUN_ALL_RATIO)):
-            f = raw[floor]
-            lines.append(table_row(f'floor: bare node, {len(f["topics"])} topic(s) per iteration',
-                                   f['iterations_per_s'], 'iterations/s',
-                                   f'floor CPU {f["node_cpu_percent"]:.0f} %, '
-                                   f'load {f["load_at_start"]["loadavg_1min"]:.2f}'))
+            floor_rows = [(f'floor: bare node, {len(raw[floor]["topics"])} topic(s) per '
+                           'iteration', raw[floor])]
+            if floor == 'publish_floor_1':
+                floor_rows.append(('floor: the same without an executor',
+                                   raw['publish_floor_1_no_executor']))
+            for title, f in floor_rows:
+                lines.append(table_row(
+                    title, f['iterations_per_s'], 'iterations/s',
+                    f'{f["iterations_per_cpu_s"]["median"]:.4g}/CPU s, floor CPU '
+                    f'{f["node_cpu_percent"]["median"]:.0f} %, load '
+                    f'{f["load_at_start"]["loadavg_1min"]:.2f}'))
             r = raw['free_run'][phase]
+            topics = '1 topic' if floor == 'publish_floor_1' else '5 topics'
+            per_cpu = ratios[
+                f'node free run per CPU second / publish floor {topics} per CPU second']
             lines.append(table_row(
                 f'node free run ({label})', r['steps_per_s'], 'steps/s',
-                f'{ratios[ratio]:.3f} x floor; node CPU '
-                f'{r["node_cpu_percent"]:.0f} %, probe took '
+                f'{ratios[ratio]:.3f} x floor ({per_cpu:.3f} per CPU s); '
+                f'{r["steps_per_cpu_s"]["median"]:.4g}/CPU s, node CPU '
+                f'{r["node_cpu_percent"]["median"]:.0f} %, probe took '
                 f'{r["probe_received_angular_velocity_per_s"]["median"]:.0f}/s, '
                 f'load {r["load_at_start"]["loadavg_1min"]:.2f}'))
     if 'realtime' in raw:
