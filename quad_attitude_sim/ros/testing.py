@@ -97,7 +97,9 @@ class NodeProcess:
         if namespace:
             args += ['-r', f'__ns:={namespace}']
         if profile_path is not None:
-            args = [sys.executable, '-m', 'cProfile', '-o', profile_path] + args
+            # A Python program (an installed executable is a Python script) under cProfile.
+            script = args[1:] if args[0] == sys.executable else args
+            args = [sys.executable, '-m', 'cProfile', '-o', profile_path] + script
         extra = dict(env or {})
         if domain is not None:
             extra['ROS_DOMAIN_ID'] = str(domain)
