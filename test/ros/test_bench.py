@@ -3,7 +3,9 @@
 import json
 import math
 
-from benchmarks import bench, bench_closed_loop, bench_fleet, bench_kernel
+from benchmarks import bench, common
+from benchmarks import closed_loop as bench_closed_loop, envs as bench_envs, fleet as bench_fleet
+from benchmarks import kernel as bench_kernel
 import pytest
 
 
@@ -76,15 +78,21 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
         report[cl.RATE_KEY] / report['floors'][cl.FLOOR_KEY], rel=1e-12)
     assert any(t['figure'] == cl.RATIO_KEY for t in report['targets'])
 
-    # Issue 11: the kernel against both numpy baselines, compile and cached load, the single
-    # body, the environments and the node's start-up with and without the kernel.
+    # The kernel against both numpy baselines, the set-up's compile and each combination's
+    # first call after it, the single body, the environments and the node's start-up with
+    # and without the kernel.
     rows = report['kernel_ns_per_body_step']
     assert [row['N'] for row in rows] == list(bench_kernel.CONFIG['smoke']['sizes'])
     assert all(positive(row[k]) for row in rows
                for k in ('project', 'numpy_naive', 'numpy_inplace'))
     assert all(row['same_bits'] for row in report['raw']['kernel'])
-    assert all(positive(v) for v in report['kernel_compile_s'].values())
-    assert report['raw']['kernel_compile']['cached_run']['cache_misses'] == 0
+    compile_s = report['kernel_compile_s']
+    assert positive(compile_s['setup_compile_s']) and compile_s['signatures'] > 0
+    assert positive(compile_s['ideal_cached_load_s'])
+    assert set(compile_s['first_call_s']) == set(bench_kernel.CONFIG['smoke'][
+        'compile_combinations'])
+    assert all(positive(v) for v in compile_s['first_call_s'].values())
+    assert positive(report['ratios'][bench_kernel.FIRST_USE_RATIO])
     assert all(positive(v) for v in report['single_body_us'].values())
     assert report['raw']['single_body']['same_bits']
     env = report['vector_env']
@@ -97,9 +105,8 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert all(positive(row[k]) for row in rows
                for k in ('ideal', 'tensor', 'lag', 'tensor_lag', 'ideal_attitude',
                          'tensor_lag_attitude'))
-    assert positive(report['kernel_compile_s']['models_compile_s'])
     models = report['vector_env_models']
-    assert set(models['step_us']) == {'off', *bench_kernel.ENV_MODELS}
+    assert set(models['step_us']) == {'off', *bench_envs.ENV_MODELS}
     assert all(positive(v) for v in models['step_us'].values())
     assert set(models['single_us']) == {'off', 'all'}
     assert all(positive(v) for v in models['single_us'].values())
@@ -108,7 +115,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert math.isfinite(startup['growth_s'])
     assert set(report['single_body_switch']) == {'compiled_call_faster',
                                                  'startup_growth_below_0_5_s', 'switch'}
-    for name, *_ in bench_kernel.TARGETS:
+    for name, *_ in bench_kernel.TARGETS + bench_envs.TARGETS:
         if name in report['ratios']:
             assert positive(report['ratios'][name])
     evaluated = {t['figure'] for t in report['targets']}
@@ -129,8 +136,8 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
 
 
 def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps():
-    step = bench.STEP_NS
+    step = common.STEP_NS
     # Arrivals (wall ns, stamp ns): 3 messages reach the probe in (15, 100], but the stamps
     # say the node went from step 1 to step 10 meanwhile.
     arrivals = [(10, 1 * step), (20, 2 * step), (70, 7 * step), (100, 10 * step)]
-    assert bench._steps_between(arrivals, 15, 100) == (10 - 1, 3)
+    assert common.steps_between(arrivals, 15, 100) == (10 - 1, 3)

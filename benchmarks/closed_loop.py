@@ -12,7 +12,7 @@ The closed-loop benchmark of ``make bench``: the lockstep loop against its DDS f
   first one. Both start the way the loop does (the first message once the
   writers have matched), so there is exactly one message in flight.
 * The ratio of the two (``report['ratios']['lockstep closed loop / bounce
-  floor']``, the key of issue 12's target in ``bench.TARGETS``): the loop costs a
+  floor']``, the key of a target in ``bench.TARGETS``): the loop costs a
   simulator step, a control update and the imu publish per round trip on top
   of DDS. Target >= 0.8.
 
@@ -24,74 +24,24 @@ the machine falls on both alike; each figure is the median over its windows.
 import math
 import os
 import re
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from quad_attitude_sim.ros.testing import installed_config, NodeProcess, Probe
 
-__all__ = ['BOUNCE_PROGRAM', 'FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
+from .common import machine_load, program, stats, table_row
+
+__all__ = ['FLOOR_KEY', 'FULL', 'RATE_KEY', 'RATIO_KEY', 'SMOKE', 'figures',
            'run', 'table_lines']
 
 FULL = {'repeats': 2, 'warmup_s': 1.5, 'windows': 5}
 SMOKE = {'repeats': 1, 'warmup_s': 0.5, 'windows': 2}
 RATE_KEY = 'closed_loop_lockstep_steps_per_s'
 FLOOR_KEY = 'vector3_bounce_round_trips_per_s'
-# The ratio's key is the one bench.TARGETS evaluates (issue 12's lockstep target).
+# The ratio's key is the one bench.TARGETS evaluates (the lockstep target).
 RATIO_KEY = 'lockstep closed loop / bounce floor'
 START_TIMEOUT_S = 30.0
 REPORT_PERIOD_S = 1.0
-
-# The floor: 'ping' sends the first message once its writer matched a reader; each side
-# answers every message it takes, holding the answer until its own writer has matched
-# (as attitude_controller does), and 'ping' prints its count about once a second.
-BOUNCE_PROGRAM = f"""
-import sys, time
-import rclpy
-from geometry_msgs.msg import Vector3Stamped
-from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-role = sys.argv[1]
-rclpy.init(args=sys.argv)
-node = rclpy.create_node('bench_bounce_' + role)
-qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=10)
-state = {{'matched': 0, 'held': None, 'count': 0, 'kicked': False}}
-def on_matched(info):
-    state['matched'] = info.current_count
-    if not info.current_count:
-        return
-    if role == 'ping' and not state['kicked']:
-        state['kicked'] = True
-        pub.publish(Vector3Stamped())
-    elif state['held'] is not None:
-        pub.publish(state['held'])
-        state['held'] = None
-out_topic, in_topic = ('ping', 'pong') if role == 'ping' else ('pong', 'ping')
-pub = node.create_publisher(Vector3Stamped, out_topic, qos,
-                            event_callbacks=PublisherEventCallbacks(matched=on_matched))
-def on_message(msg):
-    state['count'] += 1
-    if state['matched']:
-        pub.publish(msg)
-    else:
-        state['held'] = msg
-node.create_subscription(Vector3Stamped, in_topic, on_message, qos)
-if role == 'ping':
-    node.create_timer({REPORT_PERIOD_S!r}, lambda: print(
-        'count', time.monotonic_ns(), state['count'], flush=True),
-        clock=Clock(clock_type=ClockType.STEADY_TIME))
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-finally:
-    rclpy.try_shutdown()
-"""
 
 
 def _rates(marks):
@@ -103,7 +53,7 @@ def _rates(marks):
 def _wait(predicate, timeout_s, what, processes, spin=None):
     deadline = time.monotonic() + timeout_s
     while not predicate():
-        if time.monotonic() > deadline or any(p.process.poll() is not None for p in processes):
+        if time.monotonic() > deadline or any(not p.alive() for p in processes):
             logs = '\n'.join(p.output()[-2000:] for p in processes)
             raise RuntimeError(f'closed-loop benchmark: no {what} within {timeout_s} s:\n{logs}')
         if spin is None:
@@ -124,22 +74,17 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
                 steps = next(int(kv.value) for kv in status.values if kv.key == 'steps')
                 marks.append((time.monotonic_ns(), steps))
 
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('bench_closed_loop_probe', context=context)
-    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    from .bench import NodeProcess
-    sim = NodeProcess(domain, namespace,
-                      ['-p', 'lockstep:=true', '-p', 'lockstep_handshake:=true'])
-    controller = NodeProcess(domain, namespace, name='attitude_controller',
-                             config='attitude_controller.yaml')
+    probe = Probe(domain=domain, name='bench_closed_loop_probe', record=False, inputs=False)
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    sim = NodeProcess('--params-file', installed_config(), '-p', 'lockstep:=true', '-p',
+                      'lockstep_handshake:=true', namespace=namespace, domain=domain)
+    controller = NodeProcess('--params-file', installed_config('attitude_controller.yaml'),
+                             name='attitude_controller', namespace=namespace, domain=domain)
     try:
         processes = (sim, controller)
 
         def spin():
-            executor.spin_once(timeout_sec=0.05)
+            probe.executor.spin_once(timeout_sec=0.05)
         _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, START_TIMEOUT_S,
               'steps in attitude_sim diagnostics', processes, spin)
         deadline = time.monotonic() + warmup_s
@@ -152,17 +97,14 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
     finally:
         controller.stop()
         sim.stop()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        probe.close()
 
 
 def bench_bounce(domain, warmup_s, windows):
     """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
-    from .bench import NodeProcess
-
     def start(role):
-        return NodeProcess(domain, None, command=[sys.executable, '-c', BOUNCE_PROGRAM, role])
+        return NodeProcess(command=program('bounce', role, '--report-period',
+                                           repr(REPORT_PERIOD_S)), domain=domain)
     pong = start('pong')
     ping = start('ping')
     try:
@@ -181,14 +123,15 @@ def bench_bounce(domain, warmup_s, windows):
         pong.stop()
 
 
-def run(domain, config, stats, load):
-    """Run the loop and the floor alternately; return the raw results (stats: median etc.)."""
+def run(domain, config):
+    """Run the loop and the floor alternately; return the raw results (median etc.)."""
     loop, floor = [], []
     for i in range(config['repeats']):
         floor += bench_bounce(domain, config['warmup_s'], config['windows'])
         loop += bench_lockstep(domain, config['warmup_s'], config['windows'], i)
     return {'lockstep_steps_per_s': stats(loop), 'bounce_round_trips_per_s': stats(floor),
-            'windows': config['windows'], 'repeats': config['repeats'], 'load_at_end': load()}
+            'windows': config['windows'], 'repeats': config['repeats'],
+            'load_at_end': machine_load()}
 
 
 def figures(raw, out, floors, ratios):
@@ -209,13 +152,13 @@ def figures(raw, out, floors, ratios):
     return added
 
 
-def table_lines(raw, row):
+def table_lines(raw):
     """Return the table lines of the closed-loop benchmark (row formats one figure)."""
     if 'closed_loop' not in raw:
         return []
     r = raw['closed_loop']
     ratio = r['lockstep_steps_per_s']['median'] / r['bounce_round_trips_per_s']['median']
-    return [row('closed loop lockstep (sim + controller)', r['lockstep_steps_per_s'],
-                'steps/s', f'{ratio:.3f} x the bounce floor'),
-            row('vector3 bounce, 2 bare rclpy processes', r['bounce_round_trips_per_s'],
-                'round trips/s', f'floor; {r["repeats"]} x {r["windows"]} windows each')]
+    return [table_row('closed loop lockstep (sim + controller)', r['lockstep_steps_per_s'],
+                      'steps/s', f'{ratio:.3f} x the bounce floor'),
+            table_row('vector3 bounce, 2 bare rclpy processes', r['bounce_round_trips_per_s'],
+                      'round trips/s', f'floor; {r["repeats"]} x {r["windows"]} windows each')]
