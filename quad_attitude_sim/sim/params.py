@@ -26,6 +26,12 @@ _TRIANGLE_SLACK = 1e-12
 
 MAX_STEP_SIZE = 0.1
 
+# The default Earth field in the world frame (ENU), T: the World Magnetic Model WMM2025 at
+# PX4 SITL's default home, Zurich (47.397742 N, 8.545594 E, 488 m), epoch 2025.0: X 21519.9,
+# Y 1286.8, Z 43242.4 nT (north, east, down), so ENU = 1e-9 (Y, X, -Z); declination
+# 3.422 deg east, inclination 63.50 deg, 48318 nT in all.
+MAGNETIC_FIELD = (1.2868e-06, 2.15199e-05, -4.32424e-05)
+
 
 class ParameterError(ValueError):
     """A parameter value breaks a rule; the message names parameter, value and rule."""
@@ -146,8 +152,46 @@ PARAMETERS = (
         'Each finite.'),
     ParameterSpec(
         'noise_seed', 0,
-        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
-        'an integer >= 0.'),
+        'Seed of the sensor noise streams, used at start and after reset: the gyro draws '
+        'from numpy default_rng(seed), the accelerometer and the magnetometer from '
+        'SeedSequence(seed, spawn_key=(1,)) and (2,); an integer >= 0.'),
+    # Sensing: the accelerometer and magnetometer of imu/data_raw and imu/mag (REP 145).
+    # Their noise is off at its default: each then reads its truth.
+    ParameterSpec(
+        'gravity', 9.80665,
+        'Gravity g in m/s^2 acting on the pivot: the accelerometer of a body at rest reads '
+        'R^T (0, 0, g), +g on z when level (REP 145). Finite and > 0.'),
+    ParameterSpec(
+        'imu_offset', [0.0, 0.0, 0.0],
+        'Position r of the IMU relative to the fixed pivot in the body frame, in m; the '
+        'accelerometer adds omega_dot x r + omega x (omega x r). Each finite.'),
+    ParameterSpec(
+        'accelerometer_noise_density', 0.0,
+        'White noise density N_a of the accelerometer on imu/data_raw in m/s^2/sqrt(Hz): '
+        'standard deviation N_a / sqrt(dt) per sample, dt the publish period. Finite and >= 0.'),
+    ParameterSpec(
+        'accelerometer_bias_random_walk', 0.0,
+        'Accelerometer bias random walk B_a in m/s^3/sqrt(Hz): the bias moves by B_a sqrt(dt) '
+        'times a standard normal per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'accelerometer_bias', [0.0, 0.0, 0.0],
+        'Accelerometer bias in m/s^2 at start and after reset. Each finite.'),
+    ParameterSpec(
+        'magnetic_field', list(MAGNETIC_FIELD),
+        'Earth magnetic field m_world in the world frame (ENU) in T; the magnetometer reads '
+        'R^T m_world. Default: WMM2025 at Zurich, 47.3977 N 8.5456 E, 488 m, epoch 2025.0 '
+        '(X 21519.9, Y 1286.8, Z 43242.4 nT north, east, down). Each finite.'),
+    ParameterSpec(
+        'magnetometer_noise_density', 0.0,
+        'White noise density of the magnetometer on imu/mag in T/sqrt(Hz): standard '
+        'deviation density / sqrt(dt) per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'magnetometer_bias', [0.0, 0.0, 0.0],
+        'Hard-iron bias of the magnetometer in T, added to every reading. Each finite.'),
+    ParameterSpec(
+        'imu_frame_id', '',
+        'Frame id of imu/data_raw and imu/mag; empty: frame_id (the IMU sits in the body '
+        'frame, offset by imu_offset).'),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -206,6 +250,15 @@ class SimParams:
     gyro_bias_random_walk: float
     gyro_bias: tuple
     noise_seed: int
+    gravity: float
+    imu_offset: tuple
+    accelerometer_noise_density: float
+    accelerometer_bias_random_walk: float
+    accelerometer_bias: tuple
+    magnetic_field: tuple
+    magnetometer_noise_density: float
+    magnetometer_bias: tuple
+    imu_frame_id: str
 
     @property
     def step_ns(self):
@@ -237,6 +290,36 @@ class SimParams:
                            f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
                            if self.gyro_active else 'off'),
         }
+
+    def sensing(self):
+        """Return the IMU's accelerometer and magnetometer models, by name, with units."""
+        return {
+            'accelerometer noise': (
+                f'N = {self.accelerometer_noise_density:g} m/s^2/sqrt(Hz), '
+                f'B = {self.accelerometer_bias_random_walk:g} m/s^3/sqrt(Hz), initial bias '
+                f'{list(self.accelerometer_bias)} m/s^2' if self.accelerometer_active else 'off'),
+            'magnetometer noise': (
+                f'N = {self.magnetometer_noise_density:g} T/sqrt(Hz), hard iron '
+                f'{list(self.magnetometer_bias)} T' if self.magnetometer_active else 'off'),
+            'imu offset': (f'{list(self.imu_offset)} m from the pivot' if any(self.imu_offset)
+                           else 'at the pivot'),
+        }
+
+    @property
+    def imu_frame(self):
+        """Return the frame id of imu/data_raw and imu/mag: imu_frame_id, or frame_id."""
+        return self.imu_frame_id or self.frame_id
+
+    @property
+    def accelerometer_active(self):
+        """Return True when the accelerometer's reading differs from its truth."""
+        return (self.accelerometer_noise_density > 0.0
+                or self.accelerometer_bias_random_walk > 0.0 or any(self.accelerometer_bias))
+
+    @property
+    def magnetometer_active(self):
+        """Return True when the magnetometer's reading differs from its truth."""
+        return self.magnetometer_noise_density > 0.0 or any(self.magnetometer_bias)
 
     @property
     def gyro_active(self):
@@ -311,6 +394,12 @@ def _check_frame_id(value, name='frame_id'):
     return value
 
 
+def _check_optional_frame_id(value, name):
+    if not isinstance(value, str) or (value and not value.strip()):
+        raise ParameterError(name, value, 'must be a string: empty, or a frame id')
+    return value
+
+
 def _check_seed(value):
     if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
         raise ParameterError('noise_seed', value, 'must be an integer >= 0')
@@ -352,6 +441,21 @@ _CHECKS = {
     'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
     'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
     'noise_seed': _check_seed,
+    'gravity': lambda v: _scalar('gravity', v, 'finite and > 0',
+                                 lambda x: math.isfinite(x) and x > 0, 'm/s^2'),
+    'imu_offset': lambda v: _vector3('imu_offset', v, 'finite', math.isfinite, 'm'),
+    'accelerometer_noise_density': _non_negative('accelerometer_noise_density',
+                                                 'm/s^2/sqrt(Hz)'),
+    'accelerometer_bias_random_walk': _non_negative('accelerometer_bias_random_walk',
+                                                    'm/s^3/sqrt(Hz)'),
+    'accelerometer_bias': lambda v: _vector3('accelerometer_bias', v, 'finite', math.isfinite,
+                                             'm/s^2'),
+    'magnetic_field': lambda v: _vector3('magnetic_field', v, 'finite', math.isfinite,
+                                         'T, world frame ENU'),
+    'magnetometer_noise_density': _non_negative('magnetometer_noise_density', 'T/sqrt(Hz)'),
+    'magnetometer_bias': lambda v: _vector3('magnetometer_bias', v, 'finite', math.isfinite,
+                                            'T'),
+    'imu_frame_id': lambda v: _check_optional_frame_id(v, 'imu_frame_id'),
 }
 
 

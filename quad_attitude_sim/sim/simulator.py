@@ -14,7 +14,10 @@ The plant is the ideal one of the study unless a fidelity parameter turns a mode
 (see :meth:`~.params.SimParams.models`): a full inertia tensor, a first-order actuator
 lag whose torque tau_a is part of the integrated state, and a gyro
 (:class:`.sensors.Gyro`) whose reading is ``measured_angular_velocity``;
-``angular_velocity`` is always the truth.
+``angular_velocity`` is always the truth. The accelerometer and the magnetometer
+(:class:`.sensors.Accelerometer`, :class:`.sensors.Magnetometer`) are sampled with the
+gyro, outside the RK4 step, on every published step: ``measured_specific_force`` and
+``measured_magnetic_field``.
 """
 
 import math
@@ -50,6 +53,13 @@ class StepResult(NamedTuple):
     # publish_decimation-th); the truth itself while the gyro model is off.
     measured_angular_velocity: tuple = ZERO
     gyro_variance: float = 0.0  # (rad/s)^2, white-noise variance N^2 / dt of that sample
+    # The accelerometer's and the magnetometer's latest samples, taken with the gyro's
+    # (their truth, R^T (0, 0, g) and R^T m_world, while their noise is off); None while
+    # they are not sampled (their noise off and Simulator.sample_imu False).
+    measured_specific_force: Optional[tuple] = None  # m/s^2, body frame
+    accelerometer_variance: float = 0.0    # (m/s^2)^2, N_a^2 / dt of that sample
+    measured_magnetic_field: Optional[tuple] = None  # T, body frame
+    magnetometer_variance: float = 0.0     # T^2, N_m^2 / dt of that sample
 
 
 def _momentum(omega, inertia, tensor=None):
@@ -63,7 +73,7 @@ def _relative(value, reference):
 
 
 # StepResult is built positionally with tuple.__new__: the class's own __new__ with
-# sixteen keywords costs several times more per step. A new field must be added where
+# twenty keywords costs several times more per step. A new field must be added where
 # it is built (Simulator.step and Simulator._result), in field order; a test checks
 # that every step fills every field.
 _new = tuple.__new__
@@ -85,7 +95,12 @@ class Simulator:
     def __init__(self, params):
         self._params = params
         self._gyro = sensors.Gyro()
+        self._accelerometer = sensors.Accelerometer()
+        self._magnetometer = sensors.Magnetometer()
         self._gyro_on = self._lag_on = False
+        # Sample the accelerometer and magnetometer while their noise is off too (their
+        # truth costs a few us a step, so only for whoever reads them).
+        self.sample_imu = False
         self.time_ns = self.step_count = self._last_sample_ns = 0
         self._command = self.actuator_torque = self._disturbance = ZERO
         self._command_time_ns = None
@@ -123,6 +138,20 @@ class Simulator:
             # Switched on at runtime: the first interval starts at the last published step.
             self._last_sample_ns = self.time_ns - (
                 self.step_count % p.publish_decimation) * p.step_ns
+        accelerometer = self._accelerometer
+        accelerometer.noise_density = p.accelerometer_noise_density
+        accelerometer.bias_random_walk = p.accelerometer_bias_random_walk
+        accelerometer.offset, accelerometer.gravity = p.imu_offset, p.gravity
+        accelerometer.seed, accelerometer.initial_bias = p.noise_seed, p.accelerometer_bias
+        magnetometer = self._magnetometer
+        magnetometer.noise_density, magnetometer.field = (p.magnetometer_noise_density,
+                                                          p.magnetic_field)
+        magnetometer.seed = p.noise_seed
+        # A hard-iron bias is constant: it acts at once.
+        magnetometer.initial_bias = magnetometer.bias = p.magnetometer_bias
+        # With noise on they are sampled whoever reads them: their streams never depend
+        # on sample_imu.
+        self._imu_noise = p.accelerometer_active or p.magnetometer_active
 
     def _hold(self, command, command_time_ns, disturbance):
         """Hold the inputs (N m, ns) and rebuild what every step derives from them."""
@@ -179,6 +208,8 @@ class Simulator:
         self._gyro_on = self._gyro.active
         self._measured = self.angular_velocity
         self._gyro_variance = 0.0
+        self._accelerometer.reset()
+        self._magnetometer.reset()
         self._last_sample_ns = 0
         self.step_count = 0
         self.time_ns = 0
@@ -190,6 +221,9 @@ class Simulator:
         # Outputs of the last finite step, held while diverged: (acceleration, energy).
         self._held = plant.outputs(self.angular_velocity, ZERO, self._principal,
                                    self._tensor_fields)
+        # No sample yet: current_result gives the truth.
+        self._specific_force = self._magnetic = None
+        self._accelerometer_variance = self._magnetometer_variance = 0.0
 
     def _energy(self, omega):
         wx, wy, wz = omega
@@ -257,15 +291,14 @@ class Simulator:
             energy_drift, momentum_drift = self._track_invariants(before, omega, energy)
         else:
             self._invariant_reference = energy_drift = momentum_drift = None
-        if self._gyro_on:
-            self._sample_gyro()
-            measured = self._measured
-        else:
-            measured = self._measured = omega
+        if not self._gyro_on:
+            self._measured = omega
+        self._sample()
         return _new(StepResult, (
             step, time_ns, omega, orientation, actuator, disturbance, acceleration, energy,
-            self._saturated, clamped, expired, False, energy_drift, momentum_drift, measured,
-            self._gyro_variance))
+            self._saturated, clamped, expired, False, energy_drift, momentum_drift,
+            self._measured, self._gyro_variance, self._specific_force,
+            self._accelerometer_variance, self._magnetic, self._magnetometer_variance))
 
     def current_result(self):
         """
@@ -286,6 +319,11 @@ class Simulator:
         else:
             measured, variance = self.angular_velocity, 0.0
         acceleration, energy = self._held
+        force, field = self._specific_force, self._magnetic
+        if force is None:
+            force = self._accelerometer.truth(self.orientation, self.angular_velocity,
+                                              acceleration)
+            field = self._magnetometer.truth(self.orientation)
         return StepResult(
             step=self.step_count,
             time_ns=self.time_ns,
@@ -303,33 +341,54 @@ class Simulator:
             momentum_drift=None,
             measured_angular_velocity=measured,
             gyro_variance=variance,
+            measured_specific_force=force,
+            accelerometer_variance=self._accelerometer_variance,
+            measured_magnetic_field=field,
+            magnetometer_variance=self._magnetometer_variance,
         )
 
     def _applied_now(self):
         # The control torque acting at the end of the step: tau_a when lagged.
         return self.actuator_torque if self._lag_on else self._applied
 
-    def _sample_gyro(self):
-        """Take a gyro sample on published steps (every publish_decimation-th)."""
+    @property
+    def accelerometer_bias(self):
+        """Return the accelerometer's current bias in m/s^2."""
+        return self._accelerometer.bias
+
+    def _sample(self):
+        """Sample the IMU's sensors on published steps (every publish_decimation-th)."""
         if self.step_count % self._params.publish_decimation:
             return
         dt = (self.time_ns - self._last_sample_ns) / 1e9
         self._last_sample_ns = self.time_ns
-        self._measured = self._gyro.measure(self.angular_velocity, dt)
-        self._gyro_variance = self._gyro.variance(dt)
+        q, omega = self.orientation, self.angular_velocity
+        if self._gyro_on:
+            self._measured = self._gyro.measure(omega, dt)
+            self._gyro_variance = self._gyro.variance(dt)
+        if not (self._imu_noise or self.sample_imu):
+            self._specific_force = self._magnetic = None
+            return
+        accelerometer, magnetometer = self._accelerometer, self._magnetometer
+        # The step's own angular acceleration at the new state: omega_dot of the offset term.
+        self._specific_force = accelerometer.measure(q, omega, self._held[0], dt)
+        self._accelerometer_variance = accelerometer.variance(dt)
+        self._magnetic = magnetometer.measure(q, dt)
+        self._magnetometer_variance = magnetometer.variance(dt)
 
     def _result(self, applied, expired, clamped, drift):
         acceleration, energy = self._held
-        if self._gyro_on:
-            self._sample_gyro()
-        else:
+        if not self._gyro_on:
             # Gyro off: the reading is the truth, at no cost.
             self._measured = self.angular_velocity
+        self._sample()
         # In StepResult's field order (see _new above).
         return _new(StepResult, (
             self.step_count, self.time_ns, self.angular_velocity, self.orientation, applied,
             self._disturbance, acceleration, energy, self._saturated, clamped, expired,
-            self.diverged, drift[0], drift[1], self._measured, self._gyro_variance))
+            self.diverged, drift[0], drift[1], self._measured, self._gyro_variance,
+            self._specific_force, self._accelerometer_variance, self._magnetic,
+            self._magnetometer_variance))
 
     def _track_invariants(self, before, after, energy_after):
         """Return the relative (energy, momentum) drift of a torque-free stretch."""

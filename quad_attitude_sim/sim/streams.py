@@ -14,17 +14,36 @@ other (all of them, unless some were re-seeded) are read as one slice.
 
 import numpy as np
 
-__all__ = ['NormalStreams']
+__all__ = ['NormalStreams', 'generator']
 
 # The blocks of all bodies together take at most about this many bytes.
 _BUFFER_BYTES = 1 << 24
 
 
-class NormalStreams:
-    """N independent seeded streams of standard normals, ``width`` per draw."""
+def generator(seed, key=()):
+    """
+    Return the numpy Generator of seed (an integer >= 0) and spawn key (integers).
 
-    def __init__(self, n, width, block=None):
+    The empty key is ``numpy.random.default_rng(seed)`` itself; any other key is
+    ``default_rng(SeedSequence(seed, spawn_key=key))``, a stream of its own that no other
+    seed or key gives (numpy pads the seed's words before the key's, so no seed below
+    2^128 meets a keyed stream).
+    """
+    if not key:
+        return np.random.default_rng(int(seed))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=tuple(key)))
+
+
+class NormalStreams:
+    """N independent seeded streams of standard normals, ``width`` per draw.
+
+    key: the spawn key of every stream (:func:`generator`); body i seeded with s draws from
+    ``generator(s, key)``.
+    """
+
+    def __init__(self, n, width, block=None, key=()):
         self.n, self.width = int(n), int(width)
+        self.key = tuple(key)
         if block is None:
             block = min(64, max(8, _BUFFER_BYTES // (8 * self.width * max(self.n, 1))))
         self.block = int(block)
@@ -54,10 +73,10 @@ class NormalStreams:
         if rest.size and np.all(rest == rest[0]):
             start = min(int(rest[0]) + 1, self.block)
         for i, seed in zip(index.tolist(), seeds.tolist()):
-            generator = np.random.default_rng(int(seed))
-            self._generators[i] = generator
+            stream = generator(seed, self.key)
+            self._generators[i] = stream
             if start < self.block:
-                generator.standard_normal(out=self._buffer[i, start:])
+                stream.standard_normal(out=self._buffer[i, start:])
         self._cursor[index] = start
 
     def select(self, index):
