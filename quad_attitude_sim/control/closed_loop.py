@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .controller import AttitudeController
+from .estimator import AttitudeEstimator
 from ..physics import limits
 from ..sim.simulator import Simulator
 
@@ -53,6 +54,9 @@ class ClosedLoopRun(NamedTuple):
     # (n + 1, 3) N m, the control torque acting on the body at t_k: applied_torque, or
     # with an actuator lag the lagged torque tau_a at t_k (a state of the plant).
     control_torque: np.ndarray
+    # (n + 1, 4) the attitude the controller flew on at t_k: the estimator's estimate
+    # (world frame ENU), or the imu's attitude (the truth) without an estimator.
+    seen_orientation: np.ndarray = None
 
 
 def _schedule(value):
@@ -65,7 +69,7 @@ def _schedule(value):
 
 def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None,
                     rate_setpoint=None, disturbance=None, angular_velocity=None,
-                    orientation=None, measure=None):
+                    orientation=None, measure=None, estimator=None):
     """
     Run the controller and the simulator in a closed loop for steps steps; return a run.
 
@@ -81,6 +85,11 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     (orientation, angular_velocity)``, what the controller sees of the true
     state (a sensor model of its own, in place of the imu's attitude and gyro
     reading); by default what attitude_sim publishes on imu.
+    estimator: optional :class:`~.params.EstimatorParams`: the controller flies on the
+    estimate of :class:`~.estimator.AttitudeEstimator` (the attitude_estimator node's
+    code) fed what attitude_sim publishes on imu/data_raw and imu/mag at t_k (the gyro,
+    the accelerometer and, with use_mag, the magnetometer), as the three-process
+    lockstep loop sim -> estimator -> controller does; with world_frame 'enu'.
     Returns a :class:`ClosedLoopRun`.
     """
     steps = int(steps)
@@ -93,8 +102,16 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         changes['initial_orientation'] = list(orientation)
     if changes:
         sim_params = sim_params.with_changes(**changes)
+    if estimator is not None and measure is not None:
+        raise ValueError('give measure or estimator, not both')
     sim = Simulator(sim_params)
     controller = AttitudeController(controller_params)
+    filter_ = None
+    if estimator is not None:
+        if estimator.world_frame != 'enu':
+            raise ValueError("the closed loop's estimator must have world_frame 'enu'")
+        filter_ = AttitudeEstimator(estimator)
+        sim.sample_imu = True
     attitude_of, rate_of = _schedule(attitude_setpoint), _schedule(rate_setpoint)
     disturbance_of = _schedule(disturbance)
     max_torque = sim_params.max_torque
@@ -112,6 +129,7 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     saturated = np.empty((rows, 3), dtype=bool)
     measured = np.empty((rows, 3))
     control = np.empty((rows, 3))
+    seen_q = np.empty((rows, 4))
     lagged = sim_params.actuator_time_constant > 0.0
     for k in range(rows):
         now = sim.time_ns
@@ -122,12 +140,20 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
             controller.set_rate_setpoint(rate_of(t))
         current = sim.current_result()
         state = (current.orientation, current.angular_velocity)
-        seen = ((current.orientation, current.measured_angular_velocity) if measure is None
-                else measure(now, *state))
+        if filter_ is not None:
+            seen = filter_.update(now, current.measured_angular_velocity,
+                                  current.measured_specific_force,
+                                  current.measured_magnetic_field if estimator.use_mag
+                                  else None)
+        elif measure is None:
+            seen = (current.orientation, current.measured_angular_velocity)
+        else:
+            seen = measure(now, *state)
         command = controller.update(now, *seen)
         time_ns[k] = now
         q[k], omega[k] = state
         measured[k] = seen[1]
+        seen_q[k] = seen[0]
         q_sp[k] = controller.attitude_setpoint
         rate_cmd[k] = controller.rate_command
         torque[k] = command
@@ -143,7 +169,7 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
             sim.apply_disturbance(sim_external)
         sim.step()
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
-                         external, integral, saturated, measured, control)
+                         external, integral, saturated, measured, control, seen_q)
 
 
 class StepResponse(NamedTuple):

@@ -16,8 +16,9 @@ from numbers import Integral, Real
 
 from ..physics import rigid_body
 
-__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
-           'ParameterSpec', 'SimParams', 'node_section', 'validate', 'validate_controller']
+__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'ESTIMATOR_PARAMETERS', 'EstimatorParams',
+           'MAGNETIC_FIELD', 'PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams',
+           'node_section', 'validate', 'validate_controller', 'validate_estimator']
 
 # Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
 # rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
@@ -710,3 +711,147 @@ def validate_controller(values):
 def controller_defaults():
     """Return the validated default controller parameters (tuned for the study's vehicle)."""
     return validate_controller({})
+
+
+# The attitude estimator --------------------------------------------------------------
+
+ESTIMATOR_WORLD_FRAMES = ('enu', 'ned', 'nwu')
+
+# The declination (rad, east of true north) of the default field MAGNETIC_FIELD.
+DEFAULT_DECLINATION = math.atan2(MAGNETIC_FIELD[0], MAGNETIC_FIELD[1])
+
+ESTIMATOR_PARAMETERS = (
+    ParameterSpec(
+        'use_mag', True,
+        'Fuse imu/mag (heading) with imu/data_raw; false: gyro and accelerometer only, the '
+        'yaw then drifts with the gyro. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'world_frame', 'enu',
+        "World frame of the published orientation: 'enu' (REP 103), 'ned' or 'nwu', as "
+        'imu_filter_madgwick. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'gain', 2.0,
+        'Proportional gain k_P of the complementary filter in 1/s: the rate (rad/s) at which '
+        'the accelerometer (and magnetometer) error, in rad, pulls the estimate. Finite and '
+        '>= 0.',
+        bounds=(0.0, 1.0e3)),
+    ParameterSpec(
+        'bias_gain', 0.02,
+        'Integral gain k_I in 1/s^2 of the gyro bias estimate: the bias (rad/s) moves by '
+        '-k_I e dt for an error e (rad). Finite and >= 0; 0.0: no bias estimate.',
+        bounds=(0.0, 1.0e3)),
+    ParameterSpec(
+        'declination', DEFAULT_DECLINATION,
+        'Magnetic declination in rad, east of true north positive, as imu_filter_madgwick: '
+        'the heading of the horizontal field is true north turned by it. Default: that of '
+        "attitude_sim's default magnetic_field (WMM2025 at Zurich, 3.422 deg). Finite, "
+        'within [-pi, pi].',
+        bounds=(-math.pi, math.pi)),
+    ParameterSpec(
+        'initialize_from_sample', True,
+        'Start from the attitude of the first sample (roll and pitch from the accelerometer, '
+        'yaw from the magnetometer with use_mag, else 0), as imu_filter_madgwick; false: '
+        'from initial_orientation. Also after ~/reset.'),
+    ParameterSpec(
+        'initial_orientation', [0.0, 0.0, 0.0, 1.0],
+        'Orientation estimate [x, y, z, w] in world_frame at start and after ~/reset when '
+        'initialize_from_sample is false; finite and non-zero, normalised on use.'),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'IMU frame id that imu/data_raw and imu/mag must carry (or an empty frame_id); '
+        'imu/data carries the raw message\'s. Non-empty.'),
+    ParameterSpec(
+        'lockstep', False,
+        'Lockstep with attitude_sim: reliable subscriptions, and with use_mag each '
+        'imu/data_raw sample waits for the imu/mag sample of the same stamp, so every raw '
+        'sample is answered by exactly one imu/data estimate of its stamp. False: the '
+        'sensor-data QoS, each raw sample fused with the latest imu/mag. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'max_update_interval', 0.5,
+        'Longest stamp interval in s that counts as one sample period; a longer gap (or a '
+        'stamp that goes back) restarts the time base (no propagation over it), and an '
+        'imu/mag sample older than this is not fused. Finite and > 0.',
+        bounds=(0.0, 1.0e6)),
+)
+
+_ESTIMATOR_SPECS = {spec.name: spec for spec in ESTIMATOR_PARAMETERS}
+
+
+def _check_world_frame_name(value):
+    if value not in ESTIMATOR_WORLD_FRAMES:
+        raise ParameterError('world_frame', value, 'must be one of ' + ', '.join(
+            repr(f) for f in ESTIMATOR_WORLD_FRAMES))
+    return value
+
+
+_ESTIMATOR_CHECKS = {
+    'use_mag': _check_bool('use_mag'),
+    'world_frame': _check_world_frame_name,
+    'gain': _non_negative('gain', '1/s'),
+    'bias_gain': _non_negative('bias_gain', '1/s^2'),
+    'declination': lambda v: _scalar('declination', v, 'finite, within [-pi, pi]',
+                                     lambda x: math.isfinite(x) and abs(x) <= math.pi, 'rad'),
+    'initialize_from_sample': _check_bool('initialize_from_sample'),
+    'initial_orientation': _check_orientation,
+    'frame_id': _check_frame_id,
+    'lockstep': _check_bool('lockstep'),
+    'max_update_interval': lambda v: _scalar(
+        'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        's'),
+}
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """A validated, immutable estimator parameter set; build it with validate_estimator()."""
+
+    use_mag: bool
+    world_frame: str
+    gain: float
+    bias_gain: float
+    declination: float
+    initialize_from_sample: bool
+    initial_orientation: tuple
+    frame_id: str
+    lockstep: bool
+    max_update_interval: float
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_estimator(merged)
+
+
+def validate_estimator(values):
+    """
+    Validate a mapping of estimator parameter values and return an :class:`EstimatorParams`.
+
+    The same contract as :func:`validate`: missing names take their defaults, an
+    unknown name is an error, the first broken rule raises :class:`ParameterError`.
+    """
+    unknown = sorted(set(values) - set(_ESTIMATOR_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_ESTIMATOR_SPECS)}')
+    return EstimatorParams(**{
+        spec.name: _ESTIMATOR_CHECKS[spec.name](values.get(spec.name, spec.default))
+        for spec in ESTIMATOR_PARAMETERS})
+
+
+def estimator_defaults():
+    """Return the validated default estimator parameters."""
+    return validate_estimator({})
