@@ -4,7 +4,10 @@ The attitude_sim node: the rclpy shell around :class:`~.simulator.Simulator`.
 Callbacks only check and store inputs; stepping advances the simulator by
 whole steps and publishes every topic of a step from that one step result. No
 physics is computed here. Outputs are published lazily (only while subscribed,
-:class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
+:class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always. The IMU's raw
+topics (REP 145) are ``imu/data_raw`` (sensor_msgs/Imu: the gyro and the
+accelerometer, no orientation) and ``imu/mag`` (sensor_msgs/MagneticField, T), in
+the frame ``imu_frame_id``; ``imu`` keeps the true attitude with the gyro's rates.
 """
 
 import sys
@@ -17,7 +20,7 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
@@ -103,6 +106,8 @@ class AttitudeSim(Node):
         # Messages in the fixed frame share the body messages' stamp object: one write a step.
         self._world_header = Header(frame_id=p.world_frame_id)
         self._world_header.stamp = self._header.stamp
+        self._imu_header = Header(frame_id=p.imu_frame)
+        self._imu_header.stamp = self._header.stamp
         self._last_tf_ns = None
         # Every entry of _make_outputs' dict is published lazily.
         self._outputs = endpoints.LazyOutputs(self._make_outputs())
@@ -136,6 +141,11 @@ class AttitudeSim(Node):
         if models != sim_params.defaults().models():
             self.get_logger().info(
                 'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+        sensing = p.sensing()
+        if sensing != sim_params.defaults().sensing():
+            self.get_logger().info(
+                'IMU models: ' + '; '.join(f'{k}: {v}' for k, v in sensing.items()))
+        self.simulator.sample_imu = self._handshake
         if TFMessage is None:
             self.get_logger().info(
                 f'/tf off: tf2_msgs cannot be imported ({TF_UNAVAILABLE}); the attitude is on '
@@ -150,6 +160,7 @@ class AttitudeSim(Node):
         self.simulator.params = new
         self._header.frame_id = new.frame_id
         self._world_header.frame_id = new.world_frame_id
+        self._imu_header.frame_id = new.imu_frame
         if 'tf' in self._outputs:
             self._outputs['tf'][1].transforms[0].child_frame_id = new.frame_id
         if new.real_time_factor != old.real_time_factor:
@@ -317,10 +328,11 @@ class AttitudeSim(Node):
 
     def _make_outputs(self):
         """Create the publishers and reusable messages: one body header, one fixed-frame."""
-        outputs = make_outputs(self, '', self._header, self._world_header, imu_events=(
-            # The handshake's one QoS event handler: a new reader of imu is offered the
-            # awaited state (the publisher's matched count, which refresh() reads, counts it
-            # by the time the event is handled).
+        outputs = make_outputs(self, '', self._header, self._world_header, self._imu_header,
+                               imu_events=(
+            # The handshake's one QoS event handler, on imu and the raw IMU topics: a new
+            # reader of any is offered the awaited state (the publisher's matched count,
+            # which refresh() reads, counts it by the time the event is handled).
             PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake else None))
         if TFMessage is not None:
             # /tf is global, as TF listeners expect; one transform world -> body, no offset.
@@ -348,6 +360,12 @@ class AttitudeSim(Node):
                       result.applied_torque, result.orientation,
                       result.measured_angular_velocity, result.gyro_variance,
                       result.kinetic_energy)
+        publish_raw(out, result.measured_angular_velocity, result.gyro_variance,
+                    result.measured_specific_force, result.accelerometer_variance,
+                    result.measured_magnetic_field, result.magnetometer_variance)
+        # The accelerometer and magnetometer are sampled for the next step only while
+        # someone reads them (always in the handshake, whose offers must carry them).
+        self.simulator.sample_imu = self._handshake or raw_active(out)
         tf_output = out.outputs.get('tf')
         if tf_output is not None:
             pub, tf = tf_output
@@ -420,6 +438,7 @@ class AttitudeSim(Node):
             'kinetic energy drift (relative)': 'n/a' if drift is None else f'{drift[0]:.3e}',
             'momentum drift (relative)': 'n/a' if drift is None else f'{drift[1]:.3e}',
             **{f'model: {name}': text for name, text in p.models().items()},
+            **{f'model: {name}': text for name, text in p.sensing().items()},
             # As of the last published step; /clock and /diagnostics always go out.
             'published outputs': ', '.join(self._outputs.published()) or 'none',
             'incompatible QoS peers': '; '.join(incompatible) or 'none',
@@ -428,6 +447,8 @@ class AttitudeSim(Node):
             values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
         if p.gyro_active:
             values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
+        if p.accelerometer_active:
+            values['accelerometer bias (m/s^2)'] = list(self.simulator.accelerometer_bias)
         endpoints.publish_status(self, self._diagnostics_pub, 'simulation', level, message,
                                  p.frame_id, values)
 
@@ -441,13 +462,14 @@ class AttitudeSim(Node):
             f'KE = {r.kinetic_energy:.6g} J' + ('  (paused)' if self.paused else ''))
 
 
-def make_outputs(node, prefix, header, world_header, imu_events=None):
+def make_outputs(node, prefix, header, world_header, imu_header, imu_events=None):
     """
     Return attitude_sim's outputs under prefix ('' or 'uav1/'): {name: (publisher, message)}.
 
-    The body messages share header (frame and stamp), pose shares world_header;
-    imu_events: the imu publisher's PublisherEventCallbacks, if any. Fill and
-    publish them with :func:`publish_state` (fleet_sim's vehicles have the same).
+    The body messages share header (frame and stamp), pose shares world_header, the raw
+    IMU topics imu_header (the IMU's frame); imu_events: the PublisherEventCallbacks of
+    the imu, imu/data_raw and imu/mag publishers, if any. Fill and publish them with
+    :func:`publish_state` and :func:`publish_raw` (fleet_sim's vehicles have the same).
     """
     def stamped(msg_type, topic, **kwargs):
         msg = msg_type()
@@ -462,8 +484,13 @@ def make_outputs(node, prefix, header, world_header, imu_events=None):
         'kinetic_energy': (endpoints.create_publisher(node, Float64, prefix + 'kinetic_energy',
                                                       QOS), Float64()),
         'pose': stamped(PoseStamped, 'pose'),
+        'imu_raw': stamped(Imu, 'imu/data_raw', event_callbacks=imu_events),
+        'imu_mag': stamped(MagneticField, 'imu/mag', event_callbacks=imu_events),
     }
     outputs['pose'][1].header = world_header
+    outputs['imu_raw'][1].header = outputs['imu_mag'][1].header = imu_header
+    # REP 145: a raw IMU has no orientation estimate.
+    outputs['imu_raw'][1].orientation_covariance[0] = -1.0
     # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
     # orientation carries zero covariance, the rate its gyro's white-noise variance
     # (zero while the gyro model is off).
@@ -511,6 +538,46 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
         o = pose.pose.orientation
         o.x, o.y, o.z, o.w = orientation
         pub.send(pose)
+
+
+def raw_active(out):
+    """Return True when imu/data_raw or imu/mag of out (refreshed) has a reader."""
+    outputs = out.outputs
+    return outputs['imu_raw'][0].active or outputs['imu_mag'][0].active
+
+
+def _diagonal(covariance, variance):
+    if covariance[0] != variance:
+        covariance[0] = covariance[4] = covariance[8] = variance
+
+
+def publish_raw(out, measured, gyro_variance, specific_force, accelerometer_variance,
+                magnetic_field, magnetometer_variance):
+    """
+    Fill and publish imu/data_raw and imu/mag of out (refreshed) with one IMU sample.
+
+    measured: the gyro's reading (rad/s) with its variance ((rad/s)^2); specific_force
+    (m/s^2) and magnetic_field (T) with theirs, or None when not sampled (nothing then
+    goes out: a reader that has just matched is served from the next step on).
+    """
+    if specific_force is None:
+        return
+    outputs = out.outputs
+    pub, raw = outputs['imu_raw']
+    if pub.active:
+        w = raw.angular_velocity
+        w.x, w.y, w.z = measured
+        a = raw.linear_acceleration
+        a.x, a.y, a.z = specific_force
+        _diagonal(raw.angular_velocity_covariance, gyro_variance)
+        _diagonal(raw.linear_acceleration_covariance, accelerometer_variance)
+        pub.send(raw)
+    pub, mag = outputs['imu_mag']
+    if pub.active:
+        m = mag.magnetic_field
+        m.x, m.y, m.z = magnetic_field
+        _diagonal(mag.magnetic_field_covariance, magnetometer_variance)
+        pub.send(mag)
 
 
 def main(args=None):

@@ -32,8 +32,8 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import endpoints, node_main, pacing, parameters
-from .attitude_sim import (DIAGNOSTICS_PERIOD_S, make_outputs, publish_state, QOS,
-                           STATUS_PERIOD_S, WARN_THROTTLE_S)
+from .attitude_sim import (DIAGNOSTICS_PERIOD_S, make_outputs, publish_raw, publish_state,
+                           QOS, raw_active, STATUS_PERIOD_S, WARN_THROTTLE_S)
 from .node_main import StartupError
 from ..sim import fleet as core_fleet
 from ..sim.params import ParameterError
@@ -66,6 +66,7 @@ class Vehicle:
         self.outputs = None
         self.header = Header()
         self.world_header = Header()
+        self.imu_header = Header()
 
 
 def declare_fleet(node):
@@ -115,10 +116,11 @@ class FleetSim(Node):
         for i, name in enumerate(p.names):
             v = Vehicle(i, name)
             # Every vehicle's headers share one stamp object: one write a step.
-            v.header.stamp = v.world_header.stamp = self._stamp
+            v.header.stamp = v.world_header.stamp = v.imu_header.stamp = self._stamp
             v.header.frame_id, v.world_header.frame_id = shared.frame_id, shared.world_frame_id
+            v.imu_header.frame_id = shared.imu_frame
             v.outputs = endpoints.LazyOutputs(make_outputs(
-                self, f'{name}/', v.header, v.world_header))
+                self, f'{name}/', v.header, v.world_header, v.imu_header))
             inputs += [
                 endpoints.create_subscription(
                     self, Vector3Stamped, f'{name}/torque_cmd',
@@ -171,6 +173,7 @@ class FleetSim(Node):
         for v in self.vehicles:
             v.header.frame_id = new.shared.frame_id
             v.world_header.frame_id = new.shared.world_frame_id
+            v.imu_header.frame_id = new.shared.imu_frame
         if new.shared.real_time_factor != old.shared.real_time_factor:
             self._schedule()
 
@@ -302,7 +305,8 @@ class FleetSim(Node):
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=stamp))
         plant = result.plant
-        rows = None
+        rows = sensed = None
+        sampling = False
         for v in self.vehicles:
             out = v.outputs
             if not out.refresh():
@@ -316,6 +320,18 @@ class FleetSim(Node):
             i = v.index
             publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
                           result.gyro_variance, rows[5][i])
+            if raw_active(out):
+                sampling = True
+                if result.measured_specific_force is None:
+                    continue
+                if sensed is None:
+                    sensed = (result.measured_specific_force.T.tolist(),
+                              result.measured_magnetic_field.T.tolist())
+                publish_raw(out, rows[4][i], result.gyro_variance, sensed[0][i],
+                            result.accelerometer_variance, sensed[1][i],
+                            result.magnetometer_variance)
+        # The accelerometers and magnetometers are sampled only while someone reads them.
+        self.fleet.sample_imu = sampling
 
     def _publish_diagnostics(self):
         fleet, p = self.fleet, self._params.shared

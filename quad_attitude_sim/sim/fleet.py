@@ -6,7 +6,10 @@ commands and disturbances of N vehicles, the command watchdog, the gyros and
 the step count and simulated time, around one :class:`.batch.BatchPlant`
 (the compiled kernel). Given the same commands, vehicle i's step results
 are bit for bit those of a :class:`.simulator.Simulator` with vehicle i's
-parameters (a test compares them), its gyro seeded with ``noise_seed + i``.
+parameters (a test compares them), its gyro seeded with ``noise_seed + i``, its
+accelerometer and magnetometer with the same seed and their own spawn keys
+(:mod:`.sensors`), so vehicle i's sensors are those of a Simulator whose noise_seed
+is noise_seed + i, and no two vehicles' streams meet.
 
 Parameters (:func:`validate_fleet`, :class:`FleetParams`): attitude_sim's, shared by
 every vehicle (:data:`SHARED`: all but the lockstep pair and tf_rate, which the
@@ -196,6 +199,12 @@ class FleetStep(NamedTuple):
     command_expired: np.ndarray  # (N,) the command timed out at the start of this step
     measured_angular_velocity: np.ndarray  # (3, N) rad/s: the gyros' latest samples
     gyro_variance: float        # (rad/s)^2 of those samples (0 while the gyros are off)
+    # The accelerometers' and magnetometers' latest samples (3, N), m/s^2 and T, with
+    # their variances; None while not sampled (noise off and Fleet.sample_imu False).
+    measured_specific_force: np.ndarray = None
+    accelerometer_variance: float = 0.0
+    measured_magnetic_field: np.ndarray = None
+    magnetometer_variance: float = 0.0
 
 
 _NO_COMMAND = np.iinfo(np.int64).max
@@ -206,13 +215,21 @@ class Fleet:
 
     def __init__(self, params):
         from .batch import BatchPlant
-        from .sensors import GyroBank
+        from .sensors import AccelerometerBank, GyroBank, MagnetometerBank
         self._params = params
         self.n = n = len(params.names)
         self.plant = BatchPlant(params.vehicles)
         shared = params.shared
         self.gyros = GyroBank(n, shared.gyro_noise_density, shared.gyro_bias_random_walk,
                               shared.gyro_bias)
+        self.accelerometers = AccelerometerBank(
+            n, shared.accelerometer_noise_density, shared.accelerometer_bias_random_walk,
+            shared.accelerometer_bias, shared.imu_offset, shared.gravity)
+        self.magnetometers = MagnetometerBank(n, shared.magnetometer_noise_density,
+                                              shared.magnetometer_bias, shared.magnetic_field)
+        # As Simulator.sample_imu: sample the accelerometers and magnetometers while their
+        # noise is off too.
+        self.sample_imu = False
         self.command = np.zeros((3, n))
         self.disturbance = np.zeros((3, n))
         # Simulated ns at which each held command arrived; _NO_COMMAND: none held.
@@ -242,6 +259,16 @@ class Fleet:
         g.bias_random_walk = shared.gyro_bias_random_walk
         # Seeds and the initial bias are initial conditions: they act at the next reset.
         g.initial_bias = tuple(shared.gyro_bias)
+        a = self.accelerometers
+        a.noise_density = shared.accelerometer_noise_density
+        a.bias_random_walk = shared.accelerometer_bias_random_walk
+        a.initial_bias = tuple(shared.accelerometer_bias)
+        a.offset, a.gravity = tuple(shared.imu_offset), shared.gravity
+        m = self.magnetometers
+        m.noise_density, m.field = shared.magnetometer_noise_density, shared.magnetic_field
+        # A hard-iron bias is constant: it acts at once.
+        m.initial_bias = tuple(shared.magnetometer_bias)
+        m.bias[:] = np.array(m.initial_bias)[:, None]
         self._timeouts(params)
         self._params = params
 
@@ -253,13 +280,29 @@ class Fleet:
         self.command[:, index] = 0.0
         self.disturbance[:, index] = 0.0
         self.command_time_ns[index] = _NO_COMMAND
-        self.gyros.reset(index, self._params.shared.noise_seed + index)
+        seeds = self._params.shared.noise_seed + index
+        self.gyros.reset(index, seeds)
+        self.accelerometers.reset(index, seeds)
+        self.magnetometers.reset(index, seeds)
         if every:
             self.time_ns = self.step_count = self._last_sample_ns = 0
             self._measured = self.plant.omega.copy()
             self._variance = 0.0
+            self._sensed = (None, 0.0, None, 0.0)
         else:
             self._measured[:, index] = self.plant.omega[:, index]
+            if self._sensed[0] is not None:
+                force, field = self._sensed[0].copy(), self._sensed[2].copy()
+                force[:, index], field[:, index] = self._truths(index)
+                self._sensed = (force, self._sensed[1], field, self._sensed[3])
+
+    def _truths(self, index):
+        # The true readings of vehicles index at their current state (no sample drawn).
+        plant = self.plant
+        q = plant.orientation[:, index]
+        return (self.accelerometers.truth(q, plant.omega[:, index],
+                                          plant._acceleration[:, index]),
+                self.magnetometers.truth(q))
 
     def command_torque(self, i, torque):
         """Hold vehicle i's control torque command (3 floats, N m) from now on."""
@@ -299,6 +342,18 @@ class Fleet:
         elif not g.active:
             self._measured, self._variance = result.angular_velocity, 0.0
         if published:
+            self._sample_imu(result, (self.time_ns - self._last_sample_ns) / 1e9)
             self._last_sample_ns = self.time_ns
         return FleetStep(self.step_count, self.time_ns, result, expired, self._measured,
-                         self._variance)
+                         self._variance, *self._sensed)
+
+    def _sample_imu(self, result, dt):
+        """Sample the accelerometers and magnetometers on a published step, dt s on."""
+        a, m = self.accelerometers, self.magnetometers
+        if not (a.active or m.active or self.sample_imu):
+            self._sensed = (None, 0.0, None, 0.0)
+            return
+        q, everyone = result.orientation, self._everyone
+        force = a.measure(q, result.angular_velocity, result.angular_acceleration, dt, everyone)
+        field = m.measure(q, dt, everyone)
+        self._sensed = (force, a.variance(dt), field, m.variance(dt))

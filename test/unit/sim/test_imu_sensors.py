@@ -240,3 +240,44 @@ def test_sensing_defaults_are_off_and_the_default_field_is_the_documented_wmm_va
     sim = Simulator(p)
     assert sim.step().measured_specific_force is None       # not sampled unless asked
     assert sim.current_result().measured_specific_force == (0.0, 0.0, G)
+
+
+@pytest.mark.parametrize('sample_imu', [True, False])
+def test_fleet_vehicle_i_reads_the_sensors_of_a_simulator_seeded_noise_seed_plus_i(sample_imu):
+    from quad_attitude_sim.sim import fleet as core_fleet
+    noise = {'accelerometer_noise_density': 4e-3, 'accelerometer_bias_random_walk': 6e-3,
+             'magnetometer_noise_density': 4e-8, 'gyro_noise_density': 3e-4,
+             'imu_offset': [0.02, 0.0, -0.01], 'noise_seed': 20, 'publish_decimation': 2}
+    if not sample_imu:
+        # Noise off: the truths, sampled only when asked.
+        noise = {'imu_offset': [0.02, 0.0, -0.01], 'publish_decimation': 2}
+    fp = core_fleet.validate_fleet({'vehicle_count': 3, **noise,
+                                    'uav1.initial_angular_velocity': [1.0, -2.0, 0.5],
+                                    'uav2.initial_orientation': list(
+                                        quaternion.from_euler(0.5, -0.3, 2.0))})
+    fleet = core_fleet.Fleet(fp)
+    fleet.sample_imu = True
+    sims = []
+    for i, p in enumerate(fp.vehicles):
+        sim = Simulator(p.with_changes(noise_seed=p.noise_seed + i))
+        sim.sample_imu = True
+        sims.append(sim)
+    for k in range(40):
+        if k == 10:
+            fleet.command_torque(2, (0.01, -0.02, 0.003))
+            sims[2].command_torque((0.01, -0.02, 0.003))
+        if k == 24:
+            # On its own, in step with the publish period: the same published steps.
+            fleet.reset(1)
+            sims[1].reset()
+        got = fleet.step()
+        for i, sim in enumerate(sims):
+            want = sim.step()
+            if want.measured_specific_force is None:
+                # Not sampled yet (no published step since start or reset).
+                assert k in (0, 24)
+                continue
+            assert tuple(got.measured_specific_force[:, i]) == want.measured_specific_force
+            assert tuple(got.measured_magnetic_field[:, i]) == want.measured_magnetic_field
+            assert got.accelerometer_variance == want.accelerometer_variance
+            assert got.magnetometer_variance == want.magnetometer_variance
