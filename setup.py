@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'attitude_sim = quad_attitude_sim.ros.attitude_sim:main',
             'attitude_controller = quad_attitude_sim.ros.attitude_controller:main',
+            'attitude_estimator = quad_attitude_sim.ros.attitude_estimator:main',
             'fleet_sim = quad_attitude_sim.ros.fleet_sim:main',
             'study = quad_attitude_sim.cli.study:main',
             'scenario = quad_attitude_sim.ros.scenario:main',
