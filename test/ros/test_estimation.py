@@ -285,8 +285,9 @@ def test_real_time_three_process_loop_holds_30_degree_roll_steps_within_2_degree
             spin_for(executor, 1.5)
             start = len(imu)
             spin_for(executor, 1.0)
-            errors += [math.degrees(quaternion.rotation_angle(orientation(m), target))
-                       for m in imu[start:]]
+            window = [math.degrees(quaternion.rotation_angle(orientation(m), target))
+                      for m in imu[start:]]
+            errors += window
     finally:
         codes = [p.finish(signal.SIGINT) for p in (controller, estimator, sim)]
         executor.shutdown()
