@@ -1,5 +1,7 @@
 """
-The attitude_estimator node: the rclpy shell around :class:`~..control.estimator.AttitudeEstimator`.
+The attitude_estimator node: the rclpy shell around the attitude estimator.
+
+The core is :class:`~..control.estimator.AttitudeEstimator`.
 
 imu_filter_madgwick's interface, so either can replace the other: ``imu/data_raw``
 (sensor_msgs/Imu, the gyro and the accelerometer) and, with ``use_mag``, ``imu/mag``

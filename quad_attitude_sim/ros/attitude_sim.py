@@ -328,12 +328,13 @@ class AttitudeSim(Node):
 
     def _make_outputs(self):
         """Create the publishers and reusable messages: one body header, one fixed-frame."""
+        # The handshake's one QoS event handler, on imu and the raw IMU topics: a new
+        # reader of any is offered the awaited state (the publisher's matched count, which
+        # refresh() reads, counts it by the time the event is handled).
+        events = (PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake
+                  else None)
         outputs = make_outputs(self, '', self._header, self._world_header, self._imu_header,
-                               imu_events=(
-            # The handshake's one QoS event handler, on imu and the raw IMU topics: a new
-            # reader of any is offered the awaited state (the publisher's matched count,
-            # which refresh() reads, counts it by the time the event is handled).
-            PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake else None))
+                               imu_events=events)
         if TFMessage is not None:
             # /tf is global, as TF listeners expect; one transform world -> body, no offset.
             transform = TransformStamped(child_frame_id=self._params.frame_id)

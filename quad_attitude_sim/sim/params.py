@@ -761,7 +761,7 @@ ESTIMATOR_PARAMETERS = (
     ParameterSpec(
         'frame_id', 'base_link',
         'IMU frame id that imu/data_raw and imu/mag must carry (or an empty frame_id); '
-        'imu/data carries the raw message\'s. Non-empty.'),
+        "imu/data carries the raw message's. Non-empty."),
     ParameterSpec(
         'lockstep', False,
         'Lockstep with attitude_sim: reliable subscriptions, and with use_mag each '

@@ -35,7 +35,8 @@ def generator(seed, key=()):
 
 
 class NormalStreams:
-    """N independent seeded streams of standard normals, ``width`` per draw.
+    """
+    N independent seeded streams of standard normals, ``width`` per draw.
 
     key: the spawn key of every stream (:func:`generator`); body i seeded with s draws from
     ``generator(s, key)``.

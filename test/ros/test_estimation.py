@@ -1,6 +1,8 @@
 """
-Sensing and estimation over real DDS: imu/data_raw and imu/mag, attitude_estimator, and
-the three-process loop attitude_sim -> attitude_estimator -> attitude_controller.
+Sensing and estimation over real DDS: the raw IMU topics, the estimator, the three nodes.
+
+imu/data_raw and imu/mag of attitude_sim, the attitude_estimator node, and the
+three-process loop attitude_sim -> attitude_estimator -> attitude_controller.
 """
 
 import math
@@ -21,6 +23,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, MagneticField
+import yaml
 
 STEP_NS = 12_500_000
 H = STEP_NS / 1e9
@@ -224,10 +227,10 @@ def test_three_process_lockstep_loop_is_bit_identical_across_runs_and_equals_the
         context, namespace):
     runs = [run_three(context, f'{namespace}_{n}', 400) for n in ('a', 'b')]
     steps = max(max(truth) for truth, _, _ in runs)
-    sim_params = params.defaults().with_changes(**{
-        k: v for k, v in params.node_section(__import__('yaml').safe_load(open(share(
-            'imu_adis16448.yaml'))), 'attitude_sim').items()},
-        lockstep=True, lockstep_handshake=True, publish_clock=True)
+    with open(share('imu_adis16448.yaml')) as f:
+        noise = params.node_section(yaml.safe_load(f), 'attitude_sim')
+    sim_params = params.defaults().with_changes(**noise, lockstep=True,
+                                                lockstep_handshake=True, publish_clock=True)
     expected = run_closed_loop(
         sim_params, params.controller_defaults().with_changes(
             initial_attitude_setpoint=list(ROLL_30)), steps,
