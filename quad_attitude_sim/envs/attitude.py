@@ -21,6 +21,18 @@ integers drawn from the ``reset(seed=...)`` generator after the episode's other
 draws, so a vehicle with a model on is bit for bit a Simulator with that model and
 those seeds (tests compare them).
 
+``observation='sensors'`` replaces the observation by what an IMU gives, shape (16,)
+float32: ``[f / g (3), m / |m_world| (3), omega_m (3), u (3), q_ref (4)]``, the
+accelerometer's specific force over gravity and the magnetometer's field over its
+norm (both unit vectors in the body frame without noise; the IMU sits at the pivot),
+the gyro's rates, the previous action and the setpoint quaternion; their noise
+options are attitude_sim's (``accelerometer_noise_density``,
+``accelerometer_bias_random_walk``, ``accelerometer_bias``, ``magnetometer_noise_density``,
+``magnetometer_bias``, ``magnetic_field``, ``gravity``), each sensor's stream its own
+(:mod:`~quad_attitude_sim.sim.sensors`) from the episode's noise seed, so a vehicle's
+readings are bit for bit a Simulator's with that noise_seed. The reward and the
+termination keep the truth.
+
 Task (the controller issue's job: hold a commanded attitude):
 
 * observation, float32, shape (9,): ``[e_x, e_y, e_z, omega_x, omega_y, omega_z,
@@ -72,6 +84,9 @@ from ..sim.params import ParameterError
 __all__ = ['AttitudeEnv', 'AttitudeVectorEnv', 'TaskConfig']
 
 OBSERVATION_SIZE = task.OBSERVATION_SIZE
+OBSERVATIONS = ('attitude_error', 'sensors')
+# observation='sensors': [f / g (3), m / |m_world| (3), gyro (3), u (3), setpoint (4)].
+SENSOR_OBSERVATION_SIZE = 16
 RENDER_FPS = 20
 
 
@@ -109,12 +124,18 @@ class TaskConfig:
     termination_penalty: float = None
     # (sigma (3,) N m, correlation_time (3,) s) of the turbulence torque, or None.
     turbulence: tuple = None
+    # What the agent observes: 'attitude_error' (the task's 9 values) or 'sensors' (the
+    # IMU's readings and the setpoint, SENSOR_OBSERVATION_SIZE values).
+    observation: str = 'attitude_error'
 
     # Options that are simulator parameters, checked by core/params' own rules: the
     # plant and its limits, and the fidelity models (each off at its default).
     SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size',
                    'inertia_products', 'actuator_time_constant', 'gyro_noise_density',
-                   'gyro_bias_random_walk', 'gyro_bias')
+                   'gyro_bias_random_walk', 'gyro_bias', 'gravity',
+                   'accelerometer_noise_density', 'accelerometer_bias_random_walk',
+                   'accelerometer_bias', 'magnetic_field', 'magnetometer_noise_density',
+                   'magnetometer_bias')
 
     @classmethod
     def from_options(cls, **options):
@@ -148,11 +169,16 @@ class TaskConfig:
         if options.get('turbulence') is not None:
             values['turbulence'] = _turbulence(options.pop('turbulence'), sim.step_size)
         options.pop('turbulence', None)
+        if 'observation' in options:
+            values['observation'] = options.pop('observation')
+            if values['observation'] not in OBSERVATIONS:
+                raise ParameterError('observation', values['observation'], 'must be one of '
+                                     + ', '.join(repr(o) for o in OBSERVATIONS))
         if options:
             name = sorted(options)[0]
             raise ParameterError(name, options[name], 'unknown option; known: ' + ', '.join(
                 cls.SIM_OPTIONS + tuple(rules) + ('inertia_scale', 'inertia_range',
-                                                  'turbulence')))
+                                                  'turbulence', 'observation')))
         config = cls(sim=sim, **values)
         if config.termination_penalty is None:
             config = dataclasses.replace(config, termination_penalty=config.worst_step_cost)
@@ -225,6 +251,13 @@ def _observation_space(config):
     if config.sim.gyro_active:
         # The rates observed are the gyro's: Gaussian noise on the truth has no bound.
         limit = np.full(3, np.inf)
+    if config.observation == 'sensors':
+        sim = config.sim
+        # Unit vectors without noise; with it, no bound.
+        force = np.inf if sim.accelerometer_active else 1.0
+        field = np.inf if sim.magnetometer_active else 1.0
+        high = np.concatenate([[force] * 3, [field] * 3, limit, [1.0] * 7]).astype(np.float32)
+        return spaces.Box(-high, high, dtype=np.float32)
     high = np.concatenate([[2.0] * 3, limit, [1.0] * 3]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
 
@@ -269,6 +302,20 @@ class _Fleet:
             self.gyro = sensors.GyroBank(n, sim.gyro_noise_density, sim.gyro_bias_random_walk,
                                          sim.gyro_bias)
             self.measured = self.omega.copy()
+        self.accelerometers = self.magnetometers = None
+        if config.observation == 'sensors':
+            # The IMU at the pivot: the specific force is R^T (0, 0, g).
+            self.accelerometers = sensors.AccelerometerBank(
+                n, sim.accelerometer_noise_density, sim.accelerometer_bias_random_walk,
+                sim.accelerometer_bias, gravity=sim.gravity)
+            self.magnetometers = sensors.MagnetometerBank(
+                n, sim.magnetometer_noise_density, sim.magnetometer_bias, sim.magnetic_field)
+            self.readings = np.zeros((6, n))
+            self.field_norm = math.sqrt(sum(v * v for v in sim.magnetic_field)) or 1.0
+            self.sensor_obs = np.zeros((n, SENSOR_OBSERVATION_SIZE), dtype=np.float32)
+        # Noise seeds are drawn when some sensor is noisy.
+        self.noisy = self.gyro is not None or (self.accelerometers is not None and (
+            sim.accelerometer_active or sim.magnetometer_active))
         self.turbulence = None
         if config.turbulence is not None:
             self.turbulence = profiles.TurbulenceBank(n, *config.turbulence, sim.step_size)
@@ -298,7 +345,7 @@ class _Fleet:
 
     def draw_seeds(self, rng, count):
         """Return (noise seeds, turbulence seeds) for count episodes: None for a model off."""
-        noise = rng.integers(0, 2**63, size=count) if self.gyro is not None else None
+        noise = rng.integers(0, 2**63, size=count) if self.noisy else None
         gusts = rng.integers(0, 2**63, size=count) if self.turbulence is not None else None
         return noise, gusts
 
@@ -333,15 +380,40 @@ class _Fleet:
             self.actuator[:, index] = 0.0
         if self.gyro is not None:
             self.gyro.reset(index, noise_seed)
-            self.noise_seed[index] = noise_seed
             self.measured[:, index] = self.omega[:, index]
+        if self.noisy:
+            self.noise_seed[index] = noise_seed
+        if self.accelerometers is not None:
+            seeds = np.zeros(len(index), dtype=np.uint64) if noise_seed is None else noise_seed
+            self.accelerometers.reset(index, seeds)
+            self.magnetometers.reset(index, seeds)
+            # Before the first sample they read their truth (as Simulator.current_result).
+            q = self.orientation[:, index]
+            self.readings[:3, index] = self.accelerometers.truth(q, None, None)
+            self.readings[3:, index] = self.magnetometers.truth(q)
         if self.turbulence is not None:
             self.turbulence.reset(index, turbulence_seed)
             self.turbulence_seed[index] = turbulence_seed
 
     def observe(self):
         task.observe_rows(self.omega, self.orientation, self.setpoint, self.obs)
-        return self.obs
+        return self.observation
+
+    @property
+    def observation(self):
+        """Return the agent's observation rows: the task's, or the sensors' (observation)."""
+        if self.accelerometers is None:
+            return self.obs
+        rates = self.measured if self.gyro is not None else self.omega
+        o = self.sensor_obs
+        o[:, 0:3] = (self.readings[:3] / self.config.sim.gravity).T
+        o[:, 3:6] = (self.readings[3:] / self.field_norm).T
+        o[:, 6:9] = rates.T
+        o[:, 9:12] = self.obs[:, 6:9]
+        o[:, 12:16] = self.setpoint.T
+        # Nothing non-finite leaves: a diverged vehicle observes zeros.
+        o[~np.isfinite(o).all(axis=1)] = 0.0
+        return o
 
     def step(self, actions):
         np.copyto(self.action, actions)
@@ -351,13 +423,19 @@ class _Fleet:
                        c.termination_penalty, self.h, c.max_steps, self.steps, self.saved,
                        self.obs, self.reward, self.terminated, self.truncated, self.tensor,
                        self.actuator, self.time_constant, self.disturbance)
-        if self.turbulence is not None or self.gyro is not None:
+        if (self.turbulence is not None or self.gyro is not None
+                or self.accelerometers is not None):
             self._sense(np.flatnonzero(self.active))
 
     def _sense(self, index):
         """After a step: the next turbulence sample; the gyro's reading as the observed rates."""
         if self.turbulence is not None:
             self.turbulence.advance(index)
+        if self.accelerometers is not None:
+            rows = index if index.size < self.n else slice(None)
+            q = self.orientation[:, rows]
+            self.readings[:3, rows] = self.accelerometers.measure(q, None, None, self.h, index)
+            self.readings[3:, rows] = self.magnetometers.measure(q, self.h, index)
         if self.gyro is None:
             return
         rows = index if index.size < self.n else slice(None)
@@ -503,7 +581,7 @@ class AttitudeEnv(gymnasium.Env):
         """Apply action (3 values in [-1, 1]) for one step; return the Gymnasium 5-tuple."""
         fleet = self._fleet
         fleet.step(np.reshape(action, (1, 3)))
-        return (fleet.obs[0].copy(), float(fleet.reward[0]), bool(fleet.terminated[0]),
+        return (fleet.observation[0].copy(), float(fleet.reward[0]), bool(fleet.terminated[0]),
                 bool(fleet.truncated[0]), {})
 
     @property
@@ -526,7 +604,7 @@ class AttitudeEnv(gymnasium.Env):
         if f.turbulence is not None:
             rows.append(('disturbance', f.turbulence.torque))
         state = {name: tuple(map(float, values[:, 0])) for name, values in rows}
-        if f.gyro is not None:
+        if f.noisy:
             state['noise_seed'] = int(f.noise_seed[0])
         if f.turbulence is not None:
             state['turbulence_seed'] = int(f.turbulence_seed[0])
@@ -596,7 +674,7 @@ class AttitudeVectorEnv(VectorEnv):
         np.logical_not(ended, out=fleet.active)
         fleet.step(actions)
         np.logical_or(fleet.terminated, fleet.truncated, out=self._autoreset)
-        return (fleet.obs.copy(), fleet.reward.copy(), fleet.terminated.copy(),
+        return (fleet.observation.copy(), fleet.reward.copy(), fleet.terminated.copy(),
                 fleet.truncated.copy(), {})
 
     def render(self):

@@ -287,10 +287,15 @@ class AccelerometerBank(_NoiseBank):
         super().__init__(n, noise_density, bias_random_walk, initial_bias, block)
 
     def truth(self, q, omega, omega_dot):
-        """Return the true specific forces (3, k) m/s^2 of rows q (4, k), omega, omega_dot."""
-        return np.array(specific_force(_rows(q), _rows(omega), _rows(omega_dot),
-                                       self.offset if self.offset != ZERO else None,
-                                       self.gravity))
+        """
+        Return the true specific forces (3, k) m/s^2 of rows q (4, k), omega, omega_dot (3, k).
+
+        At the pivot (offset zero) omega and omega_dot are not read (None will do).
+        """
+        offset = self.offset if self.offset != ZERO else None
+        if offset is not None:
+            omega, omega_dot = _rows(omega), _rows(omega_dot)
+        return np.array(specific_force(_rows(q), omega, omega_dot, offset, self.gravity))
 
     def measure(self, q, omega, omega_dot, dt, index):
         """Return the readings (3, k) m/s^2 of accelerometers index at rows q, omega, omega_dot."""
