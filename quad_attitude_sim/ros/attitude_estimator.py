@@ -15,7 +15,9 @@ Every accepted raw sample is one update answered by exactly one ``imu/data``
 message stamped with the raw sample's stamp. In real time (``lockstep`` false) the
 subscriptions take the sensor-data QoS (best effort, as imu_filter_madgwick's) and
 each raw sample is fused with the latest ``imu/mag`` sample (if it is no older than
-max_update_interval; the first estimate waits for one); in lockstep they are reliable
+max_update_interval; the first estimate waits for one), taken when the raw sample
+comes (the imu/mag subscription wakes nobody: see :class:`_Polled`); in lockstep
+they are reliable
 and, with use_mag, a raw sample waits for the ``imu/mag`` sample of its own stamp, so
 the estimate of a stamp is a
 function of that stamp's samples alone: the lockstep loop attitude_sim -> estimator
@@ -34,6 +36,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -56,6 +59,25 @@ REJECTION_KINDS = ('imu.non_finite', 'imu.zero_acceleration', 'imu.frame_id',
                    'mag.non_finite', 'mag.frame_id')
 _NS = 1_000_000_000
 _isfinite = math.isfinite
+
+
+class _Polled(CallbackGroup):
+    """
+    A callback group that the SingleThreadedExecutor never waits on: its entities are polled.
+
+    In real time imu/mag comes with every imu/data_raw sample; waking the executor for
+    each of the two would double the node's wake-ups, which dominate its CPU. The raw
+    sample's callback takes the waiting imu/mag samples instead.
+    """
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return True
+
+    def ending_execution(self, entity):
+        pass
 
 
 def _stamp_ns(header):
@@ -94,8 +116,11 @@ class AttitudeEstimatorNode(Node):
             self, Imu, 'imu/data', QOS,
             event_callbacks=PublisherEventCallbacks(matched=self._on_data_matched))
         endpoints.create_subscription(self, Imu, 'imu/data_raw', self._on_raw, qos)
+        self._mag_sub = None
         if p.use_mag:
-            endpoints.create_subscription(self, MagneticField, 'imu/mag', self._on_mag, qos)
+            self._mag_sub = endpoints.create_subscription(
+                self, MagneticField, 'imu/mag', self._on_mag, qos,
+                callback_group=None if p.lockstep else _Polled())
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics_pub = endpoints.create_publisher(self, DiagnosticArray,
                                                            '/diagnostics', QOS)
@@ -133,7 +158,18 @@ class AttitudeEstimatorNode(Node):
             return f"frame_id '{frame[:64]}' is neither '{self._params.frame_id}' nor empty"
         return None
 
+    def _take_mags(self):
+        # Real time: the imu/mag samples waiting, oldest first (the polled subscription).
+        take = self._mag_sub.handle.take_message
+        while True:
+            taken = take(MagneticField, False)
+            if taken is None:
+                return
+            self._on_mag(taken[0])
+
     def _on_raw(self, msg):
+        if self._mag_sub is not None and not self._params.lockstep:
+            self._take_mags()
         w, a = msg.angular_velocity, msg.linear_acceleration
         gyro, accel = (w.x, w.y, w.z), (a.x, a.y, a.z)
         if not all(_isfinite(v) for v in gyro + accel):

@@ -564,6 +564,14 @@ def publish_raw(out, measured, gyro_variance, specific_force, accelerometer_vari
     if specific_force is None:
         return
     outputs = out.outputs
+    # The field first: a reader that fuses the latest field with each raw sample finds
+    # this step's.
+    pub, mag = outputs['imu_mag']
+    if pub.active:
+        m = mag.magnetic_field
+        m.x, m.y, m.z = magnetic_field
+        _diagonal(mag.magnetic_field_covariance, magnetometer_variance)
+        pub.send(mag)
     pub, raw = outputs['imu_raw']
     if pub.active:
         w = raw.angular_velocity
@@ -573,12 +581,6 @@ def publish_raw(out, measured, gyro_variance, specific_force, accelerometer_vari
         _diagonal(raw.angular_velocity_covariance, gyro_variance)
         _diagonal(raw.linear_acceleration_covariance, accelerometer_variance)
         pub.send(raw)
-    pub, mag = outputs['imu_mag']
-    if pub.active:
-        m = mag.magnetic_field
-        m.x, m.y, m.z = magnetic_field
-        _diagonal(mag.magnetic_field_covariance, magnetometer_variance)
-        pub.send(mag)
 
 
 def main(args=None):
