@@ -1319,7 +1319,7 @@ def _allan_sensor(name, model, h, n, density, unit):
 
 def estimation(setup):
     """
-    The attitude estimator against the truth, under the real-IMU noise (REAL_IMU).
+    Run the attitude estimator against the truth, under the real-IMU noise (REAL_IMU).
 
     * convergence: the body rolled 30 degrees at rest, the estimator started at the
       identity; roll and pitch error against time, and when it stays within 1 degree;

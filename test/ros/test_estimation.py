@@ -300,3 +300,22 @@ def test_real_time_three_process_loop_holds_30_degree_roll_steps_within_2_degree
     assert len(errors) >= 120 and max(errors) <= 2.0, max(errors)
     print(f'[estimation] real time: largest error {max(errors):.3f} deg over {len(errors)} '
           'samples held after each 30 degree roll step')
+
+
+def test_a_bad_sensor_parameter_set_at_runtime_is_refused_whole(rig):
+    r = rig()
+    before = r.sim._params
+    results = r.sim.set_parameters_atomically([
+        Parameter('magnetometer_noise_density', value=1e-8),
+        Parameter('accelerometer_noise_density', value=math.nan)])
+    assert not results.successful and 'accelerometer_noise_density' in results.reason
+    assert r.sim._params == before and r.sim.get_parameter(
+        'magnetometer_noise_density').value == 0.0
+    for name, value in (('accelerometer_bias_random_walk', -1.0),
+                        ('imu_offset', [0.0, math.inf, 0.0])):
+        result = r.sim.set_parameters_atomically([Parameter(name, value=value)])
+        assert not result.successful and name in result.reason
+    assert r.sim._params == before
+    good = r.sim.set_parameters_atomically([Parameter('accelerometer_noise_density',
+                                                      value=4e-3)])
+    assert good.successful and r.sim.simulator.params.accelerometer_noise_density == 4e-3

@@ -204,7 +204,10 @@ def test_installed_study_all_writes_every_figure_and_index(tmp_path):
                            'closed_loop_bandwidth.png', 'rejection_gust.png',
                            'rejection_constant.png', 'rejection_integral.png',
                            'fidelity_attitude_error.png', 'fidelity_torque.png',
-                           'allan_deviation.png'])
+                           'allan_deviation.png', 'estimation_convergence.png',
+                           'estimation_yaw.png', 'estimation_closed_loop.png',
+                           'estimation_allan_accelerometer.png',
+                           'estimation_allan_magnetometer.png'])
     index = (out / 'index.html').read_text()
     assert all(f'src="{p}"' in index for p in pngs)
     assert 'fitted slope' in done.stdout and 'permanent change' in done.stdout

@@ -3,10 +3,9 @@
 import io
 import os
 
-import yaml
-
 from quad_attitude_sim.cli import study
 from quad_attitude_sim.sim import params
+import yaml
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'config')
 
