@@ -70,6 +70,10 @@ def test_the_handshake_gives_the_imu_writer_its_matched_callback_and_nothing_els
                     for e in list(sim.publishers) + list(sim.subscriptions)
                     if e.topic_name != '/parameter_events'}
         assert handlers.pop(f'{namespace}/imu') == [QoSPublisherEventType.RCL_PUBLISHER_MATCHED]
+        # The raw IMU writers too: in the three-process loop the estimator reads them.
+        for raw in ('imu/data_raw', 'imu/mag'):
+            assert handlers.pop(f'{namespace}/{raw}') == [
+                QoSPublisherEventType.RCL_PUBLISHER_MATCHED]
         assert all(h == [] for h in handlers.values()), handlers
     finally:
         sim.destroy_node()
