@@ -319,3 +319,35 @@ def test_a_bad_sensor_parameter_set_at_runtime_is_refused_whole(rig):
     good = r.sim.set_parameters_atomically([Parameter('accelerometer_noise_density',
                                                       value=4e-3)])
     assert good.successful and r.sim.simulator.params.accelerometer_noise_density == 4e-3
+
+
+def test_fleet_sim_gives_each_vehicle_imu_data_raw_and_imu_mag(context, namespace):
+    from quad_attitude_sim.ros.fleet_sim import FleetSim
+    rolled = quaternion.from_euler(math.radians(-90.0), 0.0, 0.0)
+    sim = FleetSim(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('vehicle_count', value=2),
+        Parameter('uav1.initial_orientation', value=list(rolled))])
+    probe = rclpy.create_node('probe', namespace=namespace, context=context)
+    raw = {name: [] for name in ('uav0', 'uav1')}
+    mag = {name: [] for name in ('uav0', 'uav1')}
+    for name in raw:
+        probe.create_subscription(Imu, f'{name}/imu/data_raw', raw[name].append, QOS)
+        probe.create_subscription(MagneticField, f'{name}/imu/mag', mag[name].append, QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    executor.add_node(probe)
+    try:
+        assert spin_until(executor, lambda: all(len(v) > 5 for v in list(raw.values())
+                                                + list(mag.values())), 10)
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        probe.destroy_node()
+    # Level reads +g on z; rolled -90 degrees reads -g on y. Noise off: the truths.
+    assert vector(raw['uav0'][-1].linear_acceleration) == (0.0, 0.0, G)
+    np.testing.assert_allclose(vector(raw['uav1'][-1].linear_acceleration), (0.0, -G, 0.0),
+                               atol=1e-12)
+    assert raw['uav1'][-1].orientation_covariance[0] == -1.0
+    assert vector(mag['uav0'][-1].magnetic_field) == params.MAGNETIC_FIELD
+    assert raw['uav0'][-1].header.frame_id == 'base_link'
+    assert stamp_ns(raw['uav0'][-1]) in {stamp_ns(m) for m in raw['uav1']}
