@@ -22,6 +22,16 @@
     gyro_bias_random_walk: 0.0                # rad/s^2/sqrt(Hz), bias random walk on imu
     gyro_bias: [0.0, 0.0, 0.0]                # rad/s, gyro bias at start and after reset
     noise_seed: 0                             # vehicle i's gyro stream is seeded noise_seed + i
+    # Sensing: each vehicle's imu/data_raw and imu/mag, noise off (their truth).
+    gravity: 9.80665                          # m/s^2; level at rest reads +g on z
+    imu_offset: [0.0, 0.0, 0.0]               # m, IMU position from the fixed pivot (body frame)
+    accelerometer_noise_density: 0.0          # m/s^2/sqrt(Hz)
+    accelerometer_bias_random_walk: 0.0       # m/s^3/sqrt(Hz)
+    accelerometer_bias: [0.0, 0.0, 0.0]       # m/s^2 at start and after reset
+    magnetic_field: [1.2868e-06, 2.15199e-05, -4.32424e-05]  # T, ENU: WMM2025, Zurich, 2025.0
+    magnetometer_noise_density: 0.0           # T/sqrt(Hz)
+    magnetometer_bias: [0.0, 0.0, 0.0]        # T, hard iron
+    imu_frame_id: ''                          # frame of imu/data_raw, imu/mag; '' = frame_id
     uav1:
       inertia: [0.003, 0.003, 0.005]          # kg m^2: a heavier airframe
     uav2:

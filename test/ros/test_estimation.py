@@ -351,3 +351,16 @@ def test_fleet_sim_gives_each_vehicle_imu_data_raw_and_imu_mag(context, namespac
     assert vector(mag['uav0'][-1].magnetic_field) == params.MAGNETIC_FIELD
     assert raw['uav0'][-1].header.frame_id == 'base_link'
     assert stamp_ns(raw['uav0'][-1]) in {stamp_ns(m) for m in raw['uav1']}
+
+
+def test_the_estimator_node_imports_neither_numba_nor_gymnasium_nor_imufusion():
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, '-X', 'importtime', '-c',
+                           'import quad_attitude_sim.ros.attitude_estimator'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    imported = {line.split('|')[-1].strip().split('.')[0] for line in done.stderr.splitlines()
+                if line.startswith('import time:')}
+    assert 'rclpy' in imported and 'quad_attitude_sim' in imported
+    assert not imported & {'numba', 'llvmlite', 'gymnasium', 'imufusion'}
