@@ -16,8 +16,9 @@ from numbers import Integral, Real
 
 from ..physics import rigid_body
 
-__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
-           'ParameterSpec', 'SimParams', 'node_section', 'validate', 'validate_controller']
+__all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'ESTIMATOR_PARAMETERS', 'EstimatorParams',
+           'MAGNETIC_FIELD', 'PARAMETERS', 'ParameterError', 'ParameterSpec', 'SimParams',
+           'node_section', 'validate', 'validate_controller', 'validate_estimator']
 
 # Relative slack for the triangle inequality: J_x + J_y >= J_z is tested up to
 # rounding, so the planar equality case (J_x + J_y == J_z) written in decimal
@@ -25,6 +26,12 @@ __all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'Parameter
 _TRIANGLE_SLACK = 1e-12
 
 MAX_STEP_SIZE = 0.1
+
+# The default Earth field in the world frame (ENU), T: the World Magnetic Model WMM2025 at
+# PX4 SITL's default home, Zurich (47.397742 N, 8.545594 E, 488 m), epoch 2025.0: X 21519.9,
+# Y 1286.8, Z 43242.4 nT (north, east, down), so ENU = 1e-9 (Y, X, -Z); declination
+# 3.422 deg east, inclination 63.50 deg, 48318 nT in all.
+MAGNETIC_FIELD = (1.2868e-06, 2.15199e-05, -4.32424e-05)
 
 
 class ParameterError(ValueError):
@@ -146,8 +153,46 @@ PARAMETERS = (
         'Each finite.'),
     ParameterSpec(
         'noise_seed', 0,
-        'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
-        'an integer >= 0.'),
+        'Seed of the sensor noise streams, used at start and after reset: the gyro draws '
+        'from numpy default_rng(seed), the accelerometer and the magnetometer from '
+        'SeedSequence(seed, spawn_key=(1,)) and (2,); an integer >= 0.'),
+    # Sensing: the accelerometer and magnetometer of imu/data_raw and imu/mag (REP 145).
+    # Their noise is off at its default: each then reads its truth.
+    ParameterSpec(
+        'gravity', 9.80665,
+        'Gravity g in m/s^2 acting on the pivot: the accelerometer of a body at rest reads '
+        'R^T (0, 0, g), +g on z when level (REP 145). Finite and > 0.'),
+    ParameterSpec(
+        'imu_offset', [0.0, 0.0, 0.0],
+        'Position r of the IMU relative to the fixed pivot in the body frame, in m; the '
+        'accelerometer adds omega_dot x r + omega x (omega x r). Each finite.'),
+    ParameterSpec(
+        'accelerometer_noise_density', 0.0,
+        'White noise density N_a of the accelerometer on imu/data_raw in m/s^2/sqrt(Hz): '
+        'standard deviation N_a / sqrt(dt) per sample, dt the publish period. Finite and >= 0.'),
+    ParameterSpec(
+        'accelerometer_bias_random_walk', 0.0,
+        'Accelerometer bias random walk B_a in m/s^3/sqrt(Hz): the bias moves by B_a sqrt(dt) '
+        'times a standard normal per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'accelerometer_bias', [0.0, 0.0, 0.0],
+        'Accelerometer bias in m/s^2 at start and after reset. Each finite.'),
+    ParameterSpec(
+        'magnetic_field', list(MAGNETIC_FIELD),
+        'Earth magnetic field m_world in the world frame (ENU) in T; the magnetometer reads '
+        'R^T m_world. Default: WMM2025 at Zurich, 47.3977 N 8.5456 E, 488 m, epoch 2025.0 '
+        '(X 21519.9, Y 1286.8, Z 43242.4 nT north, east, down). Each finite.'),
+    ParameterSpec(
+        'magnetometer_noise_density', 0.0,
+        'White noise density of the magnetometer on imu/mag in T/sqrt(Hz): standard '
+        'deviation density / sqrt(dt) per sample. Finite and >= 0.'),
+    ParameterSpec(
+        'magnetometer_bias', [0.0, 0.0, 0.0],
+        'Hard-iron bias of the magnetometer in T, added to every reading. Each finite.'),
+    ParameterSpec(
+        'imu_frame_id', '',
+        'Frame id of imu/data_raw and imu/mag; empty: frame_id (the IMU sits in the body '
+        'frame, offset by imu_offset).'),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -206,6 +251,15 @@ class SimParams:
     gyro_bias_random_walk: float
     gyro_bias: tuple
     noise_seed: int
+    gravity: float
+    imu_offset: tuple
+    accelerometer_noise_density: float
+    accelerometer_bias_random_walk: float
+    accelerometer_bias: tuple
+    magnetic_field: tuple
+    magnetometer_noise_density: float
+    magnetometer_bias: tuple
+    imu_frame_id: str
 
     @property
     def step_ns(self):
@@ -237,6 +291,36 @@ class SimParams:
                            f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
                            if self.gyro_active else 'off'),
         }
+
+    def sensing(self):
+        """Return the IMU's accelerometer and magnetometer models, by name, with units."""
+        return {
+            'accelerometer noise': (
+                f'N = {self.accelerometer_noise_density:g} m/s^2/sqrt(Hz), '
+                f'B = {self.accelerometer_bias_random_walk:g} m/s^3/sqrt(Hz), initial bias '
+                f'{list(self.accelerometer_bias)} m/s^2' if self.accelerometer_active else 'off'),
+            'magnetometer noise': (
+                f'N = {self.magnetometer_noise_density:g} T/sqrt(Hz), hard iron '
+                f'{list(self.magnetometer_bias)} T' if self.magnetometer_active else 'off'),
+            'imu offset': (f'{list(self.imu_offset)} m from the pivot' if any(self.imu_offset)
+                           else 'at the pivot'),
+        }
+
+    @property
+    def imu_frame(self):
+        """Return the frame id of imu/data_raw and imu/mag: imu_frame_id, or frame_id."""
+        return self.imu_frame_id or self.frame_id
+
+    @property
+    def accelerometer_active(self):
+        """Return True when the accelerometer's reading differs from its truth."""
+        return (self.accelerometer_noise_density > 0.0
+                or self.accelerometer_bias_random_walk > 0.0 or any(self.accelerometer_bias))
+
+    @property
+    def magnetometer_active(self):
+        """Return True when the magnetometer's reading differs from its truth."""
+        return self.magnetometer_noise_density > 0.0 or any(self.magnetometer_bias)
 
     @property
     def gyro_active(self):
@@ -311,6 +395,12 @@ def _check_frame_id(value, name='frame_id'):
     return value
 
 
+def _check_optional_frame_id(value, name):
+    if not isinstance(value, str) or (value and not value.strip()):
+        raise ParameterError(name, value, 'must be a string: empty, or a frame id')
+    return value
+
+
 def _check_seed(value):
     if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
         raise ParameterError('noise_seed', value, 'must be an integer >= 0')
@@ -352,6 +442,21 @@ _CHECKS = {
     'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
     'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
     'noise_seed': _check_seed,
+    'gravity': lambda v: _scalar('gravity', v, 'finite and > 0',
+                                 lambda x: math.isfinite(x) and x > 0, 'm/s^2'),
+    'imu_offset': lambda v: _vector3('imu_offset', v, 'finite', math.isfinite, 'm'),
+    'accelerometer_noise_density': _non_negative('accelerometer_noise_density',
+                                                 'm/s^2/sqrt(Hz)'),
+    'accelerometer_bias_random_walk': _non_negative('accelerometer_bias_random_walk',
+                                                    'm/s^3/sqrt(Hz)'),
+    'accelerometer_bias': lambda v: _vector3('accelerometer_bias', v, 'finite', math.isfinite,
+                                             'm/s^2'),
+    'magnetic_field': lambda v: _vector3('magnetic_field', v, 'finite', math.isfinite,
+                                         'T, world frame ENU'),
+    'magnetometer_noise_density': _non_negative('magnetometer_noise_density', 'T/sqrt(Hz)'),
+    'magnetometer_bias': lambda v: _vector3('magnetometer_bias', v, 'finite', math.isfinite,
+                                            'T'),
+    'imu_frame_id': lambda v: _check_optional_frame_id(v, 'imu_frame_id'),
 }
 
 
@@ -606,3 +711,147 @@ def validate_controller(values):
 def controller_defaults():
     """Return the validated default controller parameters (tuned for the study's vehicle)."""
     return validate_controller({})
+
+
+# The attitude estimator --------------------------------------------------------------
+
+ESTIMATOR_WORLD_FRAMES = ('enu', 'ned', 'nwu')
+
+# The declination (rad, east of true north) of the default field MAGNETIC_FIELD.
+DEFAULT_DECLINATION = math.atan2(MAGNETIC_FIELD[0], MAGNETIC_FIELD[1])
+
+ESTIMATOR_PARAMETERS = (
+    ParameterSpec(
+        'use_mag', True,
+        'Fuse imu/mag (heading) with imu/data_raw; false: gyro and accelerometer only, the '
+        'yaw then drifts with the gyro. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'world_frame', 'enu',
+        "World frame of the published orientation: 'enu' (REP 103), 'ned' or 'nwu', as "
+        'imu_filter_madgwick. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'gain', 2.0,
+        'Proportional gain k_P of the complementary filter in 1/s: the rate (rad/s) at which '
+        'the accelerometer (and magnetometer) error, in rad, pulls the estimate. Finite and '
+        '>= 0.',
+        bounds=(0.0, 1.0e3)),
+    ParameterSpec(
+        'bias_gain', 0.02,
+        'Integral gain k_I in 1/s^2 of the gyro bias estimate: the bias (rad/s) moves by '
+        '-k_I e dt for an error e (rad). Finite and >= 0; 0.0: no bias estimate.',
+        bounds=(0.0, 1.0e3)),
+    ParameterSpec(
+        'declination', DEFAULT_DECLINATION,
+        'Magnetic declination in rad, east of true north positive, as imu_filter_madgwick: '
+        'the heading of the horizontal field is true north turned by it. Default: that of '
+        "attitude_sim's default magnetic_field (WMM2025 at Zurich, 3.422 deg). Finite, "
+        'within [-pi, pi].',
+        bounds=(-math.pi, math.pi)),
+    ParameterSpec(
+        'initialize_from_sample', True,
+        'Start from the attitude of the first sample (roll and pitch from the accelerometer, '
+        'yaw from the magnetometer with use_mag, else 0), as imu_filter_madgwick; false: '
+        'from initial_orientation. Also after ~/reset.'),
+    ParameterSpec(
+        'initial_orientation', [0.0, 0.0, 0.0, 1.0],
+        'Orientation estimate [x, y, z, w] in world_frame at start and after ~/reset when '
+        'initialize_from_sample is false; finite and non-zero, normalised on use.'),
+    ParameterSpec(
+        'frame_id', 'base_link',
+        'IMU frame id that imu/data_raw and imu/mag must carry (or an empty frame_id); '
+        "imu/data carries the raw message's. Non-empty."),
+    ParameterSpec(
+        'lockstep', False,
+        'Lockstep with attitude_sim: reliable subscriptions, and with use_mag each '
+        'imu/data_raw sample waits for the imu/mag sample of the same stamp, so every raw '
+        'sample is answered by exactly one imu/data estimate of its stamp. False: the '
+        'sensor-data QoS, each raw sample fused with the latest imu/mag. Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'max_update_interval', 0.5,
+        'Longest stamp interval in s that counts as one sample period; a longer gap (or a '
+        'stamp that goes back) restarts the time base (no propagation over it), and an '
+        'imu/mag sample older than this is not fused. Finite and > 0.',
+        bounds=(0.0, 1.0e6)),
+)
+
+_ESTIMATOR_SPECS = {spec.name: spec for spec in ESTIMATOR_PARAMETERS}
+
+
+def _check_world_frame_name(value):
+    if value not in ESTIMATOR_WORLD_FRAMES:
+        raise ParameterError('world_frame', value, 'must be one of ' + ', '.join(
+            repr(f) for f in ESTIMATOR_WORLD_FRAMES))
+    return value
+
+
+_ESTIMATOR_CHECKS = {
+    'use_mag': _check_bool('use_mag'),
+    'world_frame': _check_world_frame_name,
+    'gain': _non_negative('gain', '1/s'),
+    'bias_gain': _non_negative('bias_gain', '1/s^2'),
+    'declination': lambda v: _scalar('declination', v, 'finite, within [-pi, pi]',
+                                     lambda x: math.isfinite(x) and abs(x) <= math.pi, 'rad'),
+    'initialize_from_sample': _check_bool('initialize_from_sample'),
+    'initial_orientation': _check_orientation,
+    'frame_id': _check_frame_id,
+    'lockstep': _check_bool('lockstep'),
+    'max_update_interval': lambda v: _scalar(
+        'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+        's'),
+}
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """A validated, immutable estimator parameter set; build it with validate_estimator()."""
+
+    use_mag: bool
+    world_frame: str
+    gain: float
+    bias_gain: float
+    declination: float
+    initialize_from_sample: bool
+    initial_orientation: tuple
+    frame_id: str
+    lockstep: bool
+    max_update_interval: float
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return validate_estimator(merged)
+
+
+def validate_estimator(values):
+    """
+    Validate a mapping of estimator parameter values and return an :class:`EstimatorParams`.
+
+    The same contract as :func:`validate`: missing names take their defaults, an
+    unknown name is an error, the first broken rule raises :class:`ParameterError`.
+    """
+    unknown = sorted(set(values) - set(_ESTIMATOR_SPECS))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(_ESTIMATOR_SPECS)}')
+    return EstimatorParams(**{
+        spec.name: _ESTIMATOR_CHECKS[spec.name](values.get(spec.name, spec.default))
+        for spec in ESTIMATOR_PARAMETERS})
+
+
+def estimator_defaults():
+    """Return the validated default estimator parameters."""
+    return validate_estimator({})
