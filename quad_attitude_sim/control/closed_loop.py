@@ -19,6 +19,11 @@ initial state): the attitude, and the gyro's reading as the rate, which is
 the truth while the gyro model is off and carries its noise and bias when it
 is on. The plant's fidelity models (inertia tensor, actuator lag) act as in
 the node.
+
+With ``actuation: motors`` the controller (``output: motors``) allocates its torque to
+4 rotor speeds, held over the step as attitude_sim holds motor_cmd. During an imu
+dropout (the step's result has ``imu_dropped``) the controller sees nothing: no update,
+and the plant steps on with the held command, as in the lockstep handshake.
 """
 
 import math
@@ -51,8 +56,16 @@ class ClosedLoopRun(NamedTuple):
     # reading (the truth while the gyro is off), or what measure returned.
     measured_angular_velocity: np.ndarray
     # (n + 1, 3) N m, the control torque acting on the body at t_k: applied_torque, or
-    # with an actuator lag the lagged torque tau_a at t_k (a state of the plant).
+    # with an actuator lag the lagged torque tau_a at t_k (a state of the plant), or with
+    # the motors the rotors' torque at t_k.
     control_torque: np.ndarray
+    # Motors (actuation motors), else None: (n + 1, 4) rad/s, the commands held from t_k
+    # and the rotor speeds at t_k; (n + 1,) N, the rotors' collective thrust at t_k.
+    motor_commands: np.ndarray = None
+    rotor_speeds: np.ndarray = None
+    thrust: np.ndarray = None
+    # (n + 1,) bool: the imu of t_k was dropped (a dropout): the controller saw nothing.
+    imu_dropped: np.ndarray = None
 
 
 def _schedule(value):
@@ -65,7 +78,7 @@ def _schedule(value):
 
 def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None,
                     rate_setpoint=None, disturbance=None, angular_velocity=None,
-                    orientation=None, measure=None):
+                    orientation=None, measure=None, faults=None):
     """
     Run the controller and the simulator in a closed loop for steps steps; return a run.
 
@@ -81,11 +94,19 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     (orientation, angular_velocity)``, what the controller sees of the true
     state (a sensor model of its own, in place of the imu's attitude and gyro
     reading); by default what attitude_sim publishes on imu.
-    Returns a :class:`ClosedLoopRun`.
+    faults: optional ``faults(t) -> {parameter: value}``, the fault parameters of the
+    simulator at t (a :class:`~..sim.profiles.FaultSchedule`), applied at t_k before
+    the step from t_k, as the scenario node sets them on attitude_sim.
+    Returns a :class:`ClosedLoopRun`; with ``actuation: motors`` the controller must have
+    ``output: motors``, and the other way round.
     """
     steps = int(steps)
     if steps < 0:
         raise ValueError(f'steps must be >= 0, got {steps}')
+    motors = sim_params.motors
+    if motors != (controller_params.output == 'motors'):
+        raise ValueError(f"actuation '{sim_params.actuation}' needs the controller's output "
+                         f"'{sim_params.actuation}', got '{controller_params.output}'")
     changes = {}
     if angular_velocity is not None:
         changes['initial_angular_velocity'] = list(angular_velocity)
@@ -113,37 +134,65 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     measured = np.empty((rows, 3))
     control = np.empty((rows, 3))
     lagged = sim_params.actuator_time_constant > 0.0
+    if motors:
+        commands, speeds, thrust = np.empty((rows, 4)), np.empty((rows, 4)), np.empty(rows)
+    dropped = np.zeros(rows, dtype=bool)
+    command = (0.0, 0.0, 0.0)
     for k in range(rows):
         now = sim.time_ns
         t = now / 1e9
-        if attitude_of is not None:
-            controller.set_attitude_setpoint(attitude_of(t))
-        if rate_of is not None:
-            controller.set_rate_setpoint(rate_of(t))
         current = sim.current_result()
         state = (current.orientation, current.angular_velocity)
-        seen = ((current.orientation, current.measured_angular_velocity) if measure is None
-                else measure(now, *state))
-        command = controller.update(now, *seen)
+        if not dropped[k]:
+            if attitude_of is not None:
+                controller.set_attitude_setpoint(attitude_of(t))
+            if rate_of is not None:
+                controller.set_rate_setpoint(rate_of(t))
+            seen = ((current.orientation, current.measured_angular_velocity) if measure is None
+                    else measure(now, *state))
+            command = controller.update(now, *seen)
+            measured[k] = seen[1]
+        else:
+            measured[k] = current.measured_angular_velocity
         time_ns[k] = now
         q[k], omega[k] = state
-        measured[k] = seen[1]
         q_sp[k] = controller.attitude_setpoint
         rate_cmd[k] = controller.rate_command
         torque[k] = command
         integral[k] = controller.integral
         saturated[k] = controller.saturated
-        applied[k] = limits.clamp(command, max_torque)
-        control[k] = current.applied_torque if lagged else applied[k]
+        if motors:
+            applied[k] = controller.allocation.torque
+            commands[k], speeds[k], thrust[k] = (controller.motor_commands,
+                                                 current.rotor_speeds, current.thrust)
+        else:
+            applied[k] = limits.clamp(command, max_torque)
+        control[k] = current.applied_torque if lagged or motors else applied[k]
         if k == steps:
             break
-        sim.command_torque(command)
+        if faults is not None:
+            changes = {name: value for name, value in faults(t).items()
+                       if _value(getattr(sim.params, name)) != _value(value)}
+            if changes:
+                sim.params = sim.params.with_changes(**changes)
+        if dropped[k]:
+            pass   # no update: the held command stays
+        elif motors:
+            sim.command_motors(controller.motor_commands)
+        else:
+            sim.command_torque(command)
         if disturbance_of is not None:
             external[k] = sim_external = tuple(float(v) for v in disturbance_of(t))
             sim.apply_disturbance(sim_external)
-        sim.step()
+        dropped[k + 1] = sim.step().imu_dropped
+    extra = (commands, speeds, thrust) if motors else (None, None, None)
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
-                         external, integral, saturated, measured, control)
+                         external, integral, saturated, measured, control, *extra, dropped)
+
+
+def _value(value):
+    """Return a parameter value comparable with a validated one (lists as tuples)."""
+    return tuple(value) if isinstance(value, (list, tuple)) else value
 
 
 class StepResponse(NamedTuple):

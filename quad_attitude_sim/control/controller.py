@@ -20,6 +20,9 @@ Crazyflie firmware's ``controller_pid``:
 4. The sum saturated per axis to ``max_torque``. With ``anti_windup`` the
    integral of an axis stops growing while that axis saturates in the direction
    it would grow (conditional integration).
+5. With ``output: motors``, the torque and ``hover_thrust`` allocated to 4 rotor
+   speeds (:class:`~.allocation.Allocator`: the inverse mixer and PX4's sequential
+   desaturation with airmode off); an axis the desaturation cut counts as saturated.
 
 Time is the caller's integer nanoseconds (a message stamp, or
 :class:`~.simulator.Simulator` time), and dt comes from the integer difference
@@ -37,6 +40,7 @@ Units: quaternions [x, y, z, w] (body relative to world), rad/s, N m, s.
 
 import math
 
+from .allocation import Allocator
 from ..physics import quaternion
 from ..physics.quaternion import normalize_quaternion
 
@@ -81,11 +85,14 @@ class AttitudeController:
     at its ``initial_attitude_setpoint`` (normalised) and ``initial_rate_setpoint``.
     After each :meth:`update`, ``rate_command`` (rad/s, the limited rate setpoint
     the rate loop followed), ``integral`` (N m), ``saturated`` (per axis) and
-    ``torque`` (N m, what update returned) describe that update.
+    ``torque`` (N m, what update returned) describe that update; with ``output:
+    motors`` also ``motor_commands`` (4 rotor speeds, rad/s) and ``allocation`` (the
+    :class:`~.allocation.Allocation` they came from).
     """
 
     def __init__(self, params):
         self._params = params
+        self._allocator = Allocator.of(params) if params.output == 'motors' else None
         self._attitude_setpoint = normalize_quaternion(params.initial_attitude_setpoint)
         self._rate_setpoint = tuple(params.initial_rate_setpoint)
         self.reset()
@@ -100,6 +107,7 @@ class AttitudeController:
         # A whole validated set at once, used from the next update on; the integral and
         # the derivative memory stay (a smaller integral_limit bounds it at that update).
         self._params = params
+        self._allocator = Allocator.of(params) if params.output == 'motors' else None
 
     @property
     def last_time_ns(self):
@@ -124,6 +132,8 @@ class AttitudeController:
         self.rate_command = ZERO
         self.saturated = (False, False, False)
         self.torque = ZERO
+        self.motor_commands = ()
+        self.allocation = None
 
     def set_attitude_setpoint(self, q):
         """
@@ -202,13 +212,15 @@ class AttitudeController:
         out = [0.0, 0.0, 0.0]
         saturated = [False, False, False]
         errors = (rx - wx, ry - wy, rz - wz)
+        held_integral = [0.0, 0.0, 0.0]
+        growth = [0.0, 0.0, 0.0]
         for i in range(3):
             limit = p.max_torque[i]
             bound = p.integral_limit[i]
-            held = _limit(integral[i], bound)
+            held = held_integral[i] = _limit(integral[i], bound)
             new = held
             if not fresh:
-                grow = p.rate_integral_gain[i] * errors[i] * dt
+                grow = growth[i] = p.rate_integral_gain[i] * errors[i] * dt
                 new = _limit(held + grow, bound)
                 if p.anti_windup:
                     total = torque[i] + new
@@ -218,11 +230,41 @@ class AttitudeController:
             total = torque[i] + new
             out[i] = _limit(total, limit)
             saturated[i] = out[i] != total
+        if self._allocator is not None:
+            self._allocate(torque, out, integral, held_integral, growth, saturated)
 
         self._last_time_ns = time_ns
         self._last_omega = (wx, wy, wz)
         self.integral = tuple(integral)
         self.rate_command = (rx, ry, rz)
-        self.saturated = tuple(saturated)
         self.torque = tuple(out)
+        self.saturated = tuple(saturated)
         return self.torque
+
+    def _allocate(self, torque, out, integral, held, growth, saturated):
+        """
+        Allocate out (N m) and hover_thrust to rotor speeds; the lists are updated in place.
+
+        With anti_windup, an axis whose torque the desaturation cut in the direction its
+        integral grows keeps the integral it had (conditional integration against the
+        rotors' limits, as against max_torque), and the torque is allocated again.
+        """
+        p = self._params
+        allocation = self._allocator.allocate(tuple(out), p.hover_thrust)
+        if p.anti_windup:
+            again = False
+            for i in range(3):
+                short = out[i] - allocation.torque[i]
+                if allocation.cut[i] and integral[i] != held[i] and (
+                        (growth[i] > 0.0 and short > 0.0) or (growth[i] < 0.0 and short < 0.0)):
+                    integral[i] = held[i]
+                    total = torque[i] + held[i]
+                    out[i] = _limit(total, p.max_torque[i])
+                    saturated[i] = out[i] != total
+                    again = True
+            if again:
+                allocation = self._allocator.allocate(tuple(out), p.hover_thrust)
+        self.allocation = allocation
+        self.motor_commands = allocation.speeds
+        for i in range(3):
+            saturated[i] = saturated[i] or allocation.cut[i]

@@ -14,6 +14,7 @@ from functools import cached_property
 import math
 from numbers import Integral, Real
 
+from . import mixer
 from ..physics import rigid_body
 
 __all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'ParameterError',
@@ -25,6 +26,7 @@ __all__ = ['CONTROLLER_PARAMETERS', 'ControllerParams', 'PARAMETERS', 'Parameter
 _TRIANGLE_SLACK = 1e-12
 
 MAX_STEP_SIZE = 0.1
+ACTUATIONS = ('torque', 'motors')
 
 
 class ParameterError(ValueError):
@@ -52,6 +54,46 @@ class ParameterSpec:
     # "unset" is a value of its own, e.g. a fleet vehicle's override.
     optional: bool = False
 
+
+# The rotors' layout, coefficients and limits: attitude_sim's, and the controller's for
+# its allocation (one wording of each rule).
+MIXER_PARAMETERS = (
+    ParameterSpec(
+        'rotor_geometry', 'quad_x',
+        "Rotor layout in PX4's numbering, body frame FLU: 'quad_x' (1 front-right CCW, 2 "
+        "rear-left CCW, 3 front-left CW, 4 rear-right CW), 'quad_plus' (1 right CCW, 2 left "
+        "CCW, 3 front CW, 4 rear CW), or 'general' (rotor_arm_angles, rotor_arm_lengths, "
+        'rotor_spins). Its torque map must have full rank.'),
+    ParameterSpec(
+        'rotor_arm_length', 0.125,
+        'Distance in m from the centre of mass to each rotor axis, for quad_x and quad_plus. '
+        'Finite and > 0.'),
+    ParameterSpec(
+        'rotor_arm_angles', [-45.0, 135.0, 45.0, -135.0],
+        "general geometry: each rotor arm's angle in deg from +x (forward) towards +y (left), "
+        'rotors 1 to 4. Each finite.'),
+    ParameterSpec(
+        'rotor_arm_lengths', [0.125, 0.125, 0.125, 0.125],
+        "general geometry: each rotor's distance in m from the centre of mass, rotors 1 to 4. "
+        'Each finite and > 0.'),
+    ParameterSpec(
+        'rotor_spins', ['ccw', 'ccw', 'cw', 'cw'],
+        "general geometry: each rotor's spin seen from above, 'ccw' or 'cw', rotors 1 to 4."),
+    ParameterSpec(
+        'thrust_coefficient', 2.4516625e-06,
+        'Rotor thrust coefficient k_f in N/(rad/s)^2: T_i = k_f w_i^2. Finite and > 0.'),
+    ParameterSpec(
+        'drag_coefficient', 3.92266e-08,
+        'Rotor drag (yaw torque) coefficient k_m in N m/(rad/s)^2: Q_i = k_m w_i^2. Finite and '
+        '>= 0.'),
+    ParameterSpec(
+        'rotor_min_speed', 0.0,
+        'Lowest rotor speed in rad/s a motor command is clamped to (idle). Finite, >= 0 and '
+        '< rotor_max_speed.'),
+    ParameterSpec(
+        'rotor_max_speed', 1000.0,
+        'Highest rotor speed in rad/s a motor command is clamped to. Finite and > 0.'),
+)
 
 PARAMETERS = (
     ParameterSpec(
@@ -148,6 +190,45 @@ PARAMETERS = (
         'noise_seed', 0,
         'Seed of the gyro noise stream (a numpy Generator), used at start and after reset; '
         'an integer >= 0.'),
+    # Motor-level actuation, the rotors and the mixer, and faults (docs/rotors.md). Off by
+    # default (actuation torque, healthy sensors): the seed's plant, bit for bit.
+    ParameterSpec(
+        'actuation', 'torque',
+        "'torque': torque_cmd is the control torque, saturated to max_torque (the ideal "
+        "plant). 'motors': motor_cmd gives 4 rotor speeds in rad/s; the rotors' speed lag, "
+        "thrust and drag torque are in the RK4 state and the torque is the mixer's B (w^2) "
+        '(max_torque is then unused; actuator_time_constant must be 0.0). Read-only.',
+        read_only=True),
+    *MIXER_PARAMETERS,
+    ParameterSpec(
+        'rotor_time_constant_up', 0.0125,
+        "Rotor speed lag T in s while spinning up (command above the speed): w' = (w_c - w) / "
+        'T. Finite and >= step_size / 2.'),
+    ParameterSpec(
+        'rotor_time_constant_down', 0.025,
+        'Rotor speed lag T in s while spinning down (command below the speed); the constant '
+        'is picked once per step per rotor. Finite and >= step_size / 2.'),
+    ParameterSpec(
+        'rotor_inertia', 0.0,
+        'Inertia J_r of each rotor and propeller about its axis in kg m^2, for the gyroscopic '
+        'torque -omega x h_r, h_r = sum J_r s_i w_i z; 0.0: none. Finite and >= 0.'),
+    ParameterSpec(
+        'initial_rotor_speeds', [0.0, 0.0, 0.0, 0.0],
+        'Rotor speeds in rad/s at start and after reset, rotors 1 to 4. Each finite and >= 0.'),
+    # Faults: each on diagnostics while active; ~/reset restores the healthy values.
+    ParameterSpec(
+        'motor_efficiency', [1.0, 1.0, 1.0, 1.0],
+        "Each motor's efficiency e_i in [0, 1], rotors 1 to 4: thrust and drag torque scale by "
+        'e_i at the same speed; 1.0 healthy, 0.0 a lost motor. Needs actuation motors.'),
+    ParameterSpec(
+        'gyro_stuck_axes', '',
+        "Gyro axes stuck at their reading when the fault starts: letters of 'xyz' (e.g. 'y'); "
+        "'' none. imu's angular_velocity holds those axes."),
+    ParameterSpec(
+        'imu_dropout', 0.0,
+        'Sensor dropout: setting a value D > 0 s publishes no imu for D s of simulated time '
+        'from the next step (with the lockstep handshake the plant steps on with the held '
+        'command meanwhile); setting 0.0 ends a dropout. Finite and >= 0.'),
 )
 
 _SPECS = {spec.name: spec for spec in PARAMETERS}
@@ -206,6 +287,23 @@ class SimParams:
     gyro_bias_random_walk: float
     gyro_bias: tuple
     noise_seed: int
+    actuation: str
+    rotor_geometry: str
+    rotor_arm_length: float
+    rotor_arm_angles: tuple
+    rotor_arm_lengths: tuple
+    rotor_spins: tuple
+    thrust_coefficient: float
+    drag_coefficient: float
+    rotor_min_speed: float
+    rotor_max_speed: float
+    rotor_time_constant_up: float
+    rotor_time_constant_down: float
+    rotor_inertia: float
+    initial_rotor_speeds: tuple
+    motor_efficiency: tuple
+    gyro_stuck_axes: str
+    imu_dropout: float
 
     @property
     def step_ns(self):
@@ -237,6 +335,41 @@ class SimParams:
                            f'initial bias {list(self.gyro_bias)} rad/s, seed {self.noise_seed}'
                            if self.gyro_active else 'off'),
         }
+
+    def actuation_models(self):
+        """Return the actuation and the faults by name, as short texts with units."""
+        if self.actuation != 'motors':
+            actuation = 'torque (saturated to max_torque)'
+        else:
+            actuation = (f'motors, {self.rotor_geometry}, k_f {self.thrust_coefficient:g} '
+                         f'N/(rad/s)^2, k_m {self.drag_coefficient:g} N m/(rad/s)^2, speeds '
+                         f'{self.rotor_min_speed:g} to {self.rotor_max_speed:g} rad/s, T up '
+                         f'{self.rotor_time_constant_up:g} s, down '
+                         f'{self.rotor_time_constant_down:g} s, J_r {self.rotor_inertia:g} '
+                         'kg m^2')
+        return {
+            'actuation': actuation,
+            'fault: motor efficiency': (list(self.motor_efficiency) if self.motor_fault
+                                        else 'healthy'),
+            'fault: gyro stuck axes': self.gyro_stuck_axes or 'none',
+        }
+
+    @property
+    def motors(self):
+        """Return True when motor_cmd drives the rotors (actuation motors)."""
+        return self.actuation == 'motors'
+
+    @property
+    def motor_fault(self):
+        """Return True when some motor's efficiency is below 1."""
+        return any(e != 1.0 for e in self.motor_efficiency)
+
+    @cached_property
+    def rotor_model(self):
+        """Return the rotors' :class:`~.mixer.RotorModel` (mixer rows with the efficiencies)."""
+        return mixer.rotor_model(_geometry(self), self.thrust_coefficient,
+                                 self.drag_coefficient, self.rotor_inertia,
+                                 self.motor_efficiency)
 
     @property
     def gyro_active(self):
@@ -322,6 +455,63 @@ def _non_negative(name, unit):
                              lambda x: math.isfinite(x) and x >= 0, unit)
 
 
+def _positive(name, unit):
+    return lambda v: _scalar(name, v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
+                             unit)
+
+
+def _vector4(name, value, rule, check, unit):
+    """Return value as a tuple of 4 floats (rotors 1 to 4), or raise naming the rule."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ParameterError(name, value, f'must be a list of 4 numbers, rotors 1 to 4 ({unit})')
+    if len(value) != mixer.ROTORS or not all(_is_number(v) for v in value):
+        raise ParameterError(name, list(value),
+                             f'must be a list of 4 numbers, rotors 1 to 4 ({unit})')
+    result = tuple(float(v) for v in value)
+    if not all(check(v) for v in result):
+        raise ParameterError(name, list(value), f'each element must be {rule} ({unit})')
+    return result
+
+
+def _choice(name, choices):
+    def check(value):
+        if value not in choices:
+            raise ParameterError(name, value,
+                                 f'must be one of {", ".join(repr(c) for c in choices)}')
+        return value
+    return check
+
+
+def _check_spins(value):
+    if (isinstance(value, (str, bytes)) or not hasattr(value, '__len__')
+            or len(value) != mixer.ROTORS or any(v not in mixer.SPINS for v in value)):
+        raise ParameterError('rotor_spins', value if isinstance(value, str) else list(value),
+                             "must be 4 of 'ccw' and 'cw' (seen from above), rotors 1 to 4")
+    return tuple(value)
+
+
+def _check_stuck_axes(value):
+    if not isinstance(value, str) or set(value) - set('xyz') or len(set(value)) != len(value):
+        raise ParameterError('gyro_stuck_axes', value,
+                             "must be distinct letters of 'xyz' (e.g. 'y'), or '' for none")
+    return value
+
+
+_MIXER_CHECKS = {
+    'rotor_geometry': _choice('rotor_geometry', mixer.GEOMETRIES),
+    'rotor_arm_length': _positive('rotor_arm_length', 'm'),
+    'rotor_arm_angles': lambda v: _vector4('rotor_arm_angles', v, 'finite', math.isfinite,
+                                           'deg'),
+    'rotor_arm_lengths': lambda v: _vector4('rotor_arm_lengths', v, 'finite and > 0',
+                                            lambda x: math.isfinite(x) and x > 0, 'm'),
+    'rotor_spins': _check_spins,
+    'thrust_coefficient': _positive('thrust_coefficient', 'N/(rad/s)^2'),
+    'drag_coefficient': _non_negative('drag_coefficient', 'N m/(rad/s)^2'),
+    'rotor_min_speed': _non_negative('rotor_min_speed', 'rad/s'),
+    'rotor_max_speed': _positive('rotor_max_speed', 'rad/s'),
+}
+
+
 _CHECKS = {
     'inertia': _check_inertia,
     'max_torque': lambda v: _vector3(
@@ -352,6 +542,18 @@ _CHECKS = {
     'gyro_bias_random_walk': _non_negative('gyro_bias_random_walk', 'rad/s^2/sqrt(Hz)'),
     'gyro_bias': lambda v: _vector3('gyro_bias', v, 'finite', math.isfinite, 'rad/s'),
     'noise_seed': _check_seed,
+    'actuation': _choice('actuation', ACTUATIONS),
+    **_MIXER_CHECKS,
+    'rotor_time_constant_up': _positive('rotor_time_constant_up', 's'),
+    'rotor_time_constant_down': _positive('rotor_time_constant_down', 's'),
+    'rotor_inertia': _non_negative('rotor_inertia', 'kg m^2'),
+    'initial_rotor_speeds': lambda v: _vector4(
+        'initial_rotor_speeds', v, 'finite and >= 0', lambda x: math.isfinite(x) and x >= 0,
+        'rad/s'),
+    'motor_efficiency': lambda v: _vector4('motor_efficiency', v, 'in [0, 1]',
+                                           lambda x: 0.0 <= x <= 1.0, '1 = healthy, 0 = lost'),
+    'gyro_stuck_axes': _check_stuck_axes,
+    'imu_dropout': _non_negative('imu_dropout', 's of simulated time'),
 }
 
 
@@ -394,8 +596,49 @@ def _check_world_frame(p):
                              f"must differ from frame_id ('{p.frame_id}')")
 
 
+def _geometry(p):
+    """Return the :class:`~.mixer.Geometry` that a parameter set's rotor values describe."""
+    return mixer.geometry(p.rotor_geometry, p.rotor_arm_length, p.rotor_arm_angles,
+                          p.rotor_arm_lengths, p.rotor_spins)
+
+
+def _check_mixer(p):
+    """Refuse rotors that cannot control some axis, and a speed range that is empty."""
+    if not p.rotor_min_speed < p.rotor_max_speed:
+        raise ParameterError('rotor_min_speed', p.rotor_min_speed,
+                             f'must be < rotor_max_speed = {p.rotor_max_speed!r} (rad/s)')
+    problem = mixer.rank_problem(_geometry(p), p.thrust_coefficient, p.drag_coefficient)
+    if problem is not None:
+        shape = (f"'{p.rotor_geometry}'" if p.rotor_geometry != 'general' else
+                 f"'general' (angles {list(p.rotor_arm_angles)} deg, lengths "
+                 f'{list(p.rotor_arm_lengths)} m, spins {list(p.rotor_spins)})')
+        raise ParameterError('rotor_geometry', p.rotor_geometry,
+                             f'the torque map of {shape} with k_f {p.thrust_coefficient!r} and '
+                             f'k_m {p.drag_coefficient!r} has no full rank: {problem}')
+
+
+def _check_actuation(p):
+    """Motors mode: the rotor lag is the actuator; RK4 on it needs T >= step_size / 2."""
+    if not p.motors:
+        if p.motor_fault:
+            raise ParameterError('motor_efficiency', list(p.motor_efficiency),
+                                 "acts on rotors only: needs actuation 'motors'")
+        return
+    if p.actuator_time_constant != 0.0:
+        raise ParameterError('actuator_time_constant', p.actuator_time_constant,
+                             "must be 0.0 with actuation 'motors': the rotors' speed lag is "
+                             'the actuator then')
+    for name in ('rotor_time_constant_up', 'rotor_time_constant_down'):
+        value = getattr(p, name)
+        if value < 0.5 * p.step_size:
+            raise ParameterError(name, value, f'must be >= step_size / 2 = '
+                                 f'{0.5 * p.step_size!r} s (RK4 on the rotor lag is stable and '
+                                 'monotone only up to step_size / T = 2)')
+
+
 # Rules between parameters, checked after every value passed its own rule.
-_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant, _check_world_frame)
+_CROSS_CHECKS = (_check_inertia_tensor, _check_time_constant, _check_world_frame,
+                 _check_mixer, _check_actuation)
 
 
 def validate(values):
@@ -508,6 +751,20 @@ CONTROLLER_PARAMETERS = (
         'frame_id', 'base_link',
         'Body frame id stamped on torque_cmd; imu and rate_setpoint must carry it or an '
         'empty frame_id. Non-empty.'),
+    # Motor commands: the allocation of the torque and the hover thrust (docs/rotors.md).
+    ParameterSpec(
+        'output', 'torque',
+        "'torque': publish the torque on torque_cmd. 'motors': allocate the torque and "
+        "hover_thrust to 4 rotor speeds (the inverse mixer, PX4's sequential desaturation "
+        'with airmode off) and publish them on motor_cmd (sensor_msgs/JointState, rad/s). '
+        'Read-only.',
+        read_only=True),
+    ParameterSpec(
+        'hover_thrust', 4.903325,
+        'Collective thrust in N the allocation asks of the rotors (m g of the vehicle); the '
+        "desaturation may lower it, never raise it. Finite, > 0 and at most the rotors' "
+        'total at rotor_max_speed.'),
+    *MIXER_PARAMETERS,
 )
 
 _CONTROLLER_SPECS = {spec.name: spec for spec in CONTROLLER_PARAMETERS}
@@ -547,6 +804,9 @@ _CONTROLLER_CHECKS = {
         'max_update_interval', v, 'finite and > 0', lambda x: math.isfinite(x) and x > 0,
         's'),
     'frame_id': _check_frame_id,
+    'output': _choice('output', ACTUATIONS),
+    'hover_thrust': _positive('hover_thrust', 'N'),
+    **_MIXER_CHECKS,
 }
 
 
@@ -569,6 +829,17 @@ class ControllerParams:
     initial_rate_setpoint: tuple
     max_update_interval: float
     frame_id: str
+    output: str
+    hover_thrust: float
+    rotor_geometry: str
+    rotor_arm_length: float
+    rotor_arm_angles: tuple
+    rotor_arm_lengths: tuple
+    rotor_spins: tuple
+    thrust_coefficient: float
+    drag_coefficient: float
+    rotor_min_speed: float
+    rotor_max_speed: float
 
     @property
     def max_update_interval_ns(self):
@@ -598,9 +869,21 @@ def validate_controller(values):
     if unknown:
         raise ParameterError(unknown[0], values[unknown[0]],
                              f'unknown parameter; known: {", ".join(_CONTROLLER_SPECS)}')
-    return ControllerParams(**{
+    result = ControllerParams(**{
         spec.name: _CONTROLLER_CHECKS[spec.name](values.get(spec.name, spec.default))
         for spec in CONTROLLER_PARAMETERS})
+    _check_mixer(result)
+    _check_hover_thrust(result)
+    return result
+
+
+def _check_hover_thrust(p):
+    """Refuse a hover thrust the rotors cannot give at rotor_max_speed."""
+    most = 4.0 * p.thrust_coefficient * p.rotor_max_speed * p.rotor_max_speed
+    if p.hover_thrust > most:
+        raise ParameterError('hover_thrust', p.hover_thrust,
+                             "must be at most the rotors' total thrust at rotor_max_speed, "
+                             f'{most!r} N')
 
 
 def controller_defaults():

@@ -10,7 +10,13 @@ state (:func:`outputs`), and the divergence hold: a step whose state is not fini
 :mod:`.batch` and :mod:`..envs.task` compile them, so N bodies in a batch follow the same
 rules, bit for bit.
 
-Units: N m, rad/s, rad/s^2, J. Vectors are 3 floats in the body frame.
+With the rotors (actuation motors) the command is 4 rotor speeds clamped to the motors'
+speed range (:func:`clamp_speeds`) and each rotor's time constant of the step is picked
+from the direction it must go (:func:`rotor_time_constants`); the rotors' torque takes
+the place of the saturated command.
+
+Units: N m, rad/s, rad/s^2, J, N. Vectors are 3 floats in the body frame; rotor values
+are 4 floats, rotors 1 to 4.
 """
 
 import math
@@ -18,7 +24,8 @@ import math
 from ..physics import rigid_body
 from ..physics.limits import clip
 
-__all__ = ['advance', 'clamp_rates', 'is_finite_state', 'outputs', 'saturate']
+__all__ = ['advance', 'clamp_rates', 'clamp_speeds', 'is_finite_state', 'outputs',
+           'rotor_thrust', 'rotor_time_constants', 'saturate']
 
 
 def saturate(command, limit):
@@ -116,3 +123,37 @@ def is_finite_state(omega, q, acceleration, energy, lag):
         values_finite = (values_finite and math.isfinite(lag[0]) and math.isfinite(lag[1])
                          and math.isfinite(lag[2]))
     return values_finite
+
+
+def clamp_speeds(commands, low, high):
+    """
+    Return (clamped, saturated): 4 rotor speed commands (rad/s) limited to [low, high].
+
+    saturated is True when some command was cut (comparisons only; the caller refuses
+    NaN and negative commands).
+    """
+    c1, c2, c3, c4 = commands
+    k1 = low if c1 < low else high if c1 > high else c1
+    k2 = low if c2 < low else high if c2 > high else c2
+    k3 = low if c3 < low else high if c3 > high else c3
+    k4 = low if c4 < low else high if c4 > high else c4
+    return (k1, k2, k3, k4), (k1 != c1) or (k2 != c2) or (k3 != c3) or (k4 != c4)
+
+
+def rotor_time_constants(speeds, commands, up, down):
+    """
+    Return each rotor's time constant (s) for the step: up while w_c > w, otherwise down.
+
+    Picked once per step from sign(w_c - w) at the step's start, as Gazebo's
+    FirstOrderFilter does (up and down are its timeConstantUp and timeConstantDown).
+    """
+    w1, w2, w3, w4 = speeds
+    c1, c2, c3, c4 = commands
+    return (up if c1 > w1 else down, up if c2 > w2 else down, up if c3 > w3 else down,
+            up if c4 > w4 else down)
+
+
+def rotor_thrust(speeds, thrust):
+    """Return the collective thrust sum_i e_i k_f w_i^2 (N) of speeds w (rad/s)."""
+    w1, w2, w3, w4 = speeds
+    return thrust[0] * w1 * w1 + thrust[1] * w2 * w2 + thrust[2] * w3 * w3 + thrust[3] * w4 * w4

@@ -50,6 +50,10 @@ as a function of t, body relative to world; :data:`ATTITUDE_KINDS`):
   ``yaw[i]`` (rad, about the fixed x, y, z axes, REP 103). The lists have one
   entry per step; times strictly increase.
 
+Fault schedules (:class:`FaultSchedule`): motor efficiencies, stuck gyro axes and imu
+dropouts at given times, as the simulator parameters of each time; the closed loop
+applies them offline and the scenario node sets them on attitude_sim.
+
 Why the gust's window is half-open although the study writes 0.5 <= t <= 0.6:
 RK4 samples the torque at stage times, and the step that ends at t = end and
 the step that starts there both sample that instant. On a step grid through
@@ -70,8 +74,8 @@ import numpy as np
 from .params import ParameterError
 from ..physics.quaternion import from_euler
 
-__all__ = ['ATTITUDE_KINDS', 'KINDS', 'Profile', 'TORQUE_KINDS', 'TurbulenceBank', 'from_dict',
-           'from_yaml', 'describe_vector']
+__all__ = ['ATTITUDE_KINDS', 'FAULTS', 'FaultSchedule', 'KINDS', 'Profile', 'TORQUE_KINDS',
+           'TurbulenceBank', 'from_dict', 'from_yaml', 'describe_vector']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -466,3 +470,139 @@ def from_yaml(text, prefix=''):
         raise ParameterError(prefix.rstrip('.') or 'profile', text,
                              f'is not valid YAML: {str(error).splitlines()[0]}') from None
     return from_dict(description, prefix)
+
+
+# Fault schedules -------------------------------------------------------------------------
+
+# The simulator parameters a fault schedule sets, and their healthy values.
+FAULTS = {'motor_efficiency': (1.0, 1.0, 1.0, 1.0), 'gyro_stuck_axes': '', 'imu_dropout': 0.0}
+# The keys of each fault's schedule (lists of one entry per event).
+FAULT_KEYS = {'motor_efficiency': ('times', 'motors', 'values'),
+              'gyro_stuck_axes': ('times', 'values'), 'imu_dropout': ('times', 'values')}
+
+
+class FaultSchedule:
+    """
+    Faults over time, a function of t alone: ``schedule(t)`` -> {parameter: value}.
+
+    events: {fault: {key: list}} with the keys of :data:`FAULT_KEYS`, one entry per event
+    and ``times`` (s, from the start, non-decreasing):
+
+    * ``motor_efficiency``: at times[i] rotor motors[i] (1 to 4) gets efficiency values[i]
+      (in [0, 1]); the others keep theirs (healthy, 1.0, before any event);
+    * ``gyro_stuck_axes``: from times[i] the stuck axes are values[i] ('' none, 'y', ...);
+    * ``imu_dropout``: from times[i] a dropout of values[i] s: the parameter is values[i]
+      on [times[i], times[i] + values[i]) and 0.0 otherwise (a dropout must end before
+      the next starts), so that each dropout is a change of the value that starts it.
+
+    The mapping holds the faults the schedule names, with their healthy values before
+    their first event. Build one with :meth:`from_dict`; it validates as the simulator's
+    parameters do and raises :class:`~.params.ParameterError` naming the key.
+    """
+
+    def __init__(self, events):
+        self.events = events
+
+    @classmethod
+    def from_dict(cls, description, prefix='faults.'):
+        """Validate {fault: {key: list}} and return a :class:`FaultSchedule`."""
+        from .params import validate
+        if not hasattr(description, 'items'):
+            raise ParameterError(prefix.rstrip('.'), description,
+                                 f'must be a mapping of {", ".join(FAULTS)}')
+        events = {}
+        for fault, block in description.items():
+            name = f'{prefix}{fault}'
+            if fault not in FAULTS:
+                raise ParameterError(name, block, f'unknown fault; known: {", ".join(FAULTS)}')
+            keys = FAULT_KEYS[fault]
+            if not hasattr(block, 'items') or set(block) != set(keys):
+                raise ParameterError(name, block, f'must give {", ".join(keys)} (lists of one '
+                                     'entry per event)')
+            lists = {key: list(block[key]) if isinstance(block[key], (list, tuple))
+                     else block[key] for key in keys}
+            for key, value in lists.items():
+                if not isinstance(value, list) or len(value) != len(lists['times']):
+                    raise ParameterError(f'{name}.{key}', value, 'must be a list with one '
+                                         'entry per entry of times')
+            times = [_check(f'{name}.times', Key(0.0, 's', 'finite and >= 0', False), t)
+                     for t in lists['times']]
+            if any(b < a for a, b in zip(times, times[1:])):
+                raise ParameterError(f'{name}.times', times, 'must not decrease (s)')
+            entries = []
+            for i, t in enumerate(times):
+                value = lists['values'][i]
+                if fault == 'motor_efficiency':
+                    motor = lists['motors'][i]
+                    if isinstance(motor, bool) or motor not in (1, 2, 3, 4):
+                        raise ParameterError(f'{name}.motors', lists['motors'],
+                                             'each must be a rotor number 1 to 4')
+                    efficiency = [1.0] * 4
+                    efficiency[motor - 1] = value
+                    checked = validate({'actuation': 'motors', 'motor_efficiency': efficiency})
+                    entries.append((t, motor - 1, checked.motor_efficiency[motor - 1]))
+                    continue
+                try:
+                    checked = getattr(validate({fault: value}), fault)
+                except ParameterError as error:
+                    raise ParameterError(f'{name}.values', lists['values'], error.rule) from None
+                if fault == 'imu_dropout' and entries and t < entries[-1][0] + entries[-1][1]:
+                    raise ParameterError(f'{name}.times', times, 'each dropout must end before '
+                                         'the next starts (times[i] >= times[i-1] + '
+                                         'values[i-1])')
+                entries.append((t, checked))
+            events[fault] = tuple(entries)
+        return cls(events)
+
+    def __call__(self, t):
+        """Return {parameter: value} of the faults at time t (s)."""
+        state = {}
+        for fault, entries in self.events.items():
+            if fault == 'motor_efficiency':
+                efficiency = list(FAULTS[fault])
+                for start, motor, value in entries:
+                    if t >= start:
+                        efficiency[motor] = value
+                state[fault] = tuple(efficiency)
+            elif fault == 'imu_dropout':
+                state[fault] = next((d for start, d in entries if start <= t < start + d), 0.0)
+            else:
+                state[fault] = next((v for start, v in reversed(entries) if t >= start),
+                                    FAULTS[fault])
+        return state
+
+    def times(self):
+        """Return when some fault changes: the sorted times in s."""
+        found = set()
+        for fault, entries in self.events.items():
+            for entry in entries:
+                found.add(entry[0])
+                if fault == 'imu_dropout':
+                    found.add(entry[0] + entry[1])
+        return tuple(sorted(found))
+
+    def as_dict(self):
+        """Return the describing mapping, as :meth:`from_dict` takes it."""
+        out = {}
+        for fault, entries in self.events.items():
+            if fault == 'motor_efficiency':
+                out[fault] = {'times': [e[0] for e in entries],
+                              'motors': [e[1] + 1 for e in entries],
+                              'values': [e[2] for e in entries]}
+            else:
+                out[fault] = {'times': [e[0] for e in entries], 'values': [e[1] for e in entries]}
+        return out
+
+    def describe(self):
+        """Return a one-line description of the events, with units."""
+        parts = []
+        for fault, entries in self.events.items():
+            for entry in entries:
+                if fault == 'motor_efficiency':
+                    parts.append(f'at {entry[0]:g} s motor {entry[1] + 1} at '
+                                 f'{100.0 * entry[2]:g} %')
+                elif fault == 'imu_dropout':
+                    parts.append(f'at {entry[0]:g} s no imu for {entry[1]:g} s')
+                else:
+                    parts.append(f'at {entry[0]:g} s gyro axes stuck: {entry[1] or "none"}')
+        return '; '.join(parts) or 'no faults'

@@ -15,6 +15,12 @@ The plant is the ideal one of the study unless a fidelity parameter turns a mode
 lag whose torque tau_a is part of the integrated state, and a gyro
 (:class:`.sensors.Gyro`) whose reading is ``measured_angular_velocity``;
 ``angular_velocity`` is always the truth.
+
+With ``actuation: motors`` the held command is 4 rotor speeds (rad/s, :meth:`Simulator.
+command_motors`), clamped to the motors' speed range; the rotor speeds are part of the
+RK4 state and their torque is the mixer's (:mod:`.mixer`). Faults, each a parameter: a
+motor's efficiency (in the mixer), gyro axes stuck at their reading, and an imu dropout
+(:attr:`StepResult.imu_dropped` on the steps whose imu is not published).
 """
 
 import math
@@ -23,7 +29,7 @@ from typing import NamedTuple, Optional
 from . import plant, sensors
 from ..physics import quaternion, rigid_body
 
-__all__ = ['Simulator', 'StepResult']
+__all__ = ['Simulator', 'StepResult', 'motor_commands']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -50,6 +56,30 @@ class StepResult(NamedTuple):
     # publish_decimation-th); the truth itself while the gyro model is off.
     measured_angular_velocity: tuple = ZERO
     gyro_variance: float = 0.0  # (rad/s)^2, white-noise variance N^2 / dt of that sample
+    # Rotors (actuation motors): their speeds (rad/s, rotors 1 to 4) at the end of the
+    # step and the collective thrust they give (N); () and 0.0 in torque mode.
+    rotor_speeds: tuple = ()
+    thrust: float = 0.0
+    imu_dropped: bool = False   # an imu dropout: imu is not published for this step
+
+
+def motor_commands(speeds):
+    """
+    Return 4 rotor speed commands (rad/s) as floats, or raise ValueError saying why not.
+
+    Refused: not 4 values, a value that is not a finite number, a negative speed.
+    """
+    try:
+        values = tuple(float(v) for v in speeds)
+    except (TypeError, ValueError):
+        raise ValueError(f'motor commands must be 4 numbers (rad/s), got {speeds!r}') from None
+    if len(values) != 4:
+        raise ValueError(f'motor commands must be 4 rotor speeds (rad/s), got {len(values)}')
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f'motor commands must be finite, got {list(values)}')
+    if any(v < 0.0 for v in values):
+        raise ValueError(f'motor commands must be speeds >= 0 rad/s, got {list(values)}')
+    return values
 
 
 def _momentum(omega, inertia, tensor=None):
@@ -85,10 +115,14 @@ class Simulator:
     def __init__(self, params):
         self._params = params
         self._gyro = sensors.Gyro()
-        self._gyro_on = self._lag_on = False
+        self._gyro_on = self._lag_on = self._motors = False
         self.time_ns = self.step_count = self._last_sample_ns = 0
         self._command = self.actuator_torque = self._disturbance = ZERO
         self._command_time_ns = None
+        self._no_command = ZERO
+        # Faults as of the parameters; reset() starts them at time zero.
+        self._stuck_axes, self._dropout = params.gyro_stuck_axes, params.imu_dropout
+        self.rotor_speeds = ()
         self._configure()
         self.reset()
 
@@ -106,6 +140,7 @@ class Simulator:
         self._rate_limit = p.max_angular_velocity
         self._timeout_ns = (round(p.command_timeout * 1e9) if p.command_timeout > 0.0
                             else None)
+        self._configure_rotors(p)
         self._hold(self._command, self._command_time_ns, self._disturbance)
         lag_was_on, self._lag_on = self._lag_on, p.actuator_time_constant > 0.0
         self._time_constant = p.actuator_time_constant
@@ -113,6 +148,7 @@ class Simulator:
             # Switched on at runtime: the lag starts from the torque acting now, so the
             # applied torque stays continuous (at start and reset the command is zero).
             self.actuator_torque = self._applied
+        self._configure_faults(p)
         gyro = self._gyro
         gyro.noise_density = p.gyro_noise_density
         gyro.bias_random_walk = p.gyro_bias_random_walk
@@ -124,11 +160,55 @@ class Simulator:
             self._last_sample_ns = self.time_ns - (
                 self.step_count % p.publish_decimation) * p.step_ns
 
+    def _configure_rotors(self, p):
+        """Take the rotors' arguments of the step from the parameters (actuation motors)."""
+        self._motors = p.motors
+        if not self._motors:
+            self._no_command = ZERO
+            return
+        rotors = p.rotor_model
+        self._mixer, self._gyroscopic, self._thrust_row = (
+            rotors.mixer, rotors.gyroscopic, rotors.thrust)
+        self._speed_range = (p.rotor_min_speed, p.rotor_max_speed)
+        self._time_constants = (p.rotor_time_constant_up, p.rotor_time_constant_down)
+        # No command, or an expired one: the motors idle at their lowest speed.
+        self._no_command = (p.rotor_min_speed,) * 4
+        if len(self._command) != 4:
+            self._command = self._motor_commands = self._no_command
+
+    def _configure_faults(self, p):
+        """Follow a runtime change of the sensor faults: stuck gyro axes, an imu dropout."""
+        if p.gyro_stuck_axes != self._stuck_axes:
+            # Newly stuck axes hold the reading of now; the others read again.
+            held = getattr(self, '_stuck_values', ZERO)
+            now = self._measured
+            self._stuck_values = tuple(
+                held[k] if axis in self._stuck_axes else now[k]
+                for k, axis in enumerate('xyz'))
+            self._stuck_axes = p.gyro_stuck_axes
+            self._stuck_mask = tuple(axis in self._stuck_axes for axis in 'xyz')
+        if p.imu_dropout != self._dropout:
+            self._dropout = p.imu_dropout
+            self._dropout_until_ns = (self.time_ns + round(p.imu_dropout * 1e9)
+                                      if p.imu_dropout > 0.0 else None)
+
+    def _stick(self, measured):
+        """Return the gyro reading with its stuck axes held (rad/s)."""
+        mx, my, mz = self._stuck_mask
+        vx, vy, vz = self._stuck_values
+        return (vx if mx else measured[0], vy if my else measured[1],
+                vz if mz else measured[2])
+
     def _hold(self, command, command_time_ns, disturbance):
-        """Hold the inputs (N m, ns) and rebuild what every step derives from them."""
-        applied, saturated = plant.saturate(command, self._params.max_torque)
+        """Hold the inputs (N m or rad/s, ns) and rebuild what every step derives from them."""
         dx, dy, dz = disturbance
-        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
+        if self._motors:
+            low, high = self._speed_range
+            self._motor_commands, saturated = plant.clamp_speeds(command, low, high)
+            applied, total = ZERO, disturbance
+        else:
+            applied, saturated = plant.saturate(command, self._params.max_torque)
+            total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
         timeout = self._timeout_ns
         self._command, self._command_time_ns = command, command_time_ns
         self._disturbance = disturbance
@@ -146,6 +226,8 @@ class Simulator:
 
     @params.setter
     def params(self, params):
+        if params.actuation != self._params.actuation:
+            raise ValueError('actuation cannot change on a running Simulator (make a new one)')
         # Takes effect at the next step; the state is untouched. New inertia changes the
         # invariants, so a torque-free stretch restarts its reference.
         self._params = params
@@ -154,7 +236,11 @@ class Simulator:
 
     @property
     def command(self):
-        """Return the held control torque command, N m, unsaturated (see command_torque)."""
+        """
+        Return the held command: the torque (N m, unsaturated; see command_torque).
+
+        With actuation motors: the 4 rotor speeds (rad/s) as given (see command_motors).
+        """
         return self._command
 
     @property
@@ -172,13 +258,20 @@ class Simulator:
         p = self._params
         self.angular_velocity = p.initial_angular_velocity
         self.orientation = quaternion.normalize_quaternion(p.initial_orientation)
-        self._hold(ZERO, None, ZERO)
+        self.rotor_speeds = p.initial_rotor_speeds if self._motors else ()
+        self._hold(self._no_command, None, ZERO)
         # The lagged control torque tau_a (N m), a state when actuator_time_constant > 0.
         self.actuator_torque = ZERO
         self._gyro.reset()
         self._gyro_on = self._gyro.active
         self._measured = self.angular_velocity
         self._gyro_variance = 0.0
+        # Faults start at time zero: stuck axes hold the initial reading.
+        self._stuck_axes = p.gyro_stuck_axes
+        self._stuck_mask = tuple(axis in self._stuck_axes for axis in 'xyz')
+        self._stuck_values = self._measured
+        self._dropout = p.imu_dropout
+        self._dropout_until_ns = round(p.imu_dropout * 1e9) if p.imu_dropout > 0.0 else None
         self._last_sample_ns = 0
         self.step_count = 0
         self.time_ns = 0
@@ -207,7 +300,22 @@ class Simulator:
 
     def command_torque(self, torque):
         """Hold a control torque command (N m, unsaturated) from the current simulated time."""
+        if self._motors:
+            raise ValueError("actuation 'motors' takes rotor speeds: use command_motors")
         self._hold(tuple(float(v) for v in torque), self.time_ns, self._disturbance)
+
+    def command_motors(self, speeds):
+        """
+        Hold 4 rotor speed commands (rad/s, rotors 1 to 4) from the current simulated time.
+
+        They are clamped to [rotor_min_speed, rotor_max_speed] (``saturated`` in the step's
+        result says so). Raises ValueError, holding nothing new, unless actuation is motors
+        and speeds are 4 finite numbers >= 0.
+        """
+        if not self._motors:
+            raise ValueError("rotor speeds need actuation 'motors'")
+        commands = motor_commands(speeds)
+        self._hold(commands, self.time_ns, self._disturbance)
 
     def apply_disturbance(self, torque):
         """Hold an external torque (N m); it is added after saturation until replaced."""
@@ -224,11 +332,13 @@ class Simulator:
         time_ns, deadline = self.time_ns, self._deadline_ns
         expired = deadline is not None and time_ns >= deadline
         if expired:
-            self._hold(ZERO, None, self._disturbance)
+            self._hold(self._no_command, None, self._disturbance)
         step = self.step_count = self.step_count + 1
         time_ns = self.time_ns = time_ns + self._step_ns
         if self.diverged:
             return self._result(self._applied_now(), expired, False, _NO_DRIFT)
+        if self._motors:
+            return self._step_rotors(step, time_ns, expired)
         before, disturbance = self.angular_velocity, self._disturbance
         if self._lag_on:
             ux, uy, uz = self.actuator_torque
@@ -262,10 +372,46 @@ class Simulator:
             measured = self._measured
         else:
             measured = self._measured = omega
+        if self._stuck_axes:
+            measured = self._measured = self._stick(measured)
+        until = self._dropout_until_ns
         return _new(StepResult, (
             step, time_ns, omega, orientation, actuator, disturbance, acceleration, energy,
             self._saturated, clamped, expired, False, energy_drift, momentum_drift, measured,
-            self._gyro_variance))
+            self._gyro_variance, (), 0.0, until is not None and time_ns <= until))
+
+    def _step_rotors(self, step, time_ns, expired):
+        """Take step (ending at time_ns) with the rotors: Simulator.step in motors mode."""
+        before, disturbance, speeds = self.angular_velocity, self._disturbance, self.rotor_speeds
+        commands = self._motor_commands
+        up, down = self._time_constants
+        rotors = (speeds, commands, plant.rotor_time_constants(speeds, commands, up, down),
+                  self._mixer, self._gyroscopic, disturbance)
+        omega, clamped, q, _, rotors, control, acting = plant.advance(
+            before, self.orientation, ZERO, disturbance, self._h, self._principal,
+            self._tensor_fields, None, rotors, self._rate_limit)
+        orientation = quaternion.normalize(*q)
+        held = acceleration, energy = plant.outputs(omega, acting, self._principal,
+                                                    self._tensor_fields)
+        if not plant.is_finite_state(omega, orientation, acceleration, energy, None):
+            self.diverged = True
+            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
+        self.angular_velocity, self.orientation, self._held = omega, orientation, held
+        speeds = self.rotor_speeds = rotors[0]
+        self._invariant_reference = None
+        if self._gyro_on:
+            self._sample_gyro()
+            measured = self._measured
+        else:
+            measured = self._measured = omega
+        if self._stuck_axes:
+            measured = self._measured = self._stick(measured)
+        until = self._dropout_until_ns
+        return _new(StepResult, (
+            step, time_ns, omega, orientation, control, disturbance, acceleration, energy,
+            self._saturated, clamped, expired, False, None, None, measured, self._gyro_variance,
+            speeds, plant.rotor_thrust(speeds, self._thrust_row),
+            until is not None and time_ns <= until))
 
     def current_result(self):
         """
@@ -281,10 +427,14 @@ class Simulator:
         the truth with variance zero while the gyro is off.
         """
         applied = self.actuator_torque if self._lag_on else ZERO
+        if self._motors:
+            applied = self._applied_now()
         if self._gyro_on:
             measured, variance = self._measured, self._gyro_variance
         else:
             measured, variance = self.angular_velocity, 0.0
+        if self._stuck_axes:
+            measured = self._stick(measured)
         acceleration, energy = self._held
         return StepResult(
             step=self.step_count,
@@ -303,11 +453,23 @@ class Simulator:
             momentum_drift=None,
             measured_angular_velocity=measured,
             gyro_variance=variance,
+            rotor_speeds=self.rotor_speeds,
+            thrust=self._thrust(),
+            imu_dropped=False,
         )
 
     def _applied_now(self):
-        # The control torque acting at the end of the step: tau_a when lagged.
+        # The control torque acting at the end of the step: tau_a when lagged, the
+        # rotors' torque at the current state with the motors.
+        if self._motors:
+            wx, wy, wz = self.angular_velocity
+            return rigid_body.rotor_torque(wx, wy, wz, self.rotor_speeds, self._mixer,
+                                           self._gyroscopic)
         return self.actuator_torque if self._lag_on else self._applied
+
+    def _thrust(self):
+        """Return the rotors' collective thrust now (N), 0.0 in torque mode."""
+        return plant.rotor_thrust(self.rotor_speeds, self._thrust_row) if self._motors else 0.0
 
     def _sample_gyro(self):
         """Take a gyro sample on published steps (every publish_decimation-th)."""
@@ -325,11 +487,15 @@ class Simulator:
         else:
             # Gyro off: the reading is the truth, at no cost.
             self._measured = self.angular_velocity
+        if self._stuck_axes:
+            self._measured = self._stick(self._measured)
+        until = self._dropout_until_ns
         # In StepResult's field order (see _new above).
         return _new(StepResult, (
             self.step_count, self.time_ns, self.angular_velocity, self.orientation, applied,
             self._disturbance, acceleration, energy, self._saturated, clamped, expired,
-            self.diverged, drift[0], drift[1], self._measured, self._gyro_variance))
+            self.diverged, drift[0], drift[1], self._measured, self._gyro_variance,
+            self.rotor_speeds, self._thrust(), until is not None and self.time_ns <= until))
 
     def _track_invariants(self, before, after, energy_after):
         """Return the relative (energy, momentum) drift of a torque-free stretch."""

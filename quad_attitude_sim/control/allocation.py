@@ -1,0 +1,144 @@
+"""
+Control allocation: a torque and a collective thrust into 4 rotor speeds, free of ROS.
+
+The allocation works in u_i = w_i^2 ((rad/s)^2), in which the rotors' map is linear:
+(T, tau) = A u with A = [k_f (1, 1, 1, 1); B] (:mod:`..sim.mixer`, healthy motors), and
+the speed limits are the box u_min = w_min^2 <= u_i <= u_max = w_max^2. When the exact
+inverse u = M (T, tau), M = A^-1, lies in that box (the demand is inside the rotors'
+polytope) it is the allocation. Otherwise the rule is PX4's sequential desaturation with
+airmode off (``ControlAllocationSequentialDesaturation::mixAirmodeDisabled`` and
+``mixYaw``); PX4 runs it on every demand, which also cuts a roll and pitch mix that
+only the yaw brings back inside the box, so the exact inverse is taken first here:
+
+1. mix thrust, roll and pitch without yaw: u = M_T T + M_x tau_x + M_y tau_y;
+2. lower the collective thrust where that unsaturates the rotors, never raise it: move
+   u along -M_T by the desaturation gain, and only when that gain lowers the thrust;
+3. then move along M_x (roll), then along M_y (pitch), each by its desaturation gain,
+   which scales that axis down until the rotors fit (roll and pitch are kept over yaw);
+4. add yaw, u += M_z tau_z, and move along M_z by its desaturation gain with u_max
+   raised by 15 % of the range (yaw is given up first, but keeps some response at full
+   thrust), roll and pitch untouched;
+5. lower the thrust again, never raising it; last, clip u to [u_min, u_max].
+
+The desaturation gain of a direction v (PX4's ``computeDesaturationGain``): for every
+rotor outside its limits, k = (limit - u_i) / v_i; the gain is k_min + k_max of those
+(each taken with 0), skipping rotors with |v_i| < 0.2 max|v| (weak effectiveness), and
+each move is applied as that gain, then half the gain computed again
+(``desaturateActuators``). The speeds are w_i = sqrt(u_i).
+
+Units: N (thrust), N m (torque), rad/s (speeds).
+"""
+
+import math
+from typing import NamedTuple
+
+__all__ = ['Allocation', 'Allocator']
+
+# The yaw move's headroom above u_max, as a fraction of the range (PX4's mixYaw).
+YAW_HEADROOM = 0.15
+# A rotor whose entry of a direction is below this fraction of the direction's largest
+# is not used to desaturate along it (PX4 skips |v_i| < 0.2 of its normalised columns).
+WEAK = 0.2
+
+
+class Allocation(NamedTuple):
+    """One allocation: the speeds and what the healthy rotors give at them."""
+
+    speeds: tuple       # 4 rotor speed commands, rad/s, rotors 1 to 4
+    thrust: float       # N, the collective thrust at those speeds
+    torque: tuple       # N m, the torque at those speeds
+    cut: tuple          # per axis (x, y, z): the desaturation changed that torque
+    thrust_lowered: bool  # the collective thrust was lowered to desaturate
+
+
+class Allocator:
+    """
+    The inverse mixer with PX4's sequential desaturation (airmode off), for 4 rotors.
+
+    rows: (thrust row, b_x, b_y, b_z) of healthy rotors (a :class:`~..sim.mixer.RotorModel`'s
+    ``nominal``), 4 values each per w^2; min_speed, max_speed in rad/s.
+    """
+
+    def __init__(self, rows, min_speed, max_speed):
+        import numpy as np
+        self.rows = tuple(tuple(float(v) for v in row) for row in rows)
+        inverse = np.linalg.inv(np.array(self.rows))
+        # Columns of M: the u that one unit of thrust, tau_x, tau_y, tau_z asks for.
+        self.columns = tuple(tuple(float(v) for v in inverse[:, k]) for k in range(4))
+        self.low = float(min_speed) * float(min_speed)
+        self.high = float(max_speed) * float(max_speed)
+
+    @classmethod
+    def of(cls, params):
+        """Return the allocator of a parameter set holding the rotor parameters."""
+        from ..sim import mixer
+        geometry = mixer.geometry(params.rotor_geometry, params.rotor_arm_length,
+                                  params.rotor_arm_angles, params.rotor_arm_lengths,
+                                  params.rotor_spins)
+        rows = mixer.rotor_model(geometry, params.thrust_coefficient,
+                                 params.drag_coefficient).nominal
+        return cls(rows, params.rotor_min_speed, params.rotor_max_speed)
+
+    def forward(self, u):
+        """Return (thrust N, torque N m) of the healthy rotors at u = w^2."""
+        t, bx, by, bz = self.rows
+        return (_dot(t, u), (_dot(bx, u), _dot(by, u), _dot(bz, u)))
+
+    def _gain(self, v, u, high):
+        """PX4's computeDesaturationGain of direction v at u (limits low, high)."""
+        k_min = k_max = 0.0
+        weak = WEAK * max(abs(x) for x in v)
+        low = self.low
+        for vi, ui in zip(v, u):
+            if abs(vi) < weak:
+                continue
+            for limit, outside in ((low, ui < low), (high, ui > high)):
+                if outside:
+                    k = (limit - ui) / vi
+                    k_min = min(k_min, k)
+                    k_max = max(k_max, k)
+        return k_min + k_max
+
+    def _desaturate(self, u, v, high, increase_only=False):
+        """Return (u moved along v as PX4's desaturateActuators, the total gain)."""
+        gain = self._gain(v, u, high)
+        if increase_only and gain < 0.0:
+            return u, 0.0
+        u = [ui + gain * vi for ui, vi in zip(u, v)]
+        again = 0.5 * self._gain(v, u, high)
+        return [ui + again * vi for ui, vi in zip(u, v)], gain + again
+
+    def allocate(self, torque, thrust):
+        """
+        Return the :class:`Allocation` of torque (3 values, N m) at collective thrust (N).
+
+        Inside the rotors' limits it is the exact inverse: the torque and the thrust come
+        back to rounding. Outside them, PX4's sequential desaturation (module docstring).
+        """
+        tx, ty, tz = torque
+        m_t, m_x, m_y, m_z = self.columns
+        high, low = self.high, self.low
+        u = [thrust * a + tx * b + ty * c for a, b, c in zip(m_t, m_x, m_y)]
+        exact = [ui + tz * d for ui, d in zip(u, m_z)]
+        if min(exact) >= low and max(exact) <= high:
+            speeds = tuple(math.sqrt(ui) for ui in exact)
+            achieved, achieved_torque = self.forward([w * w for w in speeds])
+            return Allocation(speeds, achieved, achieved_torque, (False, False, False), False)
+        down = [-a for a in m_t]
+        u, lowered = self._desaturate(u, down, high, increase_only=True)
+        u, roll = self._desaturate(u, m_x, high)
+        u, pitch = self._desaturate(u, m_y, high)
+        u = [ui + tz * d for ui, d in zip(u, m_z)]
+        u, yaw = self._desaturate(u, m_z, high + YAW_HEADROOM * (high - self.low))
+        u, lowered_again = self._desaturate(u, down, high, increase_only=True)
+        clipped = [min(max(ui, self.low), high) for ui in u]
+        outside = clipped != u
+        speeds = tuple(math.sqrt(ui) for ui in clipped)
+        achieved, achieved_torque = self.forward([w * w for w in speeds])
+        cut = (roll != 0.0 or outside, pitch != 0.0 or outside, yaw != 0.0 or outside)
+        return Allocation(speeds, achieved, achieved_torque, cut,
+                          lowered != 0.0 or lowered_again != 0.0)
+
+
+def _dot(row, u):
+    return row[0] * u[0] + row[1] * u[1] + row[2] * u[2] + row[3] * u[3]
