@@ -17,3 +17,16 @@
     initial_rate_setpoint: [0.0, 0.0, 0.0]          # rad/s, rate mode (read-only)
     max_update_interval: 0.5                        # s; a longer stamp gap restarts the time base
     frame_id: base_link                             # body frame of torque_cmd
+    # Motor commands (docs/rotors.md): torque here; with output motors the torque and the
+    # hover thrust are allocated to the rotors below (the seed body's, config/vehicles/).
+    output: torque                                  # torque (torque_cmd) or motors (motor_cmd; read-only)
+    hover_thrust: 4.903325                          # N, m g the allocation asks for
+    rotor_geometry: quad_x                          # the allocation's mixer (PX4 numbering, FLU)
+    rotor_arm_length: 0.125                         # m
+    rotor_arm_angles: [-45.0, 135.0, 45.0, -135.0]  # deg (general)
+    rotor_arm_lengths: [0.125, 0.125, 0.125, 0.125]  # m (general)
+    rotor_spins: [ccw, ccw, cw, cw]                 # (general)
+    thrust_coefficient: 2.4516625e-06               # N/(rad/s)^2
+    drag_coefficient: 3.92266e-08                   # N m/(rad/s)^2
+    rotor_min_speed: 0.0                            # rad/s
+    rotor_max_speed: 1000.0                         # rad/s

@@ -23,3 +23,22 @@
     gyro_bias_random_walk: 0.0                # rad/s^2/sqrt(Hz), bias random walk on imu
     gyro_bias: [0.0, 0.0, 0.0]                # rad/s, gyro bias at start and after reset
     noise_seed: 0                             # seed of the gyro noise stream
+    # Motor-level actuation and faults (docs/rotors.md): torque mode and healthy, the seed's
+    # plant. The rotor values are the seed body's derived rotors (config/vehicles/seed.yaml).
+    actuation: torque                         # torque (torque_cmd) or motors (motor_cmd; read-only)
+    rotor_geometry: quad_x                    # quad_x, quad_plus or general (PX4 numbering, FLU)
+    rotor_arm_length: 0.125                   # m, centre to rotor axis (quad_x, quad_plus)
+    rotor_arm_angles: [-45.0, 135.0, 45.0, -135.0]  # deg from +x towards +y (general)
+    rotor_arm_lengths: [0.125, 0.125, 0.125, 0.125]  # m (general)
+    rotor_spins: [ccw, ccw, cw, cw]           # seen from above (general)
+    thrust_coefficient: 2.4516625e-06         # N/(rad/s)^2, T = k_f w^2
+    drag_coefficient: 3.92266e-08             # N m/(rad/s)^2, Q = k_m w^2
+    rotor_min_speed: 0.0                      # rad/s, commands clamped to [min, max]
+    rotor_max_speed: 1000.0                   # rad/s
+    rotor_time_constant_up: 0.0125            # s, speed lag while spinning up
+    rotor_time_constant_down: 0.025           # s, speed lag while spinning down
+    rotor_inertia: 0.0                        # kg m^2, gyroscopic torque; 0.0 = none
+    initial_rotor_speeds: [0.0, 0.0, 0.0, 0.0]  # rad/s at start and after reset
+    motor_efficiency: [1.0, 1.0, 1.0, 1.0]    # fault: 1.0 healthy, 0.0 lost (motors only)
+    gyro_stuck_axes: ''                       # fault: gyro axes stuck at their reading, e.g. 'y'
+    imu_dropout: 0.0                          # fault: set D > 0 s for no imu during D s
