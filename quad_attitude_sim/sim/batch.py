@@ -16,8 +16,12 @@ for N vehicles.
 Each vehicle is a validated :class:`.params.SimParams` of its own (its inertia,
 products, limits, initial state), with two rules for the batch: one step size for
 all, and each model on for all vehicles or for none (the full tensor: some product
-non-zero; the lag: actuator_time_constant > 0), because one compiled step serves the
-whole batch.
+non-zero; the lag: actuator_time_constant > 0; the rotors: actuation motors), because
+one compiled step serves the whole batch.
+
+With the rotors the command rows are 4 rotor speeds per vehicle (rad/s), clamped to
+each vehicle's speed range, and each vehicle has its own mixer (its geometry,
+coefficients and motor efficiencies), time constants and rotor inertia.
 
 Units: rad/s, kg m^2, N m, s, J. Arrays are rows: (3, N), (4, N) for quaternions
 [x, y, z, w], (N,) per vehicle.
@@ -47,29 +51,55 @@ class BatchStep(NamedTuple):
     saturated: np.ndarray             # (N,) the command was cut to max_torque
     clamped: np.ndarray               # (N,) the rate clamp acted
     diverged: np.ndarray              # (N,) the state is held at its last finite value
+    rotor_speeds: np.ndarray = None   # (4, N) rad/s with the rotors, else None
+    thrust: np.ndarray = None         # (N,) N, the rotors' collective thrust, else None
 
 
 # The compiled step -----------------------------------------------------------------------
 
+def row4(rows, i):
+    """Return column i of (4, N) rows as 4 floats (rotors 1 to 4)."""
+    return (rows[0, i], rows[1, i], rows[2, i], rows[3, i])
+
+
+def mixer_of(mixer, i):
+    """Return body i's mixer (b_x, b_y, b_z), 4 each, from (12, N) rows."""
+    return ((mixer[0, i], mixer[1, i], mixer[2, i], mixer[3, i]),
+            (mixer[4, i], mixer[5, i], mixer[6, i], mixer[7, i]),
+            (mixer[8, i], mixer[9, i], mixer[10, i], mixer[11, i]))
+
+
 def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
                    max_torque, limit, h, saved, acting, applied, saturated, clamped, first,
-                   last):
+                   last, speeds, up, down, low, high, mixer, gyroscopic):
     """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
     for k in range(first, last):
         i = numba.uint64(k)
-        command_i, max_i = row3(command, i), row3(max_torque, i)
-        applied_i, saturated[i] = plant.saturate(command_i, max_i)
         dx, dy, dz = row3(disturbance, i)
-        total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
         saved[0, i], saved[1, i], saved[2, i] = omega_i
         saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
         if actuator is not None:
             saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
-            omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None, row3(limit, i))
+        if speeds is None:
+            applied_i, saturated[i] = plant.saturate(row3(command, i), row3(max_torque, i))
+            total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
+            new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
+                omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
+                tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+                None, row3(limit, i))
+        else:
+            speeds_i = row4(speeds, i)
+            saved[10, i], saved[11, i], saved[12, i], saved[13, i] = speeds_i
+            commands_i, saturated[i] = plant.clamp_speeds(row4(command, i), low[i], high[i])
+            rotors = (speeds_i, commands_i,
+                      plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
+                      mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
+            new_omega, clamped[i], new_q, _, new_rotors, control, torque = plant.advance(
+                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, principal_of(inertia, i),
+                tensor_of(inertia, tensor, i), None, rotors, row3(limit, i))
+            new_speeds = new_rotors[0]
+            speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = new_speeds
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:
@@ -79,7 +109,8 @@ def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, ti
 
 
 def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
-                  energy, clamped, diverged, first, last):
+                  energy, clamped, diverged, first, last, speeds, mixer, gyroscopic,
+                  thrust_row, thrust):
     """Take the outputs of vehicles first..last, or hold those not finite at their last state."""
     for k in range(first, last):
         i = numba.uint64(k)
@@ -97,48 +128,72 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, a
                 held = (saved[7, i], saved[8, i], saved[9, i])
                 actuator[0, i], actuator[1, i], actuator[2, i] = held
                 applied[0, i], applied[1, i], applied[2, i] = held
+            if speeds is not None:
+                speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = (
+                    saved[10, i], saved[11, i], saved[12, i], saved[13, i])
+                # The rotors' torque at the held state, as Simulator reports it.
+                applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
+                    saved[0, i], saved[1, i], saved[2, i], row4(speeds, i), mixer_of(mixer, i),
+                    row4(gyroscopic, i))
         else:
             acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
             energy[i] = e
+        if speeds is not None:
+            thrust[i] = plant.rotor_thrust(row4(speeds, i), row4(thrust_row, i))
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates,
-                 plant.advance, plant.outputs, plant.is_finite_state)
+compiled.jitable(_advance_chunk, _settle_chunk, row4, mixer_of, plant.saturate,
+                 plant.clamp_rates, plant.advance, plant.outputs, plant.is_finite_state,
+                 plant.clamp_speeds, plant.rotor_time_constants, plant.rotor_thrust)
 
 
 @compiled.jit
 def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
                max_torque, limit, h, saved, acting, applied, acceleration, energy, saturated,
-               clamped, diverged):
+               clamped, diverged, speeds, up, down, low, high, mixer, gyroscopic, thrust_row,
+               thrust):
     """
     One plant step of N vehicles in place: :class:`BatchPlant`'s compiled step.
 
     omega (3, N) rad/s, q (4, N), actuator (3, N) N m or None: the state, advanced (or
     held, diverged); command, disturbance (3, N) N m; inertia (3, N) kg m^2 and tensor
     (9, N) or None (:func:`.compiled.tensor_of`); time_constant (N,) s with the lag;
-    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (10, N), acting (3, N).
+    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (14, N), acting (3, N).
     Written: applied (3, N) N m (the control torque on the body), acceleration (3, N)
     rad/s^2 and energy (N,) J (kept for held vehicles), saturated, clamped, diverged (N,).
+
+    The rotors, all None without them: speeds (4, N) rad/s, the state; command is then
+    (4, N) rotor speeds, clamped to [low, high] (N,) rad/s; up, down (N,) s, the time
+    constants; mixer (12, N) rows b_x, b_y, b_z of 4 each (N m s^2); gyroscopic (4, N)
+    J_r s_i (kg m^2); thrust_row (4, N) e_i k_f (N s^2). Written: thrust (N,) N.
     """
     n = omega.shape[1]
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
         _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
                        time_constant, max_torque, limit, h, saved, acting, applied, saturated,
-                       clamped, first, last)
+                       clamped, first, last, speeds, up, down, low, high, mixer, gyroscopic)
         compiled.normalize_chunk(q, first, last)
         _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
-                      energy, clamped, diverged, first, last)
+                      energy, clamped, diverged, first, last, speeds, mixer, gyroscopic,
+                      thrust_row, thrust)
 
 
 def compile_signatures():
-    """Compile (or load) each signature of :func:`plant_rows` the package uses."""
+    """
+    Compile (or load) each signature of :func:`plant_rows` the package uses.
+
+    Principal axes or the full tensor, each with no actuator model, the torque lag or
+    the rotors: 6 signatures.
+    """
     from .params import defaults
     for products in ([0.0, 0.0, 0.0], [1e-5, 0.0, 0.0]):
         for lag in (0.0, 0.02):
             vehicle = defaults().with_changes(inertia_products=products,
                                               actuator_time_constant=lag)
             BatchPlant([vehicle]).step(np.zeros((3, 1)))
+        vehicle = defaults().with_changes(inertia_products=products, actuation='motors')
+        BatchPlant([vehicle]).step(np.zeros((4, 1)))
 
 
 # The batch ---------------------------------------------------------------------------------
@@ -169,7 +224,10 @@ class BatchPlant:
         self.diverged = np.zeros(n, dtype=bool)
         self._acceleration = np.zeros((3, n))
         self._energy = np.zeros(n)
-        self._scratch = (np.zeros((10, n)), np.zeros((3, n)))
+        self._scratch = (np.zeros((14, n)), np.zeros((3, n)))
+        # The rotors' state (rad/s) and thrust (N), with the rotors.
+        self.rotor_speeds = np.zeros((4, n)) if self.motors else None
+        self._thrust = np.zeros(n) if self.motors else None
         self.reset()
 
     def configure(self, vehicles, command):
@@ -193,6 +251,10 @@ class BatchPlant:
                      lambda p: p.inertia_model is not None)
         lagged = _same('the actuator lag (actuator_time_constant > 0)', vehicles,
                        lambda p: p.actuator_time_constant > 0.0)
+        motors = _same('actuation', vehicles, lambda p: p.actuation) == 'motors'
+        if getattr(self, 'motors', motors) != motors:
+            raise ValueError('the actuation of a batch cannot change')
+        self.motors = motors
 
         def rows(name):
             return np.array([getattr(p, name) for p in vehicles], dtype=float).T.copy()
@@ -213,6 +275,20 @@ class BatchPlant:
             self.actuator = None
         elif self.actuator is None:
             self.actuator = np.clip(command, -self.max_torque, self.max_torque)
+        self._configure_rotors(vehicles, rows)
+
+    def _configure_rotors(self, vehicles, rows):
+        """Take the rotors' rows of the vehicles (None, each, without the rotors)."""
+        self.rotor_rows = None
+        if not self.motors:
+            return
+        models = [p.rotor_model for p in vehicles]
+        mixer = np.array([sum(m.mixer, ()) for m in models]).T.copy()
+        self.rotor_rows = (
+            rows('rotor_time_constant_up'), rows('rotor_time_constant_down'),
+            rows('rotor_min_speed'), rows('rotor_max_speed'), mixer,
+            np.array([m.gyroscopic for m in models]).T.copy(),
+            np.array([m.thrust for m in models]).T.copy())
 
     def _models(self, index):
         """Return (inertia, tensor) arguments of the plant functions for vehicles index."""
@@ -229,6 +305,10 @@ class BatchPlant:
             p = self.vehicles[i]
             self.omega[:, i] = p.initial_angular_velocity
             self.orientation[:, i] = quaternion.normalize_quaternion(p.initial_orientation)
+            if self.motors:
+                self.rotor_speeds[:, i] = p.initial_rotor_speeds
+                self._thrust[i] = plant.rotor_thrust(p.initial_rotor_speeds,
+                                                     p.rotor_model.thrust)
         if self.actuator is not None:
             self.actuator[:, index] = 0.0
         self.diverged[index] = False
@@ -244,7 +324,8 @@ class BatchPlant:
         Advance every vehicle one RK4 step of step_size with its command and disturbance.
 
         command: (3, N) N m, each vehicle's held torque command (saturated here to
-        its max_torque); disturbance: (3, N) N m or None for zero, added after
+        its max_torque), or with the rotors (4, N) rad/s, rotor speed commands (clamped
+        here to the speed range); disturbance: (3, N) N m or None for zero, added after
         saturation (not lagged). Diverged vehicles stay held until :meth:`reset`.
         Returns a :class:`BatchStep` of new arrays.
         """
@@ -253,17 +334,24 @@ class BatchPlant:
             d = np.zeros((3, self.n))
         else:
             d = np.ascontiguousarray(disturbance, dtype=float)
-        if command.shape != (3, self.n) or d.shape != (3, self.n):
-            raise ValueError(f'command and disturbance must have shape (3, {self.n})')
+        width = 4 if self.motors else 3
+        if command.shape != (width, self.n) or d.shape != (3, self.n):
+            raise ValueError(f'command must have shape ({width}, {self.n}) and disturbance '
+                             f'(3, {self.n})')
         applied = np.empty((3, self.n))
         saturated = np.empty(self.n, dtype=np.bool_)
         clamped = np.empty(self.n, dtype=np.bool_)
+        rotors = (None,) * 7 if self.rotor_rows is None else self.rotor_rows
+        up, down, low, high, mixer, gyroscopic, thrust_row = rotors
         plant_rows(self.omega, self.orientation, command, d, self.inertia, self.tensor,
                    self.actuator, self.time_constant, self.max_torque, self.limit, self.h,
                    *self._scratch, applied, self._acceleration, self._energy, saturated,
-                   clamped, self.diverged)
+                   clamped, self.diverged, self.rotor_speeds, up, down, low, high, mixer,
+                   gyroscopic, thrust_row, self._thrust)
         return BatchStep(
             angular_velocity=self.omega.copy(), orientation=self.orientation.copy(),
             applied_torque=applied, disturbance_torque=d.copy(),
             angular_acceleration=self._acceleration.copy(), kinetic_energy=self._energy.copy(),
-            saturated=saturated, clamped=clamped, diverged=self.diverged.copy())
+            saturated=saturated, clamped=clamped, diverged=self.diverged.copy(),
+            rotor_speeds=None if self.rotor_speeds is None else self.rotor_speeds.copy(),
+            thrust=None if self._thrust is None else self._thrust.copy())

@@ -16,8 +16,13 @@ is attitude_sim's rules applied to the shared values with its overrides, so a
 rule has one wording; a broken one names the vehicle (``uav1.inertia``).
 
 What a fleet does not keep, unlike a Simulator: the invariant drift of torque-free
-stretches (diagnostics of attitude_sim only). A vehicle reset on its own restarts
-its state, inputs and gyro stream while fleet time goes on.
+stretches (diagnostics of attitude_sim only), and the sensor faults (stuck gyro axes,
+imu dropouts). A vehicle reset on its own restarts its state, inputs and gyro stream
+while fleet time goes on.
+
+With ``actuation: motors`` each vehicle's held command is 4 rotor speeds (rad/s,
+:meth:`Fleet.command_motors`), idle at rotor_min_speed until one arrives or after it
+expires; motor_efficiency is shared by all vehicles.
 """
 
 from dataclasses import dataclass
@@ -33,8 +38,10 @@ __all__ = ['FLEET_PARAMETERS', 'Fleet', 'FleetParams', 'FleetStep', 'OVERRIDES',
 
 # attitude_sim's parameters that a fleet has, shared by all vehicles.
 _NO_LOCKSTEP = 'fleet_sim has no lockstep (run attitude_sim per vehicle for it)'
+_NO_SENSOR_FAULT = 'a sensor fault of attitude_sim only (fleet_sim has motor_efficiency)'
 _NOT_SHARED = {'lockstep': _NO_LOCKSTEP, 'lockstep_handshake': _NO_LOCKSTEP,
-               'tf_rate': 'fleet_sim has no /tf (each vehicle has pose)'}
+               'tf_rate': 'fleet_sim has no /tf (each vehicle has pose)',
+               'gyro_stuck_axes': _NO_SENSOR_FAULT, 'imu_dropout': _NO_SENSOR_FAULT}
 SHARED = tuple(spec for spec in PARAMETERS if spec.name not in _NOT_SHARED)
 _SHARED_SPECS = {spec.name: spec for spec in SHARED}
 
@@ -213,7 +220,11 @@ class Fleet:
         shared = params.shared
         self.gyros = GyroBank(n, shared.gyro_noise_density, shared.gyro_bias_random_walk,
                               shared.gyro_bias)
-        self.command = np.zeros((3, n))
+        self.motors = shared.motors
+        # What a vehicle holds with no command: zero torque, or its motors idle.
+        self._idle = (np.array([[p.rotor_min_speed] * 4 for p in params.vehicles]).T.copy()
+                      if self.motors else np.zeros((3, n)))
+        self.command = self._idle.copy()
         self.disturbance = np.zeros((3, n))
         # Simulated ns at which each held command arrived; _NO_COMMAND: none held.
         self.command_time_ns = np.full(n, _NO_COMMAND, dtype=np.int64)
@@ -237,6 +248,8 @@ class Fleet:
         if params.names != self._params.names:
             raise ValueError('the vehicles of a fleet cannot change')
         self.plant.configure(params.vehicles, self.command)
+        if self.motors:
+            self._idle = np.array([[p.rotor_min_speed] * 4 for p in params.vehicles]).T.copy()
         g, shared = self.gyros, params.shared
         g.noise_density = shared.gyro_noise_density
         g.bias_random_walk = shared.gyro_bias_random_walk
@@ -250,7 +263,7 @@ class Fleet:
         every = index is None
         index = np.arange(self.n) if every else np.atleast_1d(index)
         self.plant.reset(index)
-        self.command[:, index] = 0.0
+        self.command[:, index] = self._idle[:, index]
         self.disturbance[:, index] = 0.0
         self.command_time_ns[index] = _NO_COMMAND
         self.gyros.reset(index, self._params.shared.noise_seed + index)
@@ -263,7 +276,22 @@ class Fleet:
 
     def command_torque(self, i, torque):
         """Hold vehicle i's control torque command (3 floats, N m) from now on."""
+        if self.motors:
+            raise ValueError("actuation 'motors' takes rotor speeds: use command_motors")
         self.command[:, i] = torque
+        self.command_time_ns[i] = self.time_ns
+
+    def command_motors(self, i, speeds):
+        """
+        Hold vehicle i's 4 rotor speed commands (rad/s) from now on.
+
+        Raises ValueError, holding nothing new, as :meth:`.simulator.Simulator.
+        command_motors` does.
+        """
+        from .simulator import motor_commands
+        if not self.motors:
+            raise ValueError("rotor speeds need actuation 'motors'")
+        self.command[:, i] = motor_commands(speeds)
         self.command_time_ns[i] = self.time_ns
 
     def apply_disturbance(self, i, torque):
@@ -284,7 +312,7 @@ class Fleet:
             held = self.command_time_ns != _NO_COMMAND
             expired = held & (self.time_ns - self.command_time_ns >= self._timeout_ns)
             if expired.any():
-                self.command[:, expired] = 0.0
+                self.command[:, expired] = self._idle[:, expired]
                 self.command_time_ns[expired] = _NO_COMMAND
         self.step_count += 1
         self.time_ns += self.plant.step_ns
