@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-from test_batch import assert_same
-
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.batch import BatchPlant
 from quad_attitude_sim.sim.simulator import Simulator
+from test_batch import assert_same
 
 GEOMETRIES = ('quad_x', 'quad_plus', 'general')
 
