@@ -13,9 +13,13 @@ the lag of the applied torque), ``gyro_noise_density`` (rad/s/sqrt(Hz)),
 ``gyro_bias_random_walk`` (rad/s^2/sqrt(Hz)) and ``gyro_bias`` (rad/s) for the gyro
 whose reading is then the observed rates (the reward and the termination keep the
 truth), and ``turbulence`` = {sigma: [3] N m, correlation_time: [3] s}, the turbulence
-profile sampled every step as the disturbance. The plant's models run in the same
-kernel call; the gyro and the turbulence draw from per-vehicle streams
-(:class:`~quad_attitude_sim.sim.sensors.GyroBank`,
+profile sampled every step as the disturbance. ``actuation: motors`` (with the rotor
+options of attitude_sim: geometry, coefficients, speed range, time constants, rotor
+inertia, initial speeds, motor efficiency) makes the action 4 rotor speed commands:
+each in [-1, 1], mapped linearly onto [rotor_min_speed, rotor_max_speed]; the
+observation then ends with those 4 values (10 in all) and the effort term sums the 4.
+The plant's models run in the same kernel call; the gyro and the turbulence draw from
+per-vehicle streams (:class:`~quad_attitude_sim.sim.sensors.GyroBank`,
 :class:`~quad_attitude_sim.sim.profiles.TurbulenceBank`) seeded per episode with
 integers drawn from the ``reset(seed=...)`` generator after the episode's other
 draws, so a vehicle with a model on is bit for bit a Simulator with that model and
@@ -114,7 +118,10 @@ class TaskConfig:
     # plant and its limits, and the fidelity models (each off at its default).
     SIM_OPTIONS = ('inertia', 'max_torque', 'max_angular_velocity', 'step_size',
                    'inertia_products', 'actuator_time_constant', 'gyro_noise_density',
-                   'gyro_bias_random_walk', 'gyro_bias')
+                   'gyro_bias_random_walk', 'gyro_bias', 'actuation',
+                   *(spec.name for spec in sim_params.MIXER_PARAMETERS),
+                   'rotor_time_constant_up', 'rotor_time_constant_down', 'rotor_inertia',
+                   'initial_rotor_speeds', 'motor_efficiency')
 
     @classmethod
     def from_options(cls, **options):
@@ -161,10 +168,16 @@ class TaskConfig:
         return config
 
     @property
+    def action_size(self):
+        """Return the number of action values: 3 torques, or 4 rotor speeds (motors)."""
+        return 4 if self.sim.motors else 3
+
+    @property
     def worst_step_cost(self):
         """Return the largest cost one step can have (|e| <= 2, |u_i| <= 1, clamped rates)."""
         rates = sum(v * v for v in self.sim.max_angular_velocity)
-        return 4.0 * self.attitude_weight + rates * self.rate_weight + 3.0 * self.effort_weight
+        return (4.0 * self.attitude_weight + rates * self.rate_weight
+                + self.action_size * self.effort_weight)
 
     @property
     def max_steps(self):
@@ -225,7 +238,7 @@ def _observation_space(config):
     if config.sim.gyro_active:
         # The rates observed are the gyro's: Gaussian noise on the truth has no bound.
         limit = np.full(3, np.inf)
-    high = np.concatenate([[2.0] * 3, limit, [1.0] * 3]).astype(np.float32)
+    high = np.concatenate([[2.0] * 3, limit, [1.0] * config.action_size]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
 
 
@@ -243,11 +256,11 @@ class _Fleet:
         self.orientation[3] = 1.0
         self.setpoint = self.orientation.copy()
         self.inertia = np.array(np.broadcast_to(np.array(sim.inertia)[:, None], (3, n)))
-        self.action = np.zeros((n, 3))
+        self.action = np.zeros((n, config.action_size))
         self.active = np.ones(n, dtype=np.bool_)
         self.steps = np.zeros(n, dtype=np.int64)
-        self.saved = np.zeros((10, n))
-        self.obs = np.zeros((n, OBSERVATION_SIZE), dtype=np.float32)
+        self.saved = np.zeros((14, n))
+        self.obs = np.zeros((n, OBSERVATION_SIZE + config.action_size - 3), dtype=np.float32)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
@@ -277,6 +290,16 @@ class _Fleet:
         # The disturbance rows: the turbulence's torque, or zero.
         self.disturbance = (np.zeros((3, n)) if self.turbulence is None
                             else self.turbulence.torque)
+        # The rotors (actuation motors): speeds (4, N) rad/s and the step's rotor rows.
+        self.speeds, self.rotors = None, (None,) * 7
+        if sim.motors:
+            model = sim.rotor_model
+            self.speeds = np.zeros((4, n))
+            self.rotors = (self.speeds, sim.rotor_time_constant_up, sim.rotor_time_constant_down,
+                           sim.rotor_min_speed, sim.rotor_max_speed,
+                           np.array(np.broadcast_to(np.array(sum(model.mixer, ()))[:, None],
+                                                    (12, n))),
+                           np.array(np.broadcast_to(np.array(model.gyroscopic)[:, None], (4, n))))
 
     def draw(self, rng, index):
         """Draw new episodes for the vehicles at index (an integer array) from rng."""
@@ -331,6 +354,8 @@ class _Fleet:
         self.steps[index] = 0
         if self.actuator is not None:
             self.actuator[:, index] = 0.0
+        if self.speeds is not None:
+            self.speeds[:, index] = np.array(self.config.sim.initial_rotor_speeds)[:, None]
         if self.gyro is not None:
             self.gyro.reset(index, noise_seed)
             self.noise_seed[index] = noise_seed
@@ -350,7 +375,7 @@ class _Fleet:
                        self.active, self.max_torque, self.limit, self.weights,
                        c.termination_penalty, self.h, c.max_steps, self.steps, self.saved,
                        self.obs, self.reward, self.terminated, self.truncated, self.tensor,
-                       self.actuator, self.time_constant, self.disturbance)
+                       self.actuator, self.time_constant, self.disturbance, *self.rotors)
         if self.turbulence is not None or self.gyro is not None:
             self._sense(np.flatnonzero(self.active))
 
@@ -480,7 +505,8 @@ class AttitudeEnv(gymnasium.Env):
         self.config = TaskConfig.from_options(**options)
         self.render_mode = render_mode
         self.observation_space = _observation_space(self.config)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.config.action_size,),
+                                       dtype=np.float32)
         self._fleet = _Fleet(self.config, 1)
         self._renderer = None
 
@@ -500,9 +526,9 @@ class AttitudeEnv(gymnasium.Env):
         return self._fleet.observe()[0].copy(), {}
 
     def step(self, action):
-        """Apply action (3 values in [-1, 1]) for one step; return the Gymnasium 5-tuple."""
+        """Apply action (3 or 4 values in [-1, 1]) for one step; return the 5-tuple."""
         fleet = self._fleet
-        fleet.step(np.reshape(action, (1, 3)))
+        fleet.step(np.reshape(action, (1, self.config.action_size)))
         return (fleet.obs[0].copy(), float(fleet.reward[0]), bool(fleet.terminated[0]),
                 bool(fleet.truncated[0]), {})
 
@@ -512,6 +538,7 @@ class AttitudeEnv(gymnasium.Env):
         Return the float64 physics state: omega (rad/s), orientation, setpoint, inertia.
 
         With the models on also: ``actuator_torque`` tau_a (N m, the lag's state),
+        ``rotor_speeds`` (rad/s, the rotors' state with actuation motors),
         ``measured_angular_velocity`` (rad/s, the gyro's last reading), ``gyro_bias``
         (rad/s) and ``noise_seed``, ``disturbance`` (N m, the turbulence torque of the
         next step) and ``turbulence_seed``.
@@ -521,6 +548,8 @@ class AttitudeEnv(gymnasium.Env):
                 ('setpoint', f.setpoint), ('inertia', f.inertia)]
         if f.actuator is not None:
             rows.append(('actuator_torque', f.actuator))
+        if f.speeds is not None:
+            rows.append(('rotor_speeds', f.speeds))
         if f.gyro is not None:
             rows += [('measured_angular_velocity', f.measured), ('gyro_bias', f.gyro.bias)]
         if f.turbulence is not None:
@@ -562,7 +591,8 @@ class AttitudeVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.render_envs = min(int(render_envs), num_envs)
         self.single_observation_space = _observation_space(self.config)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(self.config.action_size,),
+                                              dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._fleet = _Fleet(self.config, num_envs)

@@ -19,6 +19,10 @@ Simulator with the same models):
 A vehicle whose ``active`` flag is False (the NEXT_STEP auto-reset: its state was just
 reset) is not advanced, has action 0, reward 0 and no termination.
 
+With the rotors (actuation motors) the action is 4 values, each clipped to [-1, 1] and
+mapped linearly onto the rotor's speed range, w_c = w_min + (u + 1) / 2 (w_max - w_min)
+(:func:`rotor_command`), and the observation's last part is those 4 values (10 in all).
+
 Rows: omega (3, N) rad/s, orientation and setpoint (4, N) [x, y, z, w], inertia (3, N)
 kg m^2, action (N, 3), the models' rows as in :func:`..physics.compiled.rk4_model_rows`.
 """
@@ -29,13 +33,15 @@ import numba
 import numpy as np
 
 from ..physics import compiled, quaternion
-from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, tensor_of
+from ..physics.compiled import (lag_of, mixer_of, principal_of, quaternion_of, row3, row4,
+                                tensor_of)
 from ..sim import plant
 
-__all__ = ['OBSERVATION_SIZE', 'command', 'compile_signatures', 'observe_rows', 'reward',
-           'step_rows']
+__all__ = ['OBSERVATION_SIZE', 'ROTOR_OBSERVATION_SIZE', 'command', 'compile_signatures',
+           'observe_rows', 'reward', 'rotor_command', 'step_rows']
 
 OBSERVATION_SIZE = 9
+ROTOR_OBSERVATION_SIZE = 10
 
 
 def command(u, active):
@@ -49,6 +55,11 @@ def command(u, active):
     return u
 
 
+def rotor_command(u, low, high):
+    """Return the rotor speed (rad/s) of a clipped action u in [-1, 1] on [low, high]."""
+    return low + 0.5 * (u + 1.0) * (high - low)
+
+
 def reward(error, omega, action, weights):
     """Return the cost-based reward -(w0 |e|^2 + w1 |omega|^2 + w2 |u|^2) of one step."""
     ex, ey, ez = error
@@ -59,32 +70,50 @@ def reward(error, omega, action, weights):
              + weights[2] * (ux * ux + uy * uy + uz * uz))
 
 
-compiled.jitable(command, reward)
+compiled.jitable(command, reward, rotor_command)
 
 
 def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, disturbance, action,
-                   active, max_torque, limit, h, saved, first, last):
+                   active, max_torque, limit, h, saved, first, last, speeds, up, down, low,
+                   high, mixer, gyroscopic):
     """Take the plant step of the active vehicles first..last; keep the idle ones' state."""
     lx, ly, lz = limit[0], limit[1], limit[2]
     for k in range(first, last):
         i = numba.uint64(k)
         on = active[i]
-        ux = command(action[i, 0], on) * max_torque[0]
-        uy = command(action[i, 1], on) * max_torque[1]
-        uz = command(action[i, 2], on) * max_torque[2]
-        applied, _ = plant.saturate((ux, uy, uz),
-                                    (max_torque[0], max_torque[1], max_torque[2]))
         dx, dy, dz = row3(disturbance, i)
-        total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
         saved[0, i], saved[1, i], saved[2, i] = omega_i
         saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
         if actuator is not None:
             saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        new_omega, _, new_q, _, _, control, _ = plant.advance(
-            omega_i, q_i, applied, total, h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None, (lx, ly, lz))
+        if speeds is None:
+            ux = command(action[i, 0], on) * max_torque[0]
+            uy = command(action[i, 1], on) * max_torque[1]
+            uz = command(action[i, 2], on) * max_torque[2]
+            applied, _ = plant.saturate((ux, uy, uz),
+                                        (max_torque[0], max_torque[1], max_torque[2]))
+            total = (applied[0] + dx, applied[1] + dy, applied[2] + dz)
+            new_omega, _, new_q, _, _, control, _ = plant.advance(
+                omega_i, q_i, applied, total, h, principal_of(inertia, i),
+                tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+                None, (lx, ly, lz))
+        else:
+            speeds_i = row4(speeds, i)
+            saved[10, i], saved[11, i], saved[12, i], saved[13, i] = speeds_i
+            commands_i, _ = plant.clamp_speeds(
+                (rotor_command(command(action[i, 0], on), low, high),
+                 rotor_command(command(action[i, 1], on), low, high),
+                 rotor_command(command(action[i, 2], on), low, high),
+                 rotor_command(command(action[i, 3], on), low, high)), low, high)
+            rotors = (speeds_i, commands_i,
+                      plant.rotor_time_constants(speeds_i, commands_i, up, down),
+                      mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
+            new_omega, _, new_q, _, new_rotors, control, _ = plant.advance(
+                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, principal_of(inertia, i),
+                tensor_of(inertia, tensor, i), None, rotors, (lx, ly, lz))
+            new_speeds = new_rotors[0]
+            speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = new_speeds
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:
@@ -92,7 +121,8 @@ def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, disturban
 
 
 def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, penalty,
-                  max_steps, steps, saved, obs, rewards, terminated, truncated, first, last):
+                  max_steps, steps, saved, obs, rewards, terminated, truncated, first, last,
+                  speeds):
     """Restore the idle vehicles, then observe, reward and end the episodes of first..last."""
     for k in range(first, last):
         i = numba.uint64(k)
@@ -103,18 +133,27 @@ def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, 
             if actuator is not None:
                 actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], \
                     saved[9, i]
+            if speeds is not None:
+                speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = (
+                    saved[10, i], saved[11, i], saved[12, i], saved[13, i])
         ex, ey, ez = quaternion.error_vector(quaternion_of(q, i), quaternion_of(setpoint, i))
         wx, wy, wz = omega[0, i], omega[1, i], omega[2, i]
         ux = command(action[i, 0], active[i])
         uy = command(action[i, 1], active[i])
         uz = command(action[i, 2], active[i])
-        finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz)
+        uw = 0.0
+        if speeds is not None:
+            uw = command(action[i, 3], active[i])
+        finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz + uw)
         if not finite:
             # Nothing non-finite leaves: the observation of a diverged vehicle is zero.
             ex, ey, ez, wx, wy, wz, ux, uy, uz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            uw = 0.0
         obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
         obs[i, 3], obs[i, 4], obs[i, 5] = wx, wy, wz
         obs[i, 6], obs[i, 7], obs[i, 8] = ux, uy, uz
+        if speeds is not None:
+            obs[i, 9] = uw
         if not active[i]:
             rewards[i] = 0.0
             terminated[i] = False
@@ -124,18 +163,22 @@ def _settle_chunk(omega, q, setpoint, actuator, action, active, limit, weights, 
         out = not finite or (abs(wx) >= limit[0]) or (abs(wy) >= limit[1]) or (
             abs(wz) >= limit[2])
         cost = -reward((ex, ey, ez), (wx, wy, wz), (ux, uy, uz), weights)
+        if speeds is not None:
+            cost += weights[2] * (uw * uw)
         rewards[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
         terminated[i] = out
         truncated[i] = steps[i] >= max_steps
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates, plant.advance)
+compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates, plant.advance,
+                 plant.clamp_speeds, plant.rotor_time_constants)
 
 
 @compiled.jit
 def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
               weights, penalty, h, max_steps, steps, saved, obs, rewards, terminated,
-              truncated, tensor, actuator, time_constant, disturbance):
+              truncated, tensor, actuator, time_constant, disturbance, speeds, up, down, low,
+              high, mixer, gyroscopic):
     """
     Take one step of the task for N vehicles in place (see the module documentation).
 
@@ -143,19 +186,24 @@ def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque,
     inertia (3, N) kg m^2; action (N, 3); active (N,) bool; max_torque (3,) N m; limit
     (3,) rad/s, the rate clamp and the termination bound; weights (3,) of the reward;
     penalty per step left; h s; max_steps; steps (N,) int64, counted here. Scratch: saved
-    (10, N). Written: obs (N, 9) float32, rewards (N,), terminated, truncated (N,) bool.
+    (14, N). Written: obs (N, 9) float32, rewards (N,), terminated, truncated (N,) bool.
     The models: tensor (9, N) or None, actuator (3, N) with time_constant (N,) or None,
     disturbance (3, N) N m (zeros for none).
+
+    The rotors, all None without them: speeds (4, N) rad/s, advanced; action is then
+    (N, 4) and obs (N, 10); up, down (s), low, high (rad/s) shared; mixer (12, N) and
+    gyroscopic (4, N) as in :func:`..sim.batch.plant_rows`.
     """
     n = omega.shape[1]
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
         _advance_chunk(omega, orientation, inertia, tensor, actuator, time_constant,
-                       disturbance, action, active, max_torque, limit, h, saved, first, last)
+                       disturbance, action, active, max_torque, limit, h, saved, first, last,
+                       speeds, up, down, low, high, mixer, gyroscopic)
         compiled.normalize_chunk(orientation, first, last)
         _settle_chunk(omega, orientation, setpoint, actuator, action, active, limit, weights,
                       penalty, max_steps, steps, saved, obs, rewards, terminated, truncated,
-                      first, last)
+                      first, last, speeds)
 
 
 @compiled.jit
@@ -167,7 +215,8 @@ def observe_rows(omega, orientation, setpoint, obs):
                                              quaternion_of(setpoint, i))
         obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
         obs[i, 3], obs[i, 4], obs[i, 5] = omega[0, i], omega[1, i], omega[2, i]
-        obs[i, 6], obs[i, 7], obs[i, 8] = 0.0, 0.0, 0.0
+        for c in range(6, obs.shape[1]):
+            obs[i, c] = 0.0
 
 
 def compile_signatures():
@@ -178,11 +227,18 @@ def compile_signatures():
     flags = np.ones(1, dtype=np.bool_)
     tensor = np.zeros((9, 1))
     tensor[3:6] = 1.0
+    rotor_obs = np.zeros((1, ROTOR_OBSERVATION_SIZE), dtype=np.float32)
     for t in (None, tensor):
         for lagged in (False, True):
             step_rows(omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 3)), flags,
                       np.ones(3), np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
-                      np.zeros(1, dtype=np.int64), np.zeros((10, 1)), obs, np.zeros(1),
+                      np.zeros(1, dtype=np.int64), np.zeros((14, 1)), obs, np.zeros(1),
                       flags.copy(), flags.copy(), t, np.zeros((3, 1)) if lagged else None,
-                      np.ones(1) if lagged else None, np.zeros((3, 1)))
+                      np.ones(1) if lagged else None, np.zeros((3, 1)), *(None,) * 7)
+        # The rotors (actuation motors), with principal axes or the tensor.
+        step_rows(omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 4)), flags, np.ones(3),
+                  np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10, np.zeros(1, dtype=np.int64),
+                  np.zeros((14, 1)), rotor_obs, np.zeros(1), flags.copy(), flags.copy(), t,
+                  None, None, np.zeros((3, 1)), np.zeros((4, 1)), 0.02, 0.02, 0.0, 1000.0,
+                  np.zeros((12, 1)), np.zeros((4, 1)))
     observe_rows(omega, q, q.copy(), obs)

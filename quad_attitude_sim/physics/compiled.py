@@ -305,6 +305,18 @@ def row3(rows, i):
     return (rows[0, i], rows[1, i], rows[2, i])
 
 
+def row4(rows, i):
+    """Return column i of (4, N) rows as 4 floats (the rotors' values, rotors 1 to 4)."""
+    return (rows[0, i], rows[1, i], rows[2, i], rows[3, i])
+
+
+def mixer_of(mixer, i):
+    """Return body i's rotor mixer (b_x, b_y, b_z), 4 values each, from (12, N) rows."""
+    return ((mixer[0, i], mixer[1, i], mixer[2, i], mixer[3, i]),
+            (mixer[4, i], mixer[5, i], mixer[6, i], mixer[7, i]),
+            (mixer[8, i], mixer[9, i], mixer[10, i], mixer[11, i]))
+
+
 def principal_of(inertia, i):
     """Return body i's principal model (jx, jy, jz, cx, cy, cz) from inertia rows (3, N)."""
     jx, jy, jz = inertia[0, i], inertia[1, i], inertia[2, i]
@@ -397,8 +409,8 @@ def normalize_after(q, first, last):
         normalize_chunk(q, first, last)
 
 
-jitable(row3, principal_of, stage_torque, store_quaternion, store_lag, normalize_after,
-        limits.clip)
+jitable(row3, row4, mixer_of, principal_of, stage_torque, store_quaternion, store_lag,
+        normalize_after, limits.clip)
 
 
 # The RK4 loop over bodies ----------------------------------------------------------------

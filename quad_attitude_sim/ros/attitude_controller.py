@@ -11,6 +11,10 @@ Until the ``torque_cmd`` publisher has matched a subscriber, the latest
 answer is held and sent when one matches: in a lockstep loop the first answer
 must not be lost to discovery.
 
+With ``output: motors`` the answer is ``motor_cmd`` (sensor_msgs/JointState, the 4
+rotor speeds of the allocation in ``velocity``, rad/s, named rotor_1 ... rotor_4)
+in place of torque_cmd, stamped the same way.
+
 Every QoS event handler is one more entity that rclpy's executor walks at
 every wake-up, and the controller wakes once per step: so its endpoints are
 made by :mod:`.endpoints` without rclpy's defaults, and it keeps only the two
@@ -30,7 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import (PublisherEventCallbacks, qos_policy_name_from_kind,
                                  SubscriptionEventCallbacks)
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from . import endpoints, node_main, parameters
@@ -38,6 +42,7 @@ from .attitude_sim import QOS
 from .node_main import StartupError
 from ..control.controller import AttitudeController
 from ..sim import params as core_params
+from ..sim.mixer import ROTOR_NAMES
 
 __all__ = ['AttitudeControllerNode', 'main', 'NODE_NAME', 'REJECTION_KINDS']
 
@@ -74,10 +79,15 @@ class AttitudeControllerNode(Node):
         self._matched = 0
         self._held = False
 
-        self._torque = Vector3Stamped()
+        # The answer: torque_cmd, or motor_cmd with output motors (one message, reused).
+        self._motors = p.output == 'motors'
+        if self._motors:
+            self._torque = JointState(name=list(ROTOR_NAMES))
+        else:
+            self._torque = Vector3Stamped()
         self._torque.header.frame_id = p.frame_id
         self._torque_pub = endpoints.create_publisher(
-            self, Vector3Stamped, 'torque_cmd', QOS,
+            self, type(self._torque), 'motor_cmd' if self._motors else 'torque_cmd', QOS,
             event_callbacks=PublisherEventCallbacks(matched=self._on_torque_matched))
         endpoints.create_subscription(
             self, Imu, 'imu', self._on_imu, QOS, event_callbacks=SubscriptionEventCallbacks(
@@ -95,7 +105,9 @@ class AttitudeControllerNode(Node):
         self.get_logger().info(
             f'{p.mode} mode; attitude_gain {list(p.attitude_gain)} 1/s, rate_gain '
             f'{list(p.rate_gain)} N m s/rad, rate_integral_gain {list(p.rate_integral_gain)} '
-            f'N m/rad, max_torque {list(p.max_torque)} N m; answering imu on torque_cmd')
+            f'N m/rad, max_torque {list(p.max_torque)} N m; answering imu on '
+            + (f'motor_cmd (allocation to {p.rotor_geometry} rotors at hover_thrust '
+               f'{p.hover_thrust:g} N)' if p.output == 'motors' else 'torque_cmd'))
 
     # Parameters -----------------------------------------------------------
 
@@ -153,8 +165,11 @@ class AttitudeControllerNode(Node):
         self.saturated_updates += any(self.controller.saturated)
         out = self._torque
         out.header.stamp = stamp
-        v = out.vector
-        v.x, v.y, v.z = torque
+        if self._motors:
+            out.velocity = self.controller.motor_commands
+        else:
+            v = out.vector
+            v.x, v.y, v.z = torque
         if self._matched:
             self._torque_pub.publish(out)
             self.published += 1
@@ -221,7 +236,7 @@ class AttitudeControllerNode(Node):
             'mode': self._params.mode,
             'updates': updates,
             'update rate (Hz)': f'{rate:.4g}',
-            'published torque_cmd': self.published,
+            f'published {"motor_cmd" if self._motors else "torque_cmd"}': self.published,
             'saturated updates': self.saturated_updates,
             'repeated imu stamps': self.repeated_stamps,
             'torque subscribers': self._matched,
@@ -231,6 +246,10 @@ class AttitudeControllerNode(Node):
             'rate command (rad/s)': [f'{v:.4g}' for v in c.rate_command],
             'integral (N m)': [f'{v:.4g}' for v in c.integral],
         }
+        if self._motors and c.allocation is not None:
+            values['motor commands (rad/s)'] = [f'{w:.6g}' for w in c.motor_commands]
+            values['allocated torque (N m)'] = [f'{v:.4g}' for v in c.allocation.torque]
+            values['allocated thrust (N)'] = f'{c.allocation.thrust:.6g}'
         endpoints.publish_status(
             self, self._diagnostics_pub, 'control',
             DiagnosticStatus.WARN if saturating else DiagnosticStatus.OK,

@@ -5,6 +5,12 @@ Callbacks only check and store inputs; stepping advances the simulator by
 whole steps and publishes every topic of a step from that one step result. No
 physics is computed here. Outputs are published lazily (only while subscribed,
 :class:`~.endpoints.LazyOutputs`); /clock and /diagnostics always.
+
+With ``actuation: motors`` the input is ``motor_cmd`` (sensor_msgs/JointState: 4 rotor
+speeds in ``velocity``, rad/s, rotors 1 to 4 or named rotor_1 ... rotor_4) in place of
+torque_cmd, and ``rotor_speeds`` (JointState) is an output. Faults are parameters
+(motor_efficiency, gyro_stuck_axes, imu_dropout): on diagnostics while active, back to
+healthy on ``~/reset``.
 """
 
 import sys
@@ -17,13 +23,15 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import endpoints, node_main, pacing, parameters
 from .node_main import StartupError  # noqa: F401 part of this module's interface
 from ..sim import params as sim_params
+from ..sim import profiles
+from ..sim.mixer import ROTOR_NAMES
 from ..sim.simulator import Simulator
 
 try:
@@ -51,6 +59,11 @@ _STEADY = ClockType.STEADY_TIME
 _NS = 1_000_000_000
 _REJECTION_KINDS = tuple(f'{topic}.{why}' for topic in ('torque_cmd', 'disturbance')
                          for why in ('non_finite', 'frame_id'))
+# With actuation motors: motor_cmd's in place of torque_cmd's.
+MOTOR_REJECTION_KINDS = tuple(f'motor_cmd.{why}' for why in (
+    'length', 'non_finite', 'negative', 'names', 'frame_id'))
+_MOTOR_KINDS = MOTOR_REJECTION_KINDS + tuple(k for k in _REJECTION_KINDS
+                                             if k.startswith('disturbance.'))
 
 
 def _vector(v):
@@ -60,12 +73,12 @@ def _vector(v):
 class Counters:
     """What the simulator did since start, for diagnostics; plain integers."""
 
-    def __init__(self):
+    def __init__(self, motors=False):
         self.saturated_steps = 0
         self.clamped_steps = 0
         self.diverged_at = None      # (step, simulated s) when the state first went bad
-        self.rejected = dict.fromkeys(_REJECTION_KINDS, 0)
-        self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.rejected = dict.fromkeys(_MOTOR_KINDS if motors else _REJECTION_KINDS, 0)
+        self.accepted = {'motor_cmd' if motors else 'torque_cmd': 0, 'disturbance': 0}
         self.stale_commands = 0      # lockstep handshake: torque_cmd answering no offered state
 
 
@@ -81,7 +94,7 @@ class AttitudeSim(Node):
             raise
         p = self._params
         self.simulator = Simulator(p)
-        self.counters = Counters()
+        self.counters = Counters(p.motors)
         self.paused = False
         self._last = None
         self._last_stamp_ns = None
@@ -110,9 +123,12 @@ class AttitudeSim(Node):
             if p.publish_clock else None
         self._diagnostics_pub = endpoints.create_publisher(
             self, DiagnosticArray, '/diagnostics', QOS)
+        command = (endpoints.create_subscription(
+            self, JointState, 'motor_cmd', self._on_motor_cmd, QOS) if p.motors
+            else endpoints.create_subscription(
+                self, Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS))
         inputs = [
-            endpoints.create_subscription(
-                self, Vector3Stamped, 'torque_cmd', self._on_torque_cmd, QOS),
+            command,
             endpoints.create_subscription(
                 self, WrenchStamped, 'disturbance', self._on_disturbance, QOS)]
         self._qos_peers = endpoints.QosPeers(
@@ -136,6 +152,9 @@ class AttitudeSim(Node):
         if models != sim_params.defaults().models():
             self.get_logger().info(
                 'fidelity models: ' + '; '.join(f'{k}: {v}' for k, v in models.items()))
+        if p.motors:
+            self.get_logger().info(f'actuation: {p.actuation_models()["actuation"]}; '
+                                   'input motor_cmd (sensor_msgs/JointState, rad/s)')
         if TFMessage is None:
             self.get_logger().info(
                 f'/tf off: tf2_msgs cannot be imported ({TF_UNAVAILABLE}); the attitude is on '
@@ -181,6 +200,21 @@ class AttitudeSim(Node):
 
     def _advance(self):
         """Take one step, count what it did, and publish it (every publish_decimation)."""
+        result = self._step()
+        # An imu dropout in the handshake: no state is offered, so no answer will come; the
+        # plant steps on with the held command until the imu is back.
+        while self._handshake and result.imu_dropped and not self.paused:
+            self._publish(result)
+            self._last = result
+            result = self._step()
+        if self._handshake:
+            self._offer(result)
+        elif result.step % self._params.publish_decimation == 0:
+            self._publish(result)
+        self._last = result
+
+    def _step(self):
+        """Take one step and count and report what it did; return its result."""
         result = self.simulator.step()
         c = self.counters
         c.saturated_steps += result.saturated
@@ -196,11 +230,7 @@ class AttitudeSim(Node):
             self.get_logger().error(
                 f'state went non-finite at step {result.step} (t = {result.time_ns / _NS} s); '
                 'holding the last finite state until ~/reset')
-        if self._handshake:
-            self._offer(result)
-        elif result.step % self._params.publish_decimation == 0:
-            self._publish(result)
-        self._last = result
+        return result
 
     # Lockstep handshake ---------------------------------------------------
 
@@ -263,6 +293,30 @@ class AttitudeSim(Node):
         elif self._handshake:
             self._answered_while_paused = True
 
+    def _on_motor_cmd(self, msg):
+        speeds, problem = motor_speeds(msg)
+        if problem is not None:
+            self._reject_motor_cmd(*problem)
+            return
+        if not self._check('motor_cmd', msg, speeds):
+            return
+        if self._handshake and not self._answers_offer(msg):
+            return
+        self.counters.accepted['motor_cmd'] += 1
+        self.simulator.command_motors(speeds)
+        if self._params.lockstep and not self.paused:
+            self._advance()
+        elif self._handshake:
+            self._answered_while_paused = True
+
+    def _reject_motor_cmd(self, kind, why):
+        rejected = self.counters.rejected
+        rejected[f'motor_cmd.{kind}'] += 1
+        self.get_logger().warning(
+            f'rejected motor_cmd message: {why}; state and held input unchanged '
+            f'({sum(rejected.values())} rejected so far)',
+            throttle_duration_sec=WARN_THROTTLE_S)
+
     def _on_disturbance(self, msg):
         torque = _vector(msg.wrench.torque)
         force = _vector(msg.wrench.force)
@@ -278,6 +332,7 @@ class AttitudeSim(Node):
     # Services -------------------------------------------------------------
 
     def _on_reset(self, request, response):
+        cleared = clear_faults(self, self._params)
         self.simulator.reset()
         self._divergence_logged = False
         self._anchor_time()
@@ -293,7 +348,8 @@ class AttitudeSim(Node):
         response.success = True
         response.message = (
             f'reset to omega {list(self._params.initial_angular_velocity)} rad/s, orientation '
-            f'{list(self.simulator.orientation)}, t = 0')
+            f'{list(self.simulator.orientation)}, t = 0' +
+            (f'; faults cleared: {", ".join(cleared)}' if cleared else ''))
         return response
 
     def _on_pause(self, request, response):
@@ -321,7 +377,8 @@ class AttitudeSim(Node):
             # The handshake's one QoS event handler: a new reader of imu is offered the
             # awaited state (the publisher's matched count, which refresh() reads, counts it
             # by the time the event is handled).
-            PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake else None))
+            PublisherEventCallbacks(matched=self._on_imu_matched) if self._handshake else None),
+            motors=self._params.motors)
         if TFMessage is not None:
             # /tf is global, as TF listeners expect; one transform world -> body, no offset.
             transform = TransformStamped(child_frame_id=self._params.frame_id)
@@ -347,7 +404,9 @@ class AttitudeSim(Node):
         publish_state(out, result.angular_velocity, result.angular_acceleration,
                       result.applied_torque, result.orientation,
                       result.measured_angular_velocity, result.gyro_variance,
-                      result.kinetic_energy)
+                      result.kinetic_energy, imu=not result.imu_dropped)
+        if result.rotor_speeds:
+            publish_rotors(out, result.rotor_speeds)
         tf_output = out.outputs.get('tf')
         if tf_output is not None:
             pub, tf = tf_output
@@ -384,6 +443,7 @@ class AttitudeSim(Node):
         saturating = c.saturated_steps > mark_saturated
         clamping = c.clamped_steps > mark_clamped
         incompatible = self._qos_peers.check()
+        faults = active_faults(p, self.simulator)
 
         if c.diverged_at is not None:
             level = DiagnosticStatus.ERROR
@@ -391,12 +451,13 @@ class AttitudeSim(Node):
             message = (f'state went non-finite at step {step} (t = {t} s)' +
                        ('; holding the last finite state' if self.simulator.diverged
                         else '; reset since'))
-        elif saturating or clamping or behind or incompatible:
+        elif saturating or clamping or behind or incompatible or faults:
             level = DiagnosticStatus.WARN
-            message = ', '.join(m for m, on in (('saturating torque', saturating),
-                                                ('clamping rates', clamping),
-                                                ('behind real time', behind),
-                                                ('incompatible QoS peer', incompatible)) if on)
+            message = ', '.join(m for m, on in (
+                ('saturating motors' if p.motors else 'saturating torque', saturating),
+                ('clamping rates', clamping), ('behind real time', behind),
+                ('incompatible QoS peer', incompatible),
+                ('fault: ' + ', '.join(faults), faults)) if on)
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
@@ -426,6 +487,7 @@ class AttitudeSim(Node):
         }
         if p.actuator_time_constant > 0.0:
             values['actuator torque (N m)'] = list(self.simulator.actuator_torque)
+        values.update(fault_values(p, self.simulator))
         if p.gyro_active:
             values['gyro bias (rad/s)'] = list(self.simulator.gyro_bias)
         endpoints.publish_status(self, self._diagnostics_pub, 'simulation', level, message,
@@ -441,13 +503,14 @@ class AttitudeSim(Node):
             f'KE = {r.kinetic_energy:.6g} J' + ('  (paused)' if self.paused else ''))
 
 
-def make_outputs(node, prefix, header, world_header, imu_events=None):
+def make_outputs(node, prefix, header, world_header, imu_events=None, motors=False):
     """
     Return attitude_sim's outputs under prefix ('' or 'uav1/'): {name: (publisher, message)}.
 
     The body messages share header (frame and stamp), pose shares world_header;
     imu_events: the imu publisher's PublisherEventCallbacks, if any. Fill and
-    publish them with :func:`publish_state` (fleet_sim's vehicles have the same).
+    publish them with :func:`publish_state` (fleet_sim's vehicles have the same);
+    with motors also ``rotor_speeds`` (:func:`publish_rotors`).
     """
     def stamped(msg_type, topic, **kwargs):
         msg = msg_type()
@@ -468,6 +531,9 @@ def make_outputs(node, prefix, header, world_header, imu_events=None):
     # orientation carries zero covariance, the rate its gyro's white-noise variance
     # (zero while the gyro model is off).
     outputs['imu'][1].linear_acceleration_covariance[0] = -1.0
+    if motors:
+        outputs['rotor_speeds'] = stamped(JointState, 'rotor_speeds')
+        outputs['rotor_speeds'][1].name = list(ROTOR_NAMES)
     return outputs
 
 
@@ -476,13 +542,14 @@ _VECTOR_OUTPUTS = ('angular_velocity', 'angular_acceleration', 'applied_torque')
 
 
 def publish_state(out, angular_velocity, angular_acceleration, applied_torque, orientation,
-                  measured, gyro_variance, kinetic_energy):
+                  measured, gyro_variance, kinetic_energy, imu=True):
     """
     Fill and publish the active outputs of :func:`make_outputs` (refreshed) with one state.
 
     Vectors are 3 floats (rad/s, rad/s^2, N m), orientation [x, y, z, w]; measured is
     the gyro's reading for imu (the truth while its model is off) with its variance
     in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
+    imu False (an imu dropout) leaves imu out.
     """
     outputs = out.outputs
     for topic, vector in zip(_VECTOR_OUTPUTS,
@@ -492,16 +559,16 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
             v = msg.vector
             v.x, v.y, v.z = vector
             pub.send(msg)
-    pub, imu = outputs['imu']
-    if pub.active:
-        o = imu.orientation
+    pub, message = outputs['imu']
+    if pub.active and imu:
+        o = message.orientation
         o.x, o.y, o.z, o.w = orientation
-        w = imu.angular_velocity
+        w = message.angular_velocity
         w.x, w.y, w.z = measured
-        covariance = imu.angular_velocity_covariance
+        covariance = message.angular_velocity_covariance
         if covariance[0] != gyro_variance:
             covariance[0] = covariance[4] = covariance[8] = gyro_variance
-        pub.send(imu)
+        pub.send(message)
     pub, energy = outputs['kinetic_energy']
     if pub.active:
         energy.data = kinetic_energy
@@ -511,6 +578,84 @@ def publish_state(out, angular_velocity, angular_acceleration, applied_torque, o
         o = pose.pose.orientation
         o.x, o.y, o.z, o.w = orientation
         pub.send(pose)
+
+
+def publish_rotors(out, speeds):
+    """Publish the rotor speeds (4 floats, rad/s) on rotor_speeds if it is active."""
+    pub, msg = out.outputs['rotor_speeds']
+    if pub.active:
+        msg.velocity = speeds
+        pub.send(msg)
+
+
+def motor_speeds(msg):
+    """
+    Return (speeds, problem) of a motor_cmd: 4 rotor speeds (rad/s) in rotor order.
+
+    velocity holds the speeds: rotors 1 to 4 when name is empty, else in name's order,
+    name a permutation of rotor_1 ... rotor_4. problem is None, or (kind, why) for a
+    wrong length, wrong names or a negative speed; a non-finite speed and the frame are
+    :func:`.endpoints.input_problem`'s.
+    """
+    velocity = msg.velocity
+    if len(velocity) != 4:
+        return None, ('length', f'velocity must hold 4 rotor speeds (rad/s), got '
+                      f'{len(velocity)}')
+    names = list(msg.name)
+    if names:
+        if len(names) != 4 or sorted(names) != sorted(ROTOR_NAMES):
+            return None, ('names', f'name must be empty or the 4 rotors '
+                          f'{", ".join(ROTOR_NAMES)} in any order, got {names[:8]}')
+        by_name = dict(zip(names, velocity))
+        speeds = tuple(by_name[n] for n in ROTOR_NAMES)
+    else:
+        speeds = tuple(velocity)
+    if any(v < 0.0 for v in speeds):
+        return None, ('negative', f'rotor speeds must be >= 0 rad/s, got {list(speeds)}')
+    return speeds, None
+
+
+def active_faults(p, simulator):
+    """Return the names of the faults active now (a node's diagnostics message)."""
+    found = []
+    if p.motor_fault:
+        found.append('motor efficiency ' + ', '.join(
+            f'{i + 1}: {e:g}' for i, e in enumerate(p.motor_efficiency) if e != 1.0))
+    if p.gyro_stuck_axes:
+        found.append(f'gyro stuck on {p.gyro_stuck_axes}')
+    until = simulator.dropout_until_ns if simulator is not None else None
+    if until is not None and simulator.time_ns < until:
+        found.append('imu dropout')
+    return found
+
+
+def fault_values(p, simulator):
+    """Return the diagnostics values of the actuation, the rotors and the faults."""
+    values = {(name if name.startswith('fault') else f'model: {name}'): text
+              for name, text in p.actuation_models().items()}
+    until = simulator.dropout_until_ns
+    values['fault: imu dropout'] = ('none' if until is None or simulator.time_ns >= until
+                                    else f'until t = {until / _NS} s')
+    if p.motors:
+        values['rotor speeds (rad/s)'] = [f'{w:.6g}' for w in simulator.rotor_speeds]
+        values['collective thrust (N)'] = f'{simulator.current_result().thrust:.6g}'
+    return values
+
+
+def clear_faults(node, p):
+    """
+    Set node's fault parameters back to healthy (~/reset); return the names changed.
+
+    Through the node's own parameter set, so that the parameters, the simulator and any
+    parameter client agree.
+    """
+    from rclpy.parameter import Parameter
+    changes = [Parameter(name, value=list(healthy) if isinstance(healthy, tuple) else healthy)
+               for name, healthy in profiles.FAULTS.items()
+               if hasattr(p, name) and getattr(p, name) != healthy]
+    if changes:
+        node.set_parameters(changes)
+    return [c.name for c in changes]
 
 
 def main(args=None):

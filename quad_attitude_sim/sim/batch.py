@@ -34,7 +34,8 @@ import numpy as np
 
 from . import plant
 from ..physics import compiled, quaternion, rigid_body
-from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
+from ..physics.compiled import (lag_of, mixer_of, principal_of, quaternion_of, row3, row4,
+                                state_of, tensor_of)
 
 __all__ = ['BatchPlant', 'BatchStep', 'compile_signatures']
 
@@ -56,18 +57,6 @@ class BatchStep(NamedTuple):
 
 
 # The compiled step -----------------------------------------------------------------------
-
-def row4(rows, i):
-    """Return column i of (4, N) rows as 4 floats (rotors 1 to 4)."""
-    return (rows[0, i], rows[1, i], rows[2, i], rows[3, i])
-
-
-def mixer_of(mixer, i):
-    """Return body i's mixer (b_x, b_y, b_z), 4 each, from (12, N) rows."""
-    return ((mixer[0, i], mixer[1, i], mixer[2, i], mixer[3, i]),
-            (mixer[4, i], mixer[5, i], mixer[6, i], mixer[7, i]),
-            (mixer[8, i], mixer[9, i], mixer[10, i], mixer[11, i]))
-
 
 def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
                    max_torque, limit, h, saved, acting, applied, saturated, clamped, first,
@@ -142,7 +131,7 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, a
             thrust[i] = plant.rotor_thrust(row4(speeds, i), row4(thrust_row, i))
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, row4, mixer_of, plant.saturate,
+compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate,
                  plant.clamp_rates, plant.advance, plant.outputs, plant.is_finite_state,
                  plant.clamp_speeds, plant.rotor_time_constants, plant.rotor_thrust)
 

@@ -289,6 +289,11 @@ class Simulator:
         return rigid_body.energy(wx, wy, wz, self._principal, self._tensor_fields)
 
     @property
+    def dropout_until_ns(self):
+        """Return the simulated ns up to which an imu dropout lasts, or None (no dropout)."""
+        return self._dropout_until_ns
+
+    @property
     def measured_angular_velocity(self):
         """Return the gyro's latest reading in rad/s (the truth while the gyro is off)."""
         return self._measured

@@ -6,11 +6,10 @@ import re
 
 import numpy as np
 import pytest
-import yaml
-
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.sim import params, profiles
+import yaml
 
 VEHICLES = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'vehicles'
 PRESETS = ('seed', 'crazyflie', 'racing_250', 'frame_450')
@@ -51,8 +50,8 @@ def test_a_preset_is_a_motors_vehicle_whose_controller_allocates_to_its_own_roto
                 'rotor_max_speed'):
         if sim.rotor_geometry == 'general' and key == 'rotor_arm_length':
             continue
-        if sim.rotor_geometry != 'general' and key in ('rotor_arm_angles', 'rotor_arm_lengths',
-                                                        'rotor_spins'):
+        general = ('rotor_arm_angles', 'rotor_arm_lengths', 'rotor_spins')
+        if sim.rotor_geometry != 'general' and key in general:
             continue
         assert getattr(sim, key) == getattr(controller, key), key
     assert controller.inertia == sim.inertia
