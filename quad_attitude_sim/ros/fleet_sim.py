@@ -11,6 +11,11 @@ publish_clock) and /diagnostics always. Timing is attitude_sim's
 (:mod:`.pacing`): real time with real_time_factor, or free run. There is no
 lockstep and no /tf (pose carries each vehicle's attitude).
 
+With ``actuation: motors`` a vehicle's input is ``<name>/motor_cmd``
+(sensor_msgs/JointState, 4 rotor speeds in rad/s, as attitude_sim's) in place of
+torque_cmd, and ``<name>/rotor_speeds`` is an output; motor_efficiency (a fault shared
+by every vehicle) is on diagnostics while not healthy and back to healthy on ``~/reset``.
+
 With Fast DDS (the default RMW) and no profile file of the user's, the process
 loads ``config/fleet_sim.fastdds.xml`` (:func:`choose_dds_profile`): endpoints
 start with one sample of history instead of 100, which is most of a vehicle's
@@ -28,12 +33,14 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import endpoints, node_main, pacing, parameters
-from .attitude_sim import (DIAGNOSTICS_PERIOD_S, make_outputs, publish_state, QOS,
-                           STATUS_PERIOD_S, WARN_THROTTLE_S)
+from .attitude_sim import (active_faults, clear_faults, DIAGNOSTICS_PERIOD_S, make_outputs,
+                           MOTOR_REJECTION_KINDS, motor_speeds, publish_rotors, publish_state,
+                           QOS, STATUS_PERIOD_S, WARN_THROTTLE_S)
 from .node_main import StartupError
 from ..sim import fleet as core_fleet
 from ..sim.params import ParameterError
@@ -57,12 +64,14 @@ def _vector(v):
 class Vehicle:
     """One vehicle's ROS side: its outputs, headers and counters."""
 
-    def __init__(self, index, name):
+    def __init__(self, index, name, motors=False):
         self.index = index
         self.name = name
-        self.rejected = {f'{topic}.{kind}': 0 for topic in ('torque_cmd', 'disturbance')
-                         for kind in _KINDS}
-        self.accepted = {'torque_cmd': 0, 'disturbance': 0}
+        self.rejected = {f'{topic}.{kind}': 0 for topic in (
+            ('disturbance',) if motors else ('torque_cmd', 'disturbance')) for kind in _KINDS}
+        if motors:
+            self.rejected.update(dict.fromkeys(MOTOR_REJECTION_KINDS, 0))
+        self.accepted = {'motor_cmd' if motors else 'torque_cmd': 0, 'disturbance': 0}
         self.outputs = None
         self.header = Header()
         self.world_header = Header()
@@ -112,14 +121,18 @@ class FleetSim(Node):
         self._last_stamp_ns = None
         self.vehicles = []
         inputs = []
+        motors = shared.motors
         for i, name in enumerate(p.names):
-            v = Vehicle(i, name)
+            v = Vehicle(i, name, motors)
             # Every vehicle's headers share one stamp object: one write a step.
             v.header.stamp = v.world_header.stamp = self._stamp
             v.header.frame_id, v.world_header.frame_id = shared.frame_id, shared.world_frame_id
             v.outputs = endpoints.LazyOutputs(make_outputs(
-                self, f'{name}/', v.header, v.world_header))
+                self, f'{name}/', v.header, v.world_header, motors=motors))
             inputs += [
+                endpoints.create_subscription(
+                    self, JointState, f'{name}/motor_cmd',
+                    lambda msg, v=v: self._on_motor_cmd(v, msg), QOS) if motors else
                 endpoints.create_subscription(
                     self, Vector3Stamped, f'{name}/torque_cmd',
                     lambda msg, v=v: self._on_torque_cmd(v, msg), QOS),
@@ -246,6 +259,20 @@ class FleetSim(Node):
             v.accepted['torque_cmd'] += 1
             self.fleet.command_torque(v.index, torque)
 
+    def _on_motor_cmd(self, v, msg):
+        speeds, problem = motor_speeds(msg)
+        if problem is not None:
+            kind, why = problem
+            v.rejected[f'motor_cmd.{kind}'] += 1
+            self.get_logger().warning(
+                f'{v.name}: rejected motor_cmd message: {why}; state and held input unchanged '
+                f'({sum(v.rejected.values())} rejected for {v.name} so far)',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        if self._check(v, 'motor_cmd', msg, speeds):
+            v.accepted['motor_cmd'] += 1
+            self.fleet.command_motors(v.index, speeds)
+
     def _on_disturbance(self, v, msg):
         torque, force = _vector(msg.wrench.torque), _vector(msg.wrench.force)
         if not self._check(v, 'disturbance', msg, force + torque):
@@ -265,13 +292,15 @@ class FleetSim(Node):
 
     def _on_reset(self, request, response, vehicle=None):
         if vehicle is None:
+            cleared = clear_faults(self, self._params.shared)
             self.fleet.reset()
             self._diverged_logged.clear()
             self._anchor_time()
             self._rate.mark(0)
             if self._pacer.scheduled:
                 self._schedule()
-            response.message = f'{self.fleet.n} vehicles reset, t = 0'
+            response.message = f'{self.fleet.n} vehicles reset, t = 0' + (
+                f'; faults cleared: {", ".join(cleared)}' if cleared else '')
         else:
             self.fleet.reset(vehicle.index)
             self._diverged_logged.discard(vehicle.index)
@@ -312,10 +341,13 @@ class FleetSim(Node):
                 rows = (plant.angular_velocity.T.tolist(), plant.angular_acceleration.T.tolist(),
                         plant.applied_torque.T.tolist(), plant.orientation.T.tolist(),
                         result.measured_angular_velocity.T.tolist(),
-                        plant.kinetic_energy.tolist())
+                        plant.kinetic_energy.tolist(),
+                        None if plant.rotor_speeds is None else plant.rotor_speeds.T.tolist())
             i = v.index
             publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
                           result.gyro_variance, rows[5][i])
+            if rows[6] is not None:
+                publish_rotors(out, rows[6][i])
 
     def _publish_diagnostics(self):
         fleet, p = self.fleet, self._params.shared
@@ -326,14 +358,16 @@ class FleetSim(Node):
         worst = max(range(fleet.n), key=rejected.__getitem__)
         diverged = fleet.plant.diverged.nonzero()[0].tolist()
         incompatible = self._qos_peers.check()
+        faults = active_faults(p, None)
         if diverged:
             level = DiagnosticStatus.ERROR
             message = (f'{len(diverged)} vehicle(s) diverged, held at their last finite state: '
                        + self._names(diverged))
-        elif behind or incompatible:
+        elif behind or incompatible or faults:
             level = DiagnosticStatus.WARN
             message = ', '.join(m for m, on in (('behind real time', behind),
-                                                ('incompatible QoS peer', incompatible)) if on)
+                                                ('incompatible QoS peer', incompatible),
+                                                ('fault: ' + ', '.join(faults), faults)) if on)
         else:
             level = DiagnosticStatus.OK
             message = 'paused' if self.paused else 'running'
@@ -350,12 +384,15 @@ class FleetSim(Node):
             'rejected messages': sum(rejected),
             'most rejected': (f'{self.vehicles[worst].name} ({rejected[worst]})'
                               if rejected[worst] else 'none'),
-            'accepted torque_cmd': sum(v.accepted['torque_cmd'] for v in self.vehicles),
+            **{f'accepted {topic}': sum(v.accepted[topic] for v in self.vehicles)
+               for topic in self.vehicles[0].accepted if topic != 'disturbance'},
             'accepted disturbance': sum(v.accepted['disturbance'] for v in self.vehicles),
             'saturated steps (all vehicles)': int(self.saturated_steps.sum()),
             'clamped steps (all vehicles)': int(self.clamped_steps.sum()),
             'diverged vehicles': len(diverged),
             **{f'model: {name}': text for name, text in p.models().items()},
+            **{(name if name.startswith('fault') else f'model: {name}'): text
+               for name, text in p.actuation_models().items() if name != 'fault: gyro stuck axes'},
             'vehicles publishing': (f'{len(published)}: ' + self._names(published)
                                     if published else 'none'),
             'incompatible QoS peers': '; '.join(incompatible) or 'none',

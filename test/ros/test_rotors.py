@@ -260,3 +260,48 @@ def test_installed_pair_runs_a_vehicle_preset_from_its_params_file(context, name
         assert code == 0 and 'Traceback' not in output, output
     assert 'input motor_cmd' in codes[1][1]
     assert 'answering imu on motor_cmd' in codes[0][1]
+
+
+# fleet_sim in motors mode ------------------------------------------------------------------
+
+def test_fleet_sim_takes_motor_cmd_per_vehicle_publishes_rotor_speeds_and_rejects_bad_ones(
+        context, namespace):
+    from quad_attitude_sim.ros.fleet_sim import FleetSim
+    sim = FleetSim(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('vehicle_count', value=2), Parameter('actuation', value='motors'),
+        Parameter('real_time_factor', value=0.0), Parameter('command_timeout', value=0.0),
+        Parameter('motor_efficiency', value=[1.0, 1.0, 1.0, 0.5])])
+    probe = rclpy.create_node('probe', namespace=namespace, context=context)
+    pub = probe.create_publisher(JointState, 'uav1/motor_cmd', QOS)
+    rotors, diagnostics = [], []
+    probe.create_subscription(JointState, 'uav1/rotor_speeds', rotors.append, QOS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, QOS)
+    reset = probe.create_client(Trigger, 'fleet_sim/reset')
+    executor = SingleThreadedExecutor(context=context)
+    for node in (sim, probe):
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0 and rotors)
+        pub.publish(_joint_state((500.0, 500.0, 700.0, 700.0)))
+        assert spin_until(executor, lambda: sim.fleet.command[:, 1].tolist()
+                          == [500.0, 500.0, 700.0, 700.0])
+        assert spin_until(executor, lambda: rotors[-1].velocity[2] > 690.0)
+        assert list(rotors[-1].name) == ['rotor_1', 'rotor_2', 'rotor_3', 'rotor_4']
+        assert sim.fleet.command[:, 0].tolist() == [0.0] * 4     # uav0 untouched, idle
+        pub.publish(_joint_state((500.0, -1.0, 700.0, 700.0)))
+        assert spin_until(executor, lambda: sim.rejected()['uav1']['motor_cmd.negative'] == 1)
+        assert sim.fleet.command[:, 1].tolist() == [500.0, 500.0, 700.0, 700.0]
+
+        def fault_shown():
+            status, _ = _status(diagnostics, 'fleet')
+            return status is not None and 'motor efficiency 4: 0.5' in status.message
+        assert spin_until(executor, fault_shown, 5.0)
+        assert spin_until(executor, reset.service_is_ready)
+        future = reset.call_async(Trigger.Request())
+        assert spin_until(executor, future.done)
+        assert 'faults cleared: motor_efficiency' in future.result().message
+        assert sim.fleet.params.shared.motor_efficiency == (1.0,) * 4
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        probe.destroy_node()
