@@ -15,6 +15,14 @@ the attitude setpoint stays where it is) and ends by itself, exit status 0. Ctrl
 SIGTERM end it the same way, zeros first, so no disturbance is left held in
 the simulator. A bad parameter ends it at start-up with one line naming the
 parameter, its value and the rule, and a non-zero exit status.
+
+Faults (:class:`~.profiles.FaultSchedule`, parameters ``faults.<fault>.times``,
+``faults.motor_efficiency.motors``, ``faults.<fault>.values`` for the faults
+motor_efficiency, gyro_stuck_axes and imu_dropout) are set at their times on the
+parameters of the node ``faults.node`` (attitude_sim by default, in the scenario's
+namespace) through its parameter services, each change once; the scenario waits for
+those services before t = 0 and sets the faults back to healthy when it stops. The
+same schedule replays offline in :func:`~..control.closed_loop.run_closed_loop`.
 """
 
 from dataclasses import dataclass
@@ -53,6 +61,9 @@ SETTINGS = {
     'wait_for_subscribers': 1,
     'world_frame_id': 'world',
 }
+# The parameter block of the fault schedule, and the node whose parameters it sets.
+FAULTS = 'faults'
+FAULT_NODE = 'attitude_sim'
 # Parameters every rclpy node declares by itself.
 _BUILTIN = ('use_sim_time', 'start_type_description_service')
 # Seconds to wait for subscribers to acknowledge the final zeros.
@@ -80,6 +91,8 @@ class ScenarioConfig:
     wait_for_subscribers: int
     attitude_setpoint: profiles.Profile = None
     world_frame_id: str = 'world'
+    faults: profiles.FaultSchedule = None     # None: no faults are set
+    fault_node: str = 'attitude_sim'          # whose parameters the faults are
 
     def channels(self):
         """Return {topic: profile} of the topics that are on."""
@@ -103,15 +116,23 @@ def configure(values):
     """
     blocks = {topic: {'profile': kind} for topic, kind in CHANNELS.items()}
     settings = dict(SETTINGS)
+    faults, fault_node = {}, FAULT_NODE
     for name, value in values.items():
         topic, _, key = name.partition('.')
-        if key and topic in blocks:
+        if topic == FAULTS and key == 'node':
+            fault_node = value
+        elif topic == FAULTS and key:
+            fault, _, field = key.partition('.')
+            faults.setdefault(fault, {})[field] = value
+        elif key and topic in blocks:
             blocks[topic][key] = value
         elif name in settings:
             settings[name] = value
         else:
             raise ParameterError(name, value, 'unknown parameter; known: ' + ', '.join(
-                list(SETTINGS) + [f'{t}.profile, {t}.<value>' for t in CHANNELS]))
+                list(SETTINGS) + [f'{t}.profile, {t}.<value>' for t in CHANNELS]
+                + ['faults.node, faults.<fault>.times, faults.<fault>.values, '
+                   'faults.motor_efficiency.motors']))
     made = {}
     for topic, block in blocks.items():
         # YAML 1.1 (ROS parameter files, -p values) reads an unquoted off as false.
@@ -140,9 +161,13 @@ def configure(values):
     count = settings['wait_for_subscribers']
     if not (isinstance(count, Integral) and not isinstance(count, bool) and count >= 0):
         raise ParameterError('wait_for_subscribers', count, 'must be an integer >= 0')
+    schedule = profiles.FaultSchedule.from_dict(faults) if faults else None
+    if not isinstance(fault_node, str) or not fault_node:
+        raise ParameterError('faults.node', fault_node, 'must be a node name')
     return ScenarioConfig(made['torque_cmd'], made['disturbance'], float(rate),
                           float(duration), settings['frame_id'], int(count),
-                          made['attitude_setpoint'], settings['world_frame_id'])
+                          made['attitude_setpoint'], settings['world_frame_id'], schedule,
+                          fault_node)
 
 
 def parameter_values(config):
@@ -153,6 +178,9 @@ def parameter_values(config):
         for key, value in (profile.as_dict() if profile is not None else
                            {'profile': OFF}).items():
             out[f'{topic}.{key}'] = value
+    if config.faults is not None:
+        out[f'{FAULTS}.node'] = config.fault_node
+        out.update(flatten(config.faults.as_dict(), f'{FAULTS}.'))
     return out
 
 
@@ -243,11 +271,21 @@ class Scenario(Node):
                                    profile, zero))
         self.start_ns = None
         self.finished = Future()
+        # The faults: the parameter client of their node, the values sent last, replies.
+        self._faults = None
+        if c.faults is not None:
+            from rclpy.parameter_client import AsyncParameterClient
+            self._faults = AsyncParameterClient(self, c.fault_node)
+            self._fault_state = dict.fromkeys(c.faults.events)
+            for name in self._fault_state:
+                self._fault_state[name] = _plain(profiles.FAULTS[name])
+            self._fault_replies = []
         self._timer = self.create_timer(1.0 / c.rate, self._tick)
         self.get_logger().info(
             '; '.join(f'{topic}: {profile.describe() if profile is not None else OFF}'
                       for topic in CHANNELS for profile in [getattr(c, topic)])
-            + f'; {c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'until stopped'))
+            + f'; {c.rate:g} Hz for ' + (f'{c.duration:g} s' if c.duration else 'until stopped')
+            + (f'; faults on {c.fault_node}: {c.faults.describe()}' if c.faults else ''))
         if c.wait_for_subscribers:
             self.get_logger().info(
                 f'waiting for {c.wait_for_subscribers} subscriber(s) on '
@@ -261,6 +299,8 @@ class Scenario(Node):
         if now_ns <= 0:
             return False   # simulated time and no /clock yet
         need = self.config.wait_for_subscribers
+        if self._faults is not None and not self._faults.services_are_ready():
+            return False
         return all(pub.get_subscription_count() >= need for pub, *_ in self._channels)
 
     def _tick(self):
@@ -280,6 +320,30 @@ class Scenario(Node):
             msg.header.stamp = stamp
             setter(msg, profile(t))
             pub.publish(msg)
+        if self._faults is not None:
+            self._set_faults(self.config.faults(t), f't = {t:.3f} s')
+
+    def _set_faults(self, state, when):
+        """Set on the fault node the faults whose value differs from the one sent last."""
+        from rclpy.parameter import Parameter
+        changes = {name: _plain(value) for name, value in state.items()
+                   if _plain(value) != self._fault_state[name]}
+        if not changes:
+            return
+        self._fault_state.update(changes)
+        future = self._faults.set_parameters(
+            [Parameter(name, value=value) for name, value in changes.items()])
+        future.add_done_callback(lambda f, c=changes, w=when: self._fault_set(f, c, w))
+        self._fault_replies.append(future)
+
+    def _fault_set(self, future, changes, when):
+        results = future.result().results if future.result() is not None else []
+        for (name, value), result in zip(changes.items(), results):
+            if result.successful:
+                self.get_logger().info(f'fault at {when}: {name} = {value}')
+            else:
+                self.get_logger().error(f'{self.config.fault_node} refused {name} = {value}: '
+                                        f'{result.reason}')
 
     def stop(self):
         """Publish a zero torque and a zero wrench, stop the timer, and mark finished."""
@@ -290,14 +354,41 @@ class Scenario(Node):
                 msg.header.stamp = stamp
                 setter(msg, zero)
                 pub.publish(msg)
+        if self._faults is not None and self.start_ns is not None:
+            self._set_faults({name: profiles.FAULTS[name] for name in self._fault_state},
+                             'the end (healthy again)')
         if not self.finished.done():
             self.finished.set_result(True)
 
     def flush(self, timeout_s=FLUSH_TIMEOUT_S):
-        """Wait (at most timeout_s) for every subscriber to acknowledge what was sent."""
+        """Wait (at most timeout_s) for subscribers to acknowledge what was sent, faults too."""
         from rclpy.duration import Duration
         timeout = Duration(nanoseconds=int(timeout_s * 1e9))
-        return all(pub.wait_for_all_acked(timeout) for pub, *_ in self._channels)
+        acked = all(pub.wait_for_all_acked(timeout) for pub, *_ in self._channels)
+        if self._faults is not None and not all(f.done() for f in self._fault_replies):
+            self._wait_for_replies(timeout_s)
+        return acked
+
+    def _wait_for_replies(self, timeout_s):
+        """Spin (the node's executor, or one of its own) until the faults' replies are in."""
+        executor = self.executor
+        own = executor is None
+        if own:
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(self)
+        try:
+            for future in self._fault_replies:
+                executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        finally:
+            if own:
+                executor.remove_node(self)
+                executor.shutdown()
+
+
+def _plain(value):
+    """Return a fault value as a ROS parameter takes it (lists of floats, not tuples)."""
+    return [float(v) for v in value] if isinstance(value, tuple) else value
 
 
 def _spin(node):

@@ -519,8 +519,9 @@ class FaultSchedule:
             if not hasattr(block, 'items') or set(block) != set(keys):
                 raise ParameterError(name, block, f'must give {", ".join(keys)} (lists of one '
                                      'entry per event)')
-            lists = {key: list(block[key]) if isinstance(block[key], (list, tuple))
-                     else block[key] for key in keys}
+            lists = {key: list(block[key]) if hasattr(block[key], '__len__')
+                     and not isinstance(block[key], (str, bytes)) else block[key]
+                     for key in keys}
             for key, value in lists.items():
                 if not isinstance(value, list) or len(value) != len(lists['times']):
                     raise ParameterError(f'{name}.{key}', value, 'must be a list with one '

@@ -305,3 +305,69 @@ def test_fleet_sim_takes_motor_cmd_per_vehicle_publishes_rotor_speeds_and_reject
         executor.shutdown()
         sim.destroy_node()
         probe.destroy_node()
+
+
+# The scenario sets faults on attitude_sim at their times -----------------------------------
+
+def test_the_scenario_sets_the_fault_schedule_on_attitude_sim_and_heals_it_at_the_end(
+        context, namespace):
+    from quad_attitude_sim.ros import scenario
+    sim = AttitudeSim(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('actuation', value='motors')])
+    schedule = {'faults.motor_efficiency.times': [0.2], 'faults.motor_efficiency.motors': [3],
+                'faults.motor_efficiency.values': [0.5],
+                'faults.gyro_stuck_axes.times': [0.4], 'faults.gyro_stuck_axes.values': ['y'],
+                'faults.imu_dropout.times': [0.6], 'faults.imu_dropout.values': [0.2],
+                'torque_cmd.profile': 'off', 'disturbance.profile': 'off', 'duration': 1.2}
+    node = scenario.Scenario(context=context, namespace=namespace, parameter_overrides=[
+        Parameter(k, value=v) for k, v in schedule.items()])
+    executor = SingleThreadedExecutor(context=context)
+    for n in (sim, node):
+        executor.add_node(n)
+    seen = []
+
+    def record():
+        p = sim.simulator.params
+        now = (p.motor_efficiency, p.gyro_stuck_axes, p.imu_dropout)
+        if not seen or seen[-1][1] != now:
+            t = (node.get_clock().now().nanoseconds - node.start_ns) / 1e9 if node.start_ns \
+                else None
+            seen.append((t, now))
+        return node.finished.done()
+    try:
+        assert spin_until(executor, record, 15.0)
+        node.flush()
+        for _ in range(50):
+            executor.spin_once(timeout_sec=0.01)
+            record()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        sim.destroy_node()
+    states = [s for _, s in seen]
+    healthy = ((1.0,) * 4, '', 0.0)
+    assert states[0] == healthy
+    assert states[1] == ((1.0, 1.0, 0.5, 1.0), '', 0.0)
+    assert states[2] == ((1.0, 1.0, 0.5, 1.0), 'y', 0.0)
+    assert states[3] == ((1.0, 1.0, 0.5, 1.0), 'y', 0.2)
+    assert states[4] == ((1.0, 1.0, 0.5, 1.0), 'y', 0.0)
+    assert states[-1] == healthy
+    # Each change came at (or one tick after) its time of the schedule.
+    for (t, _), due in zip(seen[1:5], (0.2, 0.4, 0.6, 0.8)):
+        assert due - 1e-9 <= t <= due + 0.1, (t, due)
+
+
+def test_a_scenarios_fault_schedule_is_checked_as_the_simulators_parameters():
+    from quad_attitude_sim.ros import scenario
+    from quad_attitude_sim.sim.params import ParameterError
+    with pytest.raises(ParameterError, match='in \\[0, 1\\]'):
+        scenario.configure({'faults.motor_efficiency.times': [1.0],
+                            'faults.motor_efficiency.motors': [2],
+                            'faults.motor_efficiency.values': [1.5]})
+    with pytest.raises(ParameterError, match='rotor number 1 to 4'):
+        scenario.configure({'faults.motor_efficiency.times': [1.0],
+                            'faults.motor_efficiency.motors': [5],
+                            'faults.motor_efficiency.values': [0.5]})
+    with pytest.raises(ParameterError, match='end before the next'):
+        scenario.configure({'faults.imu_dropout.times': [1.0, 1.1],
+                            'faults.imu_dropout.values': [0.2, 0.1]})
