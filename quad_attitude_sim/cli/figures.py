@@ -14,8 +14,8 @@ matplotlib.use('Agg')  # noqa: E402 no display on a build machine or in CI
 from matplotlib import pyplot as plt, ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ['AXES', 'CLOSED_LOOP_FILES', 'closed_loop_figures', 'line_plot', 'timeseries_figures',
-           'TIMESERIES_FILES']
+__all__ = ['AXES', 'CLOSED_LOOP_FILES', 'closed_loop_figures', 'line_plot', 'polytope_sections',
+           'rotor_layout', 'timeseries_figures', 'TIMESERIES_FILES']
 
 AXES = ('x', 'y', 'z')
 # Matplotlib's first three default colours, so axis x, y, z look the same everywhere.
@@ -206,3 +206,86 @@ def closed_loop_figures(out_dir, setup, t, euler, euler_setpoint=None, rates=Non
                                       'Closed loop: torques and their saturation limits',
                                       setup, legend_loc='upper right')
     return written
+
+
+def rotor_layout(path, positions, spins, title, setup=None):
+    """
+    Write the top view of a rotor layout (PNG) to path and return path.
+
+    positions: 4 (x, y) in m, body frame FLU (x forward drawn up, y left drawn left);
+    spins: +1 CCW, -1 CW seen from above. Each rotor is drawn as a disc with its number
+    and a curved arrow in its sense of rotation.
+    """
+    from matplotlib.patches import Circle, FancyArrowPatch
+    fig, ax = plt.subplots(figsize=(5.6, 6.0))
+    try:
+        reach = max(max(abs(x), abs(y)) for x, y in positions)
+        radius = 0.35 * reach
+        for i, ((x, y), spin) in enumerate(zip(positions, spins)):
+            # Drawn with y to the left: the plot's horizontal is -y, its vertical x.
+            px, py = -y, x
+            ax.plot([0.0, px], [0.0, py], color='grey', linewidth=3, zorder=1)
+            colour = 'tab:blue' if spin > 0 else 'tab:red'
+            ax.add_patch(Circle((px, py), radius, fill=False, color=colour, linewidth=2))
+            ax.text(px, py, str(i + 1), ha='center', va='center', fontsize=16,
+                    fontweight='bold')
+            start = (px + radius * 0.75, py)
+            end = (px, py + radius * 0.75) if spin > 0 else (px, py - radius * 0.75)
+            ax.add_patch(FancyArrowPatch(start, end, connectionstyle=(
+                'arc3,rad=0.45' if spin > 0 else 'arc3,rad=-0.45'), arrowstyle='-|>',
+                mutation_scale=14, color=colour))
+            ax.text(px, py - 1.25 * radius, 'CCW' if spin > 0 else 'CW', ha='center',
+                    va='top', color=colour, fontsize=10)
+        arrow = 0.6 * reach
+        ax.annotate('', xy=(0.0, arrow), xytext=(0.0, 0.0),
+                    arrowprops={'arrowstyle': '-|>', 'color': 'black'})
+        ax.annotate('', xy=(-arrow, 0.0), xytext=(0.0, 0.0),
+                    arrowprops={'arrowstyle': '-|>', 'color': 'black'})
+        ax.text(0.05 * reach, arrow, 'x (forward)', va='center')
+        ax.text(-arrow, 0.08 * reach, 'y (left)', ha='center')
+        ax.set_aspect('equal')
+        limit = reach + 1.6 * radius
+        ax.set_xlim(-limit, limit)
+        ax.set_ylim(-limit, limit)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        lines = 0 if setup is None else _wrap(setup, 70).count('\n') + 1
+        ax.set_title(title, fontsize=11, pad=8 + 12 * lines)
+        if setup is not None:
+            ax.text(0.5, 1.01, _wrap(setup, 70), transform=ax.transAxes, ha='center',
+                    va='bottom', fontsize=8.5)
+        fig.tight_layout()
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        fig.savefig(path, dpi=DPI)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def polytope_sections(path, sections, box, title, setup=None):
+    """
+    Write plane sections of a torque polytope against a box (PNG) to path; return path.
+
+    sections: a list of (label of the horizontal axis, label of the vertical axis,
+    [(name, xs, ys, style)] closed curves in N m); box: per-axis half widths (N m) drawn
+    as the rectangle of the section's two axes, given as (bx, by) per section.
+    """
+    fig, axes = plt.subplots(1, len(sections), figsize=(5.0 * len(sections), 5.6))
+    try:
+        for ax, (xlabel, ylabel, curves), (bx, by) in zip(np.atleast_1d(axes), sections, box):
+            for name, xs, ys, style in curves:
+                ax.plot(np.append(xs, xs[0]), np.append(ys, ys[0]), label=name, **style)
+            ax.plot([-bx, bx, bx, -bx, -bx], [-by, -by, by, by, -by], color='black',
+                    linestyle='--', label="the seed's box ($\\pm$max_torque)")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            ax.grid(True)
+            ax.set_aspect('auto')
+            ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.13), fontsize=8)
+        fig.suptitle(title + ('' if setup is None else '\n' + _wrap(setup, 150)), fontsize=10)
+        fig.tight_layout()
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        fig.savefig(path, dpi=DPI)
+    finally:
+        plt.close(fig)
+    return path

@@ -84,6 +84,28 @@ class Allocator:
         t, bx, by, bz = self.rows
         return (_dot(t, u), (_dot(bx, u), _dot(by, u), _dot(bz, u)))
 
+    def reach(self, direction, thrust):
+        """
+        Return the largest t >= 0 with t direction (N m) inside the rotors' polytope at thrust.
+
+        The polytope: the torques the healthy rotors give at collective thrust (N) with
+        every u_i in [u_min, u_max]; u(t) = M (thrust, t direction) is linear in t, so t
+        is where the first rotor reaches a limit. 0.0 when thrust alone does not fit.
+        """
+        m_t, m_x, m_y, m_z = self.columns
+        dx, dy, dz = direction
+        largest = math.inf
+        for a, b, c, d in zip(m_t, m_x, m_y, m_z):
+            start = thrust * a
+            slope = dx * b + dy * c + dz * d
+            if start < self.low * (1.0 - 1e-12) or start > self.high * (1.0 + 1e-12):
+                return 0.0
+            if slope > 0.0:
+                largest = min(largest, (self.high - start) / slope)
+            elif slope < 0.0:
+                largest = min(largest, (self.low - start) / slope)
+        return max(largest, 0.0)
+
     def _gain(self, v, u, high):
         """PX4's computeDesaturationGain of direction v at u (limits low, high)."""
         k_min = k_max = 0.0

@@ -204,7 +204,11 @@ def test_installed_study_all_writes_every_figure_and_index(tmp_path):
                            'closed_loop_bandwidth.png', 'rejection_gust.png',
                            'rejection_constant.png', 'rejection_integral.png',
                            'fidelity_attitude_error.png', 'fidelity_torque.png',
-                           'allan_deviation.png'])
+                           'allan_deviation.png', 'rotors_numbering.png',
+                           'authority_polytope.png', 'motor_saturation_attitude.png',
+                           'motor_saturation_torque.png', 'motor_saturation_speeds.png',
+                           'faults_level.png', 'faults_lost_motor_yaw.png',
+                           'faults_speeds.png'])
     index = (out / 'index.html').read_text()
     assert all(f'src="{p}"' in index for p in pngs)
     assert 'fitted slope' in done.stdout and 'permanent change' in done.stdout
