@@ -27,8 +27,8 @@ def test_authority_of_the_seeds_rotors_is_the_closed_form_of_a_quad_x(tmp_path):
     assert yaw == pytest.approx((KAPPA * HOVER,) * 2, rel=1e-12)
     assert r.numbers['box_corners_inside'] == 0
     assert any('beyond the rotors' in line and 'tau_z' in line for line in r.summary)
-    assert {p.rsplit('/', 1)[-1] for p in r.figures} == {'rotors_numbering.png',
-                                                          'authority_polytope.png'}
+    names = {p.rsplit('/', 1)[-1] for p in r.figures}
+    assert names == {'rotors_numbering.png', 'authority_polytope.png'}
 
 
 def test_every_point_of_the_drawn_polytope_is_on_its_boundary(tmp_path):
