@@ -55,11 +55,12 @@ _OPTIONS = {'error_model': 'numpy', 'nogil': True}
 
 # Process-wide LLVM settings, before anything is compiled. LLVM vectorises a loop over
 # bodies only after a run-time check that written rows do not overlap read rows, and the
-# models bring more rows than its default limits allow; the inliner must inline the
-# whole step into the loop, which a model's step exceeds at the default threshold.
+# models bring more rows than its default limits allow (the rotors: about 30 written rows
+# against 45 read, some 1,400 checks); the inliner must inline the whole step into the
+# loop, which a model's step exceeds at the default threshold.
 # Neither changes a result: a vectorised loop gives the bits of the scalar one.
-llvmlite.binding.set_option('quad_attitude_sim', '-runtime-memory-check-threshold=1024')
-llvmlite.binding.set_option('quad_attitude_sim', '-vectorize-memory-check-threshold=1024')
+llvmlite.binding.set_option('quad_attitude_sim', '-runtime-memory-check-threshold=4096')
+llvmlite.binding.set_option('quad_attitude_sim', '-vectorize-memory-check-threshold=4096')
 llvmlite.binding.set_option('quad_attitude_sim', '-inline-threshold=100000')
 
 
