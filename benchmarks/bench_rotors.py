@@ -58,7 +58,7 @@ def _kernel_rows(n, motors):
     plant = BatchPlant([p] * n)
     rng = np.random.default_rng(1)
     if motors:
-        command = np.ascontiguousarray(HOVER + rng.uniform(-20.0, 20.0, (4, n)))
+        command = np.ascontiguousarray(HOVER + rng.uniform(-2.0, 2.0, (4, n)))
     else:
         command = np.ascontiguousarray(rng.uniform(-0.01, 0.01, (3, n)))
     d = np.zeros((3, n))

@@ -168,7 +168,7 @@ def _float_of(typingctx, x):
 
 
 @numba.njit(inline='always', **_OPTIONS)
-def _norm4_scaled(ax, ay, az, aw, scale):
+def norm4_scaled(ax, ay, az, aw, scale):
     """Return CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
     csum, frac1, frac2 = 1.0, 0.0, 0.0
     for a in (ax, ay, az, aw):
@@ -213,7 +213,7 @@ def _hypot4(x, y, z, w):
             return largest
         exponent = math.frexp(largest)[1]
         if exponent >= -1023:
-            return _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
+            return norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
         if _LEGACY_SUBNORMAL:
             csum, frac = 1.0, 0.0
             for a in (ax, ay, az, aw):
@@ -226,13 +226,13 @@ def _hypot4(x, y, z, w):
         # Scaling by 2^-exponent would overflow: lift the subnormals to normals first.
         ax, ay, az, aw = ax / _DBL_MIN, ay / _DBL_MIN, az / _DBL_MIN, aw / _DBL_MIN
         largest = largest / _DBL_MIN
-        return _DBL_MIN * _norm4_scaled(ax, ay, az, aw,
-                                        math.ldexp(1.0, -math.frexp(largest)[1]))
+        return _DBL_MIN * norm4_scaled(ax, ay, az, aw,
+                                       math.ldexp(1.0, -math.frexp(largest)[1]))
     return norm4
 
 
 @numba.njit(inline='always', **_OPTIONS)
-def _ordinary_scale(ax, ay, az, aw):
+def ordinary_scale(ax, ay, az, aw):
     """
     Return (2^-frexp(largest)[1], True) for magnitudes far from under- and overflow.
 
@@ -271,8 +271,8 @@ def normalize_chunk(q, first, last):
         i = numba.uint64(k)
         qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
         ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
-        scale, ordinary = _ordinary_scale(ax, ay, az, aw)
-        norm = _norm4_scaled(ax, ay, az, aw, scale)
+        scale, ordinary = ordinary_scale(ax, ay, az, aw)
+        norm = norm4_scaled(ax, ay, az, aw, scale)
         if ordinary:
             q[0, i], q[1, i], q[2, i], q[3, i] = qx / norm, qy / norm, qz / norm, qw / norm
         else:
@@ -280,7 +280,7 @@ def normalize_chunk(q, first, last):
     if rare:
         for i in range(first, last):
             qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
-            if not _ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
+            if not ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
                 q[0, i], q[1, i], q[2, i], q[3, i] = quaternion.normalize(qx, qy, qz, qw)
 
 

@@ -60,35 +60,23 @@ class BatchStep(NamedTuple):
 
 def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
                    max_torque, limit, h, saved, acting, applied, saturated, clamped, first,
-                   last, speeds, up, down, low, high, mixer, gyroscopic):
+                   last):
     """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
     for k in range(first, last):
         i = numba.uint64(k)
+        command_i, max_i = row3(command, i), row3(max_torque, i)
+        applied_i, saturated[i] = plant.saturate(command_i, max_i)
         dx, dy, dz = row3(disturbance, i)
+        total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
         saved[0, i], saved[1, i], saved[2, i] = omega_i
         saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
         if actuator is not None:
             saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
-        if speeds is None:
-            applied_i, saturated[i] = plant.saturate(row3(command, i), row3(max_torque, i))
-            total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
-            new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
-                omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
-                tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-                None, row3(limit, i))
-        else:
-            speeds_i = row4(speeds, i)
-            saved[10, i], saved[11, i], saved[12, i], saved[13, i] = speeds_i
-            commands_i, saturated[i] = plant.clamp_speeds(row4(command, i), low[i], high[i])
-            rotors = (speeds_i, commands_i,
-                      plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
-                      mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
-            new_omega, clamped[i], new_q, _, new_rotors, control, torque = plant.advance(
-                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, principal_of(inertia, i),
-                tensor_of(inertia, tensor, i), None, rotors, row3(limit, i))
-            new_speeds = new_rotors[0]
-            speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = new_speeds
+        new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
+            omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
+            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
+            None, row3(limit, i))
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:
@@ -98,8 +86,7 @@ def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, ti
 
 
 def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
-                  energy, clamped, diverged, first, last, speeds, mixer, gyroscopic,
-                  thrust_row, thrust):
+                  energy, clamped, diverged, first, last):
     """Take the outputs of vehicles first..last, or hold those not finite at their last state."""
     for k in range(first, last):
         i = numba.uint64(k)
@@ -117,21 +104,114 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, a
                 held = (saved[7, i], saved[8, i], saved[9, i])
                 actuator[0, i], actuator[1, i], actuator[2, i] = held
                 applied[0, i], applied[1, i], applied[2, i] = held
-            if speeds is not None:
-                speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = (
-                    saved[10, i], saved[11, i], saved[12, i], saved[13, i])
-                # The rotors' torque at the held state, as Simulator reports it.
-                applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
-                    saved[0, i], saved[1, i], saved[2, i], row4(speeds, i), mixer_of(mixer, i),
-                    row4(gyroscopic, i))
         else:
             acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
             energy[i] = e
-        if speeds is not None:
-            thrust[i] = plant.rotor_thrust(row4(speeds, i), row4(thrust_row, i))
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate,
+def _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                 acceleration, energy, saturated, clamped, diverged, speeds, up, down, low,
+                 high, mixer, gyroscopic, thrust_row, thrust, redo, first, last):
+    """
+    Take the whole plant step with the rotors of vehicles first..last in one pass.
+
+    The three passes of the torque step (advance, normalise, settle) in one loop, each
+    row read and written once: a vehicle whose quaternion is ordinary (so that the
+    vectorised norm is the exact one) and whose new state is finite takes its new state
+    and outputs; the others keep their state and outputs and are marked in redo for
+    :func:`_rotor_redo`. The stores are unconditional (the new or the kept values), so
+    that the loop vectorises.
+    """
+    for k in range(first, last):
+        i = numba.uint64(k)
+        dx, dy, dz = row3(disturbance, i)
+        omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
+        commands_i, saturated[i] = plant.clamp_speeds(row4(command, i), low[i], high[i])
+        rotors = (speeds_i, commands_i,
+                  plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
+                  mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
+        inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
+        new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
+            omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None, rotors,
+            row3(limit, i))
+        qx, qy, qz, qw = new_q
+        ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
+        scale, ordinary = compiled.ordinary_scale(ax, ay, az, aw)
+        norm = compiled.norm4_scaled(ax, ay, az, aw, scale)
+        unit = (qx / norm, qy / norm, qz / norm, qw / norm)
+        a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
+        good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a, e,
+                                                                      None)
+        redo[i] = not good
+        w = new_rotors[0]
+        kept = (acceleration[0, i], acceleration[1, i], acceleration[2, i], energy[i])
+        omega[0, i] = new_omega[0] if good else omega_i[0]
+        omega[1, i] = new_omega[1] if good else omega_i[1]
+        omega[2, i] = new_omega[2] if good else omega_i[2]
+        q[0, i] = unit[0] if good else q_i[0]
+        q[1, i] = unit[1] if good else q_i[1]
+        q[2, i] = unit[2] if good else q_i[2]
+        q[3, i] = unit[3] if good else q_i[3]
+        speeds[0, i] = w[0] if good else speeds_i[0]
+        speeds[1, i] = w[1] if good else speeds_i[1]
+        speeds[2, i] = w[2] if good else speeds_i[2]
+        speeds[3, i] = w[3] if good else speeds_i[3]
+        applied[0, i], applied[1, i], applied[2, i] = control
+        acceleration[0, i] = a[0] if good else kept[0]
+        acceleration[1, i] = a[1] if good else kept[1]
+        acceleration[2, i] = a[2] if good else kept[2]
+        energy[i] = e if good else kept[3]
+        clamped[i] = clamped_i and good
+        thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+
+
+def _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                acceleration, energy, clamped, diverged, speeds, up, down, low, high, mixer,
+                gyroscopic, thrust_row, thrust, redo, first, last):
+    """
+    Step again, one by one, the vehicles :func:`_rotor_chunk` marked, from their kept state.
+
+    With the exact normalisation (:func:`.quaternion.normalize`); a state that is not
+    finite, or one already diverged, is held: the rotors' torque and thrust at the held
+    state, as Simulator reports them.
+    """
+    for k in range(first, last):
+        i = numba.uint64(k)
+        if not redo[i]:
+            continue
+        omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
+        mixer_i, gyroscopic_i = mixer_of(mixer, i), row4(gyroscopic, i)
+        if not diverged[i]:
+            dx, dy, dz = row3(disturbance, i)
+            commands_i, _ = plant.clamp_speeds(row4(command, i), low[i], high[i])
+            rotors = (speeds_i, commands_i,
+                      plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
+                      mixer_i, gyroscopic_i, (dx, dy, dz))
+            inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
+            new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
+                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None,
+                rotors, row3(limit, i))
+            unit = quaternion.normalize(new_q[0], new_q[1], new_q[2], new_q[3])
+            a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
+            if plant.is_finite_state(new_omega, unit, a, e, None):
+                omega[0, i], omega[1, i], omega[2, i] = new_omega
+                q[0, i], q[1, i], q[2, i], q[3, i] = unit
+                w = new_rotors[0]
+                speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = w
+                applied[0, i], applied[1, i], applied[2, i] = control
+                acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
+                energy[i] = e
+                clamped[i] = clamped_i
+                thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+                continue
+            diverged[i] = True
+        clamped[i] = False
+        applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
+            omega_i[0], omega_i[1], omega_i[2], speeds_i, mixer_i, gyroscopic_i)
+        thrust[i] = plant.rotor_thrust(speeds_i, row4(thrust_row, i))
+
+
+compiled.jitable(_advance_chunk, _settle_chunk, _rotor_chunk, _rotor_redo, plant.saturate,
                  plant.clamp_rates, plant.advance, plant.outputs, plant.is_finite_state,
                  plant.clamp_speeds, plant.rotor_time_constants, plant.rotor_thrust)
 
@@ -147,25 +227,37 @@ def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_c
     omega (3, N) rad/s, q (4, N), actuator (3, N) N m or None: the state, advanced (or
     held, diverged); command, disturbance (3, N) N m; inertia (3, N) kg m^2 and tensor
     (9, N) or None (:func:`.compiled.tensor_of`); time_constant (N,) s with the lag;
-    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (14, N), acting (3, N).
+    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (10, N), acting (3, N).
     Written: applied (3, N) N m (the control torque on the body), acceleration (3, N)
     rad/s^2 and energy (N,) J (kept for held vehicles), saturated, clamped, diverged (N,).
 
     The rotors, all None without them: speeds (4, N) rad/s, the state; command is then
     (4, N) rotor speeds, clamped to [low, high] (N,) rad/s; up, down (N,) s, the time
     constants; mixer (12, N) rows b_x, b_y, b_z of 4 each (N m s^2); gyroscopic (4, N)
-    J_r s_i (kg m^2); thrust_row (4, N) e_i k_f (N s^2). Written: thrust (N,) N.
+    J_r s_i (kg m^2); thrust_row (4, N) e_i k_f (N s^2). Written: thrust (N,) N. With
+    the rotors the step is one pass over the rows (:func:`_rotor_chunk`), and the rare
+    vehicles it cannot finish (a quaternion far from unit norm, a state that is not
+    finite) a second, one by one (:func:`_rotor_redo`).
     """
     n = omega.shape[1]
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
-        _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
-                       time_constant, max_torque, limit, h, saved, acting, applied, saturated,
-                       clamped, first, last, speeds, up, down, low, high, mixer, gyroscopic)
-        compiled.normalize_chunk(q, first, last)
-        _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
-                      energy, clamped, diverged, first, last, speeds, mixer, gyroscopic,
-                      thrust_row, thrust)
+        if speeds is None:
+            _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
+                           time_constant, max_torque, limit, h, saved, acting, applied,
+                           saturated, clamped, first, last)
+            compiled.normalize_chunk(q, first, last)
+            _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied,
+                          acceleration, energy, clamped, diverged, first, last)
+        else:
+            # saved's first row marks the vehicles to step again (0.0 or 1.0).
+            redo = saved[0]
+            _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                         acceleration, energy, saturated, clamped, diverged, speeds, up, down,
+                         low, high, mixer, gyroscopic, thrust_row, thrust, redo, first, last)
+            _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                        acceleration, energy, clamped, diverged, speeds, up, down, low, high,
+                        mixer, gyroscopic, thrust_row, thrust, redo, first, last)
 
 
 def compile_signatures():
@@ -213,7 +305,7 @@ class BatchPlant:
         self.diverged = np.zeros(n, dtype=bool)
         self._acceleration = np.zeros((3, n))
         self._energy = np.zeros(n)
-        self._scratch = (np.zeros((14, n)), np.zeros((3, n)))
+        self._scratch = (np.zeros((10, n)), np.zeros((3, n)))
         # The rotors' state (rad/s) and thrust (N), with the rotors.
         self.rotor_speeds = np.zeros((4, n)) if self.motors else None
         self._thrust = np.zeros(n) if self.motors else None
