@@ -50,6 +50,8 @@ def type_name(default):
         return 'double (write 1.0, not 1)'
     if isinstance(default, int):
         return 'integer'
+    if isinstance(default, list) and default and all(isinstance(v, str) for v in default):
+        return f'list of {len(default)} strings'
     if isinstance(default, list):
         return f'list of {len(default)} doubles (write 1.0, not 1)'
     return 'string'

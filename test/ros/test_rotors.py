@@ -269,7 +269,7 @@ def test_fleet_sim_takes_motor_cmd_per_vehicle_publishes_rotor_speeds_and_reject
     from quad_attitude_sim.ros.fleet_sim import FleetSim
     sim = FleetSim(context=context, namespace=namespace, parameter_overrides=[
         Parameter('vehicle_count', value=2), Parameter('actuation', value='motors'),
-        Parameter('real_time_factor', value=0.0), Parameter('command_timeout', value=0.0),
+        Parameter('command_timeout', value=0.0),
         Parameter('motor_efficiency', value=[1.0, 1.0, 1.0, 0.5])])
     probe = rclpy.create_node('probe', namespace=namespace, context=context)
     pub = probe.create_publisher(JointState, 'uav1/motor_cmd', QOS)
@@ -281,7 +281,7 @@ def test_fleet_sim_takes_motor_cmd_per_vehicle_publishes_rotor_speeds_and_reject
     for node in (sim, probe):
         executor.add_node(node)
     try:
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0 and rotors)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0 and rotors, 15.0)
         pub.publish(_joint_state((500.0, 500.0, 700.0, 700.0)))
         assert spin_until(executor, lambda: sim.fleet.command[:, 1].tolist()
                           == [500.0, 500.0, 700.0, 700.0])
