@@ -55,11 +55,12 @@ _OPTIONS = {'error_model': 'numpy', 'nogil': True}
 
 # Process-wide LLVM settings, before anything is compiled. LLVM vectorises a loop over
 # bodies only after a run-time check that written rows do not overlap read rows, and the
-# models bring more rows than its default limits allow; the inliner must inline the
-# whole step into the loop, which a model's step exceeds at the default threshold.
+# models bring more rows than its default limits allow (the rotors: about 30 written rows
+# against 45 read, some 1,400 checks); the inliner must inline the whole step into the
+# loop, which a model's step exceeds at the default threshold.
 # Neither changes a result: a vectorised loop gives the bits of the scalar one.
-llvmlite.binding.set_option('quad_attitude_sim', '-runtime-memory-check-threshold=1024')
-llvmlite.binding.set_option('quad_attitude_sim', '-vectorize-memory-check-threshold=1024')
+llvmlite.binding.set_option('quad_attitude_sim', '-runtime-memory-check-threshold=4096')
+llvmlite.binding.set_option('quad_attitude_sim', '-vectorize-memory-check-threshold=4096')
 llvmlite.binding.set_option('quad_attitude_sim', '-inline-threshold=100000')
 
 
@@ -167,7 +168,7 @@ def _float_of(typingctx, x):
 
 
 @numba.njit(inline='always', **_OPTIONS)
-def _norm4_scaled(ax, ay, az, aw, scale):
+def norm4_scaled(ax, ay, az, aw, scale):
     """Return CPython's vector_norm of 4 magnitudes, scaled by 2^-e, e = frexp(largest)[1]."""
     csum, frac1, frac2 = 1.0, 0.0, 0.0
     for a in (ax, ay, az, aw):
@@ -212,7 +213,7 @@ def _hypot4(x, y, z, w):
             return largest
         exponent = math.frexp(largest)[1]
         if exponent >= -1023:
-            return _norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
+            return norm4_scaled(ax, ay, az, aw, math.ldexp(1.0, -exponent))
         if _LEGACY_SUBNORMAL:
             csum, frac = 1.0, 0.0
             for a in (ax, ay, az, aw):
@@ -225,13 +226,13 @@ def _hypot4(x, y, z, w):
         # Scaling by 2^-exponent would overflow: lift the subnormals to normals first.
         ax, ay, az, aw = ax / _DBL_MIN, ay / _DBL_MIN, az / _DBL_MIN, aw / _DBL_MIN
         largest = largest / _DBL_MIN
-        return _DBL_MIN * _norm4_scaled(ax, ay, az, aw,
-                                        math.ldexp(1.0, -math.frexp(largest)[1]))
+        return _DBL_MIN * norm4_scaled(ax, ay, az, aw,
+                                       math.ldexp(1.0, -math.frexp(largest)[1]))
     return norm4
 
 
 @numba.njit(inline='always', **_OPTIONS)
-def _ordinary_scale(ax, ay, az, aw):
+def ordinary_scale(ax, ay, az, aw):
     """
     Return (2^-frexp(largest)[1], True) for magnitudes far from under- and overflow.
 
@@ -270,8 +271,8 @@ def normalize_chunk(q, first, last):
         i = numba.uint64(k)
         qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
         ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
-        scale, ordinary = _ordinary_scale(ax, ay, az, aw)
-        norm = _norm4_scaled(ax, ay, az, aw, scale)
+        scale, ordinary = ordinary_scale(ax, ay, az, aw)
+        norm = norm4_scaled(ax, ay, az, aw, scale)
         if ordinary:
             q[0, i], q[1, i], q[2, i], q[3, i] = qx / norm, qy / norm, qz / norm, qw / norm
         else:
@@ -279,7 +280,7 @@ def normalize_chunk(q, first, last):
     if rare:
         for i in range(first, last):
             qx, qy, qz, qw = q[0, i], q[1, i], q[2, i], q[3, i]
-            if not _ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
+            if not ordinary_scale(abs(qx), abs(qy), abs(qz), abs(qw))[1]:
                 q[0, i], q[1, i], q[2, i], q[3, i] = quaternion.normalize(qx, qy, qz, qw)
 
 
@@ -303,6 +304,18 @@ def _absent(value):
 def row3(rows, i):
     """Return column i of (3, N) rows as 3 floats."""
     return (rows[0, i], rows[1, i], rows[2, i])
+
+
+def row4(rows, i):
+    """Return column i of (4, N) rows as 4 floats (the rotors' values, rotors 1 to 4)."""
+    return (rows[0, i], rows[1, i], rows[2, i], rows[3, i])
+
+
+def mixer_of(mixer, i):
+    """Return body i's rotor mixer (b_x, b_y, b_z), 4 values each, from (12, N) rows."""
+    return ((mixer[0, i], mixer[1, i], mixer[2, i], mixer[3, i]),
+            (mixer[4, i], mixer[5, i], mixer[6, i], mixer[7, i]),
+            (mixer[8, i], mixer[9, i], mixer[10, i], mixer[11, i]))
 
 
 def principal_of(inertia, i):
@@ -397,8 +410,8 @@ def normalize_after(q, first, last):
         normalize_chunk(q, first, last)
 
 
-jitable(row3, principal_of, stage_torque, store_quaternion, store_lag, normalize_after,
-        limits.clip)
+jitable(row3, row4, mixer_of, principal_of, stage_torque, store_quaternion, store_lag,
+        normalize_after, limits.clip)
 
 
 # The RK4 loop over bodies ----------------------------------------------------------------

@@ -16,8 +16,12 @@ for N vehicles.
 Each vehicle is a validated :class:`.params.SimParams` of its own (its inertia,
 products, limits, initial state), with two rules for the batch: one step size for
 all, and each model on for all vehicles or for none (the full tensor: some product
-non-zero; the lag: actuator_time_constant > 0), because one compiled step serves the
-whole batch.
+non-zero; the lag: actuator_time_constant > 0; the rotors: actuation motors), because
+one compiled step serves the whole batch.
+
+With the rotors the command rows are 4 rotor speeds per vehicle (rad/s), clamped to
+each vehicle's speed range, and each vehicle has its own mixer (its geometry,
+coefficients and motor efficiencies), time constants and rotor inertia.
 
 Units: rad/s, kg m^2, N m, s, J. Arrays are rows: (3, N), (4, N) for quaternions
 [x, y, z, w], (N,) per vehicle.
@@ -30,7 +34,8 @@ import numpy as np
 
 from . import plant
 from ..physics import compiled, quaternion, rigid_body
-from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
+from ..physics.compiled import (lag_of, mixer_of, principal_of, quaternion_of, row3, row4,
+                                state_of, tensor_of)
 
 __all__ = ['BatchPlant', 'BatchStep', 'compile_signatures']
 
@@ -47,6 +52,8 @@ class BatchStep(NamedTuple):
     saturated: np.ndarray             # (N,) the command was cut to max_torque
     clamped: np.ndarray               # (N,) the rate clamp acted
     diverged: np.ndarray              # (N,) the state is held at its last finite value
+    rotor_speeds: np.ndarray = None   # (4, N) rad/s with the rotors, else None
+    thrust: np.ndarray = None         # (N,) N, the rotors' collective thrust, else None
 
 
 # The compiled step -----------------------------------------------------------------------
@@ -102,14 +109,118 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, a
             energy[i] = e
 
 
-compiled.jitable(_advance_chunk, _settle_chunk, plant.saturate, plant.clamp_rates,
-                 plant.advance, plant.outputs, plant.is_finite_state)
+def _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                 acceleration, energy, saturated, clamped, diverged, speeds, up, down, low,
+                 high, mixer, gyroscopic, thrust_row, thrust, redo, first, last):
+    """
+    Take the whole plant step with the rotors of vehicles first..last in one pass.
+
+    The three passes of the torque step (advance, normalise, settle) in one loop, each
+    row read and written once: a vehicle whose quaternion is ordinary (so that the
+    vectorised norm is the exact one) and whose new state is finite takes its new state
+    and outputs; the others keep their state and outputs and are marked in redo for
+    :func:`_rotor_redo`. The stores are unconditional (the new or the kept values), so
+    that the loop vectorises.
+    """
+    for k in range(first, last):
+        i = numba.uint64(k)
+        dx, dy, dz = row3(disturbance, i)
+        omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
+        commands_i, saturated[i] = plant.clamp_speeds(row4(command, i), low[i], high[i])
+        rotors = (speeds_i, commands_i,
+                  plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
+                  mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
+        inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
+        new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
+            omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None, rotors,
+            row3(limit, i))
+        qx, qy, qz, qw = new_q
+        ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
+        scale, ordinary = compiled.ordinary_scale(ax, ay, az, aw)
+        norm = compiled.norm4_scaled(ax, ay, az, aw, scale)
+        unit = (qx / norm, qy / norm, qz / norm, qw / norm)
+        a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
+        good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a, e,
+                                                                      None)
+        redo[i] = not good
+        w = new_rotors[0]
+        kept = (acceleration[0, i], acceleration[1, i], acceleration[2, i], energy[i])
+        omega[0, i] = new_omega[0] if good else omega_i[0]
+        omega[1, i] = new_omega[1] if good else omega_i[1]
+        omega[2, i] = new_omega[2] if good else omega_i[2]
+        q[0, i] = unit[0] if good else q_i[0]
+        q[1, i] = unit[1] if good else q_i[1]
+        q[2, i] = unit[2] if good else q_i[2]
+        q[3, i] = unit[3] if good else q_i[3]
+        speeds[0, i] = w[0] if good else speeds_i[0]
+        speeds[1, i] = w[1] if good else speeds_i[1]
+        speeds[2, i] = w[2] if good else speeds_i[2]
+        speeds[3, i] = w[3] if good else speeds_i[3]
+        applied[0, i], applied[1, i], applied[2, i] = control
+        acceleration[0, i] = a[0] if good else kept[0]
+        acceleration[1, i] = a[1] if good else kept[1]
+        acceleration[2, i] = a[2] if good else kept[2]
+        energy[i] = e if good else kept[3]
+        clamped[i] = clamped_i and good
+        thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+
+
+def _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                acceleration, energy, clamped, diverged, speeds, up, down, low, high, mixer,
+                gyroscopic, thrust_row, thrust, redo, first, last):
+    """
+    Step again, one by one, the vehicles :func:`_rotor_chunk` marked, from their kept state.
+
+    With the exact normalisation (:func:`.quaternion.normalize`); a state that is not
+    finite, or one already diverged, is held: the rotors' torque and thrust at the held
+    state, as Simulator reports them.
+    """
+    for k in range(first, last):
+        i = numba.uint64(k)
+        if not redo[i]:
+            continue
+        omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
+        mixer_i, gyroscopic_i = mixer_of(mixer, i), row4(gyroscopic, i)
+        if not diverged[i]:
+            dx, dy, dz = row3(disturbance, i)
+            commands_i, _ = plant.clamp_speeds(row4(command, i), low[i], high[i])
+            rotors = (speeds_i, commands_i,
+                      plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
+                      mixer_i, gyroscopic_i, (dx, dy, dz))
+            inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
+            new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
+                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None,
+                rotors, row3(limit, i))
+            unit = quaternion.normalize(new_q[0], new_q[1], new_q[2], new_q[3])
+            a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
+            if plant.is_finite_state(new_omega, unit, a, e, None):
+                omega[0, i], omega[1, i], omega[2, i] = new_omega
+                q[0, i], q[1, i], q[2, i], q[3, i] = unit
+                w = new_rotors[0]
+                speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = w
+                applied[0, i], applied[1, i], applied[2, i] = control
+                acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
+                energy[i] = e
+                clamped[i] = clamped_i
+                thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+                continue
+            diverged[i] = True
+        clamped[i] = False
+        applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
+            omega_i[0], omega_i[1], omega_i[2], speeds_i, mixer_i, gyroscopic_i)
+        thrust[i] = plant.rotor_thrust(speeds_i, row4(thrust_row, i))
+
+
+compiled.jitable(_advance_chunk, _settle_chunk, _rotor_chunk, _rotor_redo, plant.saturate,
+                 plant.clamp_rates, plant.advance, plant.outputs, plant.is_finite_state,
+                 plant.clamp_speeds, plant.rotor_time_constants, plant.rotor_thrust)
 
 
 @compiled.jit
 def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
                max_torque, limit, h, saved, acting, applied, acceleration, energy, saturated,
-               clamped, diverged):
+               clamped, diverged, speeds, up, down, low, high, mixer, gyroscopic, thrust_row,
+               thrust):
     """
     One plant step of N vehicles in place: :class:`BatchPlant`'s compiled step.
 
@@ -119,26 +230,51 @@ def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_c
     max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (10, N), acting (3, N).
     Written: applied (3, N) N m (the control torque on the body), acceleration (3, N)
     rad/s^2 and energy (N,) J (kept for held vehicles), saturated, clamped, diverged (N,).
+
+    The rotors, all None without them: speeds (4, N) rad/s, the state; command is then
+    (4, N) rotor speeds, clamped to [low, high] (N,) rad/s; up, down (N,) s, the time
+    constants; mixer (12, N) rows b_x, b_y, b_z of 4 each (N m s^2); gyroscopic (4, N)
+    J_r s_i (kg m^2); thrust_row (4, N) e_i k_f (N s^2). Written: thrust (N,) N. With
+    the rotors the step is one pass over the rows (:func:`_rotor_chunk`), and the rare
+    vehicles it cannot finish (a quaternion far from unit norm, a state that is not
+    finite) a second, one by one (:func:`_rotor_redo`).
     """
     n = omega.shape[1]
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
-        _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
-                       time_constant, max_torque, limit, h, saved, acting, applied, saturated,
-                       clamped, first, last)
-        compiled.normalize_chunk(q, first, last)
-        _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, acceleration,
-                      energy, clamped, diverged, first, last)
+        if speeds is None:
+            _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
+                           time_constant, max_torque, limit, h, saved, acting, applied,
+                           saturated, clamped, first, last)
+            compiled.normalize_chunk(q, first, last)
+            _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied,
+                          acceleration, energy, clamped, diverged, first, last)
+        else:
+            # saved's first row marks the vehicles to step again (0.0 or 1.0).
+            redo = saved[0]
+            _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                         acceleration, energy, saturated, clamped, diverged, speeds, up, down,
+                         low, high, mixer, gyroscopic, thrust_row, thrust, redo, first, last)
+            _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
+                        acceleration, energy, clamped, diverged, speeds, up, down, low, high,
+                        mixer, gyroscopic, thrust_row, thrust, redo, first, last)
 
 
 def compile_signatures():
-    """Compile (or load) each signature of :func:`plant_rows` the package uses."""
+    """
+    Compile (or load) each signature of :func:`plant_rows` the package uses.
+
+    Principal axes or the full tensor, each with no actuator model, the torque lag or
+    the rotors: 6 signatures.
+    """
     from .params import defaults
     for products in ([0.0, 0.0, 0.0], [1e-5, 0.0, 0.0]):
         for lag in (0.0, 0.02):
             vehicle = defaults().with_changes(inertia_products=products,
                                               actuator_time_constant=lag)
             BatchPlant([vehicle]).step(np.zeros((3, 1)))
+        vehicle = defaults().with_changes(inertia_products=products, actuation='motors')
+        BatchPlant([vehicle]).step(np.zeros((4, 1)))
 
 
 # The batch ---------------------------------------------------------------------------------
@@ -170,6 +306,9 @@ class BatchPlant:
         self._acceleration = np.zeros((3, n))
         self._energy = np.zeros(n)
         self._scratch = (np.zeros((10, n)), np.zeros((3, n)))
+        # The rotors' state (rad/s) and thrust (N), with the rotors.
+        self.rotor_speeds = np.zeros((4, n)) if self.motors else None
+        self._thrust = np.zeros(n) if self.motors else None
         self.reset()
 
     def configure(self, vehicles, command):
@@ -193,6 +332,10 @@ class BatchPlant:
                      lambda p: p.inertia_model is not None)
         lagged = _same('the actuator lag (actuator_time_constant > 0)', vehicles,
                        lambda p: p.actuator_time_constant > 0.0)
+        motors = _same('actuation', vehicles, lambda p: p.actuation) == 'motors'
+        if getattr(self, 'motors', motors) != motors:
+            raise ValueError('the actuation of a batch cannot change')
+        self.motors = motors
 
         def rows(name):
             return np.array([getattr(p, name) for p in vehicles], dtype=float).T.copy()
@@ -213,6 +356,20 @@ class BatchPlant:
             self.actuator = None
         elif self.actuator is None:
             self.actuator = np.clip(command, -self.max_torque, self.max_torque)
+        self._configure_rotors(vehicles, rows)
+
+    def _configure_rotors(self, vehicles, rows):
+        """Take the rotors' rows of the vehicles (None, each, without the rotors)."""
+        self.rotor_rows = None
+        if not self.motors:
+            return
+        models = [p.rotor_model for p in vehicles]
+        mixer = np.array([sum(m.mixer, ()) for m in models]).T.copy()
+        self.rotor_rows = (
+            rows('rotor_time_constant_up'), rows('rotor_time_constant_down'),
+            rows('rotor_min_speed'), rows('rotor_max_speed'), mixer,
+            np.array([m.gyroscopic for m in models]).T.copy(),
+            np.array([m.thrust for m in models]).T.copy())
 
     def _models(self, index):
         """Return (inertia, tensor) arguments of the plant functions for vehicles index."""
@@ -229,6 +386,10 @@ class BatchPlant:
             p = self.vehicles[i]
             self.omega[:, i] = p.initial_angular_velocity
             self.orientation[:, i] = quaternion.normalize_quaternion(p.initial_orientation)
+            if self.motors:
+                self.rotor_speeds[:, i] = p.initial_rotor_speeds
+                self._thrust[i] = plant.rotor_thrust(p.initial_rotor_speeds,
+                                                     p.rotor_model.thrust)
         if self.actuator is not None:
             self.actuator[:, index] = 0.0
         self.diverged[index] = False
@@ -244,7 +405,8 @@ class BatchPlant:
         Advance every vehicle one RK4 step of step_size with its command and disturbance.
 
         command: (3, N) N m, each vehicle's held torque command (saturated here to
-        its max_torque); disturbance: (3, N) N m or None for zero, added after
+        its max_torque), or with the rotors (4, N) rad/s, rotor speed commands (clamped
+        here to the speed range); disturbance: (3, N) N m or None for zero, added after
         saturation (not lagged). Diverged vehicles stay held until :meth:`reset`.
         Returns a :class:`BatchStep` of new arrays.
         """
@@ -253,17 +415,24 @@ class BatchPlant:
             d = np.zeros((3, self.n))
         else:
             d = np.ascontiguousarray(disturbance, dtype=float)
-        if command.shape != (3, self.n) or d.shape != (3, self.n):
-            raise ValueError(f'command and disturbance must have shape (3, {self.n})')
+        width = 4 if self.motors else 3
+        if command.shape != (width, self.n) or d.shape != (3, self.n):
+            raise ValueError(f'command must have shape ({width}, {self.n}) and disturbance '
+                             f'(3, {self.n})')
         applied = np.empty((3, self.n))
         saturated = np.empty(self.n, dtype=np.bool_)
         clamped = np.empty(self.n, dtype=np.bool_)
+        rotors = (None,) * 7 if self.rotor_rows is None else self.rotor_rows
+        up, down, low, high, mixer, gyroscopic, thrust_row = rotors
         plant_rows(self.omega, self.orientation, command, d, self.inertia, self.tensor,
                    self.actuator, self.time_constant, self.max_torque, self.limit, self.h,
                    *self._scratch, applied, self._acceleration, self._energy, saturated,
-                   clamped, self.diverged)
+                   clamped, self.diverged, self.rotor_speeds, up, down, low, high, mixer,
+                   gyroscopic, thrust_row, self._thrust)
         return BatchStep(
             angular_velocity=self.omega.copy(), orientation=self.orientation.copy(),
             applied_torque=applied, disturbance_torque=d.copy(),
             angular_acceleration=self._acceleration.copy(), kinetic_energy=self._energy.copy(),
-            saturated=saturated, clamped=clamped, diverged=self.diverged.copy())
+            saturated=saturated, clamped=clamped, diverged=self.diverged.copy(),
+            rotor_speeds=None if self.rotor_speeds is None else self.rotor_speeds.copy(),
+            thrust=None if self._thrust is None else self._thrust.copy())
