@@ -84,7 +84,7 @@ def _measure(domain, warmup_s, window_s, topics, estimator_args=None):
     from rclpy.qos import qos_profile_sensor_data
 
     from . import bench
-    from quad_attitude_sim.ros.attitude_sim import QOS
+    from quad_attitude_sim.ros.qos import QOS
     share = os.path.join(bench.get_package_share_directory(bench.PACKAGE), 'config')
     namespace = bench._namespace('sensing_' + '_'.join(t.replace('/', '_') for t in topics))
     received = []

@@ -23,7 +23,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.ros.testing import installed_config, NodeProcess
 
 from .common import H, machine_load, probe_node, unique_namespace

@@ -37,7 +37,8 @@ import math
 import time
 
 from geometry_msgs.msg import Vector3Stamped
-from quad_attitude_sim.ros.attitude_sim import FREE_RUN_SLICE_NS, QOS
+from quad_attitude_sim.ros.attitude_sim import FREE_RUN_SLICE_NS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.ros.testing import NodeProcess
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64

@@ -35,7 +35,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.ros.testing import installed_config, NodeProcess, stamp_ns
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64

@@ -22,7 +22,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from quad_attitude_sim.ros import node_main
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args

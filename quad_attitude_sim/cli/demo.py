@@ -54,7 +54,7 @@ from .study import read_node_params, TIMESERIES_OMEGA0
 from ..control.closed_loop import run_closed_loop
 from ..physics import quaternion
 from ..ros import bag as bags
-from ..ros.attitude_sim import QOS
+from ..ros.qos import QOS
 from ..ros.scenario import parameter_values, read_params_file
 from ..sim import params as core_params, profiles
 

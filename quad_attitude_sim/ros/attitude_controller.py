@@ -38,8 +38,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from . import endpoints, node_main, parameters
-from .attitude_sim import QOS
 from .node_main import StartupError
+from .qos import QOS
 from ..control.controller import AttitudeController
 from ..sim import params as core_params
 from ..sim.mixer import ROTOR_NAMES

@@ -45,8 +45,8 @@ from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
 from . import endpoints, node_main, parameters
-from .attitude_sim import QOS
 from .node_main import StartupError
+from .qos import QOS
 from ..control.estimator import AttitudeEstimator
 from ..sim import params as core_params
 

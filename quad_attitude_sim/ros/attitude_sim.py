@@ -20,21 +20,21 @@ import sys
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped, TransformStamped, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import TransformStamped, Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu, JointState, MagneticField
-from std_msgs.msg import Float64, Header
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import endpoints, node_main, pacing, parameters
+from .faults import active_faults, clear_faults, fault_values
 from .node_main import StartupError  # noqa: F401 part of this module's interface
+from .outputs import make_outputs, publish_raw, publish_rotors, publish_state, raw_active
+from .qos import QOS
 from ..sim import params as sim_params
-from ..sim import profiles
-from ..sim.mixer import ROTOR_NAMES
 from ..sim.simulator import Simulator
 
 try:
@@ -45,10 +45,6 @@ except ImportError as error:
     TFMessage, TF_UNAVAILABLE = None, str(error)
 
 NODE_NAME = 'attitude_sim'
-
-# One QoS for every topic, subscriptions and publishers alike.
-QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=10)
 
 # Seconds between repeats of the same rejection warning.
 WARN_THROTTLE_S = 1.0
@@ -306,7 +302,7 @@ class AttitudeSim(Node):
             self._answered_while_paused = True
 
     def _on_motor_cmd(self, msg):
-        speeds, problem = motor_speeds(msg)
+        speeds, problem = endpoints.motor_speeds(msg)
         if problem is not None:
             self._reject_motor_cmd(*problem)
             return
@@ -525,210 +521,6 @@ class AttitudeSim(Node):
         self.get_logger().info(
             f't = {r.time_ns / _NS:.3f} s  omega = [{wx:+.4f}, {wy:+.4f}, {wz:+.4f}] rad/s  '
             f'KE = {r.kinetic_energy:.6g} J' + ('  (paused)' if self.paused else ''))
-
-
-def make_outputs(node, prefix, header, world_header, imu_header, imu_events=None,
-                 motors=False):
-    """
-    Return attitude_sim's outputs under prefix ('' or 'uav1/'): {name: (publisher, message)}.
-
-    The body messages share header (frame and stamp), pose shares world_header, the raw
-    IMU topics imu_header (the IMU's frame); imu_events: the PublisherEventCallbacks of
-    the imu, imu/data_raw and imu/mag publishers, if any. Fill and publish them with
-    :func:`publish_state` and :func:`publish_raw` (fleet_sim's vehicles have the same);
-    with motors also ``rotor_speeds`` (:func:`publish_rotors`).
-    """
-    def stamped(msg_type, topic, **kwargs):
-        msg = msg_type()
-        msg.header = header
-        return endpoints.create_publisher(node, msg_type, prefix + topic, QOS, **kwargs), msg
-
-    outputs = {
-        'angular_velocity': stamped(Vector3Stamped, 'angular_velocity'),
-        'angular_acceleration': stamped(Vector3Stamped, 'angular_acceleration'),
-        'applied_torque': stamped(Vector3Stamped, 'applied_torque'),
-        'imu': stamped(Imu, 'imu', event_callbacks=imu_events),
-        'kinetic_energy': (endpoints.create_publisher(node, Float64, prefix + 'kinetic_energy',
-                                                      QOS), Float64()),
-        'pose': stamped(PoseStamped, 'pose'),
-        'imu_raw': stamped(Imu, 'imu/data_raw', event_callbacks=imu_events),
-        'imu_mag': stamped(MagneticField, 'imu/mag', event_callbacks=imu_events),
-    }
-    outputs['pose'][1].header = world_header
-    outputs['imu_raw'][1].header = outputs['imu_mag'][1].header = imu_header
-    # REP 145: a raw IMU has no orientation estimate.
-    outputs['imu_raw'][1].orientation_covariance[0] = -1.0
-    # REP 145: element 0 = -1 marks a quantity with no estimate; the ground-truth
-    # orientation carries zero covariance, the rate its gyro's white-noise variance
-    # (zero while the gyro model is off).
-    outputs['imu'][1].linear_acceleration_covariance[0] = -1.0
-    if motors:
-        outputs['rotor_speeds'] = stamped(JointState, 'rotor_speeds')
-        outputs['rotor_speeds'][1].name = list(ROTOR_NAMES)
-    return outputs
-
-
-# The Vector3Stamped outputs of publish_state, in its argument order.
-_VECTOR_OUTPUTS = ('angular_velocity', 'angular_acceleration', 'applied_torque')
-
-
-def publish_state(out, angular_velocity, angular_acceleration, applied_torque, orientation,
-                  measured, gyro_variance, kinetic_energy, imu=True):
-    """
-    Fill and publish the active outputs of :func:`make_outputs` (refreshed) with one state.
-
-    Vectors are 3 floats (rad/s, rad/s^2, N m), orientation [x, y, z, w]; measured is
-    the gyro's reading for imu (the truth while its model is off) with its variance
-    in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
-    imu False (an imu dropout) leaves imu out.
-    """
-    outputs = out.outputs
-    for topic, vector in zip(_VECTOR_OUTPUTS,
-                             (angular_velocity, angular_acceleration, applied_torque)):
-        pub, msg = outputs[topic]
-        if pub.active:
-            v = msg.vector
-            v.x, v.y, v.z = vector
-            pub.send(msg)
-    pub, message = outputs['imu']
-    if pub.active and imu:
-        o = message.orientation
-        o.x, o.y, o.z, o.w = orientation
-        w = message.angular_velocity
-        w.x, w.y, w.z = measured
-        covariance = message.angular_velocity_covariance
-        if covariance[0] != gyro_variance:
-            covariance[0] = covariance[4] = covariance[8] = gyro_variance
-        pub.send(message)
-    pub, energy = outputs['kinetic_energy']
-    if pub.active:
-        energy.data = kinetic_energy
-        pub.send(energy)
-    pub, pose = outputs['pose']
-    if pub.active:
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = orientation
-        pub.send(pose)
-
-
-def raw_active(out):
-    """Return True when imu/data_raw or imu/mag of out (refreshed) has a reader."""
-    outputs = out.outputs
-    return outputs['imu_raw'][0].active or outputs['imu_mag'][0].active
-
-
-def _diagonal(covariance, variance):
-    if covariance[0] != variance:
-        covariance[0] = covariance[4] = covariance[8] = variance
-
-
-def publish_raw(out, measured, gyro_variance, specific_force, accelerometer_variance,
-                magnetic_field, magnetometer_variance):
-    """
-    Fill and publish imu/data_raw and imu/mag of out (refreshed) with one IMU sample.
-
-    measured: the gyro's reading (rad/s) with its variance ((rad/s)^2); specific_force
-    (m/s^2) and magnetic_field (T) with theirs, or None when not sampled (nothing then
-    goes out: a reader that has just matched is served from the next step on).
-    """
-    if specific_force is None:
-        return
-    outputs = out.outputs
-    # The field first: a reader that fuses the latest field with each raw sample finds
-    # this step's.
-    pub, mag = outputs['imu_mag']
-    if pub.active:
-        m = mag.magnetic_field
-        m.x, m.y, m.z = magnetic_field
-        _diagonal(mag.magnetic_field_covariance, magnetometer_variance)
-        pub.send(mag)
-    pub, raw = outputs['imu_raw']
-    if pub.active:
-        w = raw.angular_velocity
-        w.x, w.y, w.z = measured
-        a = raw.linear_acceleration
-        a.x, a.y, a.z = specific_force
-        _diagonal(raw.angular_velocity_covariance, gyro_variance)
-        _diagonal(raw.linear_acceleration_covariance, accelerometer_variance)
-        pub.send(raw)
-
-
-def publish_rotors(out, speeds):
-    """Publish the rotor speeds (4 floats, rad/s) on rotor_speeds if it is active."""
-    pub, msg = out.outputs['rotor_speeds']
-    if pub.active:
-        msg.velocity = speeds
-        pub.send(msg)
-
-
-def motor_speeds(msg):
-    """
-    Return (speeds, problem) of a motor_cmd: 4 rotor speeds (rad/s) in rotor order.
-
-    velocity holds the speeds: rotors 1 to 4 when name is empty, else in name's order,
-    name a permutation of rotor_1 ... rotor_4. problem is None, or (kind, why) for a
-    wrong length, wrong names or a negative speed; a non-finite speed and the frame are
-    :func:`.endpoints.input_problem`'s.
-    """
-    velocity = msg.velocity
-    if len(velocity) != 4:
-        return None, ('length', f'velocity must hold 4 rotor speeds (rad/s), got '
-                      f'{len(velocity)}')
-    names = list(msg.name)
-    if names:
-        if len(names) != 4 or sorted(names) != sorted(ROTOR_NAMES):
-            return None, ('names', f'name must be empty or the 4 rotors '
-                          f'{", ".join(ROTOR_NAMES)} in any order, got {names[:8]}')
-        by_name = dict(zip(names, velocity))
-        speeds = tuple(by_name[n] for n in ROTOR_NAMES)
-    else:
-        speeds = tuple(velocity)
-    if any(v < 0.0 for v in speeds):
-        return None, ('negative', f'rotor speeds must be >= 0 rad/s, got {list(speeds)}')
-    return speeds, None
-
-
-def active_faults(p, simulator):
-    """Return the names of the faults active now (a node's diagnostics message)."""
-    found = []
-    if p.motor_fault:
-        found.append('motor efficiency ' + ', '.join(
-            f'{i + 1}: {e:g}' for i, e in enumerate(p.motor_efficiency) if e != 1.0))
-    if p.gyro_stuck_axes:
-        found.append(f'gyro stuck on {p.gyro_stuck_axes}')
-    until = simulator.dropout_until_ns if simulator is not None else None
-    if until is not None and simulator.time_ns < until:
-        found.append('imu dropout')
-    return found
-
-
-def fault_values(p, simulator):
-    """Return the diagnostics values of the actuation, the rotors and the faults."""
-    values = {(name if name.startswith('fault') else f'model: {name}'): text
-              for name, text in p.actuation_models().items()}
-    until = simulator.dropout_until_ns
-    values['fault: imu dropout'] = ('none' if until is None or simulator.time_ns >= until
-                                    else f'until t = {until / _NS} s')
-    if p.motors:
-        values['rotor speeds (rad/s)'] = [f'{w:.6g}' for w in simulator.rotor_speeds]
-        values['collective thrust (N)'] = f'{simulator.current_result().thrust:.6g}'
-    return values
-
-
-def clear_faults(node, p):
-    """
-    Set node's fault parameters back to healthy (~/reset); return the names changed.
-
-    Through the node's own parameter set, so that the parameters, the simulator and any
-    parameter client agree.
-    """
-    from rclpy.parameter import Parameter
-    changes = [Parameter(name, value=list(healthy) if isinstance(healthy, tuple) else healthy)
-               for name, healthy in profiles.FAULTS.items()
-               if hasattr(p, name) and getattr(p, name) != healthy]
-    if changes:
-        node.set_parameters(changes)
-    return [c.name for c in changes]
 
 
 def main(args=None):

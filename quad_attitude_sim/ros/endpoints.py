@@ -25,8 +25,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import qos_check_compatible, QoSCompatibility
 
+from ..sim.mixer import ROTOR_NAMES
+
 __all__ = ['LazyOutputs', 'LazyPublisher', 'QosPeers', 'create_publisher',
-           'create_subscription', 'input_problem', 'publish_status']
+           'create_subscription', 'input_problem', 'motor_speeds', 'publish_status']
 
 
 def _without_defaults(kind, event_callbacks):
@@ -239,3 +241,30 @@ def input_problem(msg, values, frame_id):
     if frame != '' and frame != frame_id:
         return 'frame_id', f"frame_id '{frame[:64]}' is neither '{frame_id}' nor empty"
     return None
+
+
+def motor_speeds(msg):
+    """
+    Return (speeds, problem) of a motor_cmd: 4 rotor speeds (rad/s) in rotor order.
+
+    velocity holds the speeds: rotors 1 to 4 when name is empty, else in name's order,
+    name a permutation of rotor_1 ... rotor_4. problem is None, or (kind, why) for a
+    wrong length, wrong names or a negative speed; a non-finite speed and the frame are
+    :func:`.endpoints.input_problem`'s.
+    """
+    velocity = msg.velocity
+    if len(velocity) != 4:
+        return None, ('length', f'velocity must hold 4 rotor speeds (rad/s), got '
+                      f'{len(velocity)}')
+    names = list(msg.name)
+    if names:
+        if len(names) != 4 or sorted(names) != sorted(ROTOR_NAMES):
+            return None, ('names', f'name must be empty or the 4 rotors '
+                          f'{", ".join(ROTOR_NAMES)} in any order, got {names[:8]}')
+        by_name = dict(zip(names, velocity))
+        speeds = tuple(by_name[n] for n in ROTOR_NAMES)
+    else:
+        speeds = tuple(velocity)
+    if any(v < 0.0 for v in speeds):
+        return None, ('negative', f'rotor speeds must be >= 0 rad/s, got {list(speeds)}')
+    return speeds, None

@@ -38,10 +38,12 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 from . import endpoints, node_main, pacing, parameters
-from .attitude_sim import (active_faults, clear_faults, DIAGNOSTICS_PERIOD_S, make_outputs,
-                           MOTOR_REJECTION_KINDS, motor_speeds, publish_raw, publish_rotors,
-                           publish_state, QOS, raw_active, STATUS_PERIOD_S, WARN_THROTTLE_S)
+from .attitude_sim import (DIAGNOSTICS_PERIOD_S, MOTOR_REJECTION_KINDS, STATUS_PERIOD_S,
+                           WARN_THROTTLE_S)
+from .faults import active_faults, clear_faults
 from .node_main import StartupError
+from .outputs import make_outputs, publish_raw, publish_rotors, publish_state, raw_active
+from .qos import QOS
 from ..sim import fleet as core_fleet
 from ..sim.params import ParameterError
 
@@ -277,7 +279,7 @@ class FleetSim(Node):
             self.fleet.command_torque(v.index, torque)
 
     def _on_motor_cmd(self, v, msg):
-        speeds, problem = motor_speeds(msg)
+        speeds, problem = endpoints.motor_speeds(msg)
         if problem is not None:
             kind, why = problem
             v.rejected[f'motor_cmd.{kind}'] += 1

@@ -37,8 +37,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from . import node_main, parameters
-from .attitude_sim import QOS
 from .node_main import StartupError
+from .qos import QOS
 from ..sim import profiles
 from ..sim.params import node_section, ParameterError
 

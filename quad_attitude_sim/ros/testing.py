@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from .attitude_sim import QOS
+from .qos import QOS
 
 __all__ = ['executable', 'installed_config', 'NodeProcess', 'PACKAGE', 'Probe', 'spin_for',
            'spin_until', 'stamp_ns']

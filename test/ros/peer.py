@@ -16,7 +16,7 @@ import sys
 import time
 
 from geometry_msgs.msg import Vector3Stamped
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException

@@ -9,8 +9,8 @@ import pytest
 from quad_attitude_sim.control.controller import AttitudeController
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.ros.attitude_controller import AttitudeControllerNode, REJECTION_KINDS
-from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.ros.node_main import StartupError
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import params
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

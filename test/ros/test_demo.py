@@ -17,7 +17,7 @@ from quad_attitude_sim.cli.demo import (BAG_ONLY, CLOSED_LOOP_BAG_ONLY, CLOSED_L
 from quad_attitude_sim.cli.study import TIMESERIES_OMEGA0
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import params, profiles
 from rclpy.serialization import deserialize_message
 from test_bag import check_rosbag2_metadata, fields, installed_msg

@@ -4,7 +4,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from harness import installed_config, NodeProcess, spin_for, spin_until, stamp_ns, STEP_NS
 from quad_attitude_sim.ros import endpoints
-from quad_attitude_sim.ros.attitude_sim import AttitudeSim, QOS
+from quad_attitude_sim.ros.attitude_sim import AttitudeSim
+from quad_attitude_sim.ros.qos import QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

@@ -15,7 +15,7 @@ import numpy as np
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.ros.attitude_estimator import AttitudeEstimatorNode
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import params
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.ros.attitude_controller import AttitudeControllerNode
-from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.ros.fleet_sim import choose_dds_profile, DDS_PROFILE, FleetSim
+from quad_attitude_sim.ros.qos import QOS
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -8,8 +8,8 @@ from harness import executable, installed_config, NodeProcess, spin_until, stamp
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader, NonSeekingReader
 import pytest
-from quad_attitude_sim.ros.attitude_sim import QOS
 from quad_attitude_sim.ros.bag import message_class
+from quad_attitude_sim.ros.qos import QOS
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor

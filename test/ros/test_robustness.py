@@ -19,7 +19,7 @@ from harness import installed_config, NodeProcess, Probe, spin_for, spin_until, 
 import numpy as np
 import pytest
 from quad_attitude_sim.physics import integrate, limits, rigid_body
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient

@@ -10,7 +10,8 @@ import pytest
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.ros.attitude_controller import AttitudeControllerNode
-from quad_attitude_sim.ros.attitude_sim import AttitudeSim, QOS, StartupError
+from quad_attitude_sim.ros.attitude_sim import AttitudeSim, StartupError
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import params
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -12,7 +12,7 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from harness import spin_until, stamp_ns
 import pytest
 from quad_attitude_sim.ros import scenario
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import profiles
 from quad_attitude_sim.sim.params import ParameterError
 import rclpy

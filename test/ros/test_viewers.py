@@ -10,7 +10,7 @@ from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import PoseStamped
 from harness import installed_config, NodeProcess, spin_until, stamp_ns, STEP_NS
 import pytest
-from quad_attitude_sim.ros.attitude_sim import QOS
+from quad_attitude_sim.ros.qos import QOS
 from quad_attitude_sim.sim import params
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
