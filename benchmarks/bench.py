@@ -19,6 +19,10 @@ what baseline, in what units):
 * :mod:`.closed_loop`: attitude_sim and attitude_controller in lockstep against
   two bare processes bouncing a message (``closed_loop``).
 * :mod:`.fleet`: fleet_sim's largest N in real time and its memory (``fleet``).
+* :mod:`.rotors`: the rotors' cost, kernel and Simulator.step, against torque mode
+  (``rotors``).
+* :mod:`.sensing`: attitude_sim's CPU with the raw IMU topics read, and
+  attitude_estimator's, against the empty timer node (``sensing``).
 
 The reference implementations live in :mod:`.baselines`, what they share in
 :mod:`.common`, the child programs in ``benchmarks/programs/``.
@@ -34,7 +38,7 @@ import sys
 import psutil
 from quad_attitude_sim.ros.domain import claim_domain
 
-from . import closed_loop, envs, fleet, floors, kernel, node, step
+from . import closed_loop, envs, fleet, floors, kernel, node, rotors, sensing, step
 from .common import H, machine, machine_load, OMEGA0, RELATIONS, STUDY_J, TORQUE
 from .node import CPU_1KHZ_RATIO, CPU_RATIO, FREE_RUN_ALL_RATIO, FREE_RUN_RATIO, STEP_1KHZ
 
@@ -60,7 +64,7 @@ TARGETS = (
 # Every benchmark's name for --only, in the order they run (kernel.NAMES, envs.NAMES,
 # node.NAMES and fleet.NAMES among them).
 NAMES = ('rk4', 'batch', 'free_run', 'realtime', 'kernel', 'envs', 'startup', 'closed_loop',
-         'fleet')
+         'fleet', 'rotors', 'sensing')
 
 FULL = {
     'rk4_steps': 20_000, 'rk4_repeats': 7, 'step_steps': 5_000, 'step_repeats': 31,
@@ -119,6 +123,10 @@ def run(config, domain, only=None):
     if 'closed_loop' in wanted:
         raw['closed_loop'] = closed_loop.run(domain, config['closed_loop'])
     raw.update(fleet.run(mode, domain, wanted))
+    if 'rotors' in wanted:
+        raw['rotors'] = rotors.bench_rotors(**rotors.CONFIG[mode])
+    if 'sensing' in wanted:
+        raw['sensing'] = sensing.run(domain, mode)
     raw['load_at_end'] = machine_load()
     return raw
 
@@ -133,9 +141,17 @@ def figures(raw):
     # The lockstep closed loop: its floor, its rate and their ratio.
     closed_loop.figures(raw, out, floors_, ratios)
     values.update(fleet.add_figures(raw, out, ratios))
+    for name in ('rotors', 'sensing'):
+        if name in raw:
+            out[name] = raw[name]
+            ratios.update(raw[name]['ratios'])
     values.update(ratios)
     targets = []
-    for name, relation, limit, text in TARGETS + kernel.TARGETS + envs.TARGETS + fleet.TARGETS:
+    extra = tuple((name, '<=', limit, f'<= {limit:g}') for name, limit in rotors.TARGETS.items())
+    extra += tuple((name, '<=', sensing.TARGET, f'<= {sensing.TARGET:g} x the empty timer node')
+                   for name in sensing.RATIO_KEYS)
+    for name, relation, limit, text in (TARGETS + kernel.TARGETS + envs.TARGETS
+                                        + fleet.TARGETS + extra):
         if name in values:
             value = values[name]
             met = RELATIONS[relation](value, limit)
@@ -157,6 +173,10 @@ def table(raw, report):
     lines += node.table(raw, ratios)
     lines += closed_loop.table_lines(raw)
     lines += fleet.table(raw)
+    if 'rotors' in raw:
+        lines += rotors.table_lines(raw['rotors'])
+    if 'sensing' in raw:
+        lines += sensing.table_lines(raw['sensing'])
     lines += ['', 'floors (bare rclpy processes, same run):']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in report['floors'].items()]
     lines += ['', 'ratios:']

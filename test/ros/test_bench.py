@@ -6,6 +6,7 @@ import math
 from benchmarks import bench, common
 from benchmarks import closed_loop as bench_closed_loop, envs as bench_envs, fleet as bench_fleet
 from benchmarks import kernel as bench_kernel
+from benchmarks import rotors as bench_rotors, sensing as bench_sensing
 import pytest
 
 
@@ -130,6 +131,15 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert positive(fleet['attitude_sim_rss_mb'])
     assert positive(report['ratios'][bench_fleet.RSS_RATIO])
     assert {bench_fleet.LARGEST, bench_fleet.RSS_RATIO} <= evaluated
+    # The rotors' cost and the sensing CPU, each against its baseline of the same run.
+    rotors = report['rotors']
+    assert set(rotors['ratios']) == set(bench_rotors.TARGETS)
+    assert all(positive(v) for v in rotors['ratios'].values())
+    assert all(rotors['checks'].values())
+    sensing = report['sensing']
+    assert set(bench_sensing.RATIO_KEYS) <= set(sensing['ratios'])
+    assert all(positive(v) for v in sensing['ratios'].values())
+    assert set(bench_rotors.TARGETS) | set(bench_sensing.RATIO_KEYS) <= evaluated
     # The table prints each floor and each ratio.
     assert all(name in printed for name in report['floors'])
     assert all(name in printed for name in report['ratios'])

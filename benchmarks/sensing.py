@@ -6,19 +6,19 @@ over the same wall windows, alternating so that load on the machine falls on all
 
 * ``sensing_sim_*_cpu_percent``: the installed attitude_sim at 80 Hz (its params.yaml
   and the real-IMU noise file config/imu_adis16448.yaml) with, subscribed by a probe in
-  this process and nothing else, ``angular_velocity`` (the baseline, issue 12's set-up),
+  this process and nothing else, ``angular_velocity`` (the node's own CPU set-up),
   ``imu/data_raw``, or ``imu/data_raw`` and ``imu/mag``;
 * ``sensing_estimator*_cpu_percent``: the installed attitude_estimator fed by such an
   attitude_sim at 80 Hz, its ``imu/data`` subscribed by the probe (the simulator's CPU
   is not counted in it), with use_mag (the default) and without;
 * ``timer_floor_80hz_cpu_percent``: the floor, a bare node with an empty 80 Hz timer
-  spun as the nodes are spun (``bench_floors.bench_timer_floor``).
+  spun as the nodes are spun (:func:`.floors.bench_timer_floor`).
 
 The ratios, ``report['ratios']``: ``attitude_sim with imu/data_raw / timer floor`` and
-``attitude_estimator / timer floor`` (issue 20's targets: each <= 2).
+``attitude_estimator / timer floor`` (targets: each <= 2).
 
-Run it alone: ``python -m benchmarks.bench_sensing [--smoke] [--domain N]``; the runner
-calls :func:`run` (domain, 'full' or 'smoke') and :func:`table_lines` on its result.
+``make bench BENCH_ARGS='--only sensing'``, or alone: ``python -m benchmarks.sensing
+[--smoke] [--domain N]``.
 """
 
 import argparse
@@ -27,6 +27,11 @@ import os
 import statistics
 import sys
 import time
+
+from quad_attitude_sim.ros.domain import claim_domain
+
+from .common import machine_load, probe_node, stats, unique_namespace
+from .floors import bench_timer_floor
 
 __all__ = ['CONFIG', 'RATIO_KEYS', 'run', 'table_lines']
 
@@ -81,22 +86,21 @@ def _measure(domain, warmup_s, window_s, topics, estimator_args=None):
     subscribes to topics (names of TOPICS); with estimator_args, the installed
     attitude_estimator runs beside it with those ROS arguments.
     """
+    from quad_attitude_sim.ros.qos import QOS
+    from quad_attitude_sim.ros.testing import installed_config, NodeProcess
     from rclpy.qos import qos_profile_sensor_data
 
-    from . import bench
-    from quad_attitude_sim.ros.qos import QOS
-    share = os.path.join(bench.get_package_share_directory(bench.PACKAGE), 'config')
-    namespace = bench._namespace('sensing_' + '_'.join(t.replace('/', '_') for t in topics))
+    namespace = unique_namespace('sensing_' + '_'.join(t.replace('/', '_') for t in topics))
     received = []
-    sim = bench.NodeProcess(domain, namespace, ros_args=(
-        '--params-file', os.path.join(share, 'imu_adis16448.yaml')))
+    sim = NodeProcess('--params-file', installed_config('imu_adis16448.yaml'),
+                      namespace=namespace, domain=domain)
     estimator = None
     try:
         if estimator_args is not None:
-            estimator = bench.NodeProcess(domain, namespace, name='attitude_estimator',
-                                          config='attitude_estimator.yaml',
-                                          ros_args=estimator_args)
-        with bench.Probe(domain, namespace) as probe:
+            estimator = NodeProcess('--params-file', installed_config('attitude_estimator.yaml'),
+                                    *estimator_args, name='attitude_estimator',
+                                    namespace=namespace, domain=domain)
+        with probe_node(domain, namespace) as probe:
             for i, topic in enumerate(topics):
                 # imu/data as imu_filter_madgwick's readers take it; the sim's as the node's.
                 qos = qos_profile_sensor_data if topic == 'imu/data' else QOS
@@ -119,28 +123,26 @@ def _measure(domain, warmup_s, window_s, topics, estimator_args=None):
 
 def run(domain, kind='full'):
     """Return the figures of the sensing benchmark (see the module docstring)."""
-    from . import bench, bench_floors
     c = CONFIG[kind]
     rows = {name: [] for name in CASES}
     rates = {name: [] for name in CASES}
     floors = []
-    load = bench._machine_load()
+    load = machine_load()
     for _ in range(c['repeats']):
-        floors.append(bench_floors.bench_timer_floor(domain, H, c['warmup_s'],
-                                                     c['window_s'])['cpu_percent'])
+        floors.append(bench_timer_floor(domain, H, c['warmup_s'], c['window_s'])['cpu_percent'])
         for name, (topics, estimator_args) in CASES.items():
             sim, estimator, rate = _measure(domain, c['warmup_s'], c['window_s'], topics,
                                             estimator_args)
             rows[name].append(sim if estimator is None else estimator)
             rates[name].append(rate)
     floor = statistics.median(floors)
-    figures = {f'{name}_cpu_percent': bench.stats(values) for name, values in rows.items()}
-    figures['timer_floor_80hz_cpu_percent'] = bench.stats(floors)
+    figures = {f'{name}_cpu_percent': stats(values) for name, values in rows.items()}
+    figures['timer_floor_80hz_cpu_percent'] = stats(floors)
     figures['messages_per_s'] = rates
     figures['ratios'] = {f'{CASE_LABELS[name]} / timer floor': statistics.median(values) / floor
                          for name, values in rows.items()}
     figures['target'] = f'{SIM_RATIO} and {ESTIMATOR_RATIO} <= {TARGET:g}'
-    figures['load_at_start'], figures['load_at_end'] = load, bench._machine_load()
+    figures['load_at_start'], figures['load_at_end'] = load, machine_load()
     return figures
 
 
@@ -161,14 +163,13 @@ def table_lines(figures):
 
 def main(argv=None):
     """Run the sensing benchmark alone; print its lines and its JSON."""
-    parser = argparse.ArgumentParser(prog='python -m benchmarks.bench_sensing')
+    parser = argparse.ArgumentParser(prog='python -m benchmarks.sensing')
     parser.add_argument('--smoke', action='store_true')
     parser.add_argument('--domain', type=int)
     args = parser.parse_args(argv)
-    from . import bench
     lock = None
     if args.domain is None:
-        domain, lock = bench.claim_domain()
+        domain, lock = claim_domain()
     else:
         domain = args.domain
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -13,8 +13,8 @@ after a warm-up so that load on the machine falls on both alike:
 Both runs check that what they timed is what they claim: the rotors turned (speeds
 changed) and nothing diverged.
 
-    python3 -m benchmarks.bench_rotors          # the table
-    from benchmarks.bench_rotors import bench_rotors; figures = bench_rotors()
+    make bench BENCH_ARGS='--only rotors'       # in the runner's table
+    python3 -m benchmarks.rotors                # alone, at 1k, 10k and 100k bodies
 """
 
 import argparse
@@ -28,7 +28,9 @@ import numpy as np
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.simulator import Simulator
 
-__all__ = ['TARGETS', 'bench_rotors', 'main']
+__all__ = ['CONFIG', 'TARGETS', 'bench_rotors', 'main', 'table_lines']
+
+CONFIG = {'full': {'n': 100_000, 'repeats': 7}, 'smoke': {'n': 100, 'repeats': 2, 'steps': 50}}
 
 # (ratio, limit): each must be <= its limit.
 TARGETS = {'kernel motors / ideal (ns per body-step)': 3.0,
@@ -126,6 +128,16 @@ def bench_rotors(n=100_000, kernel_steps=None, steps=5_000, repeats=7):
             'kernel_ns_per_body_step': ns, 'simulator_us_per_step': us, 'ratios': ratios,
             'met': {name: ratios[name] <= limit for name, limit in TARGETS.items()},
             'checks': checks}
+
+
+def table_lines(f):
+    """Return the runner's lines of one :func:`bench_rotors` result."""
+    ns, us = f['kernel_ns_per_body_step'], f['simulator_us_per_step']
+    return [f'{"rotors: kernel N=" + str(f["n"]) + " ideal / motors":<44} '
+            f'{ns["ideal"]:>12.4g} {ns["motors"]:>12.4g} ns/body-step',
+            f'{"rotors: Simulator.step torque / motors":<44} {us["torque"]:>12.4g} '
+            f'{us["motors"]:>12.4g} us/step',
+            '  rotors checks: ' + ', '.join(f'{k} {v}' for k, v in f['checks'].items())]
 
 
 def main(argv=None):
