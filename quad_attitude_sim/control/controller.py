@@ -38,19 +38,120 @@ Units: quaternions [x, y, z, w] (body relative to world), rad/s, N m, s.
 import math
 
 from ..physics import quaternion
+from ..physics.limits import clip
+from ..physics.primitives import hypot4
 from ..physics.quaternion import normalize_quaternion
 
-__all__ = ['AttitudeController']
+__all__ = ['AttitudeController', 'control_law', 'gains', 'update_timing']
 
 ZERO = (0.0, 0.0, 0.0)
 
 
-def _limit(value, bound):
-    if value > bound:
-        return bound
-    if value < -bound:
-        return -bound
-    return value
+# The control law, one vehicle, plain floats and tuples -----------------------------------
+#
+# AttitudeController calls these functions as they are; the campaign kernel
+# (:mod:`.batch`) compiles the very same functions for N vehicles, so vehicle i of a
+# batch gets the bits of an AttitudeController. Arithmetic is ``+ - * /``,
+# ``math.sqrt``, ``math.atan2`` and :func:`.primitives.hypot4` only.
+
+def gains(params):
+    """
+    Return the gains and limits of a :class:`~.params.ControllerParams` as control_law takes them.
+
+    (attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain, integral_limit,
+    max_rate_setpoint, max_torque, inertia), each 3 floats in the parameters' units.
+    """
+    return (params.attitude_gain, params.rate_gain, params.rate_integral_gain,
+            params.rate_derivative_gain, params.integral_limit, params.max_rate_setpoint,
+            params.max_torque, params.inertia)
+
+
+def update_timing(time_ns, last_time_ns, max_interval_ns):
+    """
+    Return (fresh, dt in s) of an update at time_ns after the one at last_time_ns (ns).
+
+    fresh (no integral, no derivative, dt = 0.0) when the stamp goes back or comes more
+    than max_interval_ns after the last one; otherwise dt is the integer difference in s.
+    """
+    if time_ns < last_time_ns or time_ns - last_time_ns > max_interval_ns:
+        return True, 0.0
+    return False, (time_ns - last_time_ns) / 1e9
+
+
+def _axis_output(torque, integral, gain, error, dt, bound, limit, fresh, anti_windup):
+    """Return (output, integral, saturated) of one axis: the integral step and saturation."""
+    held = clip(integral, bound)
+    new = held
+    if not fresh:
+        grow = gain * error * dt
+        new = clip(held + grow, bound)
+        if anti_windup:
+            total = torque + new
+            if (total > limit and grow > 0.0) or (total < -limit and grow < 0.0):
+                new = held
+    total = torque + new
+    out = clip(total, limit)
+    return out, new, out != total
+
+
+def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_setpoint,
+                rate_setpoint, attitude_mode, gains, feed_forward, anti_windup):
+    """
+    Return (torque, integral, rate_command, saturated) of one update of the cascade.
+
+    fresh, dt: from :func:`update_timing` (fresh for the first update); orientation:
+    the measured quaternion [x, y, z, w] (finite, non-zero; normalised here); omega,
+    last_omega: the measured rate now and at the last update (rad/s; last_omega is
+    not read when fresh); integral: the rate integral (N m) after the last update;
+    attitude_setpoint: a unit quaternion; rate_setpoint: rad/s, used when
+    attitude_mode is False; gains: as :func:`gains` returns them; feed_forward,
+    anti_windup: booleans. Returns 3-tuples: the torque command (N m), the new
+    integral (N m), the limited rate setpoint the rate loop followed (rad/s) and
+    whether each axis was saturated. The law is the module docstring's.
+    """
+    qx, qy, qz, qw = orientation
+    wx, wy, wz = omega
+    (attitude_gain, rate_gain, integral_gain, derivative_gain, integral_limit, max_rate,
+     max_torque, inertia) = gains
+    bx, by, bz = max_rate
+    if attitude_mode:
+        # q_e = conj(q) (x) q_sp, the rotation to the setpoint in the body frame, as a
+        # rotation vector (the shorter way round).
+        norm = hypot4(qx, qy, qz, qw)
+        error = quaternion.shortest(quaternion.multiply(
+            (-qx / norm, -qy / norm, -qz / norm, qw / norm), attitude_setpoint))
+        scale = quaternion.rotation_scale(error)
+        ex, ey, ez, _ = error
+        kx, ky, kz = attitude_gain
+        rx = clip(kx * scale * ex, bx)
+        ry = clip(ky * scale * ey, by)
+        rz = clip(kz * scale * ez, bz)
+    else:
+        sx, sy, sz = rate_setpoint
+        rx, ry, rz = clip(sx, bx), clip(sy, by), clip(sz, bz)
+
+    px, py, pz = rate_gain
+    tx = px * (rx - wx)
+    ty = py * (ry - wy)
+    tz = pz * (rz - wz)
+    if feed_forward:
+        jx, jy, jz = inertia
+        tx += wy * (jz * wz) - wz * (jy * wy)
+        ty += wz * (jx * wx) - wx * (jz * wz)
+        tz += wx * (jy * wy) - wy * (jx * wx)
+    if not fresh:
+        dx, dy, dz = derivative_gain
+        lx, ly, lz = last_omega
+        tx -= dx * (wx - lx) / dt
+        ty -= dy * (wy - ly) / dt
+        tz -= dz * (wz - lz) / dt
+    ox, ix, cut_x = _axis_output(tx, integral[0], integral_gain[0], rx - wx, dt,
+                               integral_limit[0], max_torque[0], fresh, anti_windup)
+    oy, iy, cut_y = _axis_output(ty, integral[1], integral_gain[1], ry - wy, dt,
+                               integral_limit[1], max_torque[1], fresh, anti_windup)
+    oz, iz, cut_z = _axis_output(tz, integral[2], integral_gain[2], rz - wz, dt,
+                               integral_limit[2], max_torque[2], fresh, anti_windup)
+    return (ox, oy, oz), (ix, iy, iz), (rx, ry, rz), (cut_x, cut_y, cut_z)
 
 
 def _finite(values):
@@ -156,73 +257,26 @@ class AttitudeController:
         if not _finite((qx, qy, qz, qw, wx, wy, wz)):
             raise ValueError(f'non-finite state: orientation {list(orientation)}, angular '
                              f'velocity {list(angular_velocity)}')
-        norm = math.hypot(qx, qy, qz, qw)
-        if norm == 0.0:
+        if qx == 0.0 and qy == 0.0 and qz == 0.0 and qw == 0.0:
             raise ValueError('orientation quaternion is zero')
         time_ns = int(time_ns)
         p = self._params
         last = self._last_time_ns
         if last is not None and time_ns == last:
             return self.torque
-        fresh = (last is None or time_ns < last
-                 or time_ns - last > p.max_update_interval_ns)
-        dt = 0.0 if fresh else (time_ns - last) / 1e9
-
-        bx, by, bz = p.max_rate_setpoint
-        if p.mode == 'attitude':
-            # q_e = conj(q) (x) q_sp, the rotation to the setpoint in the body frame, as a
-            # rotation vector (the shorter way round).
-            error = quaternion.shortest(quaternion.multiply(
-                (-qx / norm, -qy / norm, -qz / norm, qw / norm), self._attitude_setpoint))
-            scale = quaternion.rotation_scale(error)
-            ex, ey, ez, _ = error
-            kx, ky, kz = p.attitude_gain
-            rx = _limit(kx * scale * ex, bx)
-            ry = _limit(ky * scale * ey, by)
-            rz = _limit(kz * scale * ez, bz)
+        if last is None:
+            fresh, dt, last_omega = True, 0.0, (wx, wy, wz)
         else:
-            sx, sy, sz = self._rate_setpoint
-            rx, ry, rz = _limit(sx, bx), _limit(sy, by), _limit(sz, bz)
-
-        px, py, pz = p.rate_gain
-        torque = [px * (rx - wx), py * (ry - wy), pz * (rz - wz)]
-        if p.feed_forward:
-            jx, jy, jz = p.inertia
-            torque[0] += wy * (jz * wz) - wz * (jy * wy)
-            torque[1] += wz * (jx * wx) - wx * (jz * wz)
-            torque[2] += wx * (jy * wy) - wy * (jx * wx)
-        if not fresh:
-            dx, dy, dz = p.rate_derivative_gain
-            lx, ly, lz = self._last_omega
-            torque[0] -= dx * (wx - lx) / dt
-            torque[1] -= dy * (wy - ly) / dt
-            torque[2] -= dz * (wz - lz) / dt
-
-        integral = list(self.integral)
-        out = [0.0, 0.0, 0.0]
-        saturated = [False, False, False]
-        errors = (rx - wx, ry - wy, rz - wz)
-        for i in range(3):
-            limit = p.max_torque[i]
-            bound = p.integral_limit[i]
-            held = _limit(integral[i], bound)
-            new = held
-            if not fresh:
-                grow = p.rate_integral_gain[i] * errors[i] * dt
-                new = _limit(held + grow, bound)
-                if p.anti_windup:
-                    total = torque[i] + new
-                    if (total > limit and grow > 0.0) or (total < -limit and grow < 0.0):
-                        new = held
-            integral[i] = new
-            total = torque[i] + new
-            out[i] = _limit(total, limit)
-            saturated[i] = out[i] != total
-
+            fresh, dt = update_timing(time_ns, last, p.max_update_interval_ns)
+            last_omega = self._last_omega
+        torque, integral, command, saturated = control_law(
+            fresh, dt, (qx, qy, qz, qw), (wx, wy, wz), last_omega, self.integral,
+            self._attitude_setpoint, self._rate_setpoint, p.mode == 'attitude', gains(p),
+            p.feed_forward, p.anti_windup)
         self._last_time_ns = time_ns
         self._last_omega = (wx, wy, wz)
-        self.integral = tuple(integral)
-        self.rate_command = (rx, ry, rz)
-        self.saturated = tuple(saturated)
-        self.torque = tuple(out)
-        return self.torque
+        self.integral = integral
+        self.rate_command = command
+        self.saturated = saturated
+        self.torque = torque
+        return torque

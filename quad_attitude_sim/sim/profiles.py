@@ -71,7 +71,7 @@ from .params import ParameterError
 from ..physics.quaternion import from_euler
 
 __all__ = ['ATTITUDE_KINDS', 'KINDS', 'Profile', 'TORQUE_KINDS', 'TurbulenceBank', 'from_dict',
-           'from_yaml', 'describe_vector']
+           'from_yaml', 'describe_vector', 'gauss_markov_coefficients', 'gauss_markov_next']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -300,13 +300,20 @@ class Profile:
         return f'Profile({self.as_dict()!r})'
 
 
-def _gauss_markov_coefficients(sigma, correlation_time, sample_time):
+def gauss_markov_coefficients(sigma, correlation_time, sample_time):
     """Return (phi, kick) per axis of x_{k+1} = phi x_k + kick n_k, the exact recursion."""
     phi = tuple(math.exp(-sample_time / tc) for tc in correlation_time)
     # sigma sqrt(1 - phi^2), with expm1 so a short sample_time keeps its digits.
     kick = tuple(s * math.sqrt(-math.expm1(-2.0 * sample_time / tc))
                  for s, tc in zip(sigma, correlation_time))
     return phi, kick
+
+
+def gauss_markov_next(x, phi, kick, normals):
+    """Return x_{k+1} = phi x_k + kick n_k per axis (3 floats each): the exact recursion."""
+    return (phi[0] * x[0] + kick[0] * normals[0],
+            phi[1] * x[1] + kick[1] * normals[1],
+            phi[2] * x[2] + kick[2] * normals[2])
 
 
 class _GaussMarkov:
@@ -328,7 +335,7 @@ class _GaussMarkov:
         self._sigma = sigma
         self._dt = sample_time
         self._seed = seed
-        self._phi, self._kick = _gauss_markov_coefficients(sigma, correlation_time,
+        self._phi, self._kick = gauss_markov_coefficients(sigma, correlation_time,
                                                            sample_time)
         self._restart()
 
@@ -339,12 +346,12 @@ class _GaussMarkov:
         self._values = [tuple(float(s * z) for s, z in zip(self._sigma, n))]
 
     def _extend(self):
-        (px, py, pz), (kx, ky, kz) = self._phi, self._kick
-        x, y, z = self._values[-1]
-        values = [(x, y, z)]
-        for nx, ny, nz in self._rng.standard_normal((self._CHUNK, 3)).tolist():
-            x, y, z = px * x + kx * nx, py * y + ky * ny, pz * z + kz * nz
-            values.append((x, y, z))
+        phi, kick = self._phi, self._kick
+        x = self._values[-1]
+        values = [x]
+        for n in self._rng.standard_normal((self._CHUNK, 3)).tolist():
+            x = gauss_markov_next(x, phi, kick, n)
+            values.append(x)
         self._first += len(self._values) - 1
         self._values = values
 
@@ -373,7 +380,7 @@ class TurbulenceBank:
     def __init__(self, n, sigma, correlation_time, sample_time, block=None):
         from .streams import NormalStreams
         self.sigma = tuple(float(v) for v in sigma)
-        phi, kick = _gauss_markov_coefficients(self.sigma, correlation_time, sample_time)
+        phi, kick = gauss_markov_coefficients(self.sigma, correlation_time, sample_time)
         self._phi = np.array(phi)[:, None]
         self._kick = np.array(kick)[:, None]
         self.torque = np.zeros((3, int(n)))

@@ -34,10 +34,33 @@ import numpy as np
 
 from .streams import NormalStreams
 
-__all__ = ['Gyro', 'GyroBank']
+__all__ = ['Gyro', 'GyroBank', 'gyro_sample']
 
 # Samples per block of normals drawn at once (6 normals each).
 _BLOCK = 1024
+
+
+def gyro_sample(omega, bias, normals, dt, noise_density, bias_random_walk):
+    """
+    Return (measured, bias): one sample of an active gyro, dt s after its last (rad/s).
+
+    omega: the true rate, bias: the bias before the sample (3 floats each, rad/s);
+    normals: 6 standard normals (n_w x, y, z, then n_b x, y, z); noise_density N
+    (rad/s/sqrt(Hz)), bias_random_walk B (rad/s^2/sqrt(Hz)). The bias walks first, then
+    white noise is added (the module docstring's order). Plain floats, so the campaign
+    kernel compiles it as it is.
+    """
+    wx, wy, wz = normals[0], normals[1], normals[2]
+    bx, by, bz = normals[3], normals[4], normals[5]
+    root = math.sqrt(dt)
+    walk = bias_random_walk * root
+    b = bias
+    if walk > 0.0:
+        b = (b[0] + walk * bx, b[1] + walk * by, b[2] + walk * bz)
+    white = noise_density / root
+    return (omega[0] + b[0] + white * wx,
+            omega[1] + b[1] + white * wy,
+            omega[2] + b[2] + white * wz), b
 
 
 class Gyro:
@@ -85,18 +108,11 @@ class Gyro:
         """
         if not self.active:
             return tuple(omega)
-        wx, wy, wz, bx, by, bz = self._draw()
+        normals = self._draw()
         self.samples += 1
-        root = math.sqrt(dt)
-        walk = self.bias_random_walk * root
-        b = self.bias
-        if walk > 0.0:
-            b = (b[0] + walk * bx, b[1] + walk * by, b[2] + walk * bz)
-            self.bias = b
-        white = self.noise_density / root
-        return (omega[0] + b[0] + white * wx,
-                omega[1] + b[1] + white * wy,
-                omega[2] + b[2] + white * wz)
+        measured, self.bias = gyro_sample(omega, self.bias, normals, dt, self.noise_density,
+                                          self.bias_random_walk)
+        return measured
 
 
 class GyroBank:
