@@ -53,6 +53,8 @@ class ClosedLoopRun(NamedTuple):
     # (n + 1, 3) N m, the control torque acting on the body at t_k: applied_torque, or
     # with an actuator lag the lagged torque tau_a at t_k (a state of the plant).
     control_torque: np.ndarray
+    diverged: np.ndarray = None   # (n + 1,) bool, the plant holds its last finite state at t_k
+    clamped: np.ndarray = None    # (n + 1,) bool, the rate clamp acted in the step to t_k
 
 
 def _schedule(value):
@@ -112,6 +114,8 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     saturated = np.empty((rows, 3), dtype=bool)
     measured = np.empty((rows, 3))
     control = np.empty((rows, 3))
+    diverged = np.zeros(rows, dtype=bool)
+    clamped = np.zeros(rows, dtype=bool)
     lagged = sim_params.actuator_time_constant > 0.0
     for k in range(rows):
         now = sim.time_ns
@@ -135,15 +139,16 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         saturated[k] = controller.saturated
         applied[k] = limits.clamp(command, max_torque)
         control[k] = current.applied_torque if lagged else applied[k]
+        diverged[k] = current.diverged
         if k == steps:
             break
         sim.command_torque(command)
         if disturbance_of is not None:
             external[k] = sim_external = tuple(float(v) for v in disturbance_of(t))
             sim.apply_disturbance(sim_external)
-        sim.step()
+        clamped[k + 1] = sim.step().clamped
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
-                         external, integral, saturated, measured, control)
+                         external, integral, saturated, measured, control, diverged, clamped)
 
 
 class StepResponse(NamedTuple):

@@ -42,7 +42,8 @@ from ..physics.limits import clip
 from ..physics.primitives import hypot4
 from ..physics.quaternion import normalize_quaternion
 
-__all__ = ['AttitudeController', 'control_law', 'gains', 'update_timing']
+__all__ = ['AttitudeController', 'attitude_error', 'control_law', 'gains', 'rate_command',
+           'rate_control', 'update_timing']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -94,42 +95,43 @@ def _axis_output(torque, integral, gain, error, dt, bound, limit, fresh, anti_wi
     return out, new, out != total
 
 
-def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_setpoint,
-                rate_setpoint, attitude_mode, gains, feed_forward, anti_windup):
+def attitude_error(orientation, norm, attitude_setpoint):
     """
-    Return (torque, integral, rate_command, saturated) of one update of the cascade.
+    Return q_e = conj(q / norm) (x) q_sp, the shorter way round (w >= 0).
 
-    fresh, dt: from :func:`update_timing` (fresh for the first update); orientation:
-    the measured quaternion [x, y, z, w] (finite, non-zero; normalised here); omega,
-    last_omega: the measured rate now and at the last update (rad/s; last_omega is
-    not read when fresh); integral: the rate integral (N m) after the last update;
-    attitude_setpoint: a unit quaternion; rate_setpoint: rad/s, used when
-    attitude_mode is False; gains: as :func:`gains` returns them; feed_forward,
-    anti_windup: booleans. Returns 3-tuples: the torque command (N m), the new
-    integral (N m), the limited rate setpoint the rate loop followed (rad/s) and
-    whether each axis was saturated. The law is the module docstring's.
+    The rotation from the measured attitude q (norm = hypot4(q), the caller's) to the
+    setpoint, in the body frame.
     """
     qx, qy, qz, qw = orientation
-    wx, wy, wz = omega
-    (attitude_gain, rate_gain, integral_gain, derivative_gain, integral_limit, max_rate,
-     max_torque, inertia) = gains
-    bx, by, bz = max_rate
-    if attitude_mode:
-        # q_e = conj(q) (x) q_sp, the rotation to the setpoint in the body frame, as a
-        # rotation vector (the shorter way round).
-        norm = hypot4(qx, qy, qz, qw)
-        error = quaternion.shortest(quaternion.multiply(
-            (-qx / norm, -qy / norm, -qz / norm, qw / norm), attitude_setpoint))
-        scale = quaternion.rotation_scale(error)
-        ex, ey, ez, _ = error
-        kx, ky, kz = attitude_gain
-        rx = clip(kx * scale * ex, bx)
-        ry = clip(ky * scale * ey, by)
-        rz = clip(kz * scale * ez, bz)
-    else:
-        sx, sy, sz = rate_setpoint
-        rx, ry, rz = clip(sx, bx), clip(sy, by), clip(sz, bz)
+    return quaternion.shortest(quaternion.multiply(
+        (-qx / norm, -qy / norm, -qz / norm, qw / norm), attitude_setpoint))
 
+
+def rate_command(error, scale, attitude_gain, max_rate):
+    """
+    Return the attitude loop's rate setpoint (rad/s): the gain times q_e's rotation vector.
+
+    error: q_e from :func:`attitude_error`; scale: its
+    :func:`~..physics.quaternion.rotation_scale`; limited per axis to max_rate.
+    """
+    ex, ey, ez, _ = error
+    kx, ky, kz = attitude_gain
+    return (clip(kx * scale * ex, max_rate[0]), clip(ky * scale * ey, max_rate[1]),
+            clip(kz * scale * ez, max_rate[2]))
+
+
+def rate_control(fresh, dt, command, omega, last_omega, integral, gains, feed_forward,
+                 anti_windup):
+    """
+    Return (torque, integral, saturated) of the rate PID following command (rad/s).
+
+    The arguments as in :func:`control_law`; P on command - omega, the gyroscopic
+    feed-forward, D on the measured rate, then the integral and saturation per axis.
+    """
+    rx, ry, rz = command
+    wx, wy, wz = omega
+    (_, rate_gain, integral_gain, derivative_gain, integral_limit, _, max_torque,
+     inertia) = gains
     px, py, pz = rate_gain
     tx = px * (rx - wx)
     ty = py * (ry - wy)
@@ -146,12 +148,42 @@ def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_se
         ty -= dy * (wy - ly) / dt
         tz -= dz * (wz - lz) / dt
     ox, ix, cut_x = _axis_output(tx, integral[0], integral_gain[0], rx - wx, dt,
-                               integral_limit[0], max_torque[0], fresh, anti_windup)
+                                 integral_limit[0], max_torque[0], fresh, anti_windup)
     oy, iy, cut_y = _axis_output(ty, integral[1], integral_gain[1], ry - wy, dt,
-                               integral_limit[1], max_torque[1], fresh, anti_windup)
+                                 integral_limit[1], max_torque[1], fresh, anti_windup)
     oz, iz, cut_z = _axis_output(tz, integral[2], integral_gain[2], rz - wz, dt,
-                               integral_limit[2], max_torque[2], fresh, anti_windup)
-    return (ox, oy, oz), (ix, iy, iz), (rx, ry, rz), (cut_x, cut_y, cut_z)
+                                 integral_limit[2], max_torque[2], fresh, anti_windup)
+    return (ox, oy, oz), (ix, iy, iz), (cut_x, cut_y, cut_z)
+
+
+def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_setpoint,
+                rate_setpoint, attitude_mode, gains, feed_forward, anti_windup):
+    """
+    Return (torque, integral, rate_command, saturated) of one update of the cascade.
+
+    fresh, dt: from :func:`update_timing` (fresh for the first update); orientation:
+    the measured quaternion [x, y, z, w] (finite, non-zero; normalised here); omega,
+    last_omega: the measured rate now and at the last update (rad/s; last_omega is
+    not read when fresh); integral: the rate integral (N m) after the last update;
+    attitude_setpoint: a unit quaternion; rate_setpoint: rad/s, used when
+    attitude_mode is False; gains: as :func:`gains` returns them; feed_forward,
+    anti_windup: booleans. Returns 3-tuples: the torque command (N m), the new
+    integral (N m), the limited rate setpoint the rate loop followed (rad/s) and
+    whether each axis was saturated. The law is the module docstring's:
+    :func:`attitude_error`, :func:`rate_command` (or the rate setpoint, limited) and
+    :func:`rate_control`.
+    """
+    max_rate = gains[5]
+    if attitude_mode:
+        qx, qy, qz, qw = orientation
+        error = attitude_error(orientation, hypot4(qx, qy, qz, qw), attitude_setpoint)
+        command = rate_command(error, quaternion.rotation_scale(error), gains[0], max_rate)
+    else:
+        sx, sy, sz = rate_setpoint
+        command = (clip(sx, max_rate[0]), clip(sy, max_rate[1]), clip(sz, max_rate[2]))
+    torque, new_integral, saturated = rate_control(fresh, dt, command, omega, last_omega,
+                                                   integral, gains, feed_forward, anti_windup)
+    return torque, new_integral, command, saturated
 
 
 def _finite(values):

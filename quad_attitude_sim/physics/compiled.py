@@ -43,7 +43,8 @@ import numpy as np
 from . import limits, primitives, quaternion, rigid_body
 
 __all__ = ['CHUNK', 'NO_ORIENTATION', 'cache_dir', 'compile_signatures', 'dispatchers', 'jit',
-           'jitable', 'normalize_rows', 'rk4', 'rk4_model_rows', 'rk4_rows', 'tensor_rows']
+           'jitable', 'normalize_rows', 'ordinary_hypot4', 'rk4', 'rk4_model_rows', 'rk4_rows',
+           'tensor_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows stay in the core's L2 cache across steps.
@@ -246,6 +247,19 @@ def _ordinary_scale(ax, ay, az, aw):
     if ordinary:
         return _float_of((2045 - biased) << 52), True
     return 1.0, False
+
+
+@numba.njit(inline='always', **_OPTIONS)
+def ordinary_hypot4(x, y, z, w):
+    """
+    Return (hypot4(x, y, z, w), True) for ordinary magnitudes, else (a placeholder, False).
+
+    The branch-free part of :func:`.primitives.hypot4`'s overload, so a loop over bodies
+    vectorises; a caller takes the exact compiled hypot4 for the rare False.
+    """
+    ax, ay, az, aw = abs(x), abs(y), abs(z), abs(w)
+    scale, ordinary = _ordinary_scale(ax, ay, az, aw)
+    return _norm4_scaled(ax, ay, az, aw, scale), ordinary
 
 
 jitable(rigid_body.step_body, rigid_body.euler_rates, rigid_body.energy, rigid_body.momentum,

@@ -1,0 +1,1 @@
+"""Monte Carlo campaigns of the closed loop: sampled vehicles, figures, statistics, replay."""

@@ -1,0 +1,229 @@
+"""
+One block of a campaign: its runs' parameters drawn, their closed loops run, their figures.
+
+Block b holds runs b * block .. (b + 1) * block - 1 (fewer in the last). Its draws come
+from one numpy Generator seeded with ``SeedSequence(seed, spawn_key=(b,))``, two arrays
+of uniforms per sampled value in the configuration's order (the value, and whether it
+is the distribution's zero), so run i's parameters depend on the campaign's seed, its
+block size and i alone: never on which worker runs the block, or when. Each run also
+gets two integer seeds in [0, 2^63), the ``noise_seed`` of attitude_sim's gyro and the
+``seed`` of the scenario's turbulence profile, which the nodes take as they are.
+
+:func:`evaluate` runs a block's closed loops in :func:`..control.batch.closed_loop_rows`,
+one call per combination of the models that need a signature (the full inertia tensor,
+the actuator lag), and returns one column per parameter and figure.
+"""
+
+import math
+
+import numpy as np
+
+from .config import AXES, PRODUCT_AXES
+from ..control import metrics
+from ..physics import quaternion
+from ..sim import profiles
+
+__all__ = ['FIGURES', 'columns', 'evaluate', 'passed', 'target_of', 'turbulence_index']
+
+# The figures of a run, after its parameters, in this order.
+FIGURES = metrics.FIELDS + ('diverged', 'clamped', 'passed')
+# Seeds up to 2^63 - 1: a ROS integer parameter is an int64.
+_SEED_BOUND = 2 ** 63
+
+
+def _draw(dist, value, zero):
+    """Return the draws of dist from uniforms value and zero (arrays in [0, 1))."""
+    kind, v = dist.kind, dist.values
+    if kind == 'fixed':
+        out = np.full(value.shape, v[0])
+    elif kind == 'uniform':
+        out = v[0] + (v[1] - v[0]) * value
+        out = np.minimum(out, v[1])
+    elif kind == 'loguniform':
+        out = np.minimum(np.exp(math.log(v[0]) + (math.log(v[1]) - math.log(v[0])) * value),
+                         v[1])
+        out = np.maximum(out, v[0])
+    else:
+        out = np.asarray(v)[np.minimum((value * len(v)).astype(np.int64), len(v) - 1)]
+    if dist.zero > 0.0:
+        out = np.where(zero < dist.zero, 0.0, out)
+    return out
+
+
+def columns(config, block):
+    """
+    Return the parameters of block's runs: {column: array (n,)}, index and seeds first.
+
+    The sampled values under their configuration names, then what the nodes take: the
+    inertia (``inertia.x`` = scale jx, ``inertia.y`` = scale jy, ``inertia.z`` = scale
+    (ratio (jx + jy)), kg m^2) and ``inertia_products.*`` (scale times the sampled
+    products); a gust's ``disturbance.end`` = start + duration.
+    """
+    first = block * config.block
+    last = min(first + config.block, config.runs)
+    n = last - first
+    rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(block,)))
+    out = {'index': np.arange(first, last, dtype=np.int64),
+           'noise_seed': rng.integers(0, _SEED_BOUND, n, dtype=np.int64),
+           'disturbance.seed': rng.integers(0, _SEED_BOUND, n, dtype=np.int64)}
+    for name, dist in config.sampled.items():
+        value, zero = rng.random(n), rng.random(n)
+        out[name] = _draw(dist, value, zero)
+    scale = out['inertia_scale']
+    jx, jy = out['inertia_jx'], out['inertia_jy']
+    out['inertia.x'] = scale * jx
+    out['inertia.y'] = scale * jy
+    out['inertia.z'] = scale * (out['inertia_ratio'] * (jx + jy))
+    for axis in PRODUCT_AXES:
+        out[f'inertia_products.{axis}'] = scale * out[f'inertia_p{axis}']
+    if config.disturbance == 'gust':
+        out['disturbance.end'] = out['disturbance.start'] + out['disturbance.duration']
+    return out
+
+
+def target_of(roll, pitch, yaw):
+    """Return the normalised setpoint quaternion of a step to roll, pitch, yaw (rad)."""
+    return quaternion.normalize_quaternion(quaternion.from_euler(roll, pitch, yaw))
+
+
+def turbulence_index(steps, step_ns, sample_time):
+    """Return the turbulence path's sample at each step's start, as the profile takes it."""
+    return np.array([max(0, math.floor((k * step_ns / 1e9) / sample_time + 1e-6))
+                     for k in range(steps)], dtype=np.int64)
+
+
+def _vector(cols, name, names=AXES):
+    return np.array([cols[f'{name}.{a}'] for a in names])
+
+
+def _group(config, cols, rows, steps, index_of_turbulence):
+    """Run the closed loops of the runs at positions rows (one model combination)."""
+    from ..control import batch
+    from ..physics import compiled
+    n = len(rows)
+    v, c = config.vehicle, config.controller
+
+    def take(name):
+        return np.ascontiguousarray(cols[name][rows])
+
+    def vector(name, names=AXES):
+        return np.ascontiguousarray(_vector(cols, name, names)[:, rows])
+
+    def fixed(values):
+        return np.ascontiguousarray(np.broadcast_to(np.array(values, float)[:, None],
+                                                    (len(values), n)))
+
+    inertia = vector('inertia')
+    products = vector('inertia_products', PRODUCT_AXES)
+    tensor = compiled.tensor_rows(inertia, products) if products.any() else None
+    time_constant = take('actuator_time_constant')
+    lagged = bool(time_constant[0] > 0.0)
+    gains = np.concatenate([vector(key) for key in ('attitude_gain', 'rate_gain',
+                                                    'rate_integral_gain',
+                                                    'rate_derivative_gain')]
+                           + [fixed(c.integral_limit), fixed(c.max_rate_setpoint),
+                              fixed(c.max_torque), fixed(c.inertia)])
+    step_time = take('setpoint.time')
+    target = np.empty((4, n))
+    axis = np.empty((3, n))
+    levels = np.empty((3, n))
+    angle = np.empty(n)
+    for j, (r, p, y) in enumerate(zip(take('setpoint.roll').tolist(),
+                                      take('setpoint.pitch').tolist(),
+                                      take('setpoint.yaw').tolist())):
+        q = target_of(r, p, y)
+        target[:, j] = q
+        a, angle[j], low, high, inside = metrics.levels(q, config.settling_band)
+        axis[:, j] = a
+        levels[:, j] = (low, high, inside)
+    window = np.empty((2, n))
+    torque = np.zeros((3, n))
+    kind = config.disturbance
+    window[0], window[1] = math.inf, math.inf
+    if kind in ('constant', 'step', 'gust'):
+        torque = vector('disturbance.torque')
+        window[0] = -math.inf if kind == 'constant' else take(
+            'disturbance.time' if kind == 'step' else 'disturbance.start')
+        window[1] = take('disturbance.end') if kind == 'gust' else math.inf
+    turbulent = kind == 'turbulence'
+    sigma = phi = kick = np.zeros((3, n))
+    normals = np.zeros((0, n))
+    if turbulent:
+        sigma = vector('disturbance.sigma')
+        correlation = vector('disturbance.correlation_time')
+        phi, kick = np.empty((3, n)), np.empty((3, n))
+        count = 3 * (int(index_of_turbulence.max(initial=0)) + 1)
+        normals = np.empty((count, n))
+        for j, seed in enumerate(take('disturbance.seed').tolist()):
+            phi[:, j], kick[:, j] = profiles.gauss_markov_coefficients(
+                tuple(sigma[:, j]), tuple(correlation[:, j]), config.sample_time)
+            normals[:, j] = np.random.default_rng(seed).standard_normal(count)
+    noise, walk = take('gyro_noise_density'), take('gyro_bias_random_walk')
+    bias = vector('gyro_bias')
+    active = (noise > 0.0) | (walk > 0.0) | (bias != 0.0).any(axis=0)
+    gyro_on = bool(active.any())
+    samples = steps // v.publish_decimation
+    gyro_normals = np.zeros((6 * samples if gyro_on else 0, n))
+    if gyro_on:
+        for j in np.flatnonzero(active).tolist():
+            seed = int(cols['noise_seed'][rows[j]])
+            gyro_normals[:, j] = np.random.default_rng(seed).standard_normal(6 * samples)
+    omega = vector('initial_angular_velocity')
+    q = np.zeros((4, n))
+    q[3] = 1.0
+    running = np.empty((batch.RUNNING, n))
+    diverged = np.empty(n, dtype=np.bool_)
+    clamped = np.empty(n, dtype=np.bool_)
+    batch.closed_loop_rows(
+        steps, v.step_ns, c.max_update_interval_ns, omega, q, inertia, tensor,
+        np.zeros((3, n)) if lagged else None, time_constant if lagged else None,
+        fixed(v.max_torque), fixed(v.max_angular_velocity), gains, c.feed_forward,
+        c.anti_windup, step_time, target, axis, levels, config.transient, window, torque,
+        turbulent, normals, index_of_turbulence, phi, kick, sigma, gyro_on, gyro_normals,
+        np.ascontiguousarray(np.array([noise, walk])), bias, active,
+        v.publish_decimation, running, diverged, clamped, np.empty((batch.SCRATCH, n)),
+        np.empty((2, n), dtype=np.bool_))
+    figures = metrics.finish(running, steps, v.step_ns, step_time, angle)
+    figures['diverged'] = diverged
+    figures['clamped'] = clamped
+    return figures
+
+
+def passed(config, figures):
+    """Return the pass of each run (N,) bool against the configuration's thresholds."""
+    ok = ~np.asarray(figures['diverged'], dtype=bool)
+    for key, threshold in config.thresholds.items():
+        if key == 'clamped':
+            if not threshold:
+                ok &= ~np.asarray(figures['clamped'], dtype=bool)
+            continue
+        with np.errstate(invalid='ignore'):
+            ok &= np.asarray(figures[key]) <= threshold
+    return ok
+
+
+def evaluate(config, block):
+    """Return block's runs as {column: array}: the parameters, then FIGURES."""
+    cols = columns(config, block)
+    n = len(cols['index'])
+    steps = config.steps
+    index_of_turbulence = (turbulence_index(steps, config.vehicle.step_ns, config.sample_time)
+                           if config.disturbance == 'turbulence' else np.zeros(steps, np.int64))
+    tensor = np.zeros(n, dtype=bool)
+    for axis in PRODUCT_AXES:
+        tensor |= cols[f'inertia_products.{axis}'] != 0.0
+    lagged = cols['actuator_time_constant'] > 0.0
+    figures = {name: np.empty(n) for name in metrics.FIELDS}
+    figures['diverged'] = np.zeros(n, dtype=bool)
+    figures['clamped'] = np.zeros(n, dtype=bool)
+    for full in (False, True):
+        for lag in (False, True):
+            rows = np.flatnonzero((tensor == full) & (lagged == lag))
+            if rows.size:
+                done = _group(config, cols, rows, steps, index_of_turbulence)
+                for name, values in done.items():
+                    figures[name][rows] = values
+    figures['passed'] = passed(config, figures)
+    cols.update(figures)
+    return cols
+
