@@ -243,7 +243,8 @@ def _inertia(section, sampled):
         raise ParameterError(
             'inertia.products', [_described(d) for d in products.values()],
             f'can draw a tensor whose principal moments break the triangle inequality (or '
-            f'that is not positive definite): 3 sqrt(2) max |products| = {3.0 * largest!r} '
+            f'that is not positive definite): 3 ||E||_F <= 3 sqrt(2 sum max|product|^2) = '
+            f'{3.0 * largest!r} '
             f'must be <= the least triangle slack of the diagonal, {max(slack, 0.0)!r} '
             'kg m^2 before scale (keep ratio below 1 to allow products)')
     sampled.update(dists)

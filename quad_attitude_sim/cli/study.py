@@ -26,6 +26,8 @@ writes PNG figures and a CSV of the plotted data per study into ``--out``
 * ``allan``: the Allan deviation of the simulated gyro at zero rate against
   the configured white-noise and bias-random-walk lines.
 * ``all``: every study above, plus ``index.html`` showing them all.
+* ``campaign --config FILE``, ``campaign-replay``: Monte Carlo campaigns of the closed
+  loop (:mod:`.campaign`, ``docs/campaigns.md``).
 
 Set-ups are the study notebook's (omega0 = [1, -2, 0.5] rad/s, J = [0.002,
 0.002, 0.004] kg m^2, RK4 h = 0.01 s, torque evaluated at the RK4 stage times,
@@ -51,7 +53,7 @@ import time
 
 import numpy as np
 
-from . import figures
+from . import campaign as campaign_cli, figures
 from ..control.closed_loop import run_closed_loop, sine_gain, step_response
 from ..physics import integrate, quaternion, rigid_body
 from ..sim import params, profiles, sensors
@@ -1382,6 +1384,7 @@ def _parser():
              'all': 'every study, plus index.html'}
     for name, text in helps.items():
         sub.add_parser(name, parents=[common], help=text, description=text)
+    campaign_cli.add_parsers(sub)
     return parser
 
 
@@ -1445,6 +1448,8 @@ def setup_from_args(args):
 def main(argv=None):
     """Run the study command line; return the exit status."""
     args = _parser().parse_args(argv)
+    if args.study in campaign_cli.COMMANDS:
+        return campaign_cli.main(args)
     try:
         setup = setup_from_args(args)
         run(args.study, setup)

@@ -15,7 +15,7 @@ import time
 
 # The modules holding compiled kernels, each with compile_signatures().
 KERNEL_MODULES = ('quad_attitude_sim.physics.compiled', 'quad_attitude_sim.sim.batch',
-                  'quad_attitude_sim.envs.task')
+                  'quad_attitude_sim.envs.task', 'quad_attitude_sim.control.batch')
 
 
 def warm():

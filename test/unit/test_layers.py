@@ -7,8 +7,8 @@ import quad_attitude_sim
 
 PACKAGE = pathlib.Path(quad_attitude_sim.__file__).parent
 # Lower layers first; a module may import its own layer and the layers below it.
-LAYERS = ('physics', 'sim', 'control', 'envs', 'ros', 'cli')
-RANK = {'physics': 0, 'sim': 1, 'control': 2, 'envs': 3, 'ros': 3, 'cli': 4}
+LAYERS = ('physics', 'sim', 'control', 'envs', 'campaign', 'ros', 'cli')
+RANK = {'physics': 0, 'sim': 1, 'control': 2, 'envs': 3, 'campaign': 3, 'ros': 3, 'cli': 4}
 
 
 def _module_name(path):
@@ -90,7 +90,7 @@ def test_the_circle_check_finds_a_circle():
 
 def test_numba_is_imported_by_the_kernel_modules_only():
     kernels = {'quad_attitude_sim.physics.compiled', 'quad_attitude_sim.sim.batch',
-               'quad_attitude_sim.envs.task'}
+               'quad_attitude_sim.envs.task', 'quad_attitude_sim.control.batch'}
     users = set()
     for path in PACKAGE.rglob('*.py'):
         tree = ast.parse(path.read_text())
