@@ -324,9 +324,13 @@ def parse(document):
     sampled = {}
     _inertia(document.get('inertia'), sampled)
     lag = distribution('actuator_time_constant', document.get('actuator_time_constant', 0.0))
-    _check_support('actuator_time_constant', lag,
-                   f'0.0 and [step_size / 2, inf) = [{0.5 * h!r}, inf) s (a lag is off, or at '
-                   'least half a step)', lambda v: v == 0.0 or v >= 0.5 * h)
+    # Not an interval: a range is within [h / 2, inf), and only the atom may be 0.
+    for lo, hi in lag.support():
+        if not ((lo == hi == 0.0) or lo >= 0.5 * h):
+            raise ParameterError(
+                'actuator_time_constant', _described(lag),
+                f'can draw values outside 0.0 and [step_size / 2, inf) = [{0.5 * h!r}, inf) s '
+                '(a lag is off, or at least half a step: give the off runs with zero: p)')
     sampled['actuator_time_constant'] = lag
     _gyro(document.get('gyro'), sampled)
     sampled.update({'initial_angular_velocity.' + n.rsplit('.', 1)[1]: d for n, d in _vector(

@@ -154,9 +154,8 @@ def _lines(summary, config, timing=None):
     for name, s in ranked[:10]:
         rates = s['failure_rate']
         coefficient = s['logistic_coefficient']
-        lines.append(f'  {name}: ' + (f'{coefficient:+.3f}' if coefficient is not None
-                                       else 'n/a') +
-                     f'; {_rate(rates[0])} .. {_rate(rates[-1])}')
+        shown = 'n/a' if coefficient is None else f'{coefficient:+.3f}'
+        lines.append(f'  {name}: {shown}; {_rate(rates[0])} .. {_rate(rates[-1])}')
     return lines
 
 

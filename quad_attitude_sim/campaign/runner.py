@@ -204,7 +204,7 @@ def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on
                     _distributed(config, out, todo, bar, on_block, remote)
             else:
                 with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
+                                  host='127.0.0.1', dashboard_address='127.0.0.1:0') as cluster, \
                         Client(cluster) as local:
                     _distributed(config, out, todo, bar, on_block, local)
         else:

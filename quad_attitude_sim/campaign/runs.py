@@ -226,4 +226,3 @@ def evaluate(config, block):
     figures['passed'] = passed(config, figures)
     cols.update(figures)
     return cols
-

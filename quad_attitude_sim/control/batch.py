@@ -140,7 +140,7 @@ def _scale_chunk(error, scale, first, last):
 
 def _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup, measured,
                 last_omega, integral, torque, cut, first, last):
-    """The rate command and the rate PID of vehicles first..last: torque, integral, cut."""
+    """Write the torque, integral and cut of vehicles first..last: rate command and PID."""
     for k in range(first, last):
         i = numba.uint64(k)
         g = gains_of(gains, i)
@@ -368,4 +368,3 @@ def compile_signatures():
                 np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),
                 np.zeros(n, dtype=np.bool_), np.zeros((SCRATCH, n)),
                 np.zeros((2, n), dtype=np.bool_))
-

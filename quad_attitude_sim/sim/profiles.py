@@ -336,7 +336,7 @@ class _GaussMarkov:
         self._dt = sample_time
         self._seed = seed
         self._phi, self._kick = gauss_markov_coefficients(sigma, correlation_time,
-                                                           sample_time)
+                                                          sample_time)
         self._restart()
 
     def _restart(self):
