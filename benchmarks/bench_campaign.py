@@ -1,0 +1,212 @@
+"""
+Benchmarks of the Monte Carlo campaign (issue 22), as ratios against baselines of the same run.
+
+:func:`bench_campaign` returns the figures (``python -m benchmarks.bench_campaign``
+prints them as JSON; ``--million`` adds the campaign of 1e6 runs):
+
+* ``throughput``: body-steps per second of one block of N = 1e5 closed-loop runs
+  (:func:`..campaign.runs.evaluate`: sampling, the host's set-up and the compiled loop of
+  controller and plant, figures included) against the bare ideal-plant attitude kernel
+  (:func:`..physics.compiled.rk4_rows`, omega and quaternion) on N = 1e5 bodies for as
+  many steps, both single-threaded in this process, repeats interleaved (the best of
+  each). The target case samples the ideal plant's inertia, the gains, the setpoint
+  step and a gust; ``models`` adds the full tensor, the actuator lag, gyro noise and
+  turbulence (reported, no target); ``kernel_only`` is the compiled loop alone.
+* ``cluster``: one campaign on a local Dask cluster of 1 worker process and of 2,
+  each cluster started and warmed before the clock starts; the ratio of their times.
+* ``million``: ``study campaign`` of 1e6 runs of 4 s in a subprocess on 2 workers: wall
+  time, runs per second, and the peak memory of the process tree (sampled every 0.5 s).
+
+Each figure carries the machine's load average at its start: the 2 cores are shared.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+TARGETS = (
+    ('throughput closed / bare', '>=', 0.3, '>= 0.3 x the bare attitude kernel'),
+    ('cluster 2 / 1 workers', '>=', 1.6, '>= 1.6 x one worker'),
+)
+
+IDEAL = {
+    'campaign': {'runs': 100_000, 'duration': 4.0, 'seed': 1, 'block': 100_000},
+    'inertia': {'scale': {'uniform': [0.8, 1.2]}, 'jx': {'uniform': [0.0019, 0.0021]},
+                'jy': {'uniform': [0.0019, 0.0021]}, 'ratio': {'uniform': [0.9, 1.0]}},
+    'disturbance': {'profile': 'gust', 'torque': [{'uniform': [-0.03, 0.03]}, 0.02, 0.0],
+                    'start': {'uniform': [1.5, 3.0]}, 'duration': 0.1},
+    'setpoint': {'time': 0.5, 'roll': {'uniform': [-0.6, 0.6]},
+                 'pitch': {'uniform': [-0.6, 0.6]}, 'yaw': {'uniform': [-0.3, 0.3]}},
+    'gains': {'rate_gain': [{'uniform': [0.056, 0.084]}, {'uniform': [0.056, 0.084]}, 0.14]},
+    'pass': {'settling_time': 1.5, 'peak_error': 0.1},
+}
+MODELS = dict(
+    IDEAL,
+    inertia=dict(IDEAL['inertia'], ratio={'uniform': [0.9, 0.97]},
+                 products=[{'uniform': [-2e-5, 2e-5]}, 0.0, 0.0]),
+    actuator_time_constant={'uniform': [0.00625, 0.03]},
+    gyro={'noise_density': {'uniform': [0.0, 2e-4]}, 'bias_random_walk': 3.88e-5},
+    disturbance={'profile': 'turbulence', 'sigma': [{'uniform': [0.0, 0.01]}, 0.005, 0.0]})
+SIZES = {'full': 100_000, 'smoke': 2_000}
+
+
+def _load():
+    return round(os.getloadavg()[0], 2)
+
+
+def _bare(n, steps):
+    """Return a function running the bare attitude kernel on n bodies for steps steps."""
+    from quad_attitude_sim.physics import compiled
+    rng = np.random.default_rng(0)
+    omega = rng.normal(0.0, 0.5, (3, n))
+    q = np.zeros((4, n))
+    q[3] = 1.0
+    inertia = np.ascontiguousarray(np.broadcast_to(np.array([[0.002], [0.002], [0.004]]),
+                                                   (3, n)))
+    torque = rng.normal(0.0, 0.01, (3, n))
+    limit = np.full(3, 30.0)
+    record = np.empty((0, n, 3))
+
+    def run():
+        compiled.rk4_rows(omega, q, inertia, torque, torque, torque, 0.0125, steps, limit,
+                          record)
+    return run
+
+
+def _interleaved(variants, repeats):
+    best = {name: float('inf') for name in variants}
+    for _ in range(repeats):
+        for name, function in variants.items():
+            start = time.perf_counter()
+            function()
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
+
+
+def throughput(n, repeats=3):
+    """Return the closed-loop campaign's body-steps per second against the bare kernel."""
+    from quad_attitude_sim.campaign import config, runs
+    ideal = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=n, block=n)))
+    models = config.parse(dict(MODELS, campaign=dict(MODELS['campaign'], runs=n, block=n)))
+    steps = ideal.steps
+    variants = {'bare': _bare(n, steps), 'closed': lambda: runs.evaluate(ideal, 0),
+                'models': lambda: runs.evaluate(models, 0)}
+    for function in variants.values():   # compile or load every signature first
+        function()
+    load = _load()
+    best = _interleaved(variants, repeats)
+    rate = {name: n * steps / seconds for name, seconds in best.items()}
+    return {'n': n, 'steps': steps, 'load': load, 'body_steps_per_s': rate,
+            'ns_per_body_step': {k: 1e9 / v for k, v in rate.items()},
+            'ratio': rate['closed'] / rate['bare'], 'models_ratio': rate['models'] / rate['bare']}
+
+
+def cluster(runs=131_072, block=16_384, repeats=2):
+    """Return the times of one campaign on local clusters of 1 and 2 worker processes."""
+    import distributed
+    from quad_attitude_sim.campaign import config, runner
+    c = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=runs, block=block)))
+    warm = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=64, block=16)))
+    out = {'runs': runs, 'block': block, 'load': _load()}
+    with tempfile.TemporaryDirectory() as folder:
+        for workers in (1, 2):
+            with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+                                          processes=True, host='127.0.0.1',
+                                          dashboard_address='127.0.0.1:0') as local, \
+                    distributed.Client(local) as client:
+                runner.run(warm, os.path.join(folder, 'warm'), client=client)
+                seconds = []
+                for k in range(repeats):
+                    start = time.perf_counter()
+                    runner.run(c, os.path.join(folder, f'{workers}-{k}'), client=client)
+                    seconds.append(time.perf_counter() - start)
+            out[f'{workers}_workers_s'] = min(seconds)
+    out['ratio'] = out['1_workers_s'] / out['2_workers_s']
+    return out
+
+
+def _tree_rss(pid):
+    import psutil
+    try:
+        process = psutil.Process(pid)
+        total = process.memory_info().rss
+        for child in process.children(recursive=True):
+            try:
+                total += child.memory_info().rss
+            except psutil.Error:
+                pass
+        return total
+    except psutil.Error:
+        return 0
+
+
+def million(runs=1_000_000, workers=2, out=None):
+    """Run ``study campaign`` of runs closed loops of 4 s; return wall time and peak memory."""
+    import yaml
+    folder = out or tempfile.mkdtemp(prefix='campaign_million_')
+    document = dict(IDEAL, campaign={'runs': runs, 'duration': 4.0, 'seed': 1,
+                                     'block': 16_384})
+    path = os.path.join(folder, 'million.yaml')
+    with open(path, 'w') as f:
+        yaml.safe_dump(document, f)
+    load = _load()
+    start = time.perf_counter()
+    process = subprocess.Popen([sys.executable, '-m', 'quad_attitude_sim.cli.study', 'campaign',
+                                '--config', path, '--out', os.path.join(folder, 'out'),
+                                '--workers', str(workers), '--quiet'],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    peak = [0]
+
+    def watch():
+        while process.poll() is None:
+            peak[0] = max(peak[0], _tree_rss(process.pid))
+            time.sleep(0.5)
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    output, _ = process.communicate()
+    wall = time.perf_counter() - start
+    watcher.join()
+    return {'runs': runs, 'workers': workers, 'load_at_start': load, 'load_at_end': _load(),
+            'wall_s': wall, 'runs_per_s': runs / wall, 'peak_rss_mib': peak[0] / 2 ** 20,
+            'exit': process.returncode, 'folder': folder, 'output': output.splitlines()[-12:]}
+
+
+def bench_campaign(size='full', with_million=False, with_cluster=True):
+    """Return every figure of this file (see the module docstring)."""
+    figures = {'throughput': throughput(SIZES[size])}
+    if with_cluster:
+        figures['cluster'] = (cluster() if size == 'full' else
+                              cluster(runs=2_000, block=500, repeats=1))
+    if with_million:
+        figures['million'] = million()
+    ratios = {'throughput closed / bare': figures['throughput']['ratio']}
+    if with_cluster:
+        ratios['cluster 2 / 1 workers'] = figures['cluster']['ratio']
+    figures['targets'] = [{'figure': name, 'value': ratios[name], 'target': f'{rel} {limit}',
+                           'met': ratios[name] >= limit, 'says': says}
+                          for name, rel, limit, says in TARGETS if name in ratios]
+    return figures
+
+
+def main(argv=None):
+    """Print the figures as JSON (``--smoke`` for a quick run, ``--million`` for 1e6 runs)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--smoke', action='store_true')
+    parser.add_argument('--million', action='store_true')
+    parser.add_argument('--no-cluster', action='store_true')
+    args = parser.parse_args(argv)
+    figures = bench_campaign('smoke' if args.smoke else 'full', args.million,
+                             not args.no_cluster)
+    print(json.dumps(figures, indent=1, default=str))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
