@@ -124,18 +124,15 @@ def _group(config, cols, rows, steps, index_of_turbulence):
                            + [fixed(c.integral_limit), fixed(c.max_rate_setpoint),
                               fixed(c.max_torque), fixed(c.inertia)])
     step_time = take('setpoint.time')
-    target = np.empty((4, n))
-    axis = np.empty((3, n))
-    levels = np.empty((3, n))
-    angle = np.empty(n)
-    for j, (r, p, y) in enumerate(zip(take('setpoint.roll').tolist(),
-                                      take('setpoint.pitch').tolist(),
-                                      take('setpoint.yaw').tolist())):
-        q = target_of(r, p, y)
-        target[:, j] = q
-        a, angle[j], low, high, inside = metrics.levels(q, config.settling_band)
-        axis[:, j] = a
-        levels[:, j] = (low, high, inside)
+    # The setpoint and the figures' levels take sines: interpreted, once per run.
+    targets = [target_of(r, p, y) for r, p, y in zip(take('setpoint.roll').tolist(),
+                                                     take('setpoint.pitch').tolist(),
+                                                     take('setpoint.yaw').tolist())]
+    steps_of = [metrics.levels(q, config.settling_band) for q in targets]
+    target = np.ascontiguousarray(np.array(targets).T)
+    axis = np.ascontiguousarray(np.array([a for a, _, _, _, _ in steps_of]).T)
+    angle = np.array([a for _, a, _, _, _ in steps_of])
+    levels = np.ascontiguousarray(np.array([s[2:] for s in steps_of]).T)
     window = np.empty((2, n))
     torque = np.zeros((3, n))
     kind = config.disturbance
@@ -153,11 +150,12 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         correlation = vector('disturbance.correlation_time')
         phi, kick = np.empty((3, n)), np.empty((3, n))
         count = 3 * (int(index_of_turbulence.max(initial=0)) + 1)
-        normals = np.empty((count, n))
+        streams = np.empty((n, count))
         for j, seed in enumerate(take('disturbance.seed').tolist()):
             phi[:, j], kick[:, j] = profiles.gauss_markov_coefficients(
                 tuple(sigma[:, j]), tuple(correlation[:, j]), config.sample_time)
-            normals[:, j] = np.random.default_rng(seed).standard_normal(count)
+            np.random.default_rng(seed).standard_normal(out=streams[j])
+        normals = np.ascontiguousarray(streams.T)
     noise, walk = take('gyro_noise_density'), take('gyro_bias_random_walk')
     bias = vector('gyro_bias')
     active = (noise > 0.0) | (walk > 0.0) | (bias != 0.0).any(axis=0)
@@ -165,9 +163,12 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     samples = steps // v.publish_decimation
     gyro_normals = np.zeros((6 * samples if gyro_on else 0, n))
     if gyro_on:
-        for j in np.flatnonzero(active).tolist():
-            seed = int(cols['noise_seed'][rows[j]])
-            gyro_normals[:, j] = np.random.default_rng(seed).standard_normal(6 * samples)
+        # Each run's stream is the node's: default_rng(noise_seed), drawn in order.
+        which = np.flatnonzero(active)
+        streams = np.empty((len(which), 6 * samples))
+        for j, seed in enumerate(cols['noise_seed'][rows[which]].tolist()):
+            np.random.default_rng(seed).standard_normal(out=streams[j])
+        gyro_normals[:, which] = streams.T
     omega = vector('initial_angular_velocity')
     q = np.zeros((4, n))
     q[3] = 1.0
