@@ -41,11 +41,11 @@ IDEAL = {
     'inertia': {'scale': {'uniform': [0.8, 1.2]}, 'jx': {'uniform': [0.0019, 0.0021]},
                 'jy': {'uniform': [0.0019, 0.0021]}, 'ratio': {'uniform': [0.9, 1.0]}},
     'disturbance': {'profile': 'gust', 'torque': [{'uniform': [-0.03, 0.03]}, 0.02, 0.0],
-                    'start': {'uniform': [1.5, 3.0]}, 'duration': 0.1},
-    'setpoint': {'time': 0.5, 'roll': {'uniform': [-0.6, 0.6]},
+                    'start': {'uniform': [0.2, 0.8]}, 'duration': 0.1},
+    'setpoint': {'time': 1.5, 'roll': {'uniform': [-0.6, 0.6]},
                  'pitch': {'uniform': [-0.6, 0.6]}, 'yaw': {'uniform': [-0.3, 0.3]}},
     'gains': {'rate_gain': [{'uniform': [0.056, 0.084]}, {'uniform': [0.056, 0.084]}, 0.14]},
-    'pass': {'settling_time': 1.5, 'peak_error': 0.1},
+    'pass': {'settling_time': 1.0, 'peak_error': 0.1},
 }
 MODELS = dict(
     IDEAL,
@@ -151,6 +151,7 @@ def million(runs=1_000_000, workers=2, out=None):
     """Run ``study campaign`` of runs closed loops of 4 s; return wall time and peak memory."""
     import yaml
     folder = out or tempfile.mkdtemp(prefix='campaign_million_')
+    os.makedirs(folder, exist_ok=True)
     document = dict(IDEAL, campaign={'runs': runs, 'duration': 4.0, 'seed': 1,
                                      'block': 16_384})
     path = os.path.join(folder, 'million.yaml')

@@ -28,12 +28,12 @@ gyro:
   bias: [{uniform: [-0.005, 0.005]}, {uniform: [-0.005, 0.005]}, 0.0]   # rad/s
 initial_angular_velocity: [{uniform: [-0.5, 0.5]}, {uniform: [-0.5, 0.5]}, 0.0]   # rad/s
 disturbance:                # one profile of the scenario node: zero, constant, step, gust, turbulence
-  profile: gust
+  profile: gust             # while holding level, before the step
   torque: [{uniform: [-0.03, 0.03]}, {uniform: [-0.03, 0.03]}, 0.0]   # N m
-  start: {uniform: [1.5, 3.0]}                # s
+  start: {uniform: [0.2, 0.8]}                # s
   duration: {uniform: [0.05, 0.2]}            # s (end = start + duration)
 setpoint:                   # level until time, then a step to roll, pitch, yaw
-  time: 0.5                 # s
+  time: 1.5                 # s
   roll: {uniform: [-0.6, 0.6]}                # rad
   pitch: {uniform: [-0.6, 0.6]}               # rad
   yaw: {uniform: [-0.3, 0.3]}                 # rad
@@ -44,11 +44,11 @@ faults:
   motor_efficiency: 1.0     # no fault (a motor fault needs the rotor model)
 metrics:
   settling_band: 0.02       # of the step angle
-  transient: 1.5            # s after the step not counted in peak_error
+  transient: 1.0            # s after the step not counted in peak_error
 pass:                       # a run passes when no threshold is exceeded and it did not diverge
   rise_time: 0.5            # s
   overshoot: 25.0           # %
-  settling_time: 1.5        # s
+  settling_time: 1.0        # s
   peak_error: 0.1           # rad, outside the transient
   final_error: 0.02         # rad
   clamped: false            # the rate clamp must not act

@@ -145,8 +145,8 @@ def _lines(summary, config, timing=None):
                  'not reached):')
     for w in summary['worst'][:5]:
         lines.append(f'  {w["index"]}: {w["score"]:.3g} ' + ', '.join(
-            f'{k} {w[k]:.4g}' if isinstance(w[k], float) else f'{k} {w[k]}'
-            for k in metrics.FIELDS))
+            f'{k} {w[k]:.4g}' if isinstance(w[k], float) else
+            f'{k} {"not reached" if w[k] is None else w[k]}' for k in metrics.FIELDS))
     ranked = sorted(summary['sensitivity'].items(),
                     key=lambda kv: -abs(kv[1]['logistic_coefficient'] or 0.0))
     lines.append('sensitivity of failure (standardised logistic coefficient; failure rate '
