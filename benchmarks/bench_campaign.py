@@ -90,45 +90,109 @@ def _interleaved(variants, repeats):
     return best
 
 
-def throughput(n, repeats=3):
+def _kernel_only(config):
+    """Return a function running block 0's compiled loop alone (its arguments made once)."""
+    from quad_attitude_sim.campaign import runs
+    from quad_attitude_sim.control import batch
+    captured = []
+    original = batch.closed_loop_rows
+
+    def capture(*args):
+        captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
+        return original(*args)
+    batch.closed_loop_rows = capture
+    try:
+        runs.evaluate(config, 0)
+    finally:
+        batch.closed_loop_rows = original
+
+    def run():
+        for args in captured:
+            original(*[a.copy() if isinstance(a, np.ndarray) else a for a in args])
+    return run
+
+
+def throughput(n, repeats=5, models_n=None):
     """Return the closed-loop campaign's body-steps per second against the bare kernel."""
     from quad_attitude_sim.campaign import config, runs
+    models_n = models_n or max(1, n // 10)
     ideal = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=n, block=n)))
-    models = config.parse(dict(MODELS, campaign=dict(MODELS['campaign'], runs=n, block=n)))
+    models = config.parse(dict(MODELS, campaign=dict(MODELS['campaign'], runs=models_n,
+                                                     block=models_n)))
     steps = ideal.steps
+    sizes = {'bare': n, 'closed': n, 'kernel_only': n, 'models': models_n}
     variants = {'bare': _bare(n, steps), 'closed': lambda: runs.evaluate(ideal, 0),
-                'models': lambda: runs.evaluate(models, 0)}
+                'kernel_only': _kernel_only(ideal), 'models': lambda: runs.evaluate(models, 0)}
     for function in variants.values():   # compile or load every signature first
         function()
     load = _load()
     best = _interleaved(variants, repeats)
-    rate = {name: n * steps / seconds for name, seconds in best.items()}
-    return {'n': n, 'steps': steps, 'load': load, 'body_steps_per_s': rate,
-            'ns_per_body_step': {k: 1e9 / v for k, v in rate.items()},
-            'ratio': rate['closed'] / rate['bare'], 'models_ratio': rate['models'] / rate['bare']}
+    rate = {name: sizes[name] * steps / seconds for name, seconds in best.items()}
+    return {'n': n, 'models_n': models_n, 'steps': steps, 'load': load, 'load_after': _load(),
+            'body_steps_per_s': rate, 'ns_per_body_step': {k: 1e9 / v for k, v in rate.items()},
+            'ratio': rate['closed'] / rate['bare'],
+            'kernel_only_ratio': rate['kernel_only'] / rate['bare'],
+            'models_ratio': rate['models'] / rate['bare']}
 
 
-def cluster(runs=131_072, block=16_384, repeats=2):
+_TWO_PROCESSES = """
+import sys, time
+sys.path.insert(0, {root!r})
+from benchmarks import bench_campaign as b
+run = b._bare(16384, 100)
+run()
+start = time.perf_counter()
+for _ in range(20):
+    run()
+print(time.perf_counter() - start)
+"""
+
+
+def machine_floor(repeats=3):
+    """Return the speed-up of 2 processes running the bare kernel at once against 1."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = _TWO_PROCESSES.format(root=root)
+
+    def together(k):
+        children = [subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE,
+                                     text=True) for _ in range(k)]
+        return max(float(c.communicate()[0]) for c in children)
+    one, two = [], []
+    for _ in range(repeats):
+        one.append(together(1))
+        two.append(together(2))
+    return {'one_s': min(one), 'two_s': min(two), 'speedup': 2.0 * min(one) / min(two)}
+
+
+def cluster(runs=131_072, block=16_384, repeats=3):
     """Return the times of one campaign on local clusters of 1 and 2 worker processes."""
     import distributed
     from quad_attitude_sim.campaign import config, runner
     c = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=runs, block=block)))
     warm = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=64, block=16)))
     out = {'runs': runs, 'block': block, 'load': _load()}
-    with tempfile.TemporaryDirectory() as folder:
-        for workers in (1, 2):
-            with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
-                                          processes=True, host='127.0.0.1',
-                                          dashboard_address='127.0.0.1:0') as local, \
-                    distributed.Client(local) as client:
-                runner.run(warm, os.path.join(folder, 'warm'), client=client)
-                seconds = []
-                for k in range(repeats):
-                    start = time.perf_counter()
-                    runner.run(c, os.path.join(folder, f'{workers}-{k}'), client=client)
-                    seconds.append(time.perf_counter() - start)
-            out[f'{workers}_workers_s'] = min(seconds)
+    options = dict(threads_per_worker=1, processes=True, host='127.0.0.1',
+                   dashboard_address='127.0.0.1:0')
+    # Both clusters up and warm at once, then their runs interleaved, so that a change of
+    # the machine's load hits both alike.
+    with tempfile.TemporaryDirectory() as folder, \
+            distributed.LocalCluster(n_workers=1, **options) as one, \
+            distributed.LocalCluster(n_workers=2, **options) as two, \
+            distributed.Client(one) as client_one, distributed.Client(two) as client_two:
+        clients = {1: client_one, 2: client_two}
+        seconds = {1: [], 2: []}
+        for workers, client in clients.items():
+            runner.run(warm, os.path.join(folder, f'warm{workers}'), client=client)
+        for k in range(repeats):
+            for workers, client in clients.items():
+                start = time.perf_counter()
+                runner.run(c, os.path.join(folder, f'{workers}-{k}'), client=client)
+                seconds[workers].append(time.perf_counter() - start)
+    out['1_workers_s'] = min(seconds[1])
+    out['2_workers_s'] = min(seconds[2])
     out['ratio'] = out['1_workers_s'] / out['2_workers_s']
+    out['load_after'] = _load()
+    out['machine_two_process_speedup'] = machine_floor()['speedup']
     return out
 
 
@@ -181,10 +245,10 @@ def million(runs=1_000_000, workers=2, out=None):
 
 def bench_campaign(size='full', with_million=False, with_cluster=True):
     """Return every figure of this file (see the module docstring)."""
-    figures = {'throughput': throughput(SIZES[size])}
+    full = size == 'full'
+    figures = {'throughput': throughput(SIZES[size], repeats=5 if full else 1)}
     if with_cluster:
-        figures['cluster'] = (cluster() if size == 'full' else
-                              cluster(runs=2_000, block=500, repeats=1))
+        figures['cluster'] = (cluster() if full else cluster(runs=2_000, block=500, repeats=1))
     if with_million:
         figures['million'] = million()
     ratios = {'throughput closed / bare': figures['throughput']['ratio']}
