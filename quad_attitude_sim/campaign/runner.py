@@ -61,8 +61,12 @@ def block_table(columns):
     equal value for value (``pyarrow.Table.equals``).
     """
     import pyarrow as pa
-    return pa.table({name: pa.array(values, from_pandas=True)
-                     for name, values in columns.items()})
+
+    def column(values):
+        values = np.asarray(values)
+        kind = {'i': pa.int64(), 'b': pa.bool_()}.get(values.dtype.kind, pa.float64())
+        return pa.array(values, type=kind, from_pandas=True)
+    return pa.table({name: column(values) for name, values in columns.items()})
 
 
 def _part(out, block):

@@ -103,3 +103,14 @@ def test_a_worker_killed_mid_campaign_loses_no_finished_block(config, reference,
     alone = campaign.run(slow, str(tmp_path / 'alone'), workers=1, figures=False)
     assert table.equals(runner.read(alone['results']))
     assert not np.isin(killed[0], list(cluster.run(os.getpid).values()))
+
+
+def test_a_figure_no_run_of_a_block_reached_is_stored_as_null_of_its_type(tmp_path):
+    # The step comes after the run's end in every run: the step figures are null, float64.
+    late = campaign.parse({'campaign': {'runs': 10, 'duration': 0.5, 'block': 4},
+                           'setpoint': {'time': 2.0}})
+    done = campaign.run(late, str(tmp_path / 'late'), workers=1, figures=False)
+    table = runner.read(done['results'])
+    assert str(table.schema.field('rise_time').type) == 'double'
+    assert table.column('rise_time').null_count == 10
+    assert table.column('peak_error').null_count == 0
