@@ -171,8 +171,8 @@ def cluster(runs=131_072, block=16_384, repeats=3):
     c = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=runs, block=block)))
     warm = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=64, block=16)))
     out = {'runs': runs, 'block': block, 'load': _load()}
-    options = dict(threads_per_worker=1, processes=True, host='127.0.0.1',
-                   dashboard_address='127.0.0.1:0')
+    options = {'threads_per_worker': 1, 'processes': True, 'host': '127.0.0.1',
+               'dashboard_address': '127.0.0.1:0'}
     # Both clusters up and warm at once, then their runs interleaved, so that a change of
     # the machine's load hits both alike.
     with tempfile.TemporaryDirectory() as folder, \
