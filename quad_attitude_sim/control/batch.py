@@ -247,7 +247,7 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, step_clamp
                     sample_dt, gyro[0, i], gyro[1, i])
                 measured[0, i], measured[1, i], measured[2, i] = reading
                 bias[0, i], bias[1, i], bias[2, i] = new_bias
-        else:
+        elif gyro_on:
             measured[0, i], measured[1, i], measured[2, i] = omega[0, i], omega[1, i], \
                 omega[2, i]
 
@@ -320,8 +320,10 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                                                      max_interval_ns)
             _error_chunk(time, q, step_time, target, error, first, last)
             _scale_chunk(error, scale, first, last)
-            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup, measured,
-                        last_omega, integral, torque, cut, first, last)
+            # Without a gyro the controller reads the true rate, omega itself.
+            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup,
+                        measured if gyro_on else omega, last_omega, integral, torque, cut,
+                        first, last)
             _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient, cut,
                            running, first, last)
             if k == steps:
