@@ -4,12 +4,11 @@ import os
 import signal
 import time
 
+import distributed
 import numpy as np
 import pytest
 from quad_attitude_sim import campaign
 from quad_attitude_sim.campaign import runner
-
-distributed = pytest.importorskip('distributed')
 
 DOCUMENT = {
     'campaign': {'runs': 230, 'duration': 2.0, 'seed': 7, 'block': 23},
