@@ -171,25 +171,29 @@ def cluster(runs=131_072, block=16_384, repeats=3):
     c = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=runs, block=block)))
     warm = config.parse(dict(IDEAL, campaign=dict(IDEAL['campaign'], runs=64, block=16)))
     out = {'runs': runs, 'block': block, 'load': _load()}
-    options = {'threads_per_worker': 1, 'processes': True, 'host': '127.0.0.1',
-               'dashboard_address': '127.0.0.1:0'}
     # Both clusters up and warm at once, then their runs interleaved, so that a change of
     # the machine's load hits both alike.
-    with tempfile.TemporaryDirectory() as folder, \
-            distributed.LocalCluster(n_workers=1, **options) as one, \
-            distributed.LocalCluster(n_workers=2, **options) as two, \
+    with tempfile.TemporaryDirectory() as folder, runner.local_cluster(1) as one, \
+            runner.local_cluster(2) as two, \
             distributed.Client(one) as client_one, distributed.Client(two) as client_two:
         clients = {1: client_one, 2: client_two}
         seconds = {1: [], 2: []}
         for workers, client in clients.items():
             runner.run(warm, os.path.join(folder, f'warm{workers}'), client=client)
+        per_task = {1: [], 2: []}
         for k in range(repeats):
             for workers, client in clients.items():
-                start = time.perf_counter()
-                runner.run(c, os.path.join(folder, f'{workers}-{k}'), client=client)
-                seconds[workers].append(time.perf_counter() - start)
+                with distributed.get_task_stream(client) as stream:
+                    start = time.perf_counter()
+                    runner.run(c, os.path.join(folder, f'{workers}-{k}'), client=client)
+                    seconds[workers].append(time.perf_counter() - start)
+                compute = [sum(s['stop'] - s['start'] for s in task['startstops']
+                               if s['action'] == 'compute') for task in stream.data]
+                per_task[workers].append(sum(compute) / max(1, len(compute)))
     out['1_workers_s'] = min(seconds[1])
     out['2_workers_s'] = min(seconds[2])
+    # A block's compute time on a worker: equal on 1 and 2 workers when each has a core.
+    out['block_compute_s'] = {w: min(v) for w, v in per_task.items()}
     out['ratio'] = out['1_workers_s'] / out['2_workers_s']
     out['load_after'] = _load()
     out['machine_two_process_speedup'] = machine_floor()['speedup']

@@ -26,7 +26,8 @@ import numpy as np
 from . import config as configuration
 from .runs import evaluate
 
-__all__ = ['RESULTS', 'block_columns', 'block_table', 'digest', 'read', 'run']
+__all__ = ['RESULTS', 'WORKER_CONFIG', 'block_columns', 'block_table', 'digest',
+           'local_cluster', 'read', 'run']
 
 RESULTS = 'results.parquet'
 _PARTS = 'parts'
@@ -181,6 +182,29 @@ def _distributed(config, out, todo, bar, on_block, client):
         submit()
 
 
+# Dask's worker profiler samples every task thread's stack every few ms; on a busy core it
+# slows the kernel's host code measurably, and a campaign does not need it.
+WORKER_CONFIG = {'distributed.worker.profile.enabled': False,
+                 'distributed.worker.profile.interval': '10s'}
+
+
+def local_cluster(workers, processes=True):
+    """
+    Return a local Dask cluster of workers (one thread each) on this machine's loopback.
+
+    processes=False: worker threads in this process, over Dask's in-process transport
+    (the kernel releases the GIL). The workers' profiler is off (:data:`WORKER_CONFIG`).
+    """
+    import dask
+    from distributed import LocalCluster
+    with dask.config.set(WORKER_CONFIG):
+        if processes:
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                host='127.0.0.1', dashboard_address='127.0.0.1:0')
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=False,
+                            dashboard_address='127.0.0.1:0')
+
+
 def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on_block=None,
         client=None):
     """
@@ -202,14 +226,12 @@ def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on
         if client is not None:
             _distributed(config, out, todo, bar, on_block, client)
         elif scheduler is not None or workers > 1:
-            from distributed import Client, LocalCluster
+            from distributed import Client
             if scheduler is not None:
                 with Client(scheduler) as remote:
                     _distributed(config, out, todo, bar, on_block, remote)
             else:
-                with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                  host='127.0.0.1', dashboard_address='127.0.0.1:0') as cluster, \
-                        Client(cluster) as local:
+                with local_cluster(workers) as cluster, Client(cluster) as local:
                     _distributed(config, out, todo, bar, on_block, local)
         else:
             _local(config, out, todo, bar, on_block)

@@ -37,9 +37,7 @@ def reference(config, tmp_path_factory):
 @pytest.fixture(scope='module')
 def cluster():
     # The tests' local cluster: 2 worker processes, one thread each.
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host='127.0.0.1', dashboard_address='127.0.0.1:0') as local, \
-            distributed.Client(local) as client:
+    with runner.local_cluster(2) as local, distributed.Client(local) as client:
         yield client
 
 
@@ -56,9 +54,7 @@ def test_two_worker_processes_and_four_worker_threads_give_the_same_table(config
     two = campaign.run(config, str(tmp_path / 'two'), client=cluster, figures=False)
     assert runner.read(two['results']).equals(reference[0])
     # Threads in this process (numba releases the GIL), over Dask's in-process transport.
-    with distributed.LocalCluster(n_workers=4, threads_per_worker=1, processes=False,
-                                  dashboard_address='127.0.0.1:0') as local, \
-            distributed.Client(local) as client:
+    with runner.local_cluster(4, processes=False) as local, distributed.Client(local) as client:
         four = campaign.run(config, str(tmp_path / 'four'), client=client, figures=False)
     assert runner.read(four['results']).equals(reference[0])
 
