@@ -33,6 +33,9 @@ RESULTS = 'results.parquet'
 _PARTS = 'parts'
 _STATE = 'campaign.json'
 _CONFIGS = {}
+# Floats do not dictionary-encode well; LZ4 writes a block in a third of the default's
+# time at a smaller size, so the runner's writing keeps up with more workers.
+_PARQUET = {'use_dictionary': False, 'compression': 'lz4'}
 
 
 def digest(source):
@@ -124,7 +127,7 @@ def _prepare(config, out, resume):
 def _write_part(out, block, columns):
     import pyarrow.parquet as pq
     path = _part(out, block)
-    pq.write_table(block_table(columns), path + '.tmp')
+    pq.write_table(block_table(columns), path + '.tmp', **_PARQUET)
     os.replace(path + '.tmp', path)
 
 
@@ -133,7 +136,7 @@ def _combine(config, out):
     import pyarrow.parquet as pq
     path = os.path.join(out, RESULTS)
     target = pq.read_schema(_part(out, 0))
-    with pq.ParquetWriter(path + '.tmp', target) as writer:
+    with pq.ParquetWriter(path + '.tmp', target, **_PARQUET) as writer:
         for block in range(config.blocks):
             writer.write_table(pq.read_table(_part(out, block)).cast(target))
     os.replace(path + '.tmp', path)
