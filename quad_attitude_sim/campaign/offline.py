@@ -13,8 +13,10 @@ so the same run can be watched over ROS (``docs/campaigns.md``).
 import os
 from typing import NamedTuple
 
+import numpy as np
+
 from .config import AXES, PRODUCT_AXES
-from .runs import target_of
+from .runs import passed, target_of
 from ..control import metrics
 from ..control.closed_loop import run_closed_loop
 from ..sim import profiles
@@ -76,7 +78,12 @@ def inputs(config, row):
 
 
 def replay(config, row):
-    """Run a row's closed loop offline; return (ClosedLoopRun, figures dict of floats)."""
+    """
+    Run a row's closed loop offline; return (ClosedLoopRun, its figures).
+
+    The figures: metrics.FIELDS (floats, NaN when not reached), diverged, clamped and
+    passed (booleans), as the row holds them.
+    """
     run_inputs = inputs(config, row)
     run = run_closed_loop(run_inputs.sim, run_inputs.controller, run_inputs.steps,
                           attitude_setpoint=run_inputs.setpoint,
@@ -91,6 +98,7 @@ def replay(config, row):
                                                       angle).items()}
     figures['diverged'] = bool(run.diverged[-1])
     figures['clamped'] = bool(run.clamped.any())
+    figures['passed'] = bool(passed(config, {k: np.array([v]) for k, v in figures.items()})[0])
     return run, figures
 
 
@@ -116,7 +124,7 @@ def write_params(config, row, directory):
     for topic, profile in (('attitude_setpoint', run_inputs.setpoint),
                            ('disturbance', run_inputs.disturbance)):
         if profile is None:
-            scenario[f'{topic}'] = {'profile': 'off'}
+            scenario[topic] = {'profile': 'off'}
             continue
         scenario[topic] = profile.as_dict()
     scenario['torque_cmd'] = {'profile': 'off'}

@@ -9,7 +9,7 @@ from quad_attitude_sim.control import metrics
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.sim import params
 
-FIGURES = metrics.FIELDS + ('diverged', 'clamped')
+FIGURES = metrics.FIELDS + ('diverged', 'clamped', 'passed')
 
 # Every model the campaign samples, on for some runs and off for others within one block:
 # the full tensor (products zero half the time), the lag (off a third of the time), the
