@@ -111,3 +111,30 @@ def test_the_shipped_configuration_is_valid_and_samples_the_issue_s_uncertaintie
     lag = config.sampled['actuator_time_constant']
     assert lag.zero > 0.0 and min(lag.values) >= config.vehicle.step_size / 2.0
     assert np.isclose(config.vehicle.step_size, 0.0125)
+
+
+def test_the_installed_study_runs_the_installed_campaign_on_two_workers_with_progress(
+        tmp_path):
+    import subprocess
+    from ament_index_python.packages import get_package_prefix
+    prefix = get_package_prefix('quad_attitude_sim')
+    with open(os.path.join(prefix, 'share', 'quad_attitude_sim', 'config',
+                           'campaign.yaml')) as f:
+        document = yaml.safe_load(f)
+    document['campaign'].update(runs=300, block=64)
+    path = tmp_path / 'installed.yaml'
+    path.write_text(yaml.safe_dump(document))
+    exe = os.path.join(prefix, 'lib', 'quad_attitude_sim', 'study')
+    done = subprocess.run([exe, 'campaign', '--config', str(path), '--out', 'out',
+                           '--workers', '2'], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert 'run/s' in done.stderr and '300/300' in done.stderr    # tqdm: rate, count
+    assert 'Clopper-Pearson' in done.stdout
+    assert pq.read_metadata(tmp_path / 'out' / 'results.parquet').num_rows == 300
+    document['inertia'] = {'ratio': {'uniform': [0.5, 1.2]}}
+    path.write_text(yaml.safe_dump(document))
+    done = subprocess.run([exe, 'campaign', '--config', str(path), '--out', 'bad'],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and 'Traceback' not in done.stderr
+    assert "'inertia.ratio'" in done.stderr and not (tmp_path / 'bad').exists()
