@@ -1,5 +1,5 @@
 """
-Benchmarks of the Monte Carlo campaign (issue 22), as ratios against baselines of the same run.
+Benchmarks of the Monte Carlo campaign, as ratios against baselines measured in the same run.
 
 :func:`bench_campaign` returns the figures (``python -m benchmarks.bench_campaign``
 prints them as JSON; ``--million`` adds the campaign of 1e6 runs):

@@ -364,7 +364,7 @@ def parse(document):
     if efficiency != 1.0:
         raise ParameterError('faults.motor_efficiency', efficiency,
                              'a motor fault needs the rotor model in the campaign kernel, '
-                             'which it does not have yet: only 1.0 (no fault) is accepted')
+                             'which it does not have: only 1.0 (no fault) is accepted')
     fault_time = _number('faults.time', faults.get('time', 0.0))
     if fault_time < 0.0:
         raise ParameterError('faults.time', fault_time, 'must be >= 0 (s)')
