@@ -124,15 +124,11 @@ def _group(config, cols, rows, steps, index_of_turbulence):
                            + [fixed(c.integral_limit), fixed(c.max_rate_setpoint),
                               fixed(c.max_torque), fixed(c.inertia)])
     step_time = take('setpoint.time')
-    # The setpoint and the figures' levels take sines: interpreted, once per run.
-    targets = [target_of(r, p, y) for r, p, y in zip(take('setpoint.roll').tolist(),
-                                                     take('setpoint.pitch').tolist(),
-                                                     take('setpoint.yaw').tolist())]
-    steps_of = [metrics.levels(q, config.settling_band) for q in targets]
-    target = np.ascontiguousarray(np.array(targets).T)
-    axis = np.ascontiguousarray(np.array([a for a, _, _, _, _ in steps_of]).T)
-    angle = np.array([a for _, a, _, _, _ in steps_of])
-    levels = np.ascontiguousarray(np.array([s[2:] for s in steps_of]).T)
+    # The setpoint takes the profile's sines: interpreted, once per run.
+    target = np.ascontiguousarray(np.array([
+        target_of(r, p, y) for r, p, y in zip(take('setpoint.roll').tolist(),
+                                              take('setpoint.pitch').tolist(),
+                                              take('setpoint.yaw').tolist())]).T)
     window = np.empty((2, n))
     torque = np.zeros((3, n))
     kind = config.disturbance
@@ -172,6 +168,7 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     omega = vector('initial_angular_velocity')
     q = np.zeros((4, n))
     q[3] = 1.0
+    axis, levels, angle = np.empty((3, n)), np.empty((3, n)), np.empty(n)
     running = np.empty((batch.RUNNING, n))
     diverged = np.empty(n, dtype=np.bool_)
     clamped = np.empty(n, dtype=np.bool_)
@@ -179,7 +176,8 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         steps, v.step_ns, c.max_update_interval_ns, omega, q, inertia, tensor,
         np.zeros((3, n)) if lagged else None, time_constant if lagged else None,
         fixed(v.max_torque), fixed(v.max_angular_velocity), gains, c.feed_forward,
-        c.anti_windup, step_time, target, axis, levels, config.transient, window, torque,
+        c.anti_windup, step_time, target, config.settling_band, config.transient, axis,
+        levels, angle, window, torque,
         turbulent, normals, index_of_turbulence, phi, kick, sigma, gyro_on, gyro_normals,
         np.ascontiguousarray(np.array([noise, walk])), bias, active,
         v.publish_decimation, running, diverged, clamped, np.empty((batch.SCRATCH, n)),

@@ -76,7 +76,7 @@ def store_running(running, i, values):
 
 
 compiled.jitable(controller.update_timing, controller._axis_output, controller.attitude_error,
-                 controller.rate_command, controller.rate_control, metrics.start,
+                 controller.rate_command, controller.rate_control, metrics.levels, metrics.start,
                  metrics.sample, metrics._cross, plant.saturate, plant.clamp_rates,
                  plant.advance, plant.outputs, plant.is_finite_state, sensors.gyro_sample,
                  profiles.gauss_markov_next, gains_of, running_of, store_running,
@@ -87,11 +87,15 @@ compiled.jitable(controller.update_timing, controller._axis_output, controller.a
 # vectorises those without a libm call (all but the attitude error's atan2).
 
 def _start_chunk(omega, sigma, turbulence, turbulent, measured, last_omega, integral,
-                 disturbance, running, diverged, clamped, first, last):
+                 disturbance, running, diverged, clamped, target, band, axis, levels, angle,
+                 first, last):
     """Set the loop's state of vehicles first..last before their first sample."""
     begin = metrics.start()
     for k in range(first, last):
         i = numba.uint64(k)
+        a, angle[i], levels[0, i], levels[1, i], levels[2, i] = metrics.levels(
+            quaternion_of(target, i), band)
+        axis[0, i], axis[1, i], axis[2, i] = a
         diverged[i] = False
         clamped[i] = False
         for c in range(3):
@@ -264,7 +268,8 @@ SCRATCH = 33
 @compiled.jit
 def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor, actuator,
                      time_constant, max_torque, limit, gains, feed_forward, anti_windup,
-                     step_time, target, axis, levels, transient, window, window_torque,
+                     step_time, target, band, transient, axis, levels, angle, window,
+                     window_torque,
                      turbulent, turbulence, turbulence_index, phi, kick, sigma, gyro_on,
                      gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
                      clamped, scratch, flags):
@@ -278,8 +283,9 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
     (:func:`..physics.compiled.tensor_of`), max_torque (3, N) N m, limit (3, N) rad/s.
     The controller: gains (24, N) (module docstring), feed_forward, anti_windup
     booleans. The setpoint: step_time (N,) s, target (4, N) normalised; the figures'
-    axis (3, N) and levels (3, N) rows low, high, inside (:func:`.metrics.levels`),
-    transient s. The disturbance: window (2, N) start, end s and window_torque (3, N)
+    settling band and transient s. Written first: each step's axis (3, N), levels
+    (3, N) rows low, high, inside and angle (N,) rad (:func:`.metrics.levels`). The
+    disturbance: window (2, N) start, end s and window_torque (3, N)
     N m; or, when turbulent, the turbulence profile's normals (3 (M + 1), N) of each
     path (its stream, in order, down a column), turbulence_index (steps,) int64 the
     path's sample at each step, phi, kick, sigma (3, N) its coefficients. The gyro,
@@ -306,7 +312,8 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
     for first in range(0, n, CHUNK):
         last = min(first + CHUNK, n)
         _start_chunk(omega, sigma, turbulence, turbulent, measured, last_omega, integral,
-                     disturbance, running, diverged, clamped, first, last)
+                     disturbance, running, diverged, clamped, target, band, axis, levels,
+                     angle, first, last)
         cursor = 0
         samples = 0
         last_sample_ns = 0
@@ -363,8 +370,9 @@ def compile_signatures():
             closed_loop_rows(
                 2, 12_500_000, 500_000_000, np.zeros((3, n)), q.copy(), one, t,
                 np.zeros((3, n)) if lagged else None, np.ones(n) if lagged else None,
-                one, one, np.ones((24, n)), True, True, np.zeros(n), q.copy(),
-                np.zeros((3, n)), np.zeros((3, n)), 1.0, np.zeros((2, n)), np.zeros((3, n)),
+                one, one, np.ones((24, n)), True, True, np.zeros(n), q.copy(), 0.02, 1.0,
+                np.zeros((3, n)), np.zeros((3, n)), np.zeros(n), np.zeros((2, n)),
+                np.zeros((3, n)),
                 False, np.zeros((0, n)), index, one, one, one, False, np.zeros((0, n)),
                 np.zeros((2, n)), np.zeros((3, n)), np.zeros(n, dtype=np.bool_), 1,
                 np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),

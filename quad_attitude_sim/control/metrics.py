@@ -8,13 +8,13 @@ force, whether the controller saturated an axis), :func:`sample` folds the sampl
 tuple of running values; :func:`finish` turns those into the figures:
 
 * ``rise_time`` (s): from the first sample at which the body has turned 10 % of the step
-  along n to the first at which it has turned 90 %: the projection p = vec(q) . n
-  (the sign of q taken so that w >= 0) against sin(0.05 A) and sin(0.45 A), linearly
-  interpolated between samples (a level reached at the step's first sample counts from
-  that sample's time);
+  along n to the first at which it has turned 90 %, both measured on the sine of the
+  half angle: the projection p = vec(q) . n (the sign of q taken so that w >= 0)
+  against 0.1 sin(A / 2) and 0.9 sin(A / 2), linearly interpolated between samples (a
+  level reached at the step's first sample counts from that sample's time);
 * ``overshoot`` (% of A): max(0, 2 asin(max p) - A) / A * 100;
 * ``settling_time`` (s, from the step): the error to the target, |vec(q_e)| with
-  q_e = target^* (x) q, stays within sin(band A / 2) from that sample to the run's end;
+  q_e = target^* (x) q, stays within band sin(A / 2) from that sample to the run's end;
   NaN when the last sample is outside, 0 when no sample after the step is;
 * ``peak_error`` (rad): the largest error angle 2 asin |vec(q_e)| to the setpoint in
   force, outside the transient window step_time <= t < step_time + transient;
@@ -23,10 +23,10 @@ tuple of running values; :func:`finish` turns those into the figures:
   saturated on some axis (each is held over one step).
 
 The step figures are NaN when the step comes after the run's end or A is zero. Only
-``+ - * /`` and ``math.sqrt`` act per sample, so the campaign kernel compiles
-:func:`sample` as it is and vehicle i of a batch gets the bits of the interpreted
-accumulation of its run (:func:`of_run`); the sines and arcsines are taken once per run,
-outside the loop.
+``+ - * /``, ``math.sqrt`` and ``math.atan2`` act in :func:`levels` and :func:`sample`,
+so the campaign kernel compiles them as they are and vehicle i of a batch gets the bits
+of the interpreted accumulation of its run (:func:`of_run`); the arcsines of
+:func:`finish` are taken once per run, after the loop.
 """
 
 import math
@@ -50,17 +50,16 @@ def levels(target, band):
     Return (axis, angle, low, high, inside) of a step from level to target.
 
     target: unit quaternion [x, y, z, w]; band: the settling band as a fraction of the
-    step angle. axis (3 floats) is the step's unit axis (zeros for no step), angle A in
-    rad, low = sin(0.05 A), high = sin(0.45 A), inside = sin(band A / 2): the levels
-    :func:`sample` compares with. Interpreted only (it takes sines).
+    step. With s = |vec(target)| = sin(A / 2): axis (3 floats) is the step's unit axis
+    (zeros for no step), angle A = 2 atan2(s, w) in rad, low = 0.1 s, high = 0.9 s,
+    inside = band s: the levels :func:`sample` compares with. Plain floats, ``math.sqrt``
+    and ``math.atan2`` only, so the campaign kernel compiles it as it is.
     """
     x, y, z, w = quaternion.shortest(target)
     s = math.sqrt(x * x + y * y + z * z)
     if s == 0.0:
         return (0.0, 0.0, 0.0), 0.0, math.inf, math.inf, 0.0
-    angle = 2.0 * math.atan2(s, w)
-    return ((x / s, y / s, z / s), angle, math.sin(0.05 * angle), math.sin(0.45 * angle),
-            math.sin(0.5 * band * angle))
+    return (x / s, y / s, z / s), 2.0 * math.atan2(s, w), 0.1 * s, 0.9 * s, band * s
 
 
 def start():
