@@ -70,6 +70,8 @@ class ClosedLoopRun(NamedTuple):
     thrust: np.ndarray = None
     # (n + 1,) bool: the imu of t_k was dropped (a dropout): the controller saw nothing.
     imu_dropped: np.ndarray = None
+    diverged: np.ndarray = None   # (n + 1,) bool, the plant holds its last finite state at t_k
+    clamped: np.ndarray = None    # (n + 1,) bool, the rate clamp acted in the step to t_k
 
 
 def _schedule(value):
@@ -151,6 +153,8 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     measured = np.empty((rows, 3))
     control = np.empty((rows, 3))
     seen_q = np.empty((rows, 4))
+    diverged = np.zeros(rows, dtype=bool)
+    clamped = np.zeros(rows, dtype=bool)
     lagged = sim_params.actuator_time_constant > 0.0
     if motors:
         commands, speeds, thrust = np.empty((rows, 4)), np.empty((rows, 4)), np.empty(rows)
@@ -195,6 +199,7 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         else:
             applied[k] = limits.clamp(command, max_torque)
         control[k] = current.applied_torque if lagged or motors else applied[k]
+        diverged[k] = current.diverged
         if k == steps:
             break
         if faults is not None:
@@ -211,11 +216,13 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
         if disturbance_of is not None:
             external[k] = sim_external = tuple(float(v) for v in disturbance_of(t))
             sim.apply_disturbance(sim_external)
-        dropped[k + 1] = sim.step().imu_dropped
+        step_result = sim.step()
+        dropped[k + 1] = step_result.imu_dropped
+        clamped[k + 1] = step_result.clamped
     extra = (commands, speeds, thrust) if motors else (None, None, None)
     return ClosedLoopRun(time_ns, time_ns / 1e9, q, omega, q_sp, rate_cmd, torque, applied,
                          external, integral, saturated, measured, control, seen_q, *extra,
-                         dropped)
+                         dropped, diverged, clamped)
 
 
 def _value(value):
