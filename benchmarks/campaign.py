@@ -138,7 +138,7 @@ def throughput(n, repeats=5, models_n=None):
 _TWO_PROCESSES = """
 import sys, time
 sys.path.insert(0, {root!r})
-from benchmarks import bench_campaign as b
+from benchmarks import campaign as b
 run = b._bare(16384, 100)
 run()
 start = time.perf_counter()
