@@ -23,6 +23,9 @@ what baseline, in what units):
   (``rotors``).
 * :mod:`.sensing`: attitude_sim's CPU with the raw IMU topics read, and
   attitude_estimator's, against the empty timer node (``sensing``).
+* :mod:`.campaign`: the Monte Carlo campaign's closed-loop kernel against the bare
+  attitude kernel, and 2 Dask workers against 1 (``campaign``; its 1e6-run campaign
+  only alone, ``python -m benchmarks.campaign --million``).
 
 The reference implementations live in :mod:`.baselines`, what they share in
 :mod:`.common`, the child programs in ``benchmarks/programs/``.
@@ -38,7 +41,7 @@ import sys
 import psutil
 from quad_attitude_sim.ros.domain import claim_domain
 
-from . import closed_loop, envs, fleet, floors, kernel, node, rotors, sensing, step
+from . import campaign, closed_loop, envs, fleet, floors, kernel, node, rotors, sensing, step
 from .common import H, machine, machine_load, OMEGA0, RELATIONS, STUDY_J, TORQUE
 from .node import CPU_1KHZ_RATIO, CPU_RATIO, FREE_RUN_ALL_RATIO, FREE_RUN_RATIO, STEP_1KHZ
 
@@ -64,7 +67,7 @@ TARGETS = (
 # Every benchmark's name for --only, in the order they run (kernel.NAMES, envs.NAMES,
 # node.NAMES and fleet.NAMES among them).
 NAMES = ('rk4', 'batch', 'free_run', 'realtime', 'kernel', 'envs', 'startup', 'closed_loop',
-         'fleet', 'rotors', 'sensing')
+         'fleet', 'rotors', 'sensing', 'campaign')
 
 FULL = {
     'rk4_steps': 20_000, 'rk4_repeats': 7, 'step_steps': 5_000, 'step_repeats': 31,
@@ -127,6 +130,8 @@ def run(config, domain, only=None):
         raw['rotors'] = rotors.bench_rotors(**rotors.CONFIG[mode])
     if 'sensing' in wanted:
         raw['sensing'] = sensing.run(domain, mode)
+    if 'campaign' in wanted:
+        raw['campaign'] = campaign.run(mode)
     raw['load_at_end'] = machine_load()
     return raw
 
@@ -141,7 +146,7 @@ def figures(raw):
     # The lockstep closed loop: its floor, its rate and their ratio.
     closed_loop.figures(raw, out, floors_, ratios)
     values.update(fleet.add_figures(raw, out, ratios))
-    for name in ('rotors', 'sensing'):
+    for name in ('rotors', 'sensing', 'campaign'):
         if name in raw:
             out[name] = raw[name]
             ratios.update(raw[name]['ratios'])
@@ -151,7 +156,7 @@ def figures(raw):
     extra += tuple((name, '<=', sensing.TARGET, f'<= {sensing.TARGET:g} x the empty timer node')
                    for name in sensing.RATIO_KEYS)
     for name, relation, limit, text in (TARGETS + kernel.TARGETS + envs.TARGETS
-                                        + fleet.TARGETS + extra):
+                                        + fleet.TARGETS + campaign.TARGETS + extra):
         if name in values:
             value = values[name]
             met = RELATIONS[relation](value, limit)
@@ -177,6 +182,8 @@ def table(raw, report):
         lines += rotors.table_lines(raw['rotors'])
     if 'sensing' in raw:
         lines += sensing.table_lines(raw['sensing'])
+    if 'campaign' in raw:
+        lines += campaign.table_lines(raw['campaign'])
     lines += ['', 'floors (bare rclpy processes, same run):']
     lines += [f'  {name:<62} {value:>10.4g}' for name, value in report['floors'].items()]
     lines += ['', 'ratios:']

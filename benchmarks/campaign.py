@@ -1,8 +1,9 @@
 """
-Benchmarks of the Monte Carlo campaign, as ratios against baselines measured in the same run.
+The Monte Carlo campaign's benchmarks, as ratios against baselines measured in the same run.
 
-:func:`bench_campaign` returns the figures (``python -m benchmarks.bench_campaign``
-prints them as JSON; ``--million`` adds the campaign of 1e6 runs):
+:func:`run` returns the figures (``make bench BENCH_ARGS='--only campaign'``, or alone
+``python -m benchmarks.campaign [--smoke] [--million]``, which prints them as JSON;
+``--million`` adds the campaign of 1e6 runs, too long for ``make bench``):
 
 * ``throughput``: body-steps per second of one block of N = 1e5 closed-loop runs
   (:func:`..campaign.runs.evaluate`: sampling, the host's set-up and the compiled loop of
@@ -14,8 +15,9 @@ prints them as JSON; ``--million`` adds the campaign of 1e6 runs):
   turbulence (reported, no target); ``kernel_only`` is the compiled loop alone.
 * ``cluster``: one campaign on a local Dask cluster of 1 worker process and of 2,
   each cluster started and warmed before the clock starts; the ratio of their times.
-* ``million``: ``study campaign`` of 1e6 runs of 4 s in a subprocess on 2 workers: wall
-  time, runs per second, and the peak memory of the process tree (sampled every 0.5 s).
+* ``million``: the installed ``study campaign`` of 1e6 runs of 4 s in a subprocess on 2
+  workers: wall time, runs per second, and the peak memory of the process tree (sampled
+  every 0.5 s).
 
 Each figure carries the machine's load average at its start: the 2 cores are shared.
 """
@@ -30,7 +32,14 @@ import threading
 import time
 
 import numpy as np
+import psutil
+from quad_attitude_sim.ros.testing import executable
 
+from .common import interleaved
+
+__all__ = ['CONFIG', 'TARGETS', 'run', 'table_lines']
+
+# Targets: (figure, relation, limit, what it says), as the runner's.
 TARGETS = (
     ('throughput closed / bare', '>=', 0.3, '>= 0.3 x the bare attitude kernel'),
     ('cluster 2 / 1 workers', '>=', 1.6, '>= 1.6 x one worker'),
@@ -54,7 +63,10 @@ MODELS = dict(
     actuator_time_constant={'uniform': [0.00625, 0.03]},
     gyro={'noise_density': {'uniform': [0.0, 2e-4]}, 'bias_random_walk': 3.88e-5},
     disturbance={'profile': 'turbulence', 'sigma': [{'uniform': [0.0, 0.01]}, 0.005, 0.0]})
-SIZES = {'full': 100_000, 'smoke': 2_000}
+CONFIG = {'full': {'n': 100_000, 'repeats': 5,
+                   'cluster': {'runs': 131_072, 'block': 16_384, 'repeats': 3}},
+          'smoke': {'n': 2_000, 'repeats': 1,
+                    'cluster': {'runs': 2_000, 'block': 500, 'repeats': 1}}}
 
 
 def _load():
@@ -78,16 +90,6 @@ def _bare(n, steps):
         compiled.rk4_rows(omega, q, inertia, torque, torque, torque, 0.0125, steps, limit,
                           record)
     return run
-
-
-def _interleaved(variants, repeats):
-    best = {name: float('inf') for name in variants}
-    for _ in range(repeats):
-        for name, function in variants.items():
-            start = time.perf_counter()
-            function()
-            best[name] = min(best[name], time.perf_counter() - start)
-    return best
 
 
 def _kernel_only(config):
@@ -123,11 +125,10 @@ def throughput(n, repeats=5, models_n=None):
     sizes = {'bare': n, 'closed': n, 'kernel_only': n, 'models': models_n}
     variants = {'bare': _bare(n, steps), 'closed': lambda: runs.evaluate(ideal, 0),
                 'kernel_only': _kernel_only(ideal), 'models': lambda: runs.evaluate(models, 0)}
-    for function in variants.values():   # compile or load every signature first
-        function()
     load = _load()
-    best = _interleaved(variants, repeats)
-    rate = {name: sizes[name] * steps / seconds for name, seconds in best.items()}
+    # The warm-up run compiles or loads every signature; the best of the repeats counts.
+    seconds, _ = interleaved(variants, repeats)
+    rate = {name: sizes[name] * steps / min(times) for name, times in seconds.items()}
     return {'n': n, 'models_n': models_n, 'steps': steps, 'load': load, 'load_after': _load(),
             'body_steps_per_s': rate, 'ns_per_body_step': {k: 1e9 / v for k, v in rate.items()},
             'ratio': rate['closed'] / rate['bare'],
@@ -201,7 +202,6 @@ def cluster(runs=131_072, block=16_384, repeats=3):
 
 
 def _tree_rss(pid):
-    import psutil
     try:
         process = psutil.Process(pid)
         total = process.memory_info().rss
@@ -227,9 +227,9 @@ def million(runs=1_000_000, workers=2, out=None):
         yaml.safe_dump(document, f)
     load = _load()
     start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, '-m', 'quad_attitude_sim.cli.study', 'campaign',
-                                '--config', path, '--out', os.path.join(folder, 'out'),
-                                '--workers', str(workers), '--quiet'],
+    process = subprocess.Popen([executable('study'), 'campaign', '--config', path, '--out',
+                                os.path.join(folder, 'out'), '--workers', str(workers),
+                                '--quiet'],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     peak = [0]
 
@@ -247,32 +247,51 @@ def million(runs=1_000_000, workers=2, out=None):
             'exit': process.returncode, 'folder': folder, 'output': output.splitlines()[-12:]}
 
 
-def bench_campaign(size='full', with_million=False, with_cluster=True):
-    """Return every figure of this file (see the module docstring)."""
-    full = size == 'full'
-    figures = {'throughput': throughput(SIZES[size], repeats=5 if full else 1)}
-    if with_cluster:
-        figures['cluster'] = (cluster() if full else cluster(runs=2_000, block=500, repeats=1))
-    if with_million:
-        figures['million'] = million()
+def run(mode='full', with_million=False, with_cluster=True):
+    """Return every figure of this module (see its docstring); mode 'full' or 'smoke'."""
+    c = CONFIG[mode]
+    figures = {'throughput': throughput(c['n'], repeats=c['repeats'])}
     ratios = {'throughput closed / bare': figures['throughput']['ratio']}
     if with_cluster:
+        figures['cluster'] = cluster(**c['cluster'])
         ratios['cluster 2 / 1 workers'] = figures['cluster']['ratio']
-    figures['targets'] = [{'figure': name, 'value': ratios[name], 'target': f'{rel} {limit}',
-                           'met': ratios[name] >= limit, 'says': says}
-                          for name, rel, limit, says in TARGETS if name in ratios]
+    if with_million:
+        figures['million'] = million()
+    figures['ratios'] = ratios
     return figures
 
 
+def table_lines(f):
+    """Return the lines the runner prints for the figures of :func:`run`."""
+    t = f['throughput']
+    ns = t['ns_per_body_step']
+    lines = [f'{"campaign: N=" + str(t["n"]) + " bare kernel / closed loop":<44} '
+             f'{ns["bare"]:>12.4g} {ns["closed"]:>12.4g} ns/body-step',
+             f'{"campaign: compiled loop alone / with models":<44} '
+             f'{ns["kernel_only"]:>12.4g} {ns["models"]:>12.4g} ns/body-step '
+             f'(models N={t["models_n"]})']
+    if 'cluster' in f:
+        c = f['cluster']
+        lines.append(f'{"campaign: " + str(c["runs"]) + " runs, 1 / 2 workers":<44} '
+                     f'{c["1_workers_s"]:>12.4g} {c["2_workers_s"]:>12.4g} s (two bare '
+                     f'processes: {c["machine_two_process_speedup"]:.2f}x one)')
+    if 'million' in f:
+        m = f['million']
+        lines.append(f'{"campaign: 1e6 runs of 4 s, 2 workers":<44} {m["wall_s"]:>12.4g} s '
+                     f'{m["peak_rss_mib"]:>8.0f} MiB peak, exit {m["exit"]}')
+    return lines
+
+
 def main(argv=None):
-    """Print the figures as JSON (``--smoke`` for a quick run, ``--million`` for 1e6 runs)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    """Print the figures' lines and JSON (``--smoke`` for a moment, ``--million`` for 1e6)."""
+    parser = argparse.ArgumentParser(prog='python -m benchmarks.campaign',
+                                     description=__doc__.splitlines()[1])
     parser.add_argument('--smoke', action='store_true')
     parser.add_argument('--million', action='store_true')
     parser.add_argument('--no-cluster', action='store_true')
     args = parser.parse_args(argv)
-    figures = bench_campaign('smoke' if args.smoke else 'full', args.million,
-                             not args.no_cluster)
+    figures = run('smoke' if args.smoke else 'full', args.million, not args.no_cluster)
+    print('\n'.join(table_lines(figures)))
     print(json.dumps(figures, indent=1, default=str))
     return 0
 

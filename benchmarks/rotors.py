@@ -21,12 +21,13 @@ import argparse
 import math
 import statistics
 import sys
-import time
 
 import numpy as np
 
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.simulator import Simulator
+
+from .common import interleaved
 
 __all__ = ['CONFIG', 'TARGETS', 'bench_rotors', 'main', 'table_lines']
 
@@ -36,19 +37,6 @@ CONFIG = {'full': {'n': 100_000, 'repeats': 7}, 'smoke': {'n': 100, 'repeats': 2
 TARGETS = {'kernel motors / ideal (ns per body-step)': 3.0,
            'Simulator.step motors / torque (us per step)': 3.0}
 HOVER = math.sqrt(0.5 * 9.80665 / 4.0 / params.defaults().thrust_coefficient)   # rad/s
-
-
-def _interleaved(variants, repeats):
-    """Return {name: [seconds per run]}: repeats runs of each, round-robin, after a warm-up."""
-    for run in variants.values():
-        run()
-    seconds = {name: [] for name in variants}
-    for _ in range(repeats):
-        for name, run in variants.items():
-            start = time.perf_counter()
-            run()
-            seconds[name].append(time.perf_counter() - start)
-    return seconds
 
 
 def _kernel_rows(n, motors):
@@ -104,8 +92,8 @@ def bench_rotors(n=100_000, kernel_steps=None, steps=5_000, repeats=7):
         for _ in range(kernel_steps):
             plant_rows(*args)
     speeds_before = kernel['motors'][1].rotor_speeds.copy()
-    kernel_s = _interleaved({name: (lambda name=name: run_kernel(name)) for name in kernel},
-                            repeats)
+    kernel_s, _ = interleaved({name: (lambda name=name: run_kernel(name)) for name in kernel},
+                              repeats)
     ns = {name: statistics.median(s) / (n * kernel_steps) * 1e9 for name, s in kernel_s.items()}
     sims = {name: _simulator(name == 'motors') for name in ('torque', 'motors')}
 
@@ -113,8 +101,8 @@ def bench_rotors(n=100_000, kernel_steps=None, steps=5_000, repeats=7):
         step = sim.step
         for _ in range(steps):
             step()
-    sim_s = _interleaved({name: (lambda sim=sim: run_simulator(sim)) for name, sim in
-                          sims.items()}, repeats)
+    sim_s, _ = interleaved({name: (lambda sim=sim: run_simulator(sim)) for name, sim in
+                            sims.items()}, repeats)
     us = {name: statistics.median(s) / steps * 1e6 for name, s in sim_s.items()}
     ratios = {'kernel motors / ideal (ns per body-step)': ns['motors'] / ns['ideal'],
               'Simulator.step motors / torque (us per step)': us['motors'] / us['torque']}

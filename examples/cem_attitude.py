@@ -9,8 +9,9 @@ draws ``population`` gain matrices from a Gaussian, scores each by its mean
 return over ``episodes`` episodes, run together as one batch of population x
 episodes vehicles in the native vector env, and refits the Gaussian to the best
 ``elite`` fraction. It prints the returns per generation against the
-zero-action policy's and the PD controller's (issue 9's control law,
-``core/control.py``, with its defaults), and saves the learning curve as a PNG.
+zero-action policy's and the PD controller's (the reference control law,
+``quad_attitude_sim/control/controller.py``, with its defaults), and saves the
+learning curve as a PNG.
 
     python3 examples/cem_attitude.py --generations 25 --out out/cem
 
@@ -65,7 +66,7 @@ def pd_baseline_return(env, seed):
     """
     Return the PD controller's mean return on the episodes of env and seed.
 
-    Issue 9's control law (:class:`quad_attitude_sim.control.controller.AttitudeController`
+    The reference control law (:class:`quad_attitude_sim.control.controller.AttitudeController`
     with ``params.controller_defaults()``, the cascade attitude_controller runs):
     one controller per vehicle of the vector env, its setpoint the episode's, fed
     the float64 state at each step's integer time in ns, its torque sent as the
@@ -112,7 +113,7 @@ def train(generations=25, population=64, episodes=16, elite=0.2, seed=0, log=pri
     zero = float(episode_returns(evaluation, None, seed + 1).mean())
     log(f'zero-action policy: mean return {zero:.1f} over {episodes} episodes')
     pd_return = pd_baseline_return(evaluation, seed + 1)
-    log(f'PD controller (issue 9, default gains): mean return {pd_return:.1f} over the same '
+    log(f'PD controller (reference, default gains): mean return {pd_return:.1f} over the same '
         'episodes')
     curve, best_curve = [], []
     start = time.perf_counter()
@@ -146,7 +147,7 @@ def plot(result, path):
     ax.plot(x, result['curve'], marker='o', label='CEM mean policy')
     ax.plot(x, result['best'], ls=':', label='best candidate (its training episodes)')
     ax.axhline(result['zero'], color='grey', ls='--', label='zero action')
-    ax.axhline(result['pd'], color='black', ls='-.', label='PD controller (issue 9)')
+    ax.axhline(result['pd'], color='black', ls='-.', label='PD controller (reference)')
     ax.set_xlabel('generation')
     ax.set_ylabel('mean return over the evaluation episodes')
     ax.set_title('Cross-entropy search, linear feedback on quad_attitude_sim/Attitude-v0')

@@ -4,8 +4,8 @@ import json
 import math
 
 from benchmarks import bench, common
-from benchmarks import closed_loop as bench_closed_loop, envs as bench_envs, fleet as bench_fleet
-from benchmarks import kernel as bench_kernel
+from benchmarks import campaign as bench_campaign, closed_loop as bench_closed_loop
+from benchmarks import envs as bench_envs, fleet as bench_fleet, kernel as bench_kernel
 from benchmarks import rotors as bench_rotors, sensing as bench_sensing
 import pytest
 
@@ -21,7 +21,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
 
     assert set(report['rk4_step_us']) == {'project', 'numpy_baseline', 'plain_float'}
     assert all(positive(v) for v in report['rk4_step_us'].values())
-    # Issue 12's step figures: the simulator's variants against the bare RK4 step.
+    # The step figures: the simulator's variants against the bare RK4 step.
     assert set(report['simulator_step_us']) == {
         'rk4_step_attitude', 'ideal', 'lag', 'tensor', 'torque_free'}
     assert all(positive(v) for v in report['simulator_step_us'].values())
@@ -69,8 +69,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert all(row['same_bits'] for row in report['raw']['batch'])
     printed = capsys.readouterr().out
     assert 'rk4_step project' in printed
-    # Issue 9: the lockstep closed loop, its DDS floor and their ratio, under the key of
-    # the target.
+    # The lockstep closed loop, its DDS floor and their ratio, under the key of the target.
     cl = bench_closed_loop
     assert cl.RATIO_KEY == bench.CLOSED_LOOP_RATIO
     assert positive(report[cl.RATE_KEY])
@@ -123,7 +122,7 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert {'vector_env step / bare kernel', 'vector_env steps/s / numpy vector env',
             'AttitudeEnv make step / rk4_step_attitude'} <= evaluated
     assert 'single-body switch' in printed
-    # The fleet (issue 14): fleet_sim measured at the smoke sizes, beside one attitude_sim.
+    # The fleet: fleet_sim measured at the smoke sizes, beside one attitude_sim.
     fleet = report['fleet']
     assert [row['N'] for row in fleet['tried']] == list(bench_fleet.CONFIG['smoke']['sizes'])
     assert all(positive(row['real_time_factor']) and positive(row['rss_mb'])
@@ -140,6 +139,14 @@ def test_every_benchmark_runs_and_reports_the_issue_keys(tmp_path, ros_domain, c
     assert set(bench_sensing.RATIO_KEYS) <= set(sensing['ratios'])
     assert all(positive(v) for v in sensing['ratios'].values())
     assert set(bench_rotors.TARGETS) | set(bench_sensing.RATIO_KEYS) <= evaluated
+    # The campaign's kernel against the bare attitude kernel, and 2 workers against 1.
+    campaign = report['campaign']
+    assert campaign['throughput']['n'] == bench_campaign.CONFIG['smoke']['n']
+    assert all(positive(v) for v in campaign['throughput']['ns_per_body_step'].values())
+    assert campaign['cluster']['runs'] == bench_campaign.CONFIG['smoke']['cluster']['runs']
+    assert positive(campaign['cluster']['1_workers_s'])
+    assert positive(campaign['cluster']['2_workers_s'])
+    assert {name for name, *_ in bench_campaign.TARGETS} <= evaluated
     # The table prints each floor and each ratio.
     assert all(name in printed for name in report['floors'])
     assert all(name in printed for name in report['ratios'])

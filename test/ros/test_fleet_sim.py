@@ -228,7 +228,7 @@ def test_outputs_are_lazy_per_vehicle(fleet):
 
 
 def test_a_controller_in_a_vehicle_namespace_flies_that_vehicle(context, namespace):
-    # The README's pairing: attitude_controller under <ns>/uav1 answers fleet_sim's uav1.
+    # docs/fleet.md's pairing: attitude_controller under <ns>/uav1 answers fleet_sim's uav1.
     sim = FleetSim(context=context, namespace=namespace, parameter_overrides=[
         Parameter('vehicle_count', value=2)])
     target = quaternion.from_euler(math.radians(20.0), 0.0, 0.0)

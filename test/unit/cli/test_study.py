@@ -13,6 +13,7 @@ import pytest
 from quad_attitude_sim.cli import study
 from quad_attitude_sim.physics import integrate, rigid_body
 from quad_attitude_sim.sim import profiles
+from reference import allan_deviation
 
 EPS = np.finfo(float).eps
 PACKAGE = 'quad_attitude_sim'
@@ -517,7 +518,6 @@ def test_fidelity_plant_is_the_simulator_step_for_step(tmp_path):
 
 
 def test_allan_study_matches_the_gyro_model_and_an_independent_estimator(tmp_path):
-    from test_sensors import allan_deviation
     r = study.allan(setup(tmp_path, duration=2000.0))
     assert files(r) == ['allan_deviation.png', 'allan_deviation.csv']
     header, data = read_csv(r.csv[0])

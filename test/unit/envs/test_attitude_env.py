@@ -252,7 +252,7 @@ def test_the_example_training_loop_beats_the_zero_action_policy(tmp_path):
     assert len(result['curve']) == 6 and len(lines) == 8
     # The learnt linear policy beats doing nothing on the same evaluation episodes by far.
     assert result['curve'][-1] > 0.1 * result['zero']
-    # The PD baseline (issue 9's controller) on the same evaluation episodes, printed.
+    # The PD baseline (the reference attitude controller) on the same evaluation episodes, printed.
     assert result['pd'] > 0.1 * result['zero']
     assert any(line.startswith('PD controller') and f'{result["pd"]:.1f}' in line
                for line in lines)

@@ -123,7 +123,7 @@ def test_torque_free_run_conserves_energy_and_momentum_to_rk4_order(inertia):
     momentum0 = np.linalg.norm(rigid_body.angular_momentum(OMEGA0, inertia))
     assert e1 * energy0 <= 2 * momentum0 * state_error + 16 * EPS * energy0
     assert l1 * momentum0 <= 2 * J.max() * state_error + 16 * EPS * momentum0
-    assert e1 < 1e-9 and l1 < 1e-9  # the stated tolerance, as in README.md
+    assert e1 < 1e-9 and l1 < 1e-9  # the tolerance docs/fidelity.md states
     assert e1 / e2 >= 0.8 * 2 ** 4
     assert l1 / l2 >= 0.8 * 2 ** 4
 

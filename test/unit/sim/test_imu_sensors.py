@@ -16,6 +16,7 @@ import pytest
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.sim import params, sensors, streams
 from quad_attitude_sim.sim.simulator import Simulator
+from reference import allan_deviation
 
 H = 0.0125
 G = 9.80665
@@ -106,14 +107,6 @@ def test_noise_on_the_standard_deviation_is_n_over_sqrt_dt_and_the_bias_walks():
         biases.append(walking.bias)
     np.testing.assert_allclose(np.diff(biases, axis=0).std(axis=0), b_a * math.sqrt(H),
                                rtol=0.05)
-
-
-def allan_deviation(y, m):
-    """Overlapping Allan deviation of samples y at m samples per cluster (IEEE 952)."""
-    c = np.concatenate([[0.0], np.cumsum(y)])
-    means = (c[m:] - c[:-m]) / m
-    d = means[m:] - means[:-m]
-    return math.sqrt(0.5 * np.mean(d * d))
 
 
 @pytest.mark.parametrize('kind', ['accelerometer', 'magnetometer'])

@@ -22,19 +22,12 @@ import pytest
 from quad_attitude_sim.sim import params
 from quad_attitude_sim.sim.sensors import Gyro
 from quad_attitude_sim.sim.simulator import Simulator
+from reference import allan_deviation
 
 H = 0.0125
 RECORD = 200_000
 N = 8.73e-5          # rad/s/sqrt(Hz): an MPU-6000's 0.005 deg/s/sqrt(Hz)
 B = 3.9e-5           # rad/s^2/sqrt(Hz)
-
-
-def allan_deviation(y, m):
-    """Overlapping Allan deviation of samples y at m samples per cluster (IEEE 952)."""
-    c = np.concatenate([[0.0], np.cumsum(y)])
-    means = (c[m:] - c[:-m]) / m            # every cluster mean, overlapping
-    d = means[m:] - means[:-m]              # successive clusters, m samples apart
-    return math.sqrt(0.5 * np.mean(d * d))
 
 
 def zero_rate_record(gyro, n=RECORD, dt=H):
