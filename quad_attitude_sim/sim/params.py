@@ -307,8 +307,51 @@ def _scalar(name, value, rule, check, unit):
     return result
 
 
+class _ParameterSet:
+    """What every validated parameter set does; a subclass is a frozen dataclass."""
+
+    def as_dict(self):
+        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def with_changes(self, **changes):
+        """Return a new validated set with some values changed; self is never modified."""
+        merged = self.as_dict()
+        merged.update(changes)
+        return _VALIDATORS[type(self)](merged)
+
+
+class _Lockstep(_ParameterSet):
+    """A parameter set with a max_update_interval (s): a node that answers stamped inputs."""
+
+    @property
+    def max_update_interval_ns(self):
+        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
+        return round(self.max_update_interval * 1e9)
+
+
+def _validated(values, specs, checks, build, cross_checks):
+    """
+    Return build(**checked values) for a mapping of parameter values; run cross_checks on it.
+
+    specs: name -> ParameterSpec, in declaration order; checks: name -> check. Missing
+    names take their defaults; an unknown name is an error. The first broken rule
+    raises :class:`ParameterError`; nothing is returned half-built.
+    """
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ParameterError(unknown[0], values[unknown[0]],
+                             f'unknown parameter; known: {", ".join(specs)}')
+    result = build(**{name: checks[name](values.get(name, spec.default))
+                      for name, spec in specs.items()})
+    for check in cross_checks:
+        check(result)
+    return result
+
+
 @dataclass(frozen=True)
-class SimParams:
+class SimParams(_ParameterSet):
     """A validated, immutable parameter set. Build it with :func:`validate`."""
 
     inertia: tuple
@@ -460,17 +503,6 @@ class SimParams:
         """Return True when imu.angular_velocity differs from the truth (noise or bias)."""
         return (self.gyro_noise_density > 0.0 or self.gyro_bias_random_walk > 0.0
                 or any(self.gyro_bias))
-
-    def as_dict(self):
-        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
-        return {f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in fields(self) for v in [getattr(self, f.name)]}
-
-    def with_changes(self, **changes):
-        """Return a new validated set with some values changed; self is never modified."""
-        merged = self.as_dict()
-        merged.update(changes)
-        return validate(merged)
 
 
 def _check_inertia(value):
@@ -753,17 +785,7 @@ def validate(values):
     Missing names take their defaults; an unknown name is an error. The first
     broken rule raises :class:`ParameterError`; nothing is returned half-built.
     """
-    unknown = sorted(set(values) - set(_SPECS))
-    if unknown:
-        raise ParameterError(unknown[0], values[unknown[0]],
-                             f'unknown parameter; known: {", ".join(_SPECS)}')
-    checked = {}
-    for spec in PARAMETERS:
-        checked[spec.name] = _CHECKS[spec.name](values.get(spec.name, spec.default))
-    result = SimParams(**checked)
-    for check in _CROSS_CHECKS:
-        check(result)
-    return result
+    return _validated(values, _SPECS, _CHECKS, SimParams, _CROSS_CHECKS)
 
 
 def node_section(document, node):
@@ -916,7 +938,7 @@ _CONTROLLER_CHECKS = {
 
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(_Lockstep):
     """A validated, immutable controller parameter set; build it with validate_controller()."""
 
     mode: str
@@ -946,22 +968,6 @@ class ControllerParams:
     rotor_min_speed: float
     rotor_max_speed: float
 
-    @property
-    def max_update_interval_ns(self):
-        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
-        return round(self.max_update_interval * 1e9)
-
-    def as_dict(self):
-        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
-        return {f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in fields(self) for v in [getattr(self, f.name)]}
-
-    def with_changes(self, **changes):
-        """Return a new validated set with some values changed; self is never modified."""
-        merged = self.as_dict()
-        merged.update(changes)
-        return validate_controller(merged)
-
 
 def validate_controller(values):
     """
@@ -970,16 +976,8 @@ def validate_controller(values):
     The same contract as :func:`validate`: missing names take their defaults, an
     unknown name is an error, the first broken rule raises :class:`ParameterError`.
     """
-    unknown = sorted(set(values) - set(_CONTROLLER_SPECS))
-    if unknown:
-        raise ParameterError(unknown[0], values[unknown[0]],
-                             f'unknown parameter; known: {", ".join(_CONTROLLER_SPECS)}')
-    result = ControllerParams(**{
-        spec.name: _CONTROLLER_CHECKS[spec.name](values.get(spec.name, spec.default))
-        for spec in CONTROLLER_PARAMETERS})
-    _check_mixer(result)
-    _check_hover_thrust(result)
-    return result
+    return _validated(values, _CONTROLLER_SPECS, _CONTROLLER_CHECKS, ControllerParams,
+                      (_check_mixer, _check_hover_thrust))
 
 
 def _check_hover_thrust(p):
@@ -1088,7 +1086,7 @@ _ESTIMATOR_CHECKS = {
 
 
 @dataclass(frozen=True)
-class EstimatorParams:
+class EstimatorParams(_Lockstep):
     """A validated, immutable estimator parameter set; build it with validate_estimator()."""
 
     use_mag: bool
@@ -1102,22 +1100,6 @@ class EstimatorParams:
     lockstep: bool
     max_update_interval: float
 
-    @property
-    def max_update_interval_ns(self):
-        """Return max_update_interval in integer nanoseconds, the unit of stamps."""
-        return round(self.max_update_interval * 1e9)
-
-    def as_dict(self):
-        """Plain values by parameter name (tuples as lists), as ROS parameters hold them."""
-        return {f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in fields(self) for v in [getattr(self, f.name)]}
-
-    def with_changes(self, **changes):
-        """Return a new validated set with some values changed; self is never modified."""
-        merged = self.as_dict()
-        merged.update(changes)
-        return validate_estimator(merged)
-
 
 def validate_estimator(values):
     """
@@ -1126,13 +1108,12 @@ def validate_estimator(values):
     The same contract as :func:`validate`: missing names take their defaults, an
     unknown name is an error, the first broken rule raises :class:`ParameterError`.
     """
-    unknown = sorted(set(values) - set(_ESTIMATOR_SPECS))
-    if unknown:
-        raise ParameterError(unknown[0], values[unknown[0]],
-                             f'unknown parameter; known: {", ".join(_ESTIMATOR_SPECS)}')
-    return EstimatorParams(**{
-        spec.name: _ESTIMATOR_CHECKS[spec.name](values.get(spec.name, spec.default))
-        for spec in ESTIMATOR_PARAMETERS})
+    return _validated(values, _ESTIMATOR_SPECS, _ESTIMATOR_CHECKS, EstimatorParams, ())
+
+
+# Which function validates each set's changes (_ParameterSet.with_changes).
+_VALIDATORS = {SimParams: validate, ControllerParams: validate_controller,
+               EstimatorParams: validate_estimator}
 
 
 def estimator_defaults():
