@@ -1,4 +1,4 @@
-"""What setup.py installs: the package, and neither the benchmarks nor their programs."""
+"""What setup.py installs: the package, not the benchmarks; test modules of distinct names."""
 
 import glob
 import hashlib
@@ -57,3 +57,13 @@ def test_the_installed_package_holds_no_benchmark_module():
             if os.path.getsize(f) > 200}
     copies = [(f, ours[digest(f)]) for f in modules if digest(f) in ours]
     assert not copies
+
+
+def test_no_two_test_modules_share_a_name():
+    # make test collects every layer in one pytest session, and pytest imports a test
+    # module of a folder without __init__.py by its file name alone.
+    modules = {}
+    for path in glob.glob(os.path.join(REPO, 'test', '**', 'test_*.py'), recursive=True):
+        modules.setdefault(os.path.basename(path), []).append(os.path.relpath(path, REPO))
+    assert len(modules) > 40
+    assert not {name: paths for name, paths in modules.items() if len(paths) > 1}
