@@ -127,10 +127,8 @@ class Simulator:
         self._gyro = sensors.Gyro()
         self._accelerometer = sensors.Accelerometer()
         self._magnetometer = sensors.Magnetometer()
-        self._gyro_on = self._lag_on = self._motors = False
-        # Sample the accelerometer and magnetometer while their noise is off too (their
-        # truth costs a few us a step, so only for whoever reads them).
-        self.sample_imu = False
+        self._gyro_on = self._lag_on = self._motors = self._imu_noise = False
+        self._sample_imu = False
         self.time_ns = self.step_count = self._last_sample_ns = 0
         self._command = self.actuator_torque = self._disturbance = ZERO
         self._command_time_ns = None
@@ -188,6 +186,8 @@ class Simulator:
             # Switched on at runtime: the first interval starts at the last published step.
             self._last_sample_ns = self.time_ns - (
                 self.step_count % p.publish_decimation) * p.step_ns
+        self._decimation = p.publish_decimation
+        self._find_quiet()
 
     def _configure_rotors(self, p):
         """Take the rotors' arguments of the step from the parameters (actuation motors)."""
@@ -216,6 +216,7 @@ class Simulator:
                 for k, axis in enumerate('xyz'))
             self._stuck_axes = p.gyro_stuck_axes
             self._stuck_mask = tuple(axis in self._stuck_axes for axis in 'xyz')
+            self._find_quiet()
         if p.imu_dropout != self._dropout:
             self._dropout = p.imu_dropout
             self._dropout_until_ns = (self.time_ns + round(p.imu_dropout * 1e9)
@@ -264,6 +265,27 @@ class Simulator:
         self._invariant_reference = None
 
     @property
+    def sample_imu(self):
+        """
+        Return whether the accelerometer and magnetometer are sampled with their noise off.
+
+        Their truth costs a few us a step, so only for whoever reads them (False at start;
+        with noise on they are sampled whatever this says).
+        """
+        return self._sample_imu
+
+    @sample_imu.setter
+    def sample_imu(self, on):
+        self._sample_imu = bool(on)
+        self._find_quiet()
+
+    def _find_quiet(self):
+        # Quiet: no sensor to sample and no fault on the reading after a step, which then
+        # is the truth (the fast path of _sample_all).
+        self._quiet = not (self._gyro_on or self._imu_noise or self._sample_imu
+                           or self._stuck_axes)
+
+    @property
     def command(self):
         """
         Return the held command: the torque (N m, unsaturated; see command_torque).
@@ -301,6 +323,7 @@ class Simulator:
         self._stuck_axes = p.gyro_stuck_axes
         self._stuck_mask = tuple(axis in self._stuck_axes for axis in 'xyz')
         self._stuck_values = self._measured
+        self._find_quiet()
         self._dropout = p.imu_dropout
         self._dropout_until_ns = round(p.imu_dropout * 1e9) if p.imu_dropout > 0.0 else None
         self._last_sample_ns = 0
@@ -517,7 +540,7 @@ class Simulator:
 
     def _sample(self):
         """Sample the IMU's sensors on published steps (every publish_decimation-th)."""
-        if self.step_count % self._params.publish_decimation:
+        if self.step_count % self._decimation:
             return
         dt = (self.time_ns - self._last_sample_ns) / 1e9
         self._last_sample_ns = self.time_ns
@@ -537,6 +560,13 @@ class Simulator:
 
     def _sample_all(self, omega):
         """Take the sensors' samples after a step to omega; return the gyro reading (rad/s)."""
+        if self._quiet:
+            # _sample with every sensor off: only the time of the last published step.
+            if not self.step_count % self._decimation:
+                self._last_sample_ns = self.time_ns
+                self._specific_force = self._magnetic = None
+            self._measured = omega
+            return omega
         if not self._gyro_on:
             self._measured = omega
         self._sample()
