@@ -195,10 +195,7 @@ def _plant_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque,
     for k in range(first, last):
         i = numba.uint64(k)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-        saved[0, i], saved[1, i], saved[2, i] = omega_i
-        saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
-        if actuator is not None:
-            saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
+        compiled.save_state(saved, omega, q, actuator, i)
         d = row3(disturbance, i)
         applied, _ = plant.saturate(row3(torque, i), row3(max_torque, i))
         total = (applied[0] + d[0], applied[1] + d[1], applied[2] + d[2])
@@ -235,12 +232,7 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, step_clamp
             else:
                 diverged[i] = held = True
         if held:
-            omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
-            q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
-                saved[6, i]
-            if actuator is not None:
-                actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], \
-                    saved[9, i]
+            compiled.restore_state(saved, omega, q, actuator, i)
         if gyro_on and gyro_active[i]:
             if sampling:
                 reading, new_bias = sensors.gyro_sample(

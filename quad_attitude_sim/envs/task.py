@@ -108,21 +108,11 @@ def _keep_idle(omega, q, actuator, speeds, active, saved, first, last, save):
         if active[i]:
             continue
         if save:
-            saved[0, i], saved[1, i], saved[2, i] = omega[0, i], omega[1, i], omega[2, i]
-            saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q[0, i], q[1, i], q[2, i], \
-                q[3, i]
-            if actuator is not None:
-                saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], \
-                    actuator[2, i]
+            compiled.save_state(saved, omega, q, actuator, i)
             if speeds is not None:
                 saved[10, i], saved[11, i], saved[12, i], saved[13, i] = row4(speeds, i)
         else:
-            omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
-            q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
-                saved[6, i]
-            if actuator is not None:
-                actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], \
-                    saved[9, i]
+            compiled.restore_state(saved, omega, q, actuator, i)
             if speeds is not None:
                 speeds[0, i], speeds[1, i] = saved[10, i], saved[11, i]
                 speeds[2, i], speeds[3, i] = saved[12, i], saved[13, i]

@@ -418,6 +418,22 @@ def store_lag(actuator, i, lag):
         actuator[0, i], actuator[1, i], actuator[2, i] = lag[0], lag[1], lag[2]
 
 
+def save_state(saved, omega, q, actuator, i):
+    """Keep body i's omega, q and tau_a (if any) in rows 0 to 9 of saved (restore_state)."""
+    saved[0, i], saved[1, i], saved[2, i] = omega[0, i], omega[1, i], omega[2, i]
+    saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q[0, i], q[1, i], q[2, i], q[3, i]
+    if actuator is not None:
+        saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
+
+
+def restore_state(saved, omega, q, actuator, i):
+    """Put back body i's omega, q and tau_a (if any) kept by save_state."""
+    omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
+    q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], saved[6, i]
+    if actuator is not None:
+        actuator[0, i], actuator[1, i], actuator[2, i] = saved[7, i], saved[8, i], saved[9, i]
+
+
 def normalize_after(q, first, last):
     """Renormalise the chunk's quaternions, if there is an attitude."""
     if q is not None:
@@ -425,7 +441,7 @@ def normalize_after(q, first, last):
 
 
 jitable(row3, row4, mixer_of, principal_of, stage_torque, store_quaternion, store_lag,
-        normalize_after, limits.clip)
+        save_state, restore_state, normalize_after, limits.clip)
 
 
 # The RK4 loop over bodies ----------------------------------------------------------------

@@ -69,10 +69,7 @@ def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, ti
         dx, dy, dz = row3(disturbance, i)
         total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-        saved[0, i], saved[1, i], saved[2, i] = omega_i
-        saved[3, i], saved[4, i], saved[5, i], saved[6, i] = q_i
-        if actuator is not None:
-            saved[7, i], saved[8, i], saved[9, i] = actuator[0, i], actuator[1, i], actuator[2, i]
+        compiled.save_state(saved, omega, q, actuator, i)
         new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
             omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
@@ -97,13 +94,9 @@ def _settle_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied, a
         if diverged[i] or not plant.is_finite_state(omega_i, q_i, a, e, lag):
             diverged[i] = True
             clamped[i] = False
-            omega[0, i], omega[1, i], omega[2, i] = saved[0, i], saved[1, i], saved[2, i]
-            q[0, i], q[1, i], q[2, i], q[3, i] = saved[3, i], saved[4, i], saved[5, i], \
-                saved[6, i]
+            compiled.restore_state(saved, omega, q, actuator, i)
             if actuator is not None:
-                held = (saved[7, i], saved[8, i], saved[9, i])
-                actuator[0, i], actuator[1, i], actuator[2, i] = held
-                applied[0, i], applied[1, i], applied[2, i] = held
+                applied[0, i], applied[1, i], applied[2, i] = row3(actuator, i)
         else:
             acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
             energy[i] = e
