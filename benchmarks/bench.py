@@ -39,10 +39,9 @@ import pstats
 import sys
 
 import psutil
-from quad_attitude_sim.ros.domain import claim_domain
 
 from . import campaign, closed_loop, envs, fleet, floors, kernel, node, rotors, sensing, step
-from .common import H, machine, machine_load, OMEGA0, RELATIONS, STUDY_J, TORQUE
+from .common import H, machine, machine_load, OMEGA0, RELATIONS, ros_domain, STUDY_J, TORQUE
 from .node import CPU_1KHZ_RATIO, CPU_RATIO, FREE_RUN_ALL_RATIO, FREE_RUN_RATIO, STEP_1KHZ
 
 # Written by the lockstep closed-loop benchmark (closed_loop.py).
@@ -240,22 +239,12 @@ def main(argv=None):
                         help='instead of figures, profile the workloads with cProfile into DIR')
     args = parser.parse_args(argv)
 
-    lock = None
-    if args.domain is None:
-        domain, lock = claim_domain()
-    else:
-        domain = args.domain
-    # The probe's own participant: nothing from the network, as for the node.
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    psutil.cpu_percent()    # starts the machine-wide CPU counter
-    try:
+    with ros_domain(args.domain) as domain:
+        psutil.cpu_percent()    # starts the machine-wide CPU counter
         if args.profile:
             profile(args.profile, domain)
             return 0
         raw = run(SMOKE if args.smoke else FULL, domain, args.only)
-    finally:
-        if lock is not None:
-            lock.close()
     report = figures(raw)
     report.update({'machine': raw['machine'], 'smoke': args.smoke, 'domain': domain,
                    'load_at_start': raw['load_at_start'], 'load_at_end': raw['load_at_end'],

@@ -14,6 +14,7 @@ What the benchmarks share: the workload, statistics, timing, the machine, stamps
 * Counting steps from stamps: :func:`stamp_ns_of_raw`, :func:`steps_between`.
 """
 
+import contextlib
 import math
 import operator
 import os
@@ -25,6 +26,7 @@ import time
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 import psutil
+from quad_attitude_sim.ros.domain import claim_domain
 from quad_attitude_sim.ros.testing import Probe
 from quad_attitude_sim.sim import params
 from rclpy.serialization import deserialize_message
@@ -184,3 +186,22 @@ def steps_between(arrivals, start_ns, end_ns):
         return math.nan, 0
     received = sum(1 for t, _ in arrivals if start_ns < t <= end_ns)
     return (until[-1] - before[-1]) / STEP_NS, received
+
+
+@contextlib.contextmanager
+def ros_domain(domain=None):
+    """
+    Yield the ROS_DOMAIN_ID a benchmark runs on: domain, or a free one claimed until exit.
+
+    Discovery is kept on this host (the probe's own participant sees nothing from the
+    network, as the nodes it starts).
+    """
+    lock = None
+    if domain is None:
+        domain, lock = claim_domain()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    try:
+        yield domain
+    finally:
+        if lock is not None:
+            lock.close()

@@ -23,14 +23,12 @@ The ratios, ``report['ratios']``: ``attitude_sim with imu/data_raw / timer floor
 
 import argparse
 import json
-import os
 import statistics
 import sys
 import time
 
-from quad_attitude_sim.ros.domain import claim_domain
 
-from .common import machine_load, probe_node, stats, unique_namespace
+from .common import machine_load, probe_node, ros_domain, stats, unique_namespace
 from .floors import bench_timer_floor
 
 __all__ = ['CONFIG', 'RATIO_KEYS', 'run', 'table_lines']
@@ -167,17 +165,8 @@ def main(argv=None):
     parser.add_argument('--smoke', action='store_true')
     parser.add_argument('--domain', type=int)
     args = parser.parse_args(argv)
-    lock = None
-    if args.domain is None:
-        domain, lock = claim_domain()
-    else:
-        domain = args.domain
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    try:
+    with ros_domain(args.domain) as domain:
         figures = run(domain, 'smoke' if args.smoke else 'full')
-    finally:
-        if lock is not None:
-            lock.close()
     print('\n'.join(table_lines(figures)))
     print(json.dumps(figures, indent=2))
     return 0
