@@ -276,8 +276,11 @@ class Simulator:
 
     @sample_imu.setter
     def sample_imu(self, on):
-        self._sample_imu = bool(on)
-        self._find_quiet()
+        # attitude_sim sets it at every published step; only a change is derived again.
+        on = bool(on)
+        if on != self._sample_imu:
+            self._sample_imu = on
+            self._find_quiet()
 
     def _find_quiet(self):
         # Quiet: no sensor to sample and no fault on the reading after a step, which then
