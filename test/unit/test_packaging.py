@@ -67,3 +67,16 @@ def test_no_two_test_modules_share_a_name():
         modules.setdefault(os.path.basename(path), []).append(os.path.relpath(path, REPO))
     assert len(modules) > 40
     assert not {name: paths for name, paths in modules.items() if len(paths) > 1}
+
+
+def test_peers_benchmark_reports_a_missing_peer_and_ours(tmp_path, monkeypatch):
+    """benchmarks.peers names a peer that is not installed instead of guessing its figure."""
+    from benchmarks import peers
+    monkeypatch.setattr(peers, 'PEERS_ROOT', str(tmp_path))
+    figures = {'vector env step() (motors)': [{'ns_per_body_step': 100.0, 'n': 64,
+                                               'steps_per_call': 1, 'model': 'ours'}],
+               'l2f': [peers._peer('l2f', 64)]}
+    lines = peers.table(figures)
+    assert 'not installed' in figures['l2f'][0]['missing']
+    assert any(line.startswith('l2f') and 'not installed' in line for line in lines)
+    assert any(line.startswith('vector env') and ' 1.00 ' in line for line in lines)
