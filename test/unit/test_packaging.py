@@ -80,3 +80,15 @@ def test_peers_benchmark_reports_a_missing_peer_and_ours(tmp_path, monkeypatch):
     assert 'not installed' in figures['l2f'][0]['missing']
     assert any(line.startswith('l2f') and 'not installed' in line for line in lines)
     assert any(line.startswith('vector env') and ' 1.00 ' in line for line in lines)
+
+
+def test_against_compares_shared_figures_by_their_sense():
+    """benchmarks.against: times are better lower, rates higher, beyond the tolerance."""
+    from benchmarks import against
+    base = [{'rk4_step_us': {'project': 2.0}, 'env_steps_per_s': {'vector_env': 100.0},
+             'ratios': {'a / b': 1.0}, 'machine': {'cpus': 2}}] * 3
+    current = [{'rk4_step_us': {'project': 2.2}, 'env_steps_per_s': {'vector_env': 104.0},
+                'ratios': {'a / b': 9.0}, 'only_here_us': 1.0}] * 3
+    rows = {row[0]: row[4] for row in against.compare(base, current, 0.05)}
+    assert rows == {'rk4_step_us.project': 'WORSE', 'env_steps_per_s.vector_env': 'same',
+                    'ratios.a / b': ''}
