@@ -54,7 +54,7 @@ CONTROLLER_VALUES = ('integral_limit', 'max_rate_setpoint', 'max_torque', 'inert
                      'feed_forward', 'anti_windup', 'max_update_interval',
                      'max_update_interval_ns')
 VEHICLE_VALUES = ('step_size', 'step_ns', 'max_torque', 'max_angular_velocity',
-                  'publish_decimation')
+                  'publish_decimation', 'gravity', 'magnetic_field')
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 _AXES = ('x', 'y', 'z')
 _SHAPE = 'torque (N, 3) float64 N m, or (torque, saturated (N,) bool)'
@@ -167,9 +167,11 @@ def parameters_of(config, cols, rows=None):
 def _maker(config):
     """Return a function making the block's controller: the class, or a policy's loader."""
     if config.kind == 'policy':
+        from .kinds import observation
         from .policy import Policy, session
-        session(config.target)
-        return lambda: Policy(config.target)
+        mode = observation(config)
+        session(config.target, mode)
+        return lambda: Policy(config.target, mode)
     return load_class(config.target)
 
 

@@ -8,14 +8,15 @@ Parsed here (:func:`parse`, for :mod:`.config`), flown by :mod:`.controllers`. T
 
 from ..sim.params import ParameterError
 
-__all__ = ['KEYS', 'KINDS', 'SUPPORTED', 'check_output', 'parse', 'with_option']
+__all__ = ['KEYS', 'KINDS', 'SUPPORTED', 'check_output', 'observation', 'parse',
+           'with_option']
 
 KINDS = ('reference', 'python', 'compiled', 'policy')
 # The kinds this version flies; the others are refused by name.
 SUPPORTED = ('reference', 'python', 'compiled', 'policy')
 # The controller section's keys of the controller itself (the others are the node's).
 KEYS = ('kind', 'target', 'parameters', 'observation')
-# A policy's observation modes (the env task's); the campaign flies attitude_error.
+# A policy's observation modes (the env's: the task's, or the IMU's readings).
 OBSERVATIONS = ('attitude_error', 'sensors')
 
 
@@ -35,11 +36,6 @@ def parse(section):
         if observation is not None and observation not in OBSERVATIONS:
             raise ParameterError('controller.observation', observation,
                                  f'must be one of {", ".join(OBSERVATIONS)}')
-        if observation == 'sensors':
-            raise ParameterError('controller.observation', observation,
-                                 'is not yet supported by the campaign: the accelerometer '
-                                 'and the magnetometer are not in its kernel (only '
-                                 'attitude_error)')
         if not isinstance(target, str) or not target:
             raise ParameterError('controller.target', target,
                                  'must be the path of an ONNX file for kind policy')
@@ -60,6 +56,13 @@ def parse(section):
         raise ParameterError('controller.target', target,
                              f'must be {example} for kind {kind}')
     return kind, target, _parameters(parameters)
+
+
+def observation(config):
+    """Return a policy's observation mode in config (a campaign Config): its controller's."""
+    section = config.source.get('controller') if isinstance(config.source, dict) else None
+    value = section.get('observation') if isinstance(section, dict) else None
+    return value or OBSERVATIONS[0]
 
 
 def _parameters(parameters):

@@ -84,7 +84,8 @@ def _schedule(value):
 
 def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None,
                     rate_setpoint=None, disturbance=None, angular_velocity=None,
-                    orientation=None, measure=None, estimator=None, faults=None):
+                    orientation=None, measure=None, estimator=None, faults=None,
+                    controller=None):
     """
     Run the controller and the simulator in a closed loop for steps steps; return a run.
 
@@ -108,6 +109,11 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
     faults: optional ``faults(t) -> {parameter: value}``, the fault parameters of the
     simulator at t (a :class:`~..sim.profiles.FaultSchedule`), applied at t_k before
     the step from t_k, as the scenario node sets them on attitude_sim.
+    controller: optional object flown in place of ``AttitudeController(controller_params)``
+    (a controller of the user's, :class:`~..campaign.single.Vehicle`), with its
+    interface: ``set_attitude_setpoint``, ``update(time_ns, orientation,
+    angular_velocity) -> torque``, ``attitude_setpoint``, ``rate_command``, ``integral``,
+    ``saturated`` and, with ``output: motors``, ``motor_commands`` and ``allocation``.
     Returns a :class:`ClosedLoopRun`; with ``actuation: motors`` the controller must have
     ``output: motors``, and the other way round.
     """
@@ -134,7 +140,8 @@ def run_closed_loop(sim_params, controller_params, steps, attitude_setpoint=None
             raise ValueError("the closed loop's estimator must have world_frame 'enu'")
         filter_ = AttitudeEstimator(estimator)
         sim.sample_imu = True
-    controller = AttitudeController(controller_params)
+    if controller is None:
+        controller = AttitudeController(controller_params)
     attitude_of, rate_of = _schedule(attitude_setpoint), _schedule(rate_setpoint)
     disturbance_of = _schedule(disturbance)
     max_torque = sim_params.max_torque

@@ -49,6 +49,11 @@ sweeps run as one batch call of :func:`.rigid_body.simulate`. The closed-loop
 studies run :func:`.closed_loop.run_closed_loop`, the offline twin of the
 attitude_sim + attitude_controller pair; ``--controller FILE`` takes the
 controller's parameters from an attitude_controller parameter file.
+``--controller KIND:TARGET`` (a campaign's kinds: ``python:module:Class``,
+``compiled:module:function``, ``policy:FILE.onnx``, or ``reference``) flies a controller
+of the user's in closed-loop, rejection, estimation and faults
+(:mod:`..campaign.single`), with ``--controller-parameters`` its fixed
+``parameters.NAME`` and ``--observation`` a policy's mode; both forms may be given.
 """
 
 import argparse
@@ -67,7 +72,7 @@ from .common import (  # noqa: F401
     POLYTOPE_THRUSTS, PROGRESS_STEPS, RECOVERY_BAND, REJECTION_CONSTANT, REJECTION_START, Result,
     ROTORS_BIAS_RANDOM_WALK, SENSITIVITY_JX, SENSITIVITY_TORQUE, Setup, SetupError, STEP_ANGLE,
     STEP_TIMES, STUDY_INERTIA, STUDY_OMEGA0, STUDY_STEP, SWEEP_AMPLITUDE, SWEEP_FREQUENCIES,
-    SWEEP_PERIODS, SWEEP_SETTLE, TIMESERIES_OMEGA0)
+    SWEEP_PERIODS, SWEEP_SETTLE, TIMESERIES_OMEGA0, USER_CONTROLLER_STUDIES)
 from .loop import (  # noqa: F401
     _controller_line, _metric_text, bandwidth, closed_loop, closed_loop_setpoint, loop_params,
     rejection, step_metrics, write_metrics_csv)
@@ -204,10 +209,20 @@ def _parser():
                         help='disturbance: gust profile as a YAML block or file, applied on '
                              'start <= t < end (default: "{profile: gust, torque: [0, 0.1, 0], '
                              'start: 0.5, end: 0.6}")')
-    common.add_argument('--controller', metavar='FILE',
+    common.add_argument('--controller', metavar='FILE|KIND:TARGET', action='append',
                         help='closed-loop, rejection, fidelity: attitude_controller parameter '
                              'file (e.g. config/attitude_controller.yaml) for the gains '
-                             "(default: the controller's defaults)")
+                             "(default: the controller's defaults); closed-loop, rejection, "
+                             'estimation, faults: KIND:TARGET, a controller of yours as a '
+                             'campaign takes it (python:module:Class, compiled:module:function, '
+                             'policy:FILE.onnx; reference, the default); both may be given')
+    common.add_argument('--controller-parameters', metavar='YAML',
+                        help='with --controller KIND:TARGET: its parameters.NAME as a YAML '
+                             'mapping or file of numbers or 3-lists, e.g. "{k_R: [0.6, 0.6, '
+                             '0.5], k_omega: [0.06, 0.06, 0.1]}"')
+    common.add_argument('--observation', choices=('attitude_error', 'sensors'),
+                        help='with --controller policy:FILE: the observation mode (default: '
+                             'attitude_error)')
     common.add_argument('--gyro', nargs=2, type=float, metavar=('N', 'B'),
                         help='fidelity, allan: gyro white-noise density N in rad/s/sqrt(Hz) '
                              'and bias random walk B in rad/s^2/sqrt(Hz) (default: '
@@ -247,6 +262,48 @@ def _profile_arg(text, name):
     return profiles.from_yaml(text, prefix=f'--{name} ')
 
 
+def _controller_args(args):
+    """Return (parameter files, KIND:TARGET options) of the --controller values."""
+    values = args.controller or []
+    if not values:
+        return [], []
+    from ...campaign.kinds import KINDS
+    kinds = [v for v in values if v.partition(':')[0] in KINDS]
+    return [v for v in values if v not in kinds], kinds
+
+
+def _flown(args, kinds):
+    """Return the Spec of --controller KIND:TARGET (None for the package's), checked."""
+    if not kinds:
+        for option in ('controller_parameters', 'observation'):
+            if getattr(args, option, None) is not None:
+                raise SetupError(f'--{option.replace("_", "-")} needs --controller '
+                                 'KIND:TARGET (a controller of yours)')
+        return None
+    from ...campaign import single
+    parameters = None
+    if args.controller_parameters is not None:
+        import yaml
+        text = args.controller_parameters
+        if os.path.isfile(text):
+            with open(text) as f:
+                text = f.read()
+        try:
+            parameters = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise SetupError(f'--controller-parameters is not valid YAML: '
+                             f'{str(error).splitlines()[0]}') from None
+    spec = single.parse_option(kinds[0], parameters, args.observation)
+    if spec.kind == 'reference':
+        return None
+    if args.study not in USER_CONTROLLER_STUDIES:
+        raise SetupError(f'study {args.study} does not fly a controller of yours: --controller '
+                         f'{kinds[0]} (kind {spec.kind}) is taken by '
+                         f'{", ".join(USER_CONTROLLER_STUDIES)}')
+    single.probe(spec)
+    return spec
+
+
 def setup_from_args(args):
     """Build a :class:`Setup` from parsed arguments: study defaults < --params < flags."""
     setup = Setup(out=args.out, progress=None if args.quiet else sys.stderr)
@@ -258,10 +315,17 @@ def setup_from_args(args):
         clamp = p.max_angular_velocity
         node_params = p
     overrides = {}
-    if args.controller:
+    files, kinds = _controller_args(args)
+    if len(files) > 1 or len(kinds) > 1:
+        raise SetupError('--controller may be given once as a FILE and once as KIND:TARGET, '
+                         f'got {", ".join(files + kinds)}')
+    if files:
         overrides['controller'] = read_node_params(
-            args.controller, 'attitude_controller', control_params.validate_controller,
+            files[0], 'attitude_controller', control_params.validate_controller,
             '--controller')
+    flown = _flown(args, kinds)
+    if flown is not None:
+        overrides['flown'] = flown
     if args.inertia:
         overrides['inertia'] = params.validate({'inertia': args.inertia}).inertia
     if args.step_size is not None:

@@ -122,6 +122,9 @@ class Setup:
     # Gyro (N in rad/s/sqrt(Hz), B in rad/s^2/sqrt(Hz)) for the fidelity and allan studies.
     gyro: tuple = (MPU6000_NOISE_DENSITY, ROTORS_BIAS_RANDOM_WALK)
     open_loop: bool = False      # fidelity: the time series' open loop, not the closed loop
+    # closed-loop, rejection, estimation, faults: a controller of the user's
+    # (campaign.single.Spec of --controller KIND:TARGET), None for the package's own.
+    flown: object = None
 
 
 @dataclass
@@ -227,3 +230,42 @@ def _setup_line(setup, omega0, extra=''):
 
 def _out(setup, name):
     return os.path.join(setup.out, name)
+
+
+# The studies that fly a controller of the user's (--controller KIND:TARGET).
+USER_CONTROLLER_STUDIES = ('closed-loop', 'rejection', 'estimation', 'faults')
+
+
+def _maker(setup):
+    """Return make(sim, controller) -> the controller run_closed_loop flies, or None."""
+    if setup.flown is None:
+        return None
+    from ...campaign.single import Vehicle
+    return lambda sim, controller: Vehicle(setup.flown, sim, controller)
+
+
+def _flown_line(setup):
+    """Return the summary line naming a controller of the user's ('' for the package's)."""
+    spec = setup.flown
+    if spec is None:
+        return ''
+    mode = f', observation {spec.observation}' if spec.kind == 'policy' else ''
+    return (f'controller: {spec.kind} {spec.target}{mode} (--controller); its rate command '
+            'and integral are not reported (NaN), its saturation is one flag for the three '
+            'axes')
+
+
+def _failed_lines(setup, flown):
+    """Return summary lines for the user's controllers of runs that failed or gave no cut."""
+    lines = []
+    for label, vehicle in flown.items():
+        if vehicle is None:
+            continue
+        if vehicle.failed_at is not None:
+            lines.append(f'{label}: the controller returned a non-finite torque at t = '
+                         f'{vehicle.failed_at:g} s: its command is 0 from then on '
+                         '(controller_failed)')
+        if not vehicle.reported:
+            lines.append(f'{label}: the controller does not return saturated: time in '
+                         'saturation is not known (NaN)')
+    return lines

@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from .common import (
-    _omega_columns, _out, _steps, _vec, _write_csv, DURATIONS, RECOVERY_BAND, REJECTION_CONSTANT,
+    _failed_lines, _flown_line, _maker, _omega_columns, _out, _steps, _vec, _write_csv, DURATIONS, RECOVERY_BAND, REJECTION_CONSTANT,
     REJECTION_START, Result, SetupError, STEP_ANGLE, STEP_TIMES, SWEEP_AMPLITUDE,
     SWEEP_FREQUENCIES, SWEEP_PERIODS, SWEEP_SETTLE)
 from .. import figures
@@ -97,7 +97,7 @@ def _metric_text(row):
 
 
 def bandwidth(sim, controller, axis, frequencies=SWEEP_FREQUENCIES,
-              amplitude=SWEEP_AMPLITUDE):
+              amplitude=SWEEP_AMPLITUDE, make=None):
     """
     Return (gains, -3 dB frequency in Hz) of one axis of the closed attitude loop.
 
@@ -105,7 +105,8 @@ def bandwidth(sim, controller, axis, frequencies=SWEEP_FREQUENCIES,
     rest at level; the gain is the fitted amplitude of that Euler angle over
     amplitude, after SWEEP_SETTLE s, over whole periods. The -3 dB frequency is
     where the gain first falls below 1 / sqrt(2), interpolated in log frequency
-    (NaN when it does not within the sweep).
+    (NaN when it does not within the sweep). make: optional make(sim, controller), the
+    controller flown in each run (a controller of the user's), else the package's.
     """
     h = sim.step_size
     gains = []
@@ -117,7 +118,8 @@ def bandwidth(sim, controller, axis, frequencies=SWEEP_FREQUENCIES,
         def setpoint(t, f=f):
             angles[axis] = amplitude * math.sin(2.0 * math.pi * f * t)
             return quaternion.from_euler(*angles)
-        run = run_closed_loop(sim, controller, steps, attitude_setpoint=setpoint)
+        run = run_closed_loop(sim, controller, steps, attitude_setpoint=setpoint,
+                              controller=make and make(sim, controller))
         euler = quaternion.to_euler_array(run.orientation)[:, axis]
         gain, _ = sine_gain(run.time, euler, f, SWEEP_SETTLE)
         gains.append(gain / amplitude)
@@ -148,19 +150,25 @@ def closed_loop(setup):
     h = sim.step_size
     n = _steps(duration, h)
     setpoint = closed_loop_setpoint()
-    run = run_closed_loop(sim, controller, n, attitude_setpoint=setpoint)
+    make = _maker(setup)
+    flown = make and make(sim, controller)
+    run = run_closed_loop(sim, controller, n, attitude_setpoint=setpoint, controller=flown)
     t = run.time
     euler = quaternion.to_euler_array(run.orientation)
     euler_sp = quaternion.to_euler_array(run.attitude_setpoint)
-    rows = step_metrics(t, euler, run.saturated, STEP_ANGLE)
+    rows = step_metrics(t, euler, run.saturated if flown is None or flown.reported else None,
+                        STEP_ANGLE)
 
+    law = ("attitude_controller's law" if flown is None else
+           f'the {setup.flown.kind} controller {setup.flown.target}')
     result = Result('closed-loop', f'{setpoint.describe()}, from rest at level, {duration:g} s, '
-                    "attitude_controller's law on attitude_sim's vehicle")
-    result.summary = [_metric_text(row) for row in rows]
+                    f"{law} on attitude_sim's vehicle")
+    result.summary = ([_flown_line(setup)] if flown is not None else []) + \
+        [_metric_text(row) for row in rows] + _failed_lines(setup, {'steps': flown})
     bandwidths = []
     sweep = {}
     for axis, name in enumerate(figures.EULER):
-        gains, f3 = bandwidth(sim, controller, axis)
+        gains, f3 = bandwidth(sim, controller, axis, SWEEP_FREQUENCIES, make=make)
         sweep[name] = gains
         bandwidths.append(f3)
         peak = 20.0 * math.log10(gains.max())
@@ -173,6 +181,8 @@ def closed_loop(setup):
                       'final_error_deg': math.degrees(quaternion.rotation_angle(
                           tuple(run.orientation[-1]), tuple(run.attitude_setpoint[-1])))}
     line = _loop_line(sim, controller) + f'\nsetpoint: {setpoint.describe()}'
+    if flown is not None:
+        line += f'; {setup.flown.kind} controller {setup.flown.target}'
     written = figures.closed_loop_figures(
         setup.out, line, t, euler, euler_setpoint=euler_sp, rates=run.angular_velocity,
         rate_command=run.rate_command, torque=run.torque_cmd, max_torque=controller.max_torque)
@@ -247,10 +257,16 @@ def rejection(setup):
     constant = profiles.from_dict({'profile': 'step', 'torque': list(REJECTION_CONSTANT),
                                    'time': REJECTION_START})
     level = quaternion.IDENTITY
-    gusty = run_closed_loop(sim, controller, n, disturbance=gust)
-    steady = run_closed_loop(sim, controller, n, disturbance=constant)
+    make = _maker(setup) or (lambda sim, controller: None)
+    flown = {'gust': make(sim, controller), 'constant': make(sim, controller)}
+    gusty = run_closed_loop(sim, controller, n, disturbance=gust, controller=flown['gust'])
+    steady = run_closed_loop(sim, controller, n, disturbance=constant,
+                             controller=flown['constant'])
+    # A controller of the user's gets the gains as columns: rate_integral_gain.* = 0 too.
     plain_controller = controller.with_changes(rate_integral_gain=[0.0, 0.0, 0.0])
-    plain = run_closed_loop(sim, plain_controller, n, disturbance=constant)
+    flown['constant without the integral'] = make(sim, plain_controller)
+    plain = run_closed_loop(sim, plain_controller, n, disturbance=constant,
+                            controller=flown['constant without the integral'])
     t = gusty.time
 
     def deviation(run):
@@ -267,6 +283,9 @@ def rejection(setup):
         recovery = math.nan
     d = np.array(REJECTION_CONSTANT)
     cancellation = -steady.integral[-1] / d
+    # What the whole command holds against d at the end (a controller of the user's
+    # reports no integral).
+    command_cancellation = -steady.torque_cmd[-1] / d
     predicted = d / (np.array(plain_controller.rate_gain) * plain_controller.attitude_gain)
     standing = np.array(quaternion.rotation_vector(quaternion.multiply(
         quaternion.conjugate(tuple(plain.orientation[-1])), level)))
@@ -275,6 +294,12 @@ def rejection(setup):
                     f'{_vec(REJECTION_CONSTANT)} N m from {REJECTION_START:g} s; {duration:g} s')
     impulse_rate = gust.values['torque'][1] * (end - gust.values['start']) / sim.inertia[1]
     integral = _vec(np.round(steady.integral[-1], 6))
+    if setup.flown is None:
+        holding = (f'the integral {integral} N m cancels {_vec(np.round(cancellation, 6))} '
+                   'of -d')
+    else:
+        holding = (f'the command {_vec(np.round(steady.torque_cmd[-1], 6))} N m cancels '
+                   f'{_vec(np.round(command_cancellation, 6))} of -d')
     result.summary = [
         f'gust: peak deviation {math.degrees(dev_gust[k]):.3f} deg at t = {t[k]:.3f} s; back '
         'within 1 deg ' + (f'{recovery:.3f} s after the gust ended' if math.isfinite(recovery)
@@ -283,21 +308,25 @@ def rejection(setup):
         f'{_vec(controller.max_torque)} N m); without control the gust leaves the body '
         f'turning at {impulse_rate:.3g} rad/s (the disturbance study)',
         f'constant: peak deviation {math.degrees(dev_steady.max()):.3f} deg; at t = {t[-1]:g} s '
-        f'{math.degrees(dev_steady[-1]):.2e} deg, the integral {integral} N m cancels '
-        f'{_vec(np.round(cancellation, 6))} of -d',
+        f'{math.degrees(dev_steady[-1]):.2e} deg, {holding}',
         'constant without the integral: standing error '
         f'{_vec(np.round(np.degrees(standing), 4))} deg (the P loops predict d / (Kp Ka) = '
         f'{_vec(np.round(np.degrees(-predicted), 4))} deg)',
     ]
+    if setup.flown is not None:
+        result.summary = [_flown_line(setup)] + result.summary + _failed_lines(setup, flown)
     result.numbers = {'gust_peak_deg': math.degrees(dev_gust[k]), 'gust_peak_time': float(t[k]),
                       'gust_recovery_s': recovery,
                       'constant_peak_deg': math.degrees(dev_steady.max()),
                       'constant_final_deg': math.degrees(dev_steady[-1]),
                       'integral_final': steady.integral[-1].tolist(),
                       'cancellation': cancellation.tolist(),
+                      'command_cancellation': command_cancellation.tolist(),
                       'standing_error_without_integral': standing.tolist(),
                       'predicted_standing_error': (-predicted).tolist()}
     line = _loop_line(sim, controller)
+    if setup.flown is not None:
+        line += f'\n{setup.flown.kind} controller {setup.flown.target}'
     result.figures.append(figures.line_plot(
         _out(setup, 'rejection_gust.png'),
         [{'x': t, 'y': np.degrees(dev_gust), 'label': 'deviation from level (closed loop)',

@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from .common import (
-    _out, _steps, _vec, _write_csv, DURATIONS, FAULT_EFFICIENCY, FAULT_MOTOR, FAULT_TIME,
+    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS, FAULT_EFFICIENCY, FAULT_MOTOR, FAULT_TIME,
     POLYTOPE_DIRECTIONS, POLYTOPE_THRUSTS, Result, STEP_ANGLE)
 from .loop import _loop_line, _metric_text, closed_loop_setpoint, step_metrics
 from .. import figures
@@ -259,15 +259,22 @@ def faults(setup):
     # At FAULT_TIME, or a third into a shorter run.
     fault_time = min(FAULT_TIME, round(duration / 3.0 / h) * h)
     runs = {}
+    make = _maker(setup) or (lambda sim, controller: None)
+    flown = {}
     for label, efficiency in (('healthy', 1.0), (f'motor {FAULT_MOTOR} at 50 %',
                                                  FAULT_EFFICIENCY),
                               (f'motor {FAULT_MOTOR} lost', 0.0)):
         schedule = profiles.FaultSchedule.from_dict({'motor_efficiency': {
             'times': [fault_time], 'motors': [FAULT_MOTOR], 'values': [efficiency]}})
-        runs[label] = run_closed_loop(sim, controller, n, faults=schedule)
+        flown[label] = make(sim, controller)
+        runs[label] = run_closed_loop(sim, controller, n, faults=schedule,
+                                      controller=flown[label])
     t = runs['healthy'].time
     result = Result('faults', f'holding level; from t = {fault_time:g} s motor {FAULT_MOTOR} '
                     f'at {100 * FAULT_EFFICIENCY:g} % or lost; {duration:g} s')
+    if setup.flown is not None:
+        result.summary.append(_flown_line(setup) + '; its torque is allocated to the rotors '
+                              "by the controller's allocator")
     after = t >= fault_time
     for label, run in runs.items():
         tilt = np.degrees(_tilt(run.orientation))
@@ -281,8 +288,11 @@ def faults(setup):
                if len(over) else ''))
         result.numbers[label] = {'peak_tilt_deg': float(tilt[after].max()),
                                  'final_tilt_deg': float(tilt[late].max())}
+    result.summary += _failed_lines(setup, flown)
     held = _level_with_a_lost_motor(sim, controller.hover_thrust, FAULT_MOTOR - 1)
     line = _loop_line(sim, controller) + '\n' + _rotor_line(sim, controller)
+    if setup.flown is not None:
+        line += f'; {setup.flown.kind} controller {setup.flown.target}'
     lost_label = f'motor {FAULT_MOTOR} lost'
     series = [{'x': t, 'y': runs[lost_label].angular_velocity[:, 2],
                'label': 'closed loop (allocating to 4 rotors)', 'color': 'tab:red'}]

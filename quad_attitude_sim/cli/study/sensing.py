@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from .common import (
-    _out, _steps, _vec, _write_csv, DURATIONS, FIDELITY_SEED, Result, STEP_ANGLE)
+    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS, FIDELITY_SEED, Result, STEP_ANGLE)
 from .loop import _loop_line, loop_params
 from .models import _cluster_sizes, _rms, allan_deviation
 from .. import figures
@@ -175,11 +175,17 @@ def estimation(setup):
     loop = base.with_changes(inertia=list(setup.inertia))
     steps = _steps(d['closed_loop'], h)
     setpoint = _roll_steps()
-    runs = {'on the truth (imu)': run_closed_loop(loop, controller, steps,
-                                                  attitude_setpoint=setpoint),
-            'on the estimate (imu/data)': run_closed_loop(loop, controller, steps,
-                                                          attitude_setpoint=setpoint,
-                                                          estimator=defaults)}
+    make = _maker(setup) or (lambda sim, controller: None)
+    flown = {'on the truth (imu)': make(loop, controller),
+             'on the estimate (imu/data)': make(loop, controller)}
+    runs = {'on the truth (imu)': run_closed_loop(
+                loop, controller, steps, attitude_setpoint=setpoint,
+                controller=flown['on the truth (imu)']),
+            'on the estimate (imu/data)': run_closed_loop(
+                loop, controller, steps, attitude_setpoint=setpoint, estimator=defaults,
+                controller=flown['on the estimate (imu/data)'])}
+    if setup.flown is not None:
+        result.summary.append(_flown_line(setup))
     loop_series, loop_numbers = [], {}
     for i, (label, run) in enumerate(runs.items()):
         angle = np.degrees([quaternion.rotation_angle(tuple(q), tuple(r)) for q, r in
@@ -195,6 +201,7 @@ def estimation(setup):
             f'closed loop {label}, 30 degree roll steps: attitude error over the holds RMS '
             f'{_rms(angle[hold]):.4f} deg, largest {angle[hold].max():.4f} deg')
     result.numbers['closed_loop'] = loop_numbers
+    result.summary += _failed_lines(setup, flown)
     result.figures.append(figures.line_plot(
         _out(setup, 'estimation_closed_loop.png'), loop_series, 'Time (s)',
         'Attitude error to the setpoint (deg)',
