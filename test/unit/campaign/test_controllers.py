@@ -303,14 +303,21 @@ def test_a_bad_law_is_refused_before_any_block_runs(body, says, tmp_path, monkey
     assert not (tmp_path / 'out').exists()
 
 
-def mlp(path, inputs=9, outputs=3, kp=6.0, kd=0.6):
-    """Write a small ONNX MLP: action_j = -tanh(kp e_j + kd omega_j), through 8 tanh units."""
+def mlp(path, inputs=9, outputs=3, kp=6.0, kd=0.6, error=(0, 1, 2), rate=(3, 4, 5),
+        sign=(1.0, 1.0, 1.0)):
+    """
+    Write a small ONNX MLP: action_j = -tanh(kp e_j + kd omega_j), through 8 tanh units.
+
+    e_j is sign[j] times the observation's value at error[j] (None: no such term) and
+    omega_j its value at rate[j]: the attitude_error observation's by default.
+    """
     import onnx
     from onnx import helper, numpy_helper
     first = np.zeros((inputs, 8), dtype=np.float32)
     for j in range(3):
-        first[j, j], first[3 + j, j] = kp, kd
-        first[j, 3 + j], first[3 + j, 3 + j] = -kp, -kd
+        if error[j] is not None:
+            first[error[j], j], first[error[j], 3 + j] = sign[j] * kp, -sign[j] * kp
+        first[rate[j], j], first[rate[j], 3 + j] = kd, -kd
     second = np.zeros((8, outputs), dtype=np.float32)
     for j in range(min(3, outputs)):
         second[j, j], second[3 + j, j] = -0.5, 0.5
@@ -368,7 +375,6 @@ def test_a_policy_of_other_spaces_is_refused_naming_both(inputs, outputs, tmp_pa
 
 
 @pytest.mark.parametrize('section, says', [
-    ({'kind': 'policy', 'target': 'p.onnx', 'observation': 'sensors'}, 'not yet supported'),
     ({'kind': 'policy', 'target': 'p.onnx', 'observation': 'pixels'}, 'must be one of'),
     ({'kind': 'python', 'target': 'a:B', 'observation': 'attitude_error'}, 'only for kind'),
 ])
