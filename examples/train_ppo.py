@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""
+r"""
 Train a PPO policy on the attitude env with Stable-Baselines3, export it to ONNX, fly it.
 
 The package never needs torch: this script runs in a virtualenv of its own with
@@ -8,7 +8,7 @@ gymnasium and numba pins), the package on ``PYTHONPATH``:
 
     python3 -m venv .venv-ppo
     .venv-ppo/bin/pip install -r examples/requirements-ppo.txt
-    PYTHONPATH=$PWD .venv-ppo/bin/python examples/train_ppo.py --timesteps 20000 \\
+    PYTHONPATH=$PWD .venv-ppo/bin/python examples/train_ppo.py --timesteps 150000 \
         --out out/ppo
 
 PPO (SB3's ``MlpPolicy``, 64 x 64 tanh) learns on ``quad_attitude_sim/Attitude-v0``,

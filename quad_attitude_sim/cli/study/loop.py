@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from .common import (
-    _failed_lines, _flown_line, _maker, _omega_columns, _out, _steps, _vec, _write_csv, DURATIONS, RECOVERY_BAND, REJECTION_CONSTANT,
+    _failed_lines, _flown_line, _maker, _omega_columns, _out, _steps, _vec, _write_csv,
+    DURATIONS, RECOVERY_BAND, REJECTION_CONSTANT,
     REJECTION_START, Result, SetupError, STEP_ANGLE, STEP_TIMES, SWEEP_AMPLITUDE,
     SWEEP_FREQUENCIES, SWEEP_PERIODS, SWEEP_SETTLE)
 from .. import figures

@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from .common import (
-    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS, FAULT_EFFICIENCY, FAULT_MOTOR, FAULT_TIME,
+    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS,
+    FAULT_EFFICIENCY, FAULT_MOTOR, FAULT_TIME,
     POLYTOPE_DIRECTIONS, POLYTOPE_THRUSTS, Result, STEP_ANGLE)
 from .loop import _loop_line, _metric_text, closed_loop_setpoint, step_metrics
 from .. import figures

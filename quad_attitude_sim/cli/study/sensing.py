@@ -5,7 +5,8 @@ import math
 import numpy as np
 
 from .common import (
-    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS, FIDELITY_SEED, Result, STEP_ANGLE)
+    _failed_lines, _flown_line, _maker, _out, _steps, _vec, _write_csv, DURATIONS,
+    FIDELITY_SEED, Result, STEP_ANGLE)
 from .loop import _loop_line, loop_params
 from .models import _cluster_sizes, _rms, allan_deviation
 from .. import figures
