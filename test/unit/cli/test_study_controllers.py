@@ -205,3 +205,26 @@ def test_a_controller_returning_the_wrong_shape_is_refused_before_the_study(tmp_
     finally:
         sys.path.remove(str(tmp_path))
     assert 'wrongshape:Wrong' in str(error.value) and 'torque (1, 3) float64' in str(error.value)
+
+
+def test_a_non_finite_command_is_held_at_zero_and_said_so(tmp_path, monkeypatch):
+    # A damper without its saturation that gives NaN from 1 s on.
+    (tmp_path / 'nanlater.py').write_text(
+        'import numpy as np\n\n\nclass Damper:\n    def reset(self, parameters):\n'
+        '        pass\n\n    def update(self, t, attitude, rate, setpoint):\n'
+        '        return np.full((len(rate), 3), np.nan) if t >= 1.0 else -0.05 * rate\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    result = study.rejection(flown('python:nanlater:Damper', out=str(tmp_path / 'out'),
+                                   duration=2.0))
+    failed = [line for line in result.summary if 'non-finite torque' in line]
+    assert len(failed) == 3 and all('at t = 1 s' in line for line in failed)
+    assert sum('does not return saturated' in line for line in result.summary) == 3
+    import csv
+    with open(tmp_path / 'out' / 'rejection.csv') as f:
+        rows = list(csv.DictReader(f))
+    # The command is 0 from the first non-finite one on, and finite before it.
+    for row in rows:
+        torque = [float(row[f'torque_cmd_gust_{a} [N m]']) for a in 'xyz']
+        assert all(math.isfinite(v) for v in torque)
+        if float(row['t [s]']) >= 1.0:
+            assert torque == [0.0, 0.0, 0.0]
