@@ -26,13 +26,17 @@ rotor outside its limits, k = (limit - u_i) / v_i; the gain is k_min + k_max of 
 each move is applied as that gain, then half the gain computed again
 (``desaturateActuators``). The speeds are w_i = sqrt(u_i).
 
+The arithmetic is :func:`allocate` and its helpers, on plain floats and 4-tuples
+(``+ - * /`` and ``math.sqrt``), which :class:`Allocator` calls as they are and the
+campaign kernel compiles, so a compiled allocation has the bits of the interpreted one.
+
 Units: N (thrust), N m (torque), rad/s (speeds).
 """
 
 import math
 from typing import NamedTuple
 
-__all__ = ['Allocation', 'Allocator']
+__all__ = ['Allocation', 'Allocator', 'allocate']
 
 # The yaw move's headroom above u_max, as a fraction of the range (PX4's mixYaw).
 YAW_HEADROOM = 0.15
@@ -81,8 +85,7 @@ class Allocator:
 
     def forward(self, u):
         """Return (thrust N, torque N m) of the healthy rotors at u = w^2."""
-        t, bx, by, bz = self.rows
-        return (_dot(t, u), (_dot(bx, u), _dot(by, u), _dot(bz, u)))
+        return forward(self.rows, u)
 
     def reach(self, direction, thrust):
         """
@@ -106,30 +109,6 @@ class Allocator:
                 largest = min(largest, (self.low - start) / slope)
         return max(largest, 0.0)
 
-    def _gain(self, v, u, high):
-        """PX4's computeDesaturationGain of direction v at u (limits low, high)."""
-        k_min = k_max = 0.0
-        weak = WEAK * max(abs(x) for x in v)
-        low = self.low
-        for vi, ui in zip(v, u):
-            if abs(vi) < weak:
-                continue
-            for limit, outside in ((low, ui < low), (high, ui > high)):
-                if outside:
-                    k = (limit - ui) / vi
-                    k_min = min(k_min, k)
-                    k_max = max(k_max, k)
-        return k_min + k_max
-
-    def _desaturate(self, u, v, high, increase_only=False):
-        """Return (u moved along v as PX4's desaturateActuators, the total gain)."""
-        gain = self._gain(v, u, high)
-        if increase_only and gain < 0.0:
-            return u, 0.0
-        u = [ui + gain * vi for ui, vi in zip(u, v)]
-        again = 0.5 * self._gain(v, u, high)
-        return [ui + again * vi for ui, vi in zip(u, v)], gain + again
-
     def allocate(self, torque, thrust):
         """
         Return the :class:`Allocation` of torque (3 values, N m) at collective thrust (N).
@@ -137,30 +116,112 @@ class Allocator:
         Inside the rotors' limits it is the exact inverse: the torque and the thrust come
         back to rounding. Outside them, PX4's sequential desaturation (module docstring).
         """
-        tx, ty, tz = torque
-        m_t, m_x, m_y, m_z = self.columns
-        high, low = self.high, self.low
-        u = [thrust * a + tx * b + ty * c for a, b, c in zip(m_t, m_x, m_y)]
-        exact = [ui + tz * d for ui, d in zip(u, m_z)]
-        if min(exact) >= low and max(exact) <= high:
-            speeds = tuple(math.sqrt(ui) for ui in exact)
-            achieved, achieved_torque = self.forward([w * w for w in speeds])
-            return Allocation(speeds, achieved, achieved_torque, (False, False, False), False)
-        down = [-a for a in m_t]
-        u, lowered = self._desaturate(u, down, high, increase_only=True)
-        u, roll = self._desaturate(u, m_x, high)
-        u, pitch = self._desaturate(u, m_y, high)
-        u = [ui + tz * d for ui, d in zip(u, m_z)]
-        u, yaw = self._desaturate(u, m_z, high + YAW_HEADROOM * (high - self.low))
-        u, lowered_again = self._desaturate(u, down, high, increase_only=True)
-        clipped = [min(max(ui, self.low), high) for ui in u]
-        outside = clipped != u
-        speeds = tuple(math.sqrt(ui) for ui in clipped)
-        achieved, achieved_torque = self.forward([w * w for w in speeds])
-        cut = (roll != 0.0 or outside, pitch != 0.0 or outside, yaw != 0.0 or outside)
-        return Allocation(speeds, achieved, achieved_torque, cut,
-                          lowered != 0.0 or lowered_again != 0.0)
+        speeds, achieved, achieved_torque, cut, lowered = allocate(
+            self.rows, self.columns, self.low, self.high, tuple(torque), thrust)
+        return Allocation(speeds, achieved, achieved_torque, cut, lowered)
 
+
+# The arithmetic, on plain floats and 4-tuples (compiled as it is by the campaign kernel) --
 
 def _dot(row, u):
     return row[0] * u[0] + row[1] * u[1] + row[2] * u[2] + row[3] * u[3]
+
+
+def forward(rows, u):
+    """Return (thrust N, torque N m) of rows (thrust row, b_x, b_y, b_z) at u = w^2."""
+    t, bx, by, bz = rows
+    return (_dot(t, u), (_dot(bx, u), _dot(by, u), _dot(bz, u)))
+
+
+def _lesser(a, b):
+    # Python's min(a, b): a unless b < a.
+    return b if b < a else a
+
+
+def _greater(a, b):
+    # Python's max(a, b): a unless b > a.
+    return b if b > a else a
+
+
+def _rotor_gain(k_min, k_max, vi, ui, low, high, weak):
+    """Fold one rotor into PX4's desaturation gain: (k_min, k_max)."""
+    if abs(vi) < weak:
+        return k_min, k_max
+    if ui < low:
+        k = (low - ui) / vi
+        k_min, k_max = _lesser(k_min, k), _greater(k_max, k)
+    if ui > high:
+        k = (high - ui) / vi
+        k_min, k_max = _lesser(k_min, k), _greater(k_max, k)
+    return k_min, k_max
+
+
+def _gain(v, u, low, high):
+    """PX4's computeDesaturationGain of direction v at u (limits low, high)."""
+    weak = WEAK * _greater(_greater(_greater(abs(v[0]), abs(v[1])), abs(v[2])), abs(v[3]))
+    k_min, k_max = _rotor_gain(0.0, 0.0, v[0], u[0], low, high, weak)
+    k_min, k_max = _rotor_gain(k_min, k_max, v[1], u[1], low, high, weak)
+    k_min, k_max = _rotor_gain(k_min, k_max, v[2], u[2], low, high, weak)
+    k_min, k_max = _rotor_gain(k_min, k_max, v[3], u[3], low, high, weak)
+    return k_min + k_max
+
+
+def _move(u, gain, v):
+    return (u[0] + gain * v[0], u[1] + gain * v[1], u[2] + gain * v[2], u[3] + gain * v[3])
+
+
+def _desaturate(u, v, low, high, increase_only):
+    """Return (u moved along v as PX4's desaturateActuators, the total gain)."""
+    gain = _gain(v, u, low, high)
+    if increase_only and gain < 0.0:
+        return u, 0.0
+    u = _move(u, gain, v)
+    again = 0.5 * _gain(v, u, low, high)
+    return _move(u, again, v), gain + again
+
+
+def _clip(x, low, high):
+    # Python's min(max(x, low), high).
+    return _lesser(_greater(x, low), high)
+
+
+def _roots(u):
+    return (math.sqrt(u[0]), math.sqrt(u[1]), math.sqrt(u[2]), math.sqrt(u[3]))
+
+
+def allocate(rows, columns, low, high, torque, thrust):
+    """
+    Return (speeds, thrust, torque, cut, thrust_lowered) of torque (N m) at thrust (N).
+
+    rows: (thrust row, b_x, b_y, b_z) of the healthy rotors; columns: the columns of
+    their inverse (:attr:`Allocator.columns`); low, high: w_min^2, w_max^2. The
+    :class:`Allocation`'s fields as a tuple (module docstring).
+    """
+    tx, ty, tz = torque
+    m_t, m_x, m_y, m_z = columns
+    u = (thrust * m_t[0] + tx * m_x[0] + ty * m_y[0], thrust * m_t[1] + tx * m_x[1] + ty * m_y[1],
+         thrust * m_t[2] + tx * m_x[2] + ty * m_y[2], thrust * m_t[3] + tx * m_x[3] + ty * m_y[3])
+    exact = _move(u, tz, m_z)
+    if (exact[0] >= low and exact[1] >= low and exact[2] >= low and exact[3] >= low
+            and exact[0] <= high and exact[1] <= high and exact[2] <= high
+            and exact[3] <= high):
+        speeds = _roots(exact)
+        achieved, achieved_torque = forward(rows, (speeds[0] * speeds[0], speeds[1] * speeds[1],
+                                                   speeds[2] * speeds[2], speeds[3] * speeds[3]))
+        return speeds, achieved, achieved_torque, (False, False, False), False
+    down = (-m_t[0], -m_t[1], -m_t[2], -m_t[3])
+    u, lowered = _desaturate(u, down, low, high, True)
+    u, roll = _desaturate(u, m_x, low, high, False)
+    u, pitch = _desaturate(u, m_y, low, high, False)
+    u = _move(u, tz, m_z)
+    u, yaw = _desaturate(u, m_z, low, high + YAW_HEADROOM * (high - low), False)
+    u, lowered_again = _desaturate(u, down, low, high, True)
+    clipped = (_clip(u[0], low, high), _clip(u[1], low, high), _clip(u[2], low, high),
+               _clip(u[3], low, high))
+    outside = (clipped[0] != u[0] or clipped[1] != u[1] or clipped[2] != u[2]
+               or clipped[3] != u[3])
+    speeds = _roots(clipped)
+    achieved, achieved_torque = forward(rows, (speeds[0] * speeds[0], speeds[1] * speeds[1],
+                                               speeds[2] * speeds[2], speeds[3] * speeds[3]))
+    cut = (roll != 0.0 or outside, pitch != 0.0 or outside, yaw != 0.0 or outside)
+    return speeds, achieved, achieved_torque, cut, lowered != 0.0 or lowered_again != 0.0

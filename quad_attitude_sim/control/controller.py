@@ -40,14 +40,14 @@ Units: quaternions [x, y, z, w] (body relative to world), rad/s, N m, s.
 
 import math
 
-from .allocation import Allocator
+from .allocation import allocate, Allocation, Allocator
 from ..physics import quaternion
 from ..physics.limits import clip
 from ..physics.primitives import hypot4
 from ..physics.quaternion import normalize_quaternion
 
-__all__ = ['AttitudeController', 'attitude_error', 'control_law', 'gains', 'rate_command',
-           'rate_control', 'rate_torque', 'update_timing']
+__all__ = ['AttitudeController', 'allocate_command', 'attitude_error', 'control_law', 'gains',
+           'rate_command', 'rate_control', 'rate_torque', 'update_timing']
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -343,34 +343,71 @@ class AttitudeController:
         """
         Return (torque, integral, saturated) after allocating out (N m) and hover_thrust.
 
-        The arguments are control_law's inputs and outputs of this update. With
-        anti_windup, an axis whose torque the desaturation cut in the direction its
-        integral grew keeps the integral it had (conditional integration against the
-        rotors' limits, as against max_torque), and the torque is allocated again; the
-        axes the desaturation cut count as saturated. Sets motor_commands and allocation.
+        :func:`allocate_command` with this update's values; sets motor_commands and
+        allocation.
         """
-        p = self._params
-        allocation = self._allocator.allocate(out, p.hover_thrust)
-        if p.anti_windup and not fresh:
-            pre = rate_torque(fresh, dt, command, omega, last_omega, gains(p), p.feed_forward)
-            out, integral, saturated = list(out), list(integral), list(saturated)
-            again = False
-            for i in range(3):
-                # The integral and its step as control_law's _axis_output had them.
-                held = clip(self.integral[i], p.integral_limit[i])
-                growth = p.rate_integral_gain[i] * (command[i] - omega[i]) * dt
-                short = out[i] - allocation.torque[i]
-                if allocation.cut[i] and integral[i] != held and (
-                        (growth > 0.0 and short > 0.0) or (growth < 0.0 and short < 0.0)):
-                    integral[i] = held
-                    total = pre[i] + held
-                    out[i] = clip(total, p.max_torque[i])
-                    saturated[i] = out[i] != total
-                    again = True
-            out, integral = tuple(out), tuple(integral)
-            if again:
-                allocation = self._allocator.allocate(out, p.hover_thrust)
-        self.allocation = allocation
-        self.motor_commands = allocation.speeds
-        saturated = tuple(saturated[i] or allocation.cut[i] for i in range(3))
+        p, a = self._params, self._allocator
+        out, integral, saturated, allocation = allocate_command(
+            a.rows, a.columns, a.low, a.high, p.hover_thrust, fresh, dt, command, omega,
+            last_omega, out, integral, saturated, self.integral, gains(p), p.feed_forward,
+            p.anti_windup)
+        self.allocation = Allocation(*allocation)
+        self.motor_commands = self.allocation.speeds
         return out, integral, saturated
+
+
+def _rewind(out, integral, saturated, previous, growth, short, cut, pre, limit, max_torque):
+    """
+    Return (out, integral, saturated, again) of one axis after an allocation.
+
+    The axis keeps its previous integral (clipped to limit) when the desaturation cut
+    its torque (short = out - allocated) in the direction its integral grew (growth), and
+    its torque is the pre-integral torque pre plus that integral, saturated again.
+    """
+    held = clip(previous, limit)
+    if cut and integral != held and ((growth > 0.0 and short > 0.0)
+                                     or (growth < 0.0 and short < 0.0)):
+        total = pre + held
+        out = clip(total, max_torque)
+        return out, held, out != total, True
+    return out, integral, saturated, False
+
+
+def allocate_command(rows, columns, low, high, hover_thrust, fresh, dt, command, omega,
+                     last_omega, out, integral, saturated, previous_integral, gains,
+                     feed_forward, anti_windup):
+    """
+    Return (torque, integral, saturated, allocation) of one update's allocation.
+
+    rows, columns, low, high: the :class:`~.allocation.Allocator`'s; hover_thrust N. The
+    other arguments are :func:`control_law`'s inputs and outputs of this update
+    (command the rate setpoint, out the torque, N m) and previous_integral the integral
+    before it. With anti_windup, an axis whose torque the desaturation cut in the
+    direction its integral grew keeps the integral it had (conditional integration
+    against the rotors' limits, as against max_torque), and the torque is allocated
+    again; the axes the desaturation cut count as saturated. allocation: the
+    :func:`~.allocation.allocate` tuple (speeds, thrust, torque, cut, thrust_lowered).
+    """
+    allocation = allocate(rows, columns, low, high, out, hover_thrust)
+    if anti_windup and not fresh:
+        pre = rate_torque(fresh, dt, command, omega, last_omega, gains, feed_forward)
+        integral_gain, limit, max_torque = gains[2], gains[4], gains[6]
+        achieved, cut = allocation[2], allocation[3]
+        ox, ix, sx, ax = _rewind(
+            out[0], integral[0], saturated[0], previous_integral[0],
+            integral_gain[0] * (command[0] - omega[0]) * dt, out[0] - achieved[0], cut[0],
+            pre[0], limit[0], max_torque[0])
+        oy, iy, sy, ay = _rewind(
+            out[1], integral[1], saturated[1], previous_integral[1],
+            integral_gain[1] * (command[1] - omega[1]) * dt, out[1] - achieved[1], cut[1],
+            pre[1], limit[1], max_torque[1])
+        oz, iz, sz, az = _rewind(
+            out[2], integral[2], saturated[2], previous_integral[2],
+            integral_gain[2] * (command[2] - omega[2]) * dt, out[2] - achieved[2], cut[2],
+            pre[2], limit[2], max_torque[2])
+        out, integral, saturated = (ox, oy, oz), (ix, iy, iz), (sx, sy, sz)
+        if ax or ay or az:
+            allocation = allocate(rows, columns, low, high, out, hover_thrust)
+    cut = allocation[3]
+    return out, integral, (saturated[0] or cut[0], saturated[1] or cut[1],
+                           saturated[2] or cut[2]), allocation
