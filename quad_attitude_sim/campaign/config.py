@@ -8,14 +8,16 @@ every key and its unit are in ``docs/campaigns.md``; in short::
 
     campaign:   {runs, duration (s), seed, block}
     vehicle:    attitude_sim parameters held fixed (max_torque, max_angular_velocity,
-                step_size, publish_decimation, command_timeout)
+                step_size, publish_decimation, command_timeout), actuation and preset
     controller: attitude_controller parameters held fixed (not the sampled gains), and
                 the controller flown: {kind, target, parameters: {name: value}, observation}
     inertia:    {scale, jx, jy, ratio, products}   J = scale (jx, jy, ratio (jx + jy))
     actuator_time_constant, gyro: {noise_density, bias_random_walk, bias},
     initial_angular_velocity, disturbance: {profile, ...}, setpoint: {time, roll, pitch,
     yaw}, gains: {attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain},
-    faults: {motor_efficiency, time}, metrics: {settling_band, transient}, pass: {...}
+    rotors: {thrust_coefficient, ...} (vehicle.actuation motors), faults: {motor_efficiency,
+    motor, time, gyro_stuck_axes, gyro_stuck_time, imu_dropout, imu_dropout_time},
+    metrics: {settling_band, transient}, pass: {...}
 
 A sampled value is a number (fixed) or a distribution: ``{uniform: [lo, hi]}``,
 ``{loguniform: [lo, hi]}`` (lo > 0) or ``{choice: [v, ...]}``, each optionally with
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 import math
 from numbers import Integral, Real
 
-from . import kinds as controllers
+from . import kinds as controllers, motors
 from ..control import params as control_params
 from ..sim import params
 from ..sim.params import ParameterError
@@ -57,8 +59,10 @@ METRIC_DEFAULTS = {'settling_band': 0.02, 'transient': 1.0}
 PASS_KEYS = ('rise_time', 'overshoot', 'settling_time', 'peak_error', 'final_error',
              'saturation_time', 'clamped')
 SECTIONS = ('campaign', 'vehicle', 'controller', 'inertia', 'actuator_time_constant', 'gyro',
-            'initial_angular_velocity', 'disturbance', 'setpoint', 'gains', 'faults',
+            'initial_angular_velocity', 'disturbance', 'setpoint', 'gains', 'rotors', 'faults',
             'metrics', 'pass')
+# The vehicle keys of the rotors (docs/campaigns.md, Rotors and faults).
+MOTOR_KEYS = ('actuation', 'preset')
 # Within the configuration's triangle inequality test, as sim.params allows.
 _SLACK = 1e-12
 
@@ -120,7 +124,9 @@ class Config:
     source: dict             # the mapping it was parsed from
     kind: str = 'reference'  # the controller: reference, python, compiled, policy
     target: str = None       # 'module:Class', 'module:function' or an ONNX file
-    output: str = 'torque'   # what the controller commands: torque (N m)
+    output: str = 'torque'   # what the controller commands: torque (N m) or motors
+    # With vehicle.actuation motors (the rotors and faults sections sampled): True.
+    motors: bool = False
 
     @property
     def steps(self):
@@ -211,10 +217,12 @@ def _non_negative(v):
     return v >= 0.0
 
 
-def _inertia(section, sampled):
+def _inertia(section, sampled, nominal=None):
     """Sample columns of the rigid parametrisation; refuse one that can draw a non-rigid body."""
     section = _mapping('inertia', section or {}, ('scale', 'jx', 'jy', 'ratio', 'products'))
-    nominal = params.defaults().inertia
+    nominal = params.defaults().inertia if nominal is None else nominal
+    if 'ratio' not in section and nominal[2] != nominal[0] + nominal[1]:
+        section = dict(section, ratio=nominal[2] / (nominal[0] + nominal[1]))
     dists = {
         'inertia_scale': distribution('inertia.scale', section.get('scale', 1.0)),
         'inertia_jx': distribution('inertia.jx', section.get('jx', nominal[0])),
@@ -312,28 +320,36 @@ def parse(document):
     seed = _integer('campaign.seed', campaign.get('seed', 0), 0)
     block = _integer('campaign.block', campaign.get('block', 4096), 1)
 
-    fixed = _mapping('vehicle', document.get('vehicle', {}), VEHICLE_KEYS)
+    fixed = _mapping('vehicle', document.get('vehicle', {}), VEHICLE_KEYS + MOTOR_KEYS)
+    controller_keys = tuple(s.name for s in control_params.CONTROLLER_PARAMETERS
+                            if s.name not in GAIN_KEYS + ('mode', 'frame_id'))
+    controller_fixed = _mapping('controller', document.get('controller', {}),
+                                controller_keys + controllers.KEYS)
+    controller_kind, target, parameters = controllers.parse(controller_fixed)
+    fixed, controller_fixed, nominal = motors.parse(
+        fixed, {k: v for k, v in controller_fixed.items() if k not in controllers.KEYS})
     try:
         vehicle = params.validate(dict(fixed))
     except ParameterError as error:
         raise ParameterError(f'vehicle.{error.name}', error.value, error.rule) from None
     h = vehicle.step_size
 
-    controller_keys = tuple(s.name for s in control_params.CONTROLLER_PARAMETERS
-                            if s.name not in GAIN_KEYS + ('mode', 'frame_id'))
-    fixed = _mapping('controller', document.get('controller', {}),
-                     controller_keys + controllers.KEYS)
-    controller_kind, target, parameters = controllers.parse(fixed)
-    fixed = {k: v for k, v in fixed.items() if k not in controllers.KEYS}
     try:
-        controller = control_params.validate_controller(dict(fixed))
+        controller = control_params.validate_controller(dict(controller_fixed))
     except ParameterError as error:
         raise ParameterError(f'controller.{error.name}', error.value, error.rule) from None
-    output = controllers.check_output(controller_kind, controller.output)
+    motors.check_controller(vehicle, controller, controller_kind)
+    output = (controller.output if vehicle.motors
+              else controllers.check_output(controller_kind, controller.output))
 
     sampled = {}
-    _inertia(document.get('inertia'), sampled)
+    _inertia(document.get('inertia'), sampled, nominal)
     lag = distribution('actuator_time_constant', document.get('actuator_time_constant', 0.0))
+    if vehicle.motors and not (lag.kind == 'fixed' and lag.values[0] == 0.0):
+        raise ParameterError('actuator_time_constant', _described(lag),
+                             "must be 0.0 with vehicle.actuation motors: the rotors' own "
+                             'time constants (rotors.time_constant_up, .time_constant_down) '
+                             'are the lag')
     # Not an interval: a range is within [h / 2, inf), and only the atom may be 0.
     for lo, hi in lag.support():
         if not ((lo == hi == 0.0) or lo >= 0.5 * h):
@@ -375,17 +391,24 @@ def parse(document):
         else:
             sampled[f'parameters.{name}'] = distribution(key, value)
 
-    faults = _mapping('faults', document.get('faults', {}), ('motor_efficiency', 'time'))
-    efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))
-    if not 0.0 <= efficiency <= 1.0:
-        raise ParameterError('faults.motor_efficiency', efficiency, 'must be in [0, 1]')
-    if efficiency != 1.0:
-        raise ParameterError('faults.motor_efficiency', efficiency,
-                             'a motor fault needs the rotor model in the campaign kernel, '
-                             'which it does not have: only 1.0 (no fault) is accepted')
-    fault_time = _number('faults.time', faults.get('time', 0.0))
-    if fault_time < 0.0:
-        raise ParameterError('faults.time', fault_time, 'must be >= 0 (s)')
+    if vehicle.motors:
+        motors.rotors(document.get('rotors'), vehicle, h, distribution, _check_support, sampled)
+    elif document.get('rotors') is not None:
+        raise ParameterError('rotors', document['rotors'], 'needs vehicle.actuation motors')
+    efficiency, fault_time = 1.0, 0.0
+    if not motors.faults(document.get('faults'), vehicle.motors, h, distribution,
+                         _check_support, sampled):
+        faults = document.get('faults') or {}
+        efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))
+        if not 0.0 <= efficiency <= 1.0:
+            raise ParameterError('faults.motor_efficiency', efficiency, 'must be in [0, 1]')
+        if efficiency != 1.0:
+            raise ParameterError('faults.motor_efficiency', efficiency,
+                                 'a motor fault acts on the rotors: needs vehicle.actuation '
+                                 'motors (only 1.0, no fault, without them)')
+        fault_time = _number('faults.time', faults.get('time', 0.0))
+        if fault_time < 0.0:
+            raise ParameterError('faults.time', fault_time, 'must be >= 0 (s)')
 
     metric = _mapping('metrics', document.get('metrics', {}), tuple(METRIC_DEFAULTS))
     band = _number('metrics.settling_band', metric.get('settling_band', 0.02))
@@ -408,7 +431,7 @@ def parse(document):
                 raise ParameterError(f'pass.{key}', value, 'must be >= 0')
     return Config(runs, duration, seed, block, vehicle, controller, sampled, kind,
                   sample_time or h, efficiency, fault_time, band, transient, thresholds,
-                  document, controller_kind, target, output)
+                  document, controller_kind, target, output, vehicle.motors)
 
 
 def load(path, controller=None):

@@ -249,7 +249,11 @@ def prepare_kernels(config, progress=False):
     """
     from ..control import batch
     from ..physics import compiled
-    return compiled.prepare(batch.signatures(model_combinations(config)), progress=progress)
+    from .motors import kernel_signatures
+    combinations = model_combinations(config)
+    examples = (kernel_signatures(combinations) if config.motors
+                else batch.signatures(combinations))
+    return compiled.prepare(examples, progress=progress)
 
 
 def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on_block=None,

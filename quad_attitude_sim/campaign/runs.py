@@ -11,7 +11,8 @@ gets two integer seeds in [0, 2^63), the ``noise_seed`` of attitude_sim's gyro a
 
 :func:`evaluate` runs a block's closed loops in :func:`..control.batch.closed_loop_rows`,
 one call per combination of the models that need a signature (the full inertia tensor,
-the actuator lag), and returns one column per parameter and figure.
+the actuator lag; the rotors and faults of :mod:`.motors`), and returns one column per
+parameter and figure.
 
 :func:`margin` is each run's distance to failure against the configuration's
 thresholds (the least of its criteria's, each a fraction of its threshold): a run
@@ -22,6 +23,7 @@ import math
 
 import numpy as np
 
+from . import motors
 from .config import AXES, ParameterError, PRODUCT_AXES
 from ..control import metrics
 from ..physics import quaternion
@@ -199,7 +201,8 @@ def group_inputs(config, cols, rows, steps, index_of_turbulence):
         gyro_normals=gyro_normals, gyro=np.ascontiguousarray(np.array([noise, walk])),
         bias=bias, gyro_active=active, axis=np.empty((3, n)), levels=np.empty((3, n)),
         angle=np.empty(n), running=np.empty((batch.RUNNING, n)),
-        diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_))
+        diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_),
+        rotors=motors.rotors_of(config, cols, rows, steps) if config.motors else None)
 
 
 def _group(config, cols, rows, steps, index_of_turbulence):
@@ -216,7 +219,7 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         g.turbulent, g.turbulence, index_of_turbulence, g.phi, g.kick, g.sigma, g.gyro_on,
         g.gyro_normals, g.gyro, g.bias, g.gyro_active,
         v.publish_decimation, g.running, g.diverged, g.clamped, np.empty((batch.SCRATCH, n)),
-        np.empty((2, n), dtype=np.bool_))
+        np.empty((2, n), dtype=np.bool_), g.rotors)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

@@ -24,9 +24,9 @@ in rows, and the figures are accumulated as the run goes.
 The models and their signatures: the full inertia tensor (tensor rows or None) and the
 actuator lag (actuator rows or None) are each a signature; the gyro and the turbulence
 are arrays with a neutral value when off (no normals, a run's gyro flagged inactive), so
-they add none. The rotor model and its motor efficiency fault join as the ``rotors``
-argument of :func:`..sim.plant.advance` (None here); an efficiency of 1.0 is the neutral
-value. An estimator joins between the gyro's reading and the controller's input.
+they add none. The rotors and the faults (a motor's efficiency, stuck gyro axes, imu
+dropouts) are the ``rotors`` argument (None when off; :mod:`.rotor_loop`), a signature of
+their own. An estimator joins between the gyro's reading and the controller's input.
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
@@ -36,7 +36,7 @@ integral_limit, max_rate_setpoint, max_torque, inertia (3 rows each, the control
 import numba
 import numpy as np
 
-from . import controller, metrics
+from . import controller, metrics, rotor_loop
 from ..physics import compiled, primitives, quaternion
 from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
 from ..sim import plant, profiles, sensors
@@ -264,7 +264,7 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                      window_torque,
                      turbulent, turbulence, turbulence_index, phi, kick, sigma, gyro_on,
                      gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
-                     clamped, scratch, flags):
+                     clamped, scratch, flags, rotors):
     """
     Run the closed loop of N vehicles for steps steps, in place; keep only the figures.
 
@@ -286,7 +286,9 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
     gyro_active (N,) bool (an inactive gyro reads the truth), sampled every
     decimation-th step. Written: running (9, N) (:func:`.metrics.sample`'s values after
     the last sample), diverged and clamped (N,) bool. Scratch: scratch (SCRATCH, N)
-    float, flags (2, N) bool.
+    float, flags (2, N) bool. rotors: None, or the rotors and the faults
+    (:class:`.rotor_loop.Rotors`, ``actuation: motors``): then the controller allocates to
+    rotor speeds and the plant steps the rotors (:mod:`.rotor_loop`'s passes).
     """
     n = omega.shape[1]
     h = step_ns / 1e9
@@ -319,29 +321,44 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                                                      max_interval_ns)
             _error_chunk(time, q, step_time, target, error, first, last)
             _scale_chunk(error, scale, first, last)
-            # Without a gyro the controller reads the true rate, omega itself.
-            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup,
-                        measured if gyro_on else omega, last_omega, integral, torque, cut,
-                        first, last)
+            if rotors is None:
+                # Without a gyro the controller reads the true rate, omega itself.
+                _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup,
+                            measured if gyro_on else omega, last_omega, integral, torque, cut,
+                            first, last)
+            else:
+                rotor_loop.control_chunk(time_ns, max_interval_ns, error, scale, gains,
+                                         feed_forward, anti_windup, measured, last_omega,
+                                         integral, torque, cut, rotors, first, last)
             _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient, cut,
                            running, first, last)
             if k == steps:
                 break
+            if rotors is not None:
+                rotor_loop.fault_chunk(k, measured, rotors, first, last)
             if turbulent:
                 for m in range(cursor, turbulence_index[k]):
                     _turbulence_chunk(turbulence, phi, kick, m, disturbance, first, last)
                 cursor = max(cursor, turbulence_index[k])
             else:
                 _window_chunk(time, window, window_torque, disturbance, first, last)
-            _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque, limit,
-                           torque, disturbance, saved, acting, step_clamped, h, first, last)
-            compiled.normalize_chunk(q, first, last)
             now_ns = time_ns + step_ns
             sampling = (k + 1) % decimation == 0
-            _hold_and_read_gyro_chunk(omega, q, inertia, tensor, actuator, saved, acting,
-                                      step_clamped, diverged, clamped, gyro_on, gyro_normals, gyro,
-                                      bias, gyro_active, sampling, 6 * samples,
-                                      (now_ns - last_sample_ns) / 1e9, measured, first, last)
+            if rotors is None:
+                _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque,
+                               limit, torque, disturbance, saved, acting, step_clamped, h, first,
+                               last)
+                compiled.normalize_chunk(q, first, last)
+                _hold_and_read_gyro_chunk(omega, q, inertia, tensor, actuator, saved, acting,
+                                          step_clamped, diverged, clamped, gyro_on, gyro_normals,
+                                          gyro, bias, gyro_active, sampling, 6 * samples,
+                                          (now_ns - last_sample_ns) / 1e9, measured, first, last)
+            else:
+                rotor_loop.step_chunk(k, step_ns, h, omega, q, inertia, tensor, limit,
+                                      disturbance, step_clamped, diverged, clamped, gyro_on,
+                                      gyro_normals, gyro, bias, gyro_active, sampling,
+                                      6 * samples, (now_ns - last_sample_ns) / 1e9, measured,
+                                      rotors, first, last)
             if sampling:
                 samples += 1
                 last_sample_ns = now_ns
@@ -374,7 +391,7 @@ def signatures(combinations=((False, False), (False, True), (True, False), (True
             np.zeros((2, n)), np.zeros((3, n)), np.zeros(n, dtype=np.bool_), 1,
             np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),
             np.zeros(n, dtype=np.bool_), np.zeros((SCRATCH, n)),
-            np.zeros((2, n), dtype=np.bool_))))
+            np.zeros((2, n), dtype=np.bool_), None)))
     return examples
 
 
