@@ -41,7 +41,7 @@ gains:                      # sampled controller gains, one draw per axis
   rate_gain: [{uniform: [0.056, 0.084]}, {uniform: [0.056, 0.084]}, 0.14]   # N m s/rad
   attitude_gain: [{uniform: [8.0, 12.0]}, {uniform: [8.0, 12.0]}, 5.0]      # 1/s
 faults:
-  motor_efficiency: 1.0     # no fault (a motor fault needs the rotor model)
+  motor_efficiency: 1.0     # no fault (motor faults: config/campaign_motors.yaml)
 metrics:
   settling_band: 0.02       # of the step angle
   transient: 1.0            # s after the step not counted in peak_error
