@@ -172,10 +172,8 @@ def _described(dist):
     return out
 
 
-def _stuck(key, value):
+def _stuck(key, value, distribution):
     """Return the Distribution of stuck axes: a string, or {choice: [strings]}, as bits."""
-    from .config import Distribution
-
     def bits(v):
         if not isinstance(v, str) or set(v) - set('xyz') or len(set(v)) != len(v):
             raise ParameterError(key, value, "must be distinct letters of 'xyz' (e.g. 'y'), '' "
@@ -185,8 +183,8 @@ def _stuck(key, value):
         if set(value) != {'choice'} or not isinstance(value['choice'], list) or \
                 not value['choice']:
             raise ParameterError(key, value, "must be a string of axes or {choice: [strings]}")
-        return Distribution('choice', tuple(bits(v) for v in value['choice']))
-    return Distribution('fixed', (bits(value),))
+        return distribution(key, {'choice': [bits(v) for v in value['choice']]})
+    return distribution(key, bits(value))
 
 
 def faults(section, motors, h, distribution, check_support, sampled):
@@ -215,7 +213,7 @@ def faults(section, motors, h, distribution, check_support, sampled):
         name = f'faults.{key}'
         value = section.get(key, default)
         if key == 'gyro_stuck_axes':
-            sampled[name] = _stuck(name, value)
+            sampled[name] = _stuck(name, value, distribution)
             continue
         dist = distribution(name, value)
         if key == 'motor_efficiency':

@@ -51,10 +51,10 @@ def test_a_bad_range_or_an_unknown_key_is_refused_naming_the_key(document, key):
     refused(document, key)
 
 
-def test_a_motor_fault_is_refused_until_the_rotor_model_joins_and_none_is_neutral():
+def test_a_motor_fault_without_the_rotors_is_refused_and_none_is_neutral():
     text = refused({'faults': {'motor_efficiency': 0.5, 'time': 1.0}},
                    'faults.motor_efficiency')
-    assert 'rotor model' in text
+    assert 'vehicle.actuation motors' in text
     assert config.parse({'faults': {'motor_efficiency': 1.0, 'time': 1.0}}).motor_efficiency == 1.0
 
 
