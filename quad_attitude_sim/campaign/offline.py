@@ -119,7 +119,8 @@ def write_params(config, row, directory):
 
     attitude_sim.yaml (the vehicle, lockstep with the handshake, so the DDS loop steps
     as the offline one), attitude_controller.yaml (the gains) and scenario.yaml (the
-    setpoint step and the disturbance profile, with the run's turbulence seed); and
+    setpoint step and the disturbance profile, with the run's turbulence seed, and with
+    the rotors the run's fault schedule, which the scenario sets on attitude_sim); and
     attitude_sim_profiles.yaml, the same two profiles as attitude_sim's own (a second
     ``--params-file`` of attitude_sim, in place of the scenario node, with the
     controller's ``setpoint_stamped``: the exact inputs of the offline run).
@@ -137,6 +138,8 @@ def write_params(config, row, directory):
             continue
         scenario[topic] = profile.as_dict()
     scenario['torque_cmd'] = {'profile': 'off'}
+    if run_inputs.faults is not None:
+        scenario['faults'] = run_inputs.faults.as_dict()
     files = {'attitude_sim': sim.as_dict(), 'attitude_controller': run_inputs.controller.as_dict(),
              'scenario': scenario,
              'attitude_sim_profiles': {topic: scenario[topic]

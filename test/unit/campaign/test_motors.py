@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from quad_attitude_sim import campaign
 from quad_attitude_sim.campaign import config, motors, offline, runner, runs
+from quad_attitude_sim.cli import study
 from quad_attitude_sim.control import metrics
+from quad_attitude_sim.ros import scenario
 from quad_attitude_sim.sim.params import ParameterError
 
 FIGURES = metrics.FIELDS + ('diverged', 'clamped', 'passed', 'margin')
@@ -211,3 +213,25 @@ def test_a_torque_campaign_draws_as_before():
     c = campaign.load(os.path.join(os.path.dirname(SHIPPED), 'campaign.yaml'))
     assert not c.motors
     assert not any(name.startswith(('rotors.', 'faults.')) for name in c.sampled)
+
+
+def test_study_campaign_replay_runs_a_rotor_run_again_bit_for_bit_and_writes_its_faults(
+        tmp_path, capsys):
+    import yaml
+    document = dict(CRAZYFLIE, campaign={'runs': 12, 'duration': 0.8, 'seed': 3, 'block': 6})
+    path = tmp_path / 'motors.yaml'
+    path.write_text(yaml.safe_dump(document))
+    out = tmp_path / 'out'
+    assert study.main(['campaign', '--config', str(path), '--out', str(out), '--workers', '1',
+                       '--quiet']) == 0
+    assert study.main(['campaign-replay', '--out', str(out), '--index', '7', '--params-out',
+                       str(tmp_path / 'params')]) == 0
+    assert 'bit for bit: yes' in capsys.readouterr().out
+    c = config.parse(document)
+    row = campaign.row(str(out / 'results.parquet'), 7)
+    inputs = campaign.inputs(c, row)
+    sim = study.read_node_params(str(tmp_path / 'params' / 'attitude_sim.yaml'))
+    scene = scenario.read_params_file(str(tmp_path / 'params' / 'scenario.yaml'))
+    assert sim.with_changes(lockstep=False, lockstep_handshake=False, publish_clock=False,
+                            command_timeout=inputs.sim.command_timeout) == inputs.sim
+    assert scene.faults.as_dict() == inputs.faults.as_dict()
