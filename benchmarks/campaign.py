@@ -19,6 +19,9 @@ The Monte Carlo campaign's benchmarks, as ratios against baselines measured in t
   steps), ``compiled`` (``examples/compiled_cascade.py``, the cascade as a fused law)
   and ``geometric`` (``examples/geometric_law.py``), and ``policy``, an MLP of 64 x 64
   (tanh) in onnxruntime on the CPU, a PD law in its weights (both reported, no target).
+* ``rotors``: body-steps per second of one block of N = 4096 runs of the target case
+  with the rotors (``vehicle.actuation: motors``, the seed's body as the ``seed`` preset)
+  and a motor fault at a sampled time, against the target case, alternated runs.
 * ``cluster``: one campaign on a local Dask cluster of 1 worker process and of 2,
   each cluster started and warmed before the clock starts; the ratio of their times.
 * ``million``: the installed ``study campaign`` of 1e6 runs of 4 s in a subprocess on 2
@@ -51,6 +54,7 @@ TARGETS = (
     ('cluster 2 / 1 workers', '>=', 1.6, '>= 1.6 x one worker'),
     ('python controller / reference', '>=', 0.2, '>= 0.2 x the compiled reference'),
     ('compiled law / reference', '>=', 0.8, '>= 0.8 x the compiled reference'),
+    ('rotors / reference', '>=', 0.33, '>= 0.33 x the reference campaign'),
 )
 
 IDEAL = {
@@ -72,9 +76,16 @@ MODELS = dict(
     gyro={'noise_density': {'uniform': [0.0, 2e-4]}, 'bias_random_walk': 3.88e-5},
     disturbance={'profile': 'turbulence', 'sigma': [{'uniform': [0.0, 0.01]}, 0.005, 0.0]})
 CONFIG = {'full': {'n': 100_000, 'repeats': 5, 'controllers': {'n': 4096, 'repeats': 3},
-                   'cluster': {'runs': 131_072, 'block': 16_384, 'repeats': 3}},
+                   'cluster': {'runs': 131_072, 'block': 16_384, 'repeats': 3},
+                   'rotors': {'n': 4096, 'repeats': 5}},
           'smoke': {'n': 2_000, 'repeats': 1, 'controllers': {'n': 256, 'repeats': 1},
-                    'cluster': {'runs': 2_000, 'block': 500, 'repeats': 1}}}
+                    'cluster': {'runs': 2_000, 'block': 500, 'repeats': 1},
+                    'rotors': {'n': 256, 'repeats': 1}}}
+# The target case with the rotors (the seed's body, step and gains as a motors preset) and
+# a motor losing efficiency at a sampled time: rotors() against the target case.
+ROTORS = dict(IDEAL, vehicle={'actuation': 'motors', 'preset': 'seed'},
+              faults={'motor_efficiency': {'uniform': [0.8, 1.0]},
+                      'motor': {'choice': [1, 2, 3, 4]}, 'time': {'uniform': [0.0, 4.0]}})
 # The controllers of the user's that controllers() flies, as controller sections.
 FLOWN = {
     'python': {'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'},
@@ -203,6 +214,22 @@ def controllers(n=4096, repeats=3):
             'ratio': {name: rate[name] / rate['reference'] for name in flown}}
 
 
+def rotors(n=4096, repeats=5):
+    """Return the body-steps per second of one block with the rotors against the reference."""
+    from quad_attitude_sim.campaign import config, runs
+    block = dict(IDEAL['campaign'], runs=n, block=n)
+    parsed = {'reference': config.parse(dict(IDEAL, campaign=block)),
+              'rotors': config.parse(dict(ROTORS, campaign=block))}
+    steps = parsed['reference'].steps
+    load = _load()
+    # Alternated runs; the warm-up run compiles or loads both kernels; the best counts.
+    seconds, _ = interleaved({name: (lambda c=c: runs.evaluate(c, 0))
+                              for name, c in parsed.items()}, repeats)
+    rate = {name: n * steps / min(times) for name, times in seconds.items()}
+    return {'n': n, 'steps': steps, 'load': load, 'load_after': _load(),
+            'body_steps_per_s': rate, 'ratio': rate['rotors'] / rate['reference']}
+
+
 _TWO_PROCESSES = """
 import sys, time
 sys.path.insert(0, {root!r})
@@ -322,6 +349,8 @@ def run(mode='full', with_million=False, with_cluster=True):
     figures['controllers'] = controllers(**c['controllers'])
     ratios['python controller / reference'] = figures['controllers']['ratio']['python']
     ratios['compiled law / reference'] = figures['controllers']['ratio']['compiled']
+    figures['rotors'] = rotors(**c['rotors'])
+    ratios['rotors / reference'] = figures['rotors']['ratio']
     if with_cluster:
         figures['cluster'] = cluster(**c['cluster'])
         ratios['cluster 2 / 1 workers'] = figures['cluster']['ratio']
@@ -347,6 +376,12 @@ def table_lines(f):
                      f'{rate["reference"]:>12.4g} {rate["python"]:>12.4g} '
                      f'{rate["compiled"]:>12.4g} body-steps/s (geometric law '
                      f'{rate["geometric"]:.4g}, policy MLP 64 x 64 {rate["policy"]:.4g})')
+    if 'rotors' in f:
+        r = f['rotors']
+        rate = r['body_steps_per_s']
+        lines.append(f'{"campaign: N=" + str(r["n"]) + " reference / with the rotors":<44} '
+                     f'{rate["reference"]:>12.4g} {rate["rotors"]:>12.4g} body-steps/s '
+                     f'({r["ratio"]:.2f} x)')
     if 'cluster' in f:
         c = f['cluster']
         lines.append(f'{"campaign: " + str(c["runs"]) + " runs, 1 / 2 workers":<44} '

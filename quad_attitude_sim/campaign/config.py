@@ -338,9 +338,9 @@ def parse(document):
         controller = control_params.validate_controller(dict(controller_fixed))
     except ParameterError as error:
         raise ParameterError(f'controller.{error.name}', error.value, error.rule) from None
-    motors.check_controller(vehicle, controller, controller_kind)
     output = (controller.output if vehicle.motors
               else controllers.check_output(controller_kind, controller.output))
+    motors.check_controller(vehicle, controller, controller_kind)
 
     sampled = {}
     _inertia(document.get('inertia'), sampled, nominal)

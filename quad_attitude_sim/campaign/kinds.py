@@ -75,7 +75,8 @@ def check_output(kind, output):
     if kind != 'reference' and output != 'torque':
         raise ParameterError('controller.output', output,
                              'is not yet supported by the campaign for a controller of your '
-                             'own: the rotors are not in the campaign kernel (only torque)')
+                             'own: only the reference cascade allocates to the rotors in the '
+                             'campaign kernel (only torque)')
     return output
 
 

@@ -182,7 +182,7 @@ def _stuck(key, value, distribution):
     if isinstance(value, dict):
         if set(value) != {'choice'} or not isinstance(value['choice'], list) or \
                 not value['choice']:
-            raise ParameterError(key, value, "must be a string of axes or {choice: [strings]}")
+            raise ParameterError(key, value, 'must be a string of axes or {choice: [strings]}')
         return distribution(key, {'choice': [bits(v) for v in value['choice']]})
     return distribution(key, bits(value))
 
@@ -340,4 +340,3 @@ def kernel_signatures(combinations):
     from ..control import batch, rotor_loop
     return [(kernel, args[:-1] + (rotor_loop.example(),))
             for kernel, args in batch.signatures(combinations)]
-

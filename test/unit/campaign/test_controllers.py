@@ -99,7 +99,7 @@ def test_a_bad_controller_is_refused_before_any_block_runs_naming_it(target, say
     ({'kind': 'python', 'target': 'nocolon'}, 'controller.target', 'must be module:Class'),
     ({'kind': 'reference', 'target': 'a:B'}, 'controller.target', 'only for a controller'),
     ({'kind': 'python', 'target': 'a:B', 'output': 'motors'}, 'controller.output',
-     'the rotors are not in the campaign kernel'),
+     'only the reference cascade allocates to the rotors'),
     ({'kind': 'python', 'target': 'a:B', 'parameters': {'gain': {'uniform': [1.0]}}},
      'controller.parameters.gain.uniform', 'must be [low, high]'),
 ])
