@@ -89,7 +89,8 @@ def test_the_circle_check_finds_a_circle():
 
 
 def test_numba_is_imported_by_the_kernel_modules_only():
-    kernels = {'quad_attitude_sim.physics.compiled', 'quad_attitude_sim.sim.batch',
+    kernels = {'quad_attitude_sim.physics.compiled', 'quad_attitude_sim.physics.kernel_cache',
+               'quad_attitude_sim.sim.batch',
                'quad_attitude_sim.envs.task', 'quad_attitude_sim.control.batch',
                'quad_attitude_sim.control.fused'}
     users = set()
