@@ -107,6 +107,15 @@ def _bare(n, steps):
     return run
 
 
+def _copied(value):
+    """Return a copy of value's arrays: an array, a record of arrays (a namedtuple), or value."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, tuple) and hasattr(value, '_fields'):
+        return type(value)(*map(_copied, value))
+    return value
+
+
 def _kernel_only(config):
     """Return a function running block 0's compiled loop alone (its arguments made once)."""
     from quad_attitude_sim.campaign import runs
@@ -115,7 +124,7 @@ def _kernel_only(config):
     original = batch.closed_loop_rows
 
     def capture(*args):
-        captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
+        captured.append([_copied(a) for a in args])
         return original(*args)
     batch.closed_loop_rows = capture
     try:
@@ -125,7 +134,7 @@ def _kernel_only(config):
 
     def run():
         for args in captured:
-            original(*[a.copy() if isinstance(a, np.ndarray) else a for a in args])
+            original(*[_copied(a) for a in args])
     return run
 
 

@@ -51,15 +51,7 @@ def _kernel_rows(n, motors):
         command = np.ascontiguousarray(HOVER + rng.uniform(-2.0, 2.0, (4, n)))
     else:
         command = np.ascontiguousarray(rng.uniform(-0.01, 0.01, (3, n)))
-    d = np.zeros((3, n))
-    rotors = (None,) * 7 if plant.rotor_rows is None else plant.rotor_rows
-    up, down, low, high, mixer, gyroscopic, thrust_row = rotors
-    outputs = (np.empty((3, n)), plant._acceleration, plant._energy,
-               np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_), plant.diverged)
-    args = (plant.omega, plant.orientation, command, d, plant.inertia, plant.tensor,
-            plant.actuator, plant.time_constant, plant.max_torque, plant.limit, plant.h,
-            *plant._scratch, *outputs, plant.rotor_speeds, up, down, low, high, mixer,
-            gyroscopic, thrust_row, plant._thrust)
+    args, _ = plant._arguments(command, np.zeros((3, n)))
     return args, plant
 
 

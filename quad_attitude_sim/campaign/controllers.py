@@ -294,15 +294,13 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
     for rows in groups:
         g = group_inputs(config, cols, rows, steps, index_of_turbulence)
         failed = np.zeros(g.n, dtype=np.bool_)
-        loop(steps, v.step_ns, g.omega, g.q, g.inertia, g.tensor, g.actuator, g.time_constant,
-             g.max_torque, g.limit, g.step_time, g.target, config.settling_band,
-             config.transient, g.axis, g.levels, g.angle, g.window, g.window_torque,
-             g.turbulent, g.turbulence, index_of_turbulence, g.phi, g.kick, g.sigma,
-             g.gyro_on, g.gyro_normals, g.gyro, g.bias, g.gyro_active, v.publish_decimation,
-             g.running, g.diverged, g.clamped, _law_parameters(config, cols, names, rows),
-             np.zeros((g.n, size)), failed, np.empty((batch.SCRATCH, g.n)),
-             np.empty((2, g.n), dtype=np.bool_), np.empty((g.n, fused.INPUTS)),
-             np.empty((g.n, 3)))
+        run, state, model, disturbance, gyro, rows_of, tensor, lag = batch.records(
+            g, steps, v.step_ns, config.settling_band, config.transient,
+            v.publish_decimation, index_of_turbulence)
+        law_rows = fused.LawRows(_law_parameters(config, cols, names, rows),
+                                 np.zeros((g.n, size)), failed, np.empty((g.n, fused.INPUTS)),
+                                 np.empty((g.n, 3)))
+        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag)
         done = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
         done.update(diverged=g.diverged, clamped=g.clamped, controller_failed=failed)
         for name, values in done.items():
@@ -315,27 +313,23 @@ class _Group:
 
     def __init__(self, config, cols, rows, steps, index_of_turbulence):
         group_inputs = runs.group_inputs
-        from ..control import batch
+        from ..control import batch, stepped
         self.rows = rows
         self.g = group_inputs(config, cols, rows, steps, index_of_turbulence)
-        n = self.g.n
-        self.scratch = np.zeros((batch.SCRATCH, n))
-        self.flags = np.zeros((2, n), dtype=np.bool_)
-        self.torque = np.zeros((3, n))
-        self.cut = np.zeros(n, dtype=np.bool_)
+        self.records = batch.records(self.g, steps, config.vehicle.step_ns,
+                                     config.settling_band, config.transient,
+                                     config.vehicle.publish_decimation, index_of_turbulence)
+        self.scratch = self.records[5].scratch
+        # The controller's command, written here before each call (views of the rows).
+        self.torque = self.scratch[stepped.TORQUE]
+        self.cut = self.records[5].flags[stepped.CUT]
 
     def call(self, config, start, k, steps, time, turbulence_from, turbulence_to, sampling,
              offset, sample_dt):
-        from ..control import stepped
-        g, v = self.g, config.vehicle
-        stepped.sample_rows(
-            start, k, steps, time, v.step_ns / 1e9, g.omega, g.q, g.inertia, g.tensor,
-            g.actuator, g.time_constant, g.max_torque, g.limit, g.step_time, g.target,
-            config.settling_band, config.transient, g.axis, g.levels, g.angle, g.window,
-            g.window_torque, g.turbulent, g.turbulence, turbulence_from, turbulence_to,
-            g.phi, g.kick, g.sigma, g.gyro_on, g.gyro_normals, g.gyro, g.bias,
-            g.gyro_active, sampling, offset, sample_dt, g.running, g.diverged, g.clamped,
-            self.scratch, self.flags, self.torque, self.cut)
+        from ..control import batch, stepped
+        sample = batch.Sample(int(k), float(time), int(turbulence_from), int(turbulence_to),
+                              bool(sampling), int(offset), float(sample_dt), 0, self.g.n)
+        stepped.sample_rows(bool(start), sample, *self.records)
 
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""

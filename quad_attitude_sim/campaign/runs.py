@@ -207,16 +207,12 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     from ..control import batch
     v, c = config.vehicle, config.controller
     g = group_inputs(config, cols, rows, steps, index_of_turbulence)
-    n = g.n
-    batch.closed_loop_rows(
-        steps, v.step_ns, c.max_update_interval_ns, g.omega, g.q, g.inertia, g.tensor,
-        g.actuator, g.time_constant, g.max_torque, g.limit, g.gains, c.feed_forward,
-        c.anti_windup, g.step_time, g.target, config.settling_band, config.transient, g.axis,
-        g.levels, g.angle, g.window, g.window_torque,
-        g.turbulent, g.turbulence, index_of_turbulence, g.phi, g.kick, g.sigma, g.gyro_on,
-        g.gyro_normals, g.gyro, g.bias, g.gyro_active,
-        v.publish_decimation, g.running, g.diverged, g.clamped, np.empty((batch.SCRATCH, n)),
-        np.empty((2, n), dtype=np.bool_))
+    run, state, model, disturbance, gyro, loop, tensor, lag = batch.records(
+        g, steps, v.step_ns, config.settling_band, config.transient, v.publish_decimation,
+        index_of_turbulence)
+    law = batch.Law(g.gains, bool(c.feed_forward), bool(c.anti_windup),
+                    int(c.max_update_interval_ns))
+    batch.closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

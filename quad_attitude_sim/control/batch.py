@@ -9,48 +9,134 @@ an :class:`.controller.AttitudeController`, with the same functions compiled (nu
 2. the controller's update (:func:`.controller.control_law`) on the state the node
    publishes: the attitude, and the gyro's latest reading (the truth while its gyro is
    off);
-3. the run's figures (:func:`.metrics.sample`);
-4. for k < n, the plant step with the command held (:func:`..sim.plant.saturate`,
-   :func:`..sim.plant.advance`, the quaternion renormalised by
-   :func:`..physics.compiled.normalize_chunk`, :func:`..sim.plant.outputs` and the
-   divergence hold of :func:`..sim.plant.is_finite_state`) under the run's disturbance
+3. the sample's body after the controller (:func:`after_control`), which the three
+   closed loops (this one, :func:`.fused.law_rows` and :func:`.stepped.sample_rows`)
+   share: the run's figures (:func:`.metrics.sample`), and for k < n the disturbance
    (a window torque, start <= t < end, or the turbulence profile's Gauss-Markov path),
-   then the gyro's sample on published steps (:func:`..sim.sensors.gyro_sample`).
+   the plant step with the command held (:func:`..sim.batch.plant_chunk`: saturation,
+   the RK4 step, the renormalisation, the outputs and the divergence hold), then the
+   gyro's sample on published steps (:func:`..sim.sensors.gyro_sample`).
 
 So vehicle i's figures are bit for bit those of its offline run (a test compares them
 for every model the campaign samples). No trajectory is kept: each vehicle's state lives
 in rows, and the figures are accumulated as the run goes.
 
-The models and their signatures: the full inertia tensor (tensor rows or None) and the
-actuator lag (actuator rows or None) are each a signature; the gyro and the turbulence
-are arrays with a neutral value when off (no normals, a run's gyro flagged inactive), so
-they add none. The rotor model and its motor efficiency fault join as the ``rotors``
-argument of :func:`..sim.plant.advance` (None here); an efficiency of 1.0 is the neutral
-value. An estimator joins between the gyro's reading and the controller's input.
+The rows travel as records (namedtuples of arrays, unpacked once by each kernel): the
+plant's :class:`..sim.batch.PlantState` and :class:`..sim.batch.PlantModel`, the run's
+:class:`Run`, the cascade's :class:`Law`, the :class:`Disturbance`, the :class:`Gyro`,
+the figures and work rows :class:`Loop`, and per sample a :class:`Sample`. A model that
+is off is a bare argument None (numba removes its branches): tensor, the full inertia
+tensor's (9, N) rows, and lag, a :class:`..sim.batch.Lag`; each is a signature. The gyro
+and the turbulence are arrays with a neutral value when off (no normals, a run's gyro
+flagged inactive), so they add none. A new optional pass (an estimator, the rotors) joins
+as one more bare argument of the kernels and of :func:`after_control`, None when off.
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
 integral_limit, max_rate_setpoint, max_torque, inertia (3 rows each, the controller's).
 """
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 from . import controller, metrics
 from ..physics import compiled, primitives, quaternion
-from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
+from ..physics.compiled import quaternion_of, row3
+from ..sim import batch as plant_batch
 from ..sim import plant, profiles, sensors
+from ..sim.batch import Lag, PlantModel, PlantState, PlantStep
 
-__all__ = ['CHUNK', 'RUNNING', 'closed_loop_rows', 'compile_signatures', 'signatures']
+__all__ = ['CHUNK', 'Disturbance', 'FLAGS', 'Gyro', 'Law', 'Loop', 'RUNNING', 'Run', 'SCRATCH',
+           'Sample', 'after_control', 'closed_loop_rows', 'compile_signatures', 'example',
+           'records', 'signatures']
 
 # Vehicles per chunk: every sample of a chunk is taken before the next chunk starts, so
-# its rows (about 80 values per vehicle) stay in the core's L2 cache.
+# its rows (about 90 values per vehicle) stay in the core's L2 cache.
 CHUNK = 2048
 # Rows of the running figures (metrics.start()'s values).
 RUNNING = len(metrics.start())
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 ZERO = (0.0, 0.0, 0.0)
+
+# Rows of Loop.scratch: saved state (10), acting torque, measured rate, last rate,
+# integral, disturbance (3 each), attitude error (4), its scale, torque command, applied
+# torque, acceleration (3 each), energy; and of Loop.flags: the step's clamp, the
+# controller's cut, the step's saturation.
+SCRATCH = 40
+FLAGS = 3
+
+
+class Run(NamedTuple):
+    """What every vehicle's run shares, and its setpoint: the steps, the step, the step time."""
+
+    steps: int               # n: samples 0 .. n, steps 0 .. n - 1
+    step_ns: int             # h, integer ns
+    step_time: np.ndarray    # (N,) s: the target from then on, level before
+    target: np.ndarray       # (4, N) unit quaternions
+    band: float              # the figures' settling band (rad)
+    transient: float         # s after the step time that the figures leave out
+
+
+class Law(NamedTuple):
+    """The reference cascade's gains and switches (controller.control_law)."""
+
+    gains: np.ndarray        # (24, N), module docstring
+    feed_forward: bool
+    anti_windup: bool
+    max_interval_ns: int     # the controller's max_update_interval
+
+
+class Disturbance(NamedTuple):
+    """The run's disturbance: a window torque, or the turbulence profile's path."""
+
+    window: np.ndarray             # (2, N) start, end s
+    window_torque: np.ndarray      # (3, N) N m on start <= t < end
+    turbulent: bool                # the turbulence profile instead of the window
+    turbulence: np.ndarray         # (3 (M + 1), N) each path's normals, down a column
+    turbulence_index: np.ndarray   # (steps,) int64: the path's sample at each step
+    phi: np.ndarray                # (3, N) the path's coefficients
+    kick: np.ndarray               # (3, N)
+    sigma: np.ndarray              # (3, N)
+
+
+class Gyro(NamedTuple):
+    """The gyro of N vehicles (Simulator's): its normals, densities, bias and rate."""
+
+    on: bool                 # some vehicle's gyro is on
+    normals: np.ndarray      # (6 S, N) for S samples, down a column
+    noise: np.ndarray        # (2, N) rows N (rad/s/sqrt(Hz)) and B (rad/s^2/sqrt(Hz))
+    bias: np.ndarray         # (3, N) rad/s, advanced in place
+    active: np.ndarray       # (N,) bool: an inactive gyro reads the truth
+    decimation: int          # a sample every decimation-th step
+
+
+class Loop(NamedTuple):
+    """The loop's figures (written) and work rows."""
+
+    running: np.ndarray      # (RUNNING, N) metrics.sample's values after the last sample
+    clamped: np.ndarray      # (N,) bool: the rate clamp acted in some step
+    axis: np.ndarray         # (3, N), written first (metrics.levels)
+    levels: np.ndarray       # (3, N) rows low, high, inside
+    angle: np.ndarray        # (N,) rad
+    scratch: np.ndarray      # (SCRATCH, N) float
+    flags: np.ndarray        # (FLAGS, N) bool
+
+
+class Sample(NamedTuple):
+    """One sample k of vehicles first..last: its time, the disturbance's and gyro's step."""
+
+    k: int
+    time: float              # s, k step_size
+    turbulence_from: int     # the turbulence path moves from this sample ...
+    turbulence_to: int       # ... to this one before the step
+    sampling: bool           # the gyro samples after the step
+    offset: int              # the gyro's normals from this row
+    sample_dt: float         # s since the gyro's last reading
+    first: int               # the vehicles of the chunk
+    last: int
 
 
 def gains_of(gains, i):
@@ -86,24 +172,29 @@ compiled.jitable(controller.update_timing, controller._axis_output, controller.a
 # The passes of one sample over a chunk of vehicles. Each is its own loop, so that LLVM
 # vectorises those without a libm call (all but the attitude error's atan2).
 
-def _start_chunk(omega, sigma, turbulence, turbulent, measured, last_omega, integral,
-                 disturbance, running, diverged, clamped, target, band, axis, levels, angle,
-                 first, last):
+def start_chunk(run, state, disturbance, loop, first, last):
     """Set the loop's state of vehicles first..last before their first sample."""
+    omega, target, sigma, turbulence = state.omega, run.target, disturbance.sigma, \
+        disturbance.turbulence
+    turbulent, running, axis, levels, angle = (disturbance.turbulent, loop.running, loop.axis,
+                                               loop.levels, loop.angle)
+    scratch = loop.scratch
+    measured, last_omega, integral, rows = (scratch[13:16], scratch[16:19], scratch[19:22],
+                                            scratch[22:25])
     begin = metrics.start()
     for k in range(first, last):
         i = numba.uint64(k)
         a, angle[i], levels[0, i], levels[1, i], levels[2, i] = metrics.levels(
-            quaternion_of(target, i), band)
+            quaternion_of(target, i), run.band)
         axis[0, i], axis[1, i], axis[2, i] = a
-        diverged[i] = False
-        clamped[i] = False
+        state.diverged[i] = False
+        loop.clamped[i] = False
         for c in range(3):
             measured[c, i] = omega[c, i]
             last_omega[c, i] = omega[c, i]
             integral[c, i] = 0.0
             # The path's x_0 from its first 3 normals, as the profile draws it.
-            disturbance[c, i] = sigma[c, i] * turbulence[c, i] if turbulent else 0.0
+            rows[c, i] = sigma[c, i] * turbulence[c, i] if turbulent else 0.0
         store_running(running, i, begin)
 
 
@@ -114,8 +205,9 @@ def setpoint_of(time, step_time, target, i):
     return (target[0, i], target[1, i], target[2, i], target[3, i])
 
 
-def _error_chunk(time, q, step_time, target, error, first, last):
+def _error_chunk(time, q, run, error, first, last):
     """Write the attitude error q_e of vehicles first..last (controller.attitude_error)."""
+    step_time, target = run.step_time, run.target
     rare = 0
     for k in range(first, last):
         i = numba.uint64(k)
@@ -142,9 +234,11 @@ def _scale_chunk(error, scale, first, last):
         scale[i] = quaternion.rotation_scale(quaternion_of(error, i))
 
 
-def _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup, measured,
-                last_omega, integral, torque, cut, first, last):
+def _rate_chunk(fresh, dt, law, measured, scratch, cut, first, last):
     """Write the torque, integral and cut of vehicles first..last: rate command and PID."""
+    gains, feed_forward, anti_windup = law.gains, law.feed_forward, law.anti_windup
+    last_omega, integral, error, scale, torque = (scratch[16:19], scratch[19:22],
+                                                  scratch[25:29], scratch[29], scratch[30:33])
     for k in range(first, last):
         i = numba.uint64(k)
         g = gains_of(gains, i)
@@ -158,9 +252,12 @@ def _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup, measu
         cut[i] = saturated[0] or saturated[1] or saturated[2]
 
 
-def _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient, cut,
-                   running, first, last):
+def _metrics_chunk(sample, run, q, loop, first, last):
     """Fold sample k of vehicles first..last into their running figures."""
+    k, time, cut, steps, transient = sample.k, sample.time, loop.flags[1], run.steps, \
+        run.transient
+    step_time, target, axis, levels, running = (run.step_time, run.target, loop.axis,
+                                                loop.levels, loop.running)
     for j in range(first, last):
         i = numba.uint64(j)
         stepped = not time < step_time[i]
@@ -171,180 +268,168 @@ def _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient
             levels[0, i], levels[1, i], levels[2, i], k < steps and cut[i]))
 
 
-def _turbulence_chunk(turbulence, phi, kick, m, disturbance, first, last):
+def _turbulence_chunk(disturbance, m, rows, first, last):
     """Move each vehicle's turbulence path from its sample m to m + 1."""
+    turbulence, phi, kick = disturbance.turbulence, disturbance.phi, disturbance.kick
     for k in range(first, last):
         i = numba.uint64(k)
         x = profiles.gauss_markov_next(
-            row3(disturbance, i), row3(phi, i), row3(kick, i),
+            row3(rows, i), row3(phi, i), row3(kick, i),
             (turbulence[3 + 3 * m, i], turbulence[4 + 3 * m, i], turbulence[5 + 3 * m, i]))
-        disturbance[0, i], disturbance[1, i], disturbance[2, i] = x
+        rows[0, i], rows[1, i], rows[2, i] = x
 
 
-def _window_chunk(time, window, window_torque, disturbance, first, last):
+def _window_chunk(time, disturbance, rows, first, last):
     """Write each vehicle's window disturbance at time s: its torque on start <= t < end."""
+    window, window_torque = disturbance.window, disturbance.window_torque
     for k in range(first, last):
         i = numba.uint64(k)
         d = row3(window_torque, i) if window[0, i] <= time < window[1, i] else ZERO
-        disturbance[0, i], disturbance[1, i], disturbance[2, i] = d
+        rows[0, i], rows[1, i], rows[2, i] = d
 
 
-def _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque, limit, torque,
-                   disturbance, saved, acting, step_clamped, h, first, last):
-    """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
-    for k in range(first, last):
-        i = numba.uint64(k)
-        omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-        compiled.save_state(saved, omega, q, actuator, i)
-        d = row3(disturbance, i)
-        applied, _ = plant.saturate(row3(torque, i), row3(max_torque, i))
-        total = (applied[0] + d[0], applied[1] + d[1], applied[2] + d[2])
-        new_omega, step_clamped[i], new_q, new_lag, _, _, torque_on = plant.advance(
-            omega_i, q_i, applied, total, h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None,
-            row3(limit, i))
-        omega[0, i], omega[1, i], omega[2, i] = new_omega
-        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
-        compiled.store_lag(actuator, i, new_lag)
-        acting[0, i], acting[1, i], acting[2, i] = torque_on
-
-
-def _hold_and_read_gyro_chunk(omega, q, inertia, tensor, actuator, saved, acting, step_clamped,
-                              diverged, clamped, gyro_on, gyro_normals, gyro, bias, gyro_active,
-                              sampling, offset, sample_dt, measured, first, last):
-    """
-    After the step: the divergence hold, then the gyro's reading of vehicles first..last.
-
-    A vehicle that diverged before this step was stepped all the same (so that the loop
-    has no branch); its held state is put back here, as a Simulator never steps it.
-    """
+def _gyro_chunk(sample, state, gyro, loop, first, last):
+    """After the step: the run's clamp flag, then the gyro's reading of vehicles first..last."""
+    omega, step_clamped, clamped = state.omega, loop.flags[0], loop.clamped
+    measured, offset = loop.scratch[13:16], sample.offset
+    on, normals, noise, bias, active = gyro.on, gyro.normals, gyro.noise, gyro.bias, gyro.active
     for j in range(first, last):
         i = numba.uint64(j)
-        held = diverged[i]
-        if not held:
-            omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-            a, e = plant.outputs(omega_i, row3(acting, i), principal_of(inertia, i),
-                                 tensor_of(inertia, tensor, i))
-            if plant.is_finite_state(omega_i, q_i, a, e, state_of(actuator, i)):
-                if step_clamped[i]:
-                    clamped[i] = True
-            else:
-                diverged[i] = held = True
-        if held:
-            compiled.restore_state(saved, omega, q, actuator, i)
-        if gyro_on and gyro_active[i]:
-            if sampling:
+        if step_clamped[i]:
+            clamped[i] = True
+        if on and active[i]:
+            if sample.sampling:
                 reading, new_bias = sensors.gyro_sample(
                     row3(omega, i), row3(bias, i),
-                    (gyro_normals[offset, i], gyro_normals[offset + 1, i],
-                     gyro_normals[offset + 2, i], gyro_normals[offset + 3, i],
-                     gyro_normals[offset + 4, i], gyro_normals[offset + 5, i]),
-                    sample_dt, gyro[0, i], gyro[1, i])
+                    (normals[offset, i], normals[offset + 1, i], normals[offset + 2, i],
+                     normals[offset + 3, i], normals[offset + 4, i], normals[offset + 5, i]),
+                    sample.sample_dt, noise[0, i], noise[1, i])
                 measured[0, i], measured[1, i], measured[2, i] = reading
                 bias[0, i], bias[1, i], bias[2, i] = new_bias
-        elif gyro_on:
+        elif on:
             measured[0, i], measured[1, i], measured[2, i] = omega[0, i], omega[1, i], \
                 omega[2, i]
 
 
-compiled.jitable(_start_chunk, setpoint_of, _error_chunk, _scale_chunk, _rate_chunk,
-                 _metrics_chunk, _turbulence_chunk, _window_chunk, _advance_chunk,
-                 _hold_and_read_gyro_chunk)
+def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag):
+    """
+    Take the sample's body after the controller, for vehicles sample.first..sample.last.
 
-# Rows of closed_loop_rows' scratch: saved state (10), acting torque, measured rate, last
-# rate, integral, disturbance (3 each), attitude error (4), its scale, torque command (3).
-SCRATCH = 33
+    The closed loops' one per-sample body: fold sample k into the figures; for k < n
+    the disturbance, the plant step under the controller's torque (the command rows of
+    loop.scratch; its cut in loop.flags) (:func:`..sim.batch.plant_chunk`, with the
+    divergence hold), the run's clamp flag and the gyro's reading. A pass that joins the
+    loop (the estimator, the rotors) is one more bare argument here, None when off,
+    called where it acts in this body.
+    """
+    first, last = sample.first, sample.last
+    _metrics_chunk(sample, run, state.q, loop, first, last)
+    if sample.k == run.steps:
+        return
+    scratch, flags = loop.scratch, loop.flags
+    rows = scratch[22:25]
+    if disturbance.turbulent:
+        for m in range(sample.turbulence_from, sample.turbulence_to):
+            _turbulence_chunk(disturbance, m, rows, first, last)
+    else:
+        _window_chunk(sample.time, disturbance, rows, first, last)
+    step = PlantStep(scratch[30:33], rows, scratch[33:36], scratch[36:39], scratch[39], flags[2],
+                     flags[0], scratch[10:13])
+    plant_batch.plant_chunk(state, model, step, scratch[0:10], tensor, lag, None, first, last)
+    _gyro_chunk(sample, state, gyro, loop, first, last)
+
+
+compiled.jitable(start_chunk, setpoint_of, _error_chunk, _scale_chunk, _rate_chunk,
+                 _metrics_chunk, _turbulence_chunk, _window_chunk, _gyro_chunk, after_control)
+
+
+def sample_at(k, run, disturbance, gyro, counters, first, last):
+    """
+    Return (the Sample of k, the counters after it) in a whole run of vehicles first..last.
+
+    counters: (the turbulence path's sample, the gyro's samples taken, the time of its last
+    reading in ns), (0, 0, 0) before sample 0.
+    """
+    cursor, samples, last_sample_ns = counters
+    time_ns = k * run.step_ns
+    now_ns = time_ns + run.step_ns
+    upto = disturbance.turbulence_index[k] if k < run.steps else cursor
+    sampling = (k + 1) % gyro.decimation == 0
+    sample = Sample(k, time_ns / 1e9, cursor, upto, sampling, 6 * samples,
+                    (now_ns - last_sample_ns) / 1e9, first, last)
+    if k < run.steps:
+        cursor = max(cursor, upto)
+        if sampling:
+            samples += 1
+            last_sample_ns = now_ns
+    return sample, (cursor, samples, last_sample_ns)
+
+
+def chunk_of(sample, first, last):
+    """Return sample for the vehicles first..last."""
+    return Sample(sample.k, sample.time, sample.turbulence_from, sample.turbulence_to,
+                  sample.sampling, sample.offset, sample.sample_dt, first, last)
+
+
+compiled.jitable(sample_at, chunk_of)
 
 
 @compiled.jit
-def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor, actuator,
-                     time_constant, max_torque, limit, gains, feed_forward, anti_windup,
-                     step_time, target, band, transient, axis, levels, angle, window,
-                     window_torque,
-                     turbulent, turbulence, turbulence_index, phi, kick, sigma, gyro_on,
-                     gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
-                     clamped, scratch, flags):
+def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag):
     """
-    Run the closed loop of N vehicles for steps steps, in place; keep only the figures.
+    Run the closed loop of N vehicles for run.steps steps, in place; keep only the figures.
 
-    steps: n; step_ns: h in integer ns; max_interval_ns: the controller's
-    max_update_interval in ns. State, advanced in place: omega (3, N) rad/s, q (4, N)
-    unit quaternions, actuator (3, N) N m with time_constant (N,) s, or both None (no
-    lag). The plant: inertia (3, N) kg m^2, tensor (9, N) or None
-    (:func:`..physics.compiled.tensor_of`), max_torque (3, N) N m, limit (3, N) rad/s.
-    The controller: gains (24, N) (module docstring), feed_forward, anti_windup
-    booleans. The setpoint: step_time (N,) s, target (4, N) normalised; the figures'
-    settling band and transient s. Written first: each step's axis (3, N), levels
-    (3, N) rows low, high, inside and angle (N,) rad (:func:`.metrics.levels`). The
-    disturbance: window (2, N) start, end s and window_torque (3, N)
-    N m; or, when turbulent, the turbulence profile's normals (3 (M + 1), N) of each
-    path (its stream, in order, down a column), turbulence_index (steps,) int64 the
-    path's sample at each step, phi, kick, sigma (3, N) its coefficients. The gyro,
-    when gyro_on: normals (6 S, N) for S samples (down a column), gyro (2, N) rows N
-    (rad/s/sqrt(Hz)) and B (rad/s^2/sqrt(Hz)), bias (3, N) rad/s (advanced in place),
-    gyro_active (N,) bool (an inactive gyro reads the truth), sampled every
-    decimation-th step. Written: running (9, N) (:func:`.metrics.sample`'s values after
-    the last sample), diverged and clamped (N,) bool. Scratch: scratch (SCRATCH, N)
-    float, flags (2, N) bool.
+    The records of the module docstring: the run and its setpoint (:class:`Run`), the
+    state advanced in place (:class:`..sim.batch.PlantState`: omega, q, diverged written),
+    the plant (:class:`..sim.batch.PlantModel`, h = step_ns / 1e9), the cascade
+    (:class:`Law`), the :class:`Disturbance`, the :class:`Gyro` and the figures and
+    scratch (:class:`Loop`). The models, None when off: tensor (9, N) rows
+    (:func:`..physics.compiled.tensor_of`), lag a :class:`..sim.batch.Lag`.
     """
-    n = omega.shape[1]
-    h = step_ns / 1e9
-    saved = scratch[0:10]
-    acting = scratch[10:13]
-    measured = scratch[13:16]
-    last_omega = scratch[16:19]
-    integral = scratch[19:22]
-    disturbance = scratch[22:25]
-    error = scratch[25:29]
-    scale = scratch[29]
-    torque = scratch[30:33]
-    step_clamped = flags[0]
-    cut = flags[1]
+    n = state.omega.shape[1]
+    scratch, measured, cut = loop.scratch, loop.scratch[13:16], loop.flags[1]
+    error, scale = scratch[25:29], scratch[29]
     for first in range(0, n, CHUNK):
         last = min(first + CHUNK, n)
-        _start_chunk(omega, sigma, turbulence, turbulent, measured, last_omega, integral,
-                     disturbance, running, diverged, clamped, target, band, axis, levels,
-                     angle, first, last)
-        cursor = 0
-        samples = 0
-        last_sample_ns = 0
-        for k in range(steps + 1):
-            time_ns = k * step_ns
-            time = time_ns / 1e9
+        start_chunk(run, state, disturbance, loop, first, last)
+        counters = (0, 0, 0)
+        for k in range(run.steps + 1):
+            sample, counters = sample_at(k, run, disturbance, gyro, counters, first, last)
             if k == 0:
                 fresh, dt = True, 0.0
             else:
-                fresh, dt = controller.update_timing(time_ns, time_ns - step_ns,
-                                                     max_interval_ns)
-            _error_chunk(time, q, step_time, target, error, first, last)
+                time_ns = k * run.step_ns
+                fresh, dt = controller.update_timing(time_ns, time_ns - run.step_ns,
+                                                     law.max_interval_ns)
+            _error_chunk(sample.time, state.q, run, error, first, last)
             _scale_chunk(error, scale, first, last)
             # Without a gyro the controller reads the true rate, omega itself.
-            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup,
-                        measured if gyro_on else omega, last_omega, integral, torque, cut,
+            _rate_chunk(fresh, dt, law, measured if gyro.on else state.omega, scratch, cut,
                         first, last)
-            _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient, cut,
-                           running, first, last)
-            if k == steps:
-                break
-            if turbulent:
-                for m in range(cursor, turbulence_index[k]):
-                    _turbulence_chunk(turbulence, phi, kick, m, disturbance, first, last)
-                cursor = max(cursor, turbulence_index[k])
-            else:
-                _window_chunk(time, window, window_torque, disturbance, first, last)
-            _advance_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque, limit,
-                           torque, disturbance, saved, acting, step_clamped, h, first, last)
-            compiled.normalize_chunk(q, first, last)
-            now_ns = time_ns + step_ns
-            sampling = (k + 1) % decimation == 0
-            _hold_and_read_gyro_chunk(omega, q, inertia, tensor, actuator, saved, acting,
-                                      step_clamped, diverged, clamped, gyro_on, gyro_normals, gyro,
-                                      bias, gyro_active, sampling, 6 * samples,
-                                      (now_ns - last_sample_ns) / 1e9, measured, first, last)
-            if sampling:
-                samples += 1
-                last_sample_ns = now_ns
+            after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag)
+
+
+def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence):
+    """
+    Return the kernels' records of a group's rows g, with new scratch rows.
+
+    g: a namespace of the rows by their field names (:func:`..campaign.runs.group_inputs`).
+    Returns (run, state, model, disturbance, gyro, loop, tensor, lag), the arguments of
+    the closed loops around their controller's (:func:`closed_loop_rows`).
+    """
+    n = g.n
+    lag = None if g.actuator is None else Lag(g.actuator, g.time_constant)
+    step_ns = int(step_ns)
+    return (Run(int(steps), step_ns, g.step_time, g.target, float(band), float(transient)),
+            PlantState(g.omega, g.q, g.diverged),
+            PlantModel(g.inertia, g.max_torque, g.limit, step_ns / 1e9),
+            Disturbance(g.window, g.window_torque, bool(g.turbulent), g.turbulence,
+                        index_of_turbulence, g.phi, g.kick, g.sigma),
+            Gyro(bool(g.gyro_on), g.gyro_normals, g.gyro, g.bias, g.gyro_active,
+                 int(decimation)),
+            Loop(g.running, g.clamped, g.axis, g.levels, g.angle, np.zeros((SCRATCH, n)),
+                 np.zeros((FLAGS, n), dtype=np.bool_)),
+            g.tensor, lag)
 
 
 def signatures(combinations=((False, False), (False, True), (True, False), (True, True))):
@@ -354,28 +439,36 @@ def signatures(combinations=((False, False), (False, True), (True, False), (True
     combinations: (full inertia tensor, actuator lag) pairs, by default all four the
     package uses (:func:`..physics.compiled.prepare`).
     """
+    examples = []
+    for full, lagged in combinations:
+        run, state, model, disturbance, gyro, loop, tensor, lag = example(full, lagged)
+        law = Law(np.ones((24, 1)), True, True, 500_000_000)
+        examples.append((closed_loop_rows, (run, state, model, law, disturbance, gyro, loop,
+                                            tensor, lag)))
+    return examples
+
+
+def example(full=False, lagged=False):
+    """Return records (as :func:`records`) of one vehicle with these models, for signatures."""
+    from types import SimpleNamespace
     n = 1
     one = np.ones((3, n))
     q = np.zeros((4, n))
     q[3] = 1.0
     tensor = np.zeros((9, n))
     tensor[3:6] = 1.0
-    index = np.zeros(2, dtype=np.int64)
-    examples = []
-    for full, lagged in combinations:
-        examples.append((closed_loop_rows, (
-            2, 12_500_000, 500_000_000, np.zeros((3, n)), q.copy(), one,
-            tensor if full else None,
-            np.zeros((3, n)) if lagged else None, np.ones(n) if lagged else None,
-            one, one, np.ones((24, n)), True, True, np.zeros(n), q.copy(), 0.02, 1.0,
-            np.zeros((3, n)), np.zeros((3, n)), np.zeros(n), np.zeros((2, n)),
-            np.zeros((3, n)),
-            False, np.zeros((0, n)), index, one, one, one, False, np.zeros((0, n)),
-            np.zeros((2, n)), np.zeros((3, n)), np.zeros(n, dtype=np.bool_), 1,
-            np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),
-            np.zeros(n, dtype=np.bool_), np.zeros((SCRATCH, n)),
-            np.zeros((2, n), dtype=np.bool_))))
-    return examples
+    g = SimpleNamespace(
+        n=n, omega=np.zeros((3, n)), q=q.copy(), inertia=one, tensor=tensor if full else None,
+        actuator=np.zeros((3, n)) if lagged else None,
+        time_constant=np.ones(n) if lagged else None, max_torque=one, limit=one,
+        step_time=np.zeros(n), target=q.copy(), window=np.zeros((2, n)),
+        window_torque=np.zeros((3, n)), turbulent=False, turbulence=np.zeros((0, n)),
+        phi=one, kick=one, sigma=one, gyro_on=False, gyro_normals=np.zeros((0, n)),
+        gyro=np.zeros((2, n)), bias=np.zeros((3, n)), gyro_active=np.zeros(n, dtype=np.bool_),
+        axis=np.zeros((3, n)), levels=np.zeros((3, n)), angle=np.zeros(n),
+        running=np.zeros((RUNNING, n)), diverged=np.zeros(n, dtype=np.bool_),
+        clamped=np.zeros(n, dtype=np.bool_))
+    return records(g, 2, 12_500_000, 0.02, 1.0, 1, np.zeros(2, dtype=np.int64))
 
 
 def compile_signatures(progress=False):

@@ -26,6 +26,7 @@ and of every kernel source of the package.
 
 import hashlib
 import types
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -34,27 +35,39 @@ from . import batch
 from ..physics import compiled
 from ..physics.compiled import quaternion_of, row3
 
-__all__ = ['INPUTS', 'is_compiled', 'kernel', 'law_rows']
+__all__ = ['INPUTS', 'LawRows', 'is_compiled', 'kernel', 'law_rows']
 
 # Values of x: attitude (4), rate (3), setpoint (4).
 INPUTS = 11
+
+
+class LawRows(NamedTuple):
+    """A compiled law's rows of N vehicles: its parameters, its state and its input/output."""
+
+    parameters: np.ndarray   # (N, P) float64, the module's PARAMETERS columns
+    memory: np.ndarray       # (N, S) float64, the law's own state (zeroed at the start)
+    failed: np.ndarray       # (N,) bool written: a command that was not finite
+    inputs: np.ndarray       # (N, 11) float64 scratch: x
+    out: np.ndarray          # (N, 3) float64 scratch: u
 
 
 # The law of a kernel's copy of _law_chunk (bound by kernel(); never compiled as None).
 _LAW = None
 
 
-def _law_chunk(time, q, rate, step_time, target, inputs, parameters, state, out,
-               torque, cut, failed, first, last):
+def _law_chunk(time, q, rate, run, law, loop, first, last):
     """Run the law of vehicles first..last; write their torque and saturation."""
+    parameters, memory, failed, inputs, out = (law.parameters, law.memory, law.failed,
+                                               law.inputs, law.out)
+    torque, cut = loop.scratch[30:33], loop.flags[1]
     for j in range(first, last):
         i = numba.uint64(j)
         x, u = inputs[i], out[i]
         x[0], x[1], x[2], x[3] = quaternion_of(q, i)
         x[4], x[5], x[6] = row3(rate, i)
-        x[7], x[8], x[9], x[10] = batch.setpoint_of(time, step_time, target, i)
+        x[7], x[8], x[9], x[10] = batch.setpoint_of(time, run.step_time, run.target, i)
         u[0] = u[1] = u[2] = 0.0
-        saturated = _LAW(time, x, parameters[i], state[i], u)
+        saturated = _LAW(time, x, parameters[i], memory[i], u)
         if not (np.isfinite(u[0]) and np.isfinite(u[1]) and np.isfinite(u[2])):
             failed[i] = True
         if failed[i]:
@@ -64,73 +77,30 @@ def _law_chunk(time, q, rate, step_time, target, inputs, parameters, state, out,
         cut[i] = saturated
 
 
-def law_rows(steps, step_ns, omega, q, inertia, tensor, actuator, time_constant,
-             max_torque, limit, step_time, target, band, transient, axis, levels, angle,
-             window, window_torque, turbulent, turbulence, turbulence_index, phi, kick, sigma,
-             gyro_on, gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
-             clamped, parameters, state, failed, scratch, flags, inputs, out):
+def law_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag):
     """
-    Run the closed loop of N vehicles under the law for steps steps; keep only the figures.
+    Run the closed loop of N vehicles under the law for run.steps steps; keep the figures.
 
     The template of :func:`kernel`'s copies, one per law (its _law_chunk calls the law).
 
-    The arguments of :func:`.batch.closed_loop_rows` without the cascade's (gains,
-    feed_forward, anti_windup, max_interval_ns), and: parameters (N, P) float64,
-    state (N, S) float64 (zeroed here), failed (N,) bool (written), inputs (N, 11) and
-    out (N, 3) float64 scratch.
+    The arguments of :func:`.batch.closed_loop_rows` with law a :class:`LawRows` in place
+    of the cascade's :class:`.batch.Law` (its memory zeroed and failed written here).
     """
-    n = omega.shape[1]
-    h = step_ns / 1e9
-    saved = scratch[0:10]
-    acting = scratch[10:13]
-    measured = scratch[13:16]
-    last_omega = scratch[16:19]
-    integral = scratch[19:22]
-    disturbance = scratch[22:25]
-    torque = scratch[30:33]
-    step_clamped = flags[0]
-    cut = flags[1]
+    n = state.omega.shape[1]
+    measured, memory, failed = loop.scratch[13:16], law.memory, law.failed
     for first in range(0, n, batch.CHUNK):
         last = min(first + batch.CHUNK, n)
-        batch._start_chunk(omega, sigma, turbulence, turbulent, measured, last_omega,
-                           integral, disturbance, running, diverged, clamped, target, band,
-                           axis, levels, angle, first, last)
+        batch.start_chunk(run, state, disturbance, loop, first, last)
         for j in range(first, last):
             failed[j] = False
-            for c in range(state.shape[1]):
-                state[j, c] = 0.0
-        cursor = 0
-        samples = 0
-        last_sample_ns = 0
-        for k in range(steps + 1):
-            time_ns = k * step_ns
-            time = time_ns / 1e9
-            _law_chunk(time, q, measured if gyro_on else omega, step_time, target,
-                       inputs, parameters, state, out, torque, cut, failed, first, last)
-            batch._metrics_chunk(k, steps, time, q, step_time, target, axis, levels,
-                                 transient, cut, running, first, last)
-            if k == steps:
-                break
-            if turbulent:
-                for m in range(cursor, turbulence_index[k]):
-                    batch._turbulence_chunk(turbulence, phi, kick, m, disturbance, first,
-                                            last)
-                cursor = max(cursor, turbulence_index[k])
-            else:
-                batch._window_chunk(time, window, window_torque, disturbance, first, last)
-            batch._advance_chunk(omega, q, inertia, tensor, actuator, time_constant, max_torque,
-                                 limit, torque, disturbance, saved, acting, step_clamped, h, first,
-                                 last)
-            compiled.normalize_chunk(q, first, last)
-            now_ns = time_ns + step_ns
-            sampling = (k + 1) % decimation == 0
-            batch._hold_and_read_gyro_chunk(omega, q, inertia, tensor, actuator, saved, acting,
-                                            step_clamped, diverged, clamped, gyro_on, gyro_normals,
-                                            gyro, bias, gyro_active, sampling, 6 * samples,
-                                            (now_ns - last_sample_ns) / 1e9, measured, first, last)
-            if sampling:
-                samples += 1
-                last_sample_ns = now_ns
+            for c in range(memory.shape[1]):
+                memory[j, c] = 0.0
+        counters = (0, 0, 0)
+        for k in range(run.steps + 1):
+            sample, counters = batch.sample_at(k, run, disturbance, gyro, counters, first, last)
+            _law_chunk(sample.time, state.q, measured if gyro.on else state.omega, run, law,
+                       loop, first, last)
+            batch.after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag)
 
 
 _KERNELS = {}

@@ -84,6 +84,7 @@ import numpy as np
 
 from . import task
 from ..physics import quaternion
+from ..sim import batch
 from ..sim import params as sim_params
 from ..sim import profiles, sensors
 from ..sim.params import ParameterError
@@ -303,7 +304,6 @@ class _Fleet:
         self.active = np.ones(n, dtype=np.bool_)
         self.steps = np.zeros(n, dtype=np.int64)
         self.saved = np.zeros((14, n))
-        self.scratch = np.zeros((2, 4, n))
         self.obs = np.zeros((n, OBSERVATION_SIZE + config.action_size - 3), dtype=np.float32)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=np.bool_)
@@ -354,15 +354,30 @@ class _Fleet:
         self.disturbance = (np.zeros((3, n)) if self.turbulence is None
                             else self.turbulence.torque)
         # The rotors (actuation motors): speeds (4, N) rad/s and the step's rotor rows.
-        self.speeds, self.rotors = None, (None,) * 7
+        self.speeds, self.rotors, self.speed_range = None, None, (0.0, 0.0)
         if sim.motors:
             model = sim.rotor_model
+
+            def full(value):
+                return np.full(n, float(value))
             self.speeds = np.zeros((4, n))
-            self.rotors = (self.speeds, sim.rotor_time_constant_up, sim.rotor_time_constant_down,
-                           sim.rotor_min_speed, sim.rotor_max_speed,
-                           np.array(np.broadcast_to(np.array(sum(model.mixer, ()))[:, None],
-                                                    (12, n))),
-                           np.array(np.broadcast_to(np.array(model.gyroscopic)[:, None], (4, n))))
+            self.speed_range = (float(sim.rotor_min_speed), float(sim.rotor_max_speed))
+            self.rotors = batch.Rotors(
+                self.speeds, full(sim.rotor_time_constant_up),
+                full(sim.rotor_time_constant_down), full(sim.rotor_min_speed),
+                full(sim.rotor_max_speed),
+                np.array(np.broadcast_to(np.array(sum(model.mixer, ()))[:, None], (12, n))),
+                np.array(np.broadcast_to(np.array(model.gyroscopic)[:, None], (4, n))),
+                np.zeros((4, n)), np.zeros(n), np.zeros(n, dtype=np.bool_))
+        # The plant step's rows: the command, its outputs (unread by the task) and the
+        # shared bounds as rows; the task holds no diverged vehicle (its observation is).
+        self.command = np.zeros((4 if sim.motors else 3, n))
+        self.outputs = (np.zeros((3, n)), np.zeros((3, n)), np.zeros(n),
+                        np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_),
+                        np.zeros((3, n)))
+        self.diverged = np.zeros(n, dtype=np.bool_)
+        self.bounds = (np.array(np.broadcast_to(self.max_torque[:, None], (3, n))),
+                       np.array(np.broadcast_to(self.limit[:, None], (3, n))))
         # Compiled (or loaded) now, before the first step, with progress on stderr.
         compiled.prepare(self.signatures(), progress=True, processes=compiled.cores())
 
@@ -477,13 +492,18 @@ class _Fleet:
             self._sense(np.flatnonzero(self.active))
 
     def _step_arguments(self):
-        """Return task.step_rows' arguments of a step of these vehicles."""
+        """Return task.step_rows' arguments of a step of these vehicles (its records)."""
         c = self.config
-        return (self.omega, self.orientation, self.setpoint, self.inertia, self.action,
-                self.active, self.max_torque, self.limit, self.weights, c.termination_penalty,
-                self.h, c.max_steps, self.steps, self.saved, self.scratch, self.obs,
-                self.reward, self.terminated, self.truncated, self.tensor, self.actuator,
-                self.time_constant, self.disturbance, *self.rotors)
+        lag = None if self.actuator is None else batch.Lag(self.actuator, self.time_constant)
+        return (batch.PlantState(self.omega, self.orientation, self.diverged),
+                batch.PlantModel(self.inertia, *self.bounds, self.h),
+                batch.PlantStep(self.command, self.disturbance, *self.outputs),
+                task.Task(self.setpoint, self.action, self.active, self.max_torque, self.limit,
+                          self.weights, float(c.termination_penalty), int(c.max_steps),
+                          *self.speed_range),
+                task.Episode(self.steps, self.obs, self.reward, self.terminated,
+                             self.truncated, self.saved),
+                self.tensor, lag, self.rotors)
 
     def _sense(self, index):
         """After a step: the next turbulence sample; the gyro's reading as the observed rates."""

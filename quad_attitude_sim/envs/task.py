@@ -28,17 +28,18 @@ kg m^2, action (N, 3), the models' rows as in :func:`..physics.compiled.rk4_mode
 """
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from ..physics import compiled, quaternion
-from ..physics.compiled import (lag_of, mixer_of, principal_of, quaternion_of, row3, row4,
-                                tensor_of)
-from ..sim import plant
+from ..physics.compiled import quaternion_of, row4
+from ..sim import batch as plant_batch
 
-__all__ = ['OBSERVATION_SIZE', 'ROTOR_OBSERVATION_SIZE', 'command', 'compile_signatures',
-           'observe_rows', 'reward', 'rotor_command', 'signatures', 'step_rows']
+__all__ = ['Episode', 'OBSERVATION_SIZE', 'ROTOR_OBSERVATION_SIZE', 'Task', 'command',
+           'compile_signatures', 'observe_rows', 'reward', 'rotor_command', 'signatures',
+           'step_rows']
 
 OBSERVATION_SIZE = 9
 ROTOR_OBSERVATION_SIZE = 10
@@ -73,89 +74,80 @@ def reward(error, omega, action, weights):
 compiled.jitable(command, reward, rotor_command)
 
 
-def _rotor_commands_chunk(action, active, low, high, commands, first, last):
-    """Write the 4 rotor speed commands (rad/s) of vehicles first..last, clamped to the range."""
-    for k in range(first, last):
-        i = numba.uint64(k)
-        on = active[i]
-        commands_i, _ = plant.clamp_speeds(
-            (rotor_command(command(action[i, 0], on), low, high),
-             rotor_command(command(action[i, 1], on), low, high),
-             rotor_command(command(action[i, 2], on), low, high),
-             rotor_command(command(action[i, 3], on), low, high)), low, high)
-        commands[0, i], commands[1, i], commands[2, i], commands[3, i] = commands_i
+class Task(NamedTuple):
+    """The task's rules of N vehicles: setpoint, action, reward weights, episode length."""
+
+    setpoint: np.ndarray     # (4, N) [x, y, z, w]
+    action: np.ndarray       # (N, 3) in [-1, 1], or (N, 4) with the rotors
+    active: np.ndarray       # (N,) bool: False for a vehicle just reset (not advanced)
+    max_torque: np.ndarray   # (3,) N m, the action's scale
+    limit: np.ndarray        # (3,) rad/s, the termination bound (and the rate clamp)
+    weights: np.ndarray      # (3,) of the reward
+    penalty: float           # per step left, on termination
+    max_steps: int
+    low: float               # rad/s, the rotors' speed range (0 without them)
+    high: float
 
 
-def _torque_chunk(action, active, max_torque, disturbance, applied, total, first, last):
-    """Write the saturated command and the torque on the body (N m) of vehicles first..last."""
-    limit = (max_torque[0], max_torque[1], max_torque[2])
-    for k in range(first, last):
-        i = numba.uint64(k)
-        on = active[i]
-        command_i = (command(action[i, 0], on) * limit[0], command(action[i, 1], on) * limit[1],
-                     command(action[i, 2], on) * limit[2])
-        applied_i, _ = plant.saturate(command_i, limit)
-        applied[0, i], applied[1, i], applied[2, i] = applied_i
-        total[0, i] = applied_i[0] + disturbance[0, i]
-        total[1, i] = applied_i[1] + disturbance[1, i]
-        total[2, i] = applied_i[2] + disturbance[2, i]
+class Episode(NamedTuple):
+    """What a task step writes for N vehicles, and its work rows."""
+
+    steps: np.ndarray        # (N,) int64, counted here
+    obs: np.ndarray          # (N, 9) float32, or (N, 10) with the rotors
+    rewards: np.ndarray      # (N,)
+    terminated: np.ndarray   # (N,) bool
+    truncated: np.ndarray    # (N,) bool
+    saved: np.ndarray        # (14, N) scratch: an idle vehicle's state
 
 
-def _keep_idle(omega, q, actuator, speeds, active, saved, first, last, save):
+def _command_chunk(task, rotors, rows, first, last):
+    """Write the plant's command rows of vehicles first..last: torque (N m) or rotor speeds."""
+    action, active = task.action, task.active
+    if rotors is None:
+        limit = (task.max_torque[0], task.max_torque[1], task.max_torque[2])
+        for k in range(first, last):
+            i = numba.uint64(k)
+            on = active[i]
+            rows[0, i] = command(action[i, 0], on) * limit[0]
+            rows[1, i] = command(action[i, 1], on) * limit[1]
+            rows[2, i] = command(action[i, 2], on) * limit[2]
+    else:
+        low, high = task.low, task.high
+        for k in range(first, last):
+            i = numba.uint64(k)
+            on = active[i]
+            rows[0, i] = rotor_command(command(action[i, 0], on), low, high)
+            rows[1, i] = rotor_command(command(action[i, 1], on), low, high)
+            rows[2, i] = rotor_command(command(action[i, 2], on), low, high)
+            rows[3, i] = rotor_command(command(action[i, 3], on), low, high)
+
+
+def _keep_idle(state, actuator, rotors, task, saved, save, first, last):
     """Save (save True) or restore the state of the idle vehicles first..last in saved rows."""
+    omega, q, active = state.omega, state.q, task.active
     for k in range(first, last):
         i = numba.uint64(k)
         if active[i]:
             continue
         if save:
             compiled.save_state(saved, omega, q, actuator, i)
-            if speeds is not None:
-                saved[10, i], saved[11, i], saved[12, i], saved[13, i] = row4(speeds, i)
+            if rotors is not None:
+                saved[10, i], saved[11, i], saved[12, i], saved[13, i] = row4(rotors.speeds, i)
         else:
             compiled.restore_state(saved, omega, q, actuator, i)
-            if speeds is not None:
+            if rotors is not None:
+                speeds = rotors.speeds
                 speeds[0, i], speeds[1, i] = saved[10, i], saved[11, i]
                 speeds[2, i], speeds[3, i] = saved[12, i], saved[13, i]
 
 
-def _step_chunk(omega, q, inertia, tensor, actuator, time_constant, disturbance, applied,
-                total, limit, h, first, last):
-    """Take the plant step (RK4 and rate clamp) of vehicles first..last in place."""
-    rate_limit = (limit[0], limit[1], limit[2])
-    for k in range(first, last):
-        i = numba.uint64(k)
-        new_omega, _, new_q, _, _, control, _ = plant.advance(
-            row3(omega, i), quaternion_of(q, i), row3(applied, i), row3(total, i), h,
-            principal_of(inertia, i), tensor_of(inertia, tensor, i),
-            lag_of(actuator, time_constant, disturbance, i), None, rate_limit)
-        omega[0, i], omega[1, i], omega[2, i] = new_omega
-        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
-        if actuator is not None:
-            actuator[0, i], actuator[1, i], actuator[2, i] = control
-
-
-def _step_rotors_chunk(omega, q, inertia, tensor, disturbance, commands, limit, h, first, last,
-                       speeds, up, down, mixer, gyroscopic):
-    """Take the plant step of vehicles first..last with their rotors, in place."""
-    rate_limit = (limit[0], limit[1], limit[2])
-    for k in range(first, last):
-        i = numba.uint64(k)
-        speeds_i, commands_i = row4(speeds, i), row4(commands, i)
-        d = row3(disturbance, i)
-        rotors = (speeds_i, commands_i, plant.rotor_time_constants(speeds_i, commands_i, up, down),
-                  mixer_of(mixer, i), row4(gyroscopic, i), d)
-        new_omega, _, new_q, _, new_rotors, _, _ = plant.advance(
-            row3(omega, i), quaternion_of(q, i), (0.0, 0.0, 0.0), d, h,
-            principal_of(inertia, i), tensor_of(inertia, tensor, i), None, rotors, rate_limit)
-        omega[0, i], omega[1, i], omega[2, i] = new_omega
-        q[0, i], q[1, i], q[2, i], q[3, i] = new_q
-        speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = new_rotors[0]
-
-
-def _observe_and_reward_chunk(omega, q, setpoint, action, active, limit, weights, penalty,
-                              max_steps, steps, obs, rewards, terminated, truncated, first, last,
-                              speeds):
+def _observe_and_reward_chunk(state, task, episode, rotors, first, last):
     """Observe, reward and end the episodes of vehicles first..last."""
+    omega, q, setpoint, action, active = state.omega, state.q, task.setpoint, task.action, \
+        task.active
+    limit, weights, penalty, max_steps = task.limit, task.weights, task.penalty, task.max_steps
+    steps, obs, rewards, terminated, truncated = (episode.steps, episode.obs, episode.rewards,
+                                                  episode.terminated, episode.truncated)
     for k in range(first, last):
         i = numba.uint64(k)
         ex, ey, ez = quaternion.error_vector(quaternion_of(q, i), quaternion_of(setpoint, i))
@@ -164,7 +156,7 @@ def _observe_and_reward_chunk(omega, q, setpoint, action, active, limit, weights
         uy = command(action[i, 1], active[i])
         uz = command(action[i, 2], active[i])
         uw = 0.0
-        if speeds is not None:
+        if rotors is not None:
             uw = command(action[i, 3], active[i])
         finite = math.isfinite(ex + ey + ez + wx + wy + wz + ux + uy + uz + uw)
         if not finite:
@@ -174,7 +166,7 @@ def _observe_and_reward_chunk(omega, q, setpoint, action, active, limit, weights
         obs[i, 0], obs[i, 1], obs[i, 2] = ex, ey, ez
         obs[i, 3], obs[i, 4], obs[i, 5] = wx, wy, wz
         obs[i, 6], obs[i, 7], obs[i, 8] = ux, uy, uz
-        if speeds is not None:
+        if rotors is not None:
             obs[i, 9] = uw
         if not active[i]:
             rewards[i] = 0.0
@@ -185,39 +177,32 @@ def _observe_and_reward_chunk(omega, q, setpoint, action, active, limit, weights
         out = not finite or (abs(wx) >= limit[0]) or (abs(wy) >= limit[1]) or (
             abs(wz) >= limit[2])
         cost = -reward((ex, ey, ez), (wx, wy, wz), (ux, uy, uz), weights)
-        if speeds is not None:
+        if rotors is not None:
             cost += weights[2] * (uw * uw)
         rewards[i] = -cost - penalty * (max_steps - steps[i]) if out else -cost
         terminated[i] = out
         truncated[i] = steps[i] >= max_steps
 
 
-compiled.jitable(_rotor_commands_chunk, _torque_chunk, _keep_idle, _step_chunk, _step_rotors_chunk,
-                 _observe_and_reward_chunk, plant.saturate, plant.clamp_rates, plant.advance,
-                 plant.clamp_speeds, plant.rotor_time_constants)
+compiled.jitable(_command_chunk, _keep_idle, _observe_and_reward_chunk)
 
 
 @compiled.jit
-def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque, limit,
-              weights, penalty, h, max_steps, steps, saved, scratch, obs, rewards, terminated,
-              truncated, tensor, actuator, time_constant, disturbance, speeds, up, down, low,
-              high, mixer, gyroscopic):
+def step_rows(state, model, step, task, episode, tensor, lag, rotors):
     """
     Take one step of the task for N vehicles in place (see the module documentation).
 
-    omega, orientation (and actuator, the lag's tau_a) are advanced; setpoint (4, N);
-    inertia (3, N) kg m^2; action (N, 3); active (N,) bool; max_torque (3,) N m; limit
-    (3,) rad/s, the rate clamp and the termination bound; weights (3,) of the reward;
-    penalty per step left; h s; max_steps; steps (N,) int64, counted here. Scratch: saved
-    (14, N), scratch (2, 4, N). Written: obs (N, 9) float32, rewards (N,), terminated and
-    truncated (N,) bool. The models: tensor (9, N) or None, actuator (3, N) with
-    time_constant (N,) or None, disturbance (3, N) N m (zeros for none).
-
-    The rotors, all None without them: speeds (4, N) rad/s, advanced; action is then
-    (N, 4) and obs (N, 10); up, down (s), low, high (rad/s) shared; mixer (12, N) and
-    gyroscopic (4, N) as in :func:`..sim.batch.plant_rows`.
+    The plant's records (:func:`..sim.batch.plant_chunk`, stepped with no divergence
+    hold): state (omega, q advanced; diverged unused), model (inertia, max_torque and
+    limit (3, N) rows, h s), step (its command rows are written here from the action;
+    the disturbance (3, N) N m, zeros for none); the task's rules (:class:`Task`) and
+    what it writes (:class:`Episode`). The models, None when off: tensor (9, N), lag a
+    :class:`..sim.batch.Lag`, rotors a :class:`..sim.batch.Rotors` (the action is then
+    (N, 4) and obs (N, 10)).
     """
-    n = omega.shape[1]
+    n = state.omega.shape[1]
+    actuator, _ = plant_batch.lag_rows(lag)
+    active = task.active
     idle = 0
     for k in range(n):
         if not active[numba.uint64(k)]:
@@ -225,22 +210,12 @@ def step_rows(omega, orientation, setpoint, inertia, action, active, max_torque,
     for first in range(0, n, compiled.CHUNK):
         last = min(first + compiled.CHUNK, n)
         if idle:
-            _keep_idle(omega, orientation, actuator, speeds, active, saved, first, last, True)
-        if speeds is None:
-            _torque_chunk(action, active, max_torque, disturbance, scratch[0], scratch[1],
-                          first, last)
-            _step_chunk(omega, orientation, inertia, tensor, actuator, time_constant,
-                        disturbance, scratch[0], scratch[1], limit, h, first, last)
-        else:
-            _rotor_commands_chunk(action, active, low, high, scratch[0], first, last)
-            _step_rotors_chunk(omega, orientation, inertia, tensor, disturbance, scratch[0],
-                               limit, h, first, last, speeds, up, down, mixer, gyroscopic)
-        compiled.normalize_chunk(orientation, first, last)
+            _keep_idle(state, actuator, rotors, task, episode.saved, True, first, last)
+        _command_chunk(task, rotors, step.command, first, last)
+        plant_batch.plant_chunk(state, model, step, None, tensor, lag, rotors, first, last)
         if idle:
-            _keep_idle(omega, orientation, actuator, speeds, active, saved, first, last, False)
-        _observe_and_reward_chunk(omega, orientation, setpoint, action, active, limit, weights,
-                                  penalty, max_steps, steps, obs, rewards, terminated, truncated,
-                                  first, last, speeds)
+            _keep_idle(state, actuator, rotors, task, episode.saved, False, first, last)
+        _observe_and_reward_chunk(state, task, episode, rotors, first, last)
 
 
 @compiled.jit
@@ -256,6 +231,34 @@ def observe_rows(omega, orientation, setpoint, obs):
             obs[i, c] = 0.0
 
 
+def example(n, tensor=None, lagged=False, rotors=False):
+    """Return step_rows' arguments for n vehicles at rest with these models (signatures)."""
+    q = np.zeros((4, n))
+    q[3] = 1.0
+    width = 4 if rotors else 3
+    one, zero = np.ones((3, n)), np.zeros((3, n))
+    state = plant_batch.PlantState(np.zeros((3, n)), q, np.zeros(n, dtype=np.bool_))
+    model = plant_batch.PlantModel(one, one.copy(), np.full((3, n), np.inf), 0.01)
+    step = plant_batch.PlantStep(np.zeros((width, n)), zero, zero.copy(), zero.copy(),
+                                 np.zeros(n), np.zeros(n, dtype=np.bool_),
+                                 np.zeros(n, dtype=np.bool_), zero.copy())
+    rules = Task(q.copy(), np.zeros((n, width)), np.ones(n, dtype=np.bool_), np.ones(3),
+                 np.full(3, np.inf), np.ones(3), 1.0, 10, 0.0, 1000.0)
+    episode = Episode(np.zeros(n, dtype=np.int64),
+                      np.zeros((n, ROTOR_OBSERVATION_SIZE if rotors else OBSERVATION_SIZE),
+                               dtype=np.float32),
+                      np.zeros(n), np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_),
+                      np.zeros((14, n)))
+    lag = plant_batch.Lag(np.zeros((3, n)), np.ones(n)) if lagged else None
+    rotor_rows = None
+    if rotors:
+        rotor_rows = plant_batch.Rotors(np.zeros((4, n)), np.full(n, 0.02), np.full(n, 0.02),
+                                        np.zeros(n), np.full(n, 1000.0), np.zeros((12, n)),
+                                        np.zeros((4, n)), np.zeros((4, n)), np.zeros(n),
+                                        np.zeros(n, dtype=np.bool_))
+    return state, model, step, rules, episode, tensor, lag, rotor_rows
+
+
 def signatures():
     """
     Return (kernel, arguments) of each signature of this module's kernels the package uses.
@@ -263,29 +266,16 @@ def signatures():
     The task step with principal axes or the full tensor, each with no actuator model,
     the torque lag or the rotors, and the reset's observation: 7 signatures.
     """
-    omega, q = np.zeros((3, 1)), np.zeros((4, 1))
-    q[3] = 1.0
-    obs = np.zeros((1, OBSERVATION_SIZE), dtype=np.float32)
-    flags = np.ones(1, dtype=np.bool_)
     tensor = np.zeros((9, 1))
     tensor[3:6] = 1.0
-    rotor_obs = np.zeros((1, ROTOR_OBSERVATION_SIZE), dtype=np.float32)
-    common = (np.ones(3), np.full(3, np.inf), np.ones(3), 1.0, 0.01, 10,
-              np.zeros(1, dtype=np.int64), np.zeros((14, 1)), np.zeros((2, 4, 1)))
     examples = []
     for t in (None, tensor):
         for lagged in (False, True):
-            examples.append((step_rows, (
-                omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 3)), flags, *common, obs,
-                np.zeros(1), flags.copy(), flags.copy(), t,
-                np.zeros((3, 1)) if lagged else None, np.ones(1) if lagged else None,
-                np.zeros((3, 1)), *(None,) * 7)))
+            examples.append((step_rows, example(1, t, lagged)))
         # The rotors (actuation motors), with principal axes or the tensor.
-        examples.append((step_rows, (
-            omega, q, q.copy(), np.ones((3, 1)), np.zeros((1, 4)), flags, *common, rotor_obs,
-            np.zeros(1), flags.copy(), flags.copy(), t, None, None, np.zeros((3, 1)),
-            np.zeros((4, 1)), 0.02, 0.02, 0.0, 1000.0, np.zeros((12, 1)), np.zeros((4, 1)))))
-    examples.append((observe_rows, (omega, q, q.copy(), obs)))
+        examples.append((step_rows, example(1, t, rotors=True)))
+    state, _, _, rules, episode = example(1)[:5]
+    examples.append((observe_rows, (state.omega, state.q, rules.setpoint, episode.obs)))
     return examples
 
 

@@ -30,6 +30,7 @@ Units: rad/s, kg m^2, N m, s, J. Arrays are rows: (3, N), (4, N) for quaternions
 from typing import NamedTuple
 
 import numba
+import numba.extending
 import numpy as np
 
 from . import plant
@@ -37,7 +38,8 @@ from ..physics import compiled, quaternion, rigid_body
 from ..physics.compiled import (lag_of, mixer_of, principal_of, quaternion_of, row3, row4,
                                 state_of, tensor_of)
 
-__all__ = ['BatchPlant', 'BatchStep', 'compile_signatures', 'signatures']
+__all__ = ['BatchPlant', 'BatchStep', 'Lag', 'PlantModel', 'PlantState', 'PlantStep', 'Rotors',
+           'compile_signatures', 'plant_chunk', 'plant_rows', 'signatures']
 
 
 class BatchStep(NamedTuple):
@@ -56,20 +58,94 @@ class BatchStep(NamedTuple):
     thrust: np.ndarray = None         # (N,) N, the rotors' collective thrust, else None
 
 
+# The records of a plant step ----------------------------------------------------------------
+
+class PlantState(NamedTuple):
+    """The state of N vehicles' plants, advanced in place (rows)."""
+
+    omega: np.ndarray        # (3, N) rad/s
+    q: np.ndarray            # (4, N) unit quaternions [x, y, z, w]
+    diverged: np.ndarray     # (N,) bool: held at the last finite state until reset
+
+
+class PlantModel(NamedTuple):
+    """The plant of N vehicles that every model shares (rows), and the step size."""
+
+    inertia: np.ndarray      # (3, N) kg m^2, the principal moments (or the diagonal)
+    max_torque: np.ndarray   # (3, N) N m, the saturation
+    limit: np.ndarray        # (3, N) rad/s, the rate clamp
+    h: float                 # s
+
+
+class PlantStep(NamedTuple):
+    """One plant step's inputs and outputs of N vehicles (rows, written in place)."""
+
+    command: np.ndarray       # (3, N) N m, or (4, N) rad/s rotor speeds with the rotors
+    disturbance: np.ndarray   # (3, N) N m, added after saturation (not lagged)
+    applied: np.ndarray       # (3, N) N m written: the control torque on the body
+    acceleration: np.ndarray  # (3, N) rad/s^2 written (kept for a held vehicle)
+    energy: np.ndarray        # (N,) J written (kept for a held vehicle)
+    saturated: np.ndarray     # (N,) bool written: the command was cut
+    clamped: np.ndarray       # (N,) bool written: the rate clamp acted in this step
+    acting: np.ndarray        # (3, N) N m scratch: the torque acting at the step's end
+
+
+class Lag(NamedTuple):
+    """The actuator lag of N vehicles: its state and time constants (a bare model)."""
+
+    actuator: np.ndarray        # (3, N) N m, tau_a, advanced in place
+    time_constant: np.ndarray   # (N,) s, each > 0
+
+
+class Rotors(NamedTuple):
+    """The rotors of N vehicles (a bare model): state, ranges, mixers, thrust."""
+
+    speeds: np.ndarray       # (4, N) rad/s, advanced in place
+    up: np.ndarray           # (N,) s, the time constant while speeding up
+    down: np.ndarray         # (N,) s, while slowing down
+    low: np.ndarray          # (N,) rad/s, the speed range
+    high: np.ndarray         # (N,) rad/s
+    mixer: np.ndarray        # (12, N) rows b_x, b_y, b_z of 4 each (N m s^2)
+    gyroscopic: np.ndarray   # (4, N) J_r s_i (kg m^2)
+    thrust_row: np.ndarray   # (4, N) e_i k_f (N s^2)
+    thrust: np.ndarray       # (N,) N written: the collective thrust
+    redo: np.ndarray         # (N,) bool scratch: the vehicles stepped again one by one
+
+
+def lag_rows(lag):
+    """Return (actuator, time_constant) rows of a Lag record, or (None, None) without one."""
+
+
+@numba.extending.overload(lag_rows, jit_options=compiled._OPTIONS)
+def _lag_rows(lag):
+    if compiled._absent(lag):
+        return lambda lag: (None, None)
+    return lambda lag: (lag.actuator, lag.time_constant)
+
+
+def holds(saved):
+    """Return True when the step holds diverged vehicles (saved rows given), else False."""
+    if saved is None:
+        return False
+    return True
+
+
 # The compiled step -----------------------------------------------------------------------
 
-def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
-                   max_torque, limit, h, saved, acting, applied, saturated, clamped, first,
-                   last):
+def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, first, last):
     """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
+    omega, q = state.omega, state.q
+    inertia, max_torque, limit, h = model.inertia, model.max_torque, model.limit, model.h
+    command, disturbance, applied = step.command, step.disturbance, step.applied
+    saturated, clamped, acting = step.saturated, step.clamped, step.acting
     for k in range(first, last):
         i = numba.uint64(k)
-        command_i, max_i = row3(command, i), row3(max_torque, i)
-        applied_i, saturated[i] = plant.saturate(command_i, max_i)
+        applied_i, saturated[i] = plant.saturate(row3(command, i), row3(max_torque, i))
         dx, dy, dz = row3(disturbance, i)
         total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
-        compiled.save_state(saved, omega, q, actuator, i)
+        if saved is not None:
+            compiled.save_state(saved, omega, q, actuator, i)
         new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
             omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
@@ -82,9 +158,11 @@ def _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator, ti
         acting[0, i], acting[1, i], acting[2, i] = torque
 
 
-def _output_or_hold_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied,
-                          acceleration, energy, clamped, diverged, first, last):
+def _output_or_hold_chunk(state, model, step, saved, tensor, actuator, first, last):
     """Take the outputs of vehicles first..last, or hold those not finite at their last state."""
+    omega, q, diverged, inertia = state.omega, state.q, state.diverged, model.inertia
+    acting, applied, clamped = step.acting, step.applied, step.clamped
+    acceleration, energy = step.acceleration, step.energy
     for k in range(first, last):
         i = numba.uint64(k)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
@@ -102,39 +180,52 @@ def _output_or_hold_chunk(omega, q, inertia, tensor, actuator, saved, acting, ap
             energy[i] = e
 
 
-def _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
-                 acceleration, energy, saturated, clamped, diverged, speeds, up, down, low,
-                 high, mixer, gyroscopic, thrust_row, thrust, redo, first, last):
+def _rotor_step(omega_i, q_i, speeds_i, rotors, command, disturbance, model, tensor, i):
+    """Return vehicle i's step with the rotors: commands clamped, advanced (plant.advance)."""
+    commands_i, saturated = plant.clamp_speeds(row4(command, i), rotors.low[i], rotors.high[i])
+    d = row3(disturbance, i)
+    models = (speeds_i, commands_i,
+              plant.rotor_time_constants(speeds_i, commands_i, rotors.up[i], rotors.down[i]),
+              mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i), d)
+    inertia_i, tensor_i = principal_of(model.inertia, i), tensor_of(model.inertia, tensor, i)
+    stepped = plant.advance(omega_i, q_i, (0.0, 0.0, 0.0), d, model.h, inertia_i, tensor_i,
+                            None, models, row3(model.limit, i))
+    return stepped, saturated, inertia_i, tensor_i
+
+
+def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
     """
     Take the whole plant step with the rotors of vehicles first..last in one pass.
 
-    The three passes of the torque step (advance, normalise, outputs or hold) in one loop, each
-    row read and written once: a vehicle whose quaternion is ordinary (so that the
-    vectorised norm is the exact one) and whose new state is finite takes its new state
-    and outputs; the others keep their state and outputs and are marked in redo for
-    :func:`_rotor_redo`. The stores are unconditional (the new or the kept values), so
-    that the loop vectorises.
+    The three passes of the torque step (advance, normalise, outputs or hold) in one loop,
+    each row read and written once: a vehicle whose quaternion is ordinary (so that the
+    vectorised norm is the exact one) and whose new state is finite (or with no hold,
+    saved None) takes its new state and outputs; the others keep their state and outputs
+    and are marked in redo for :func:`_rotor_redo`. The stores are unconditional (the new
+    or the kept values), so that the loop vectorises.
     """
+    omega, q, diverged = state.omega, state.q, state.diverged
+    speeds, thrust, redo = rotors.speeds, rotors.thrust, rotors.redo
+    applied, acceleration, energy = step.applied, step.acceleration, step.energy
+    saturated, clamped = step.saturated, step.clamped
+    hold = holds(saved)
     for k in range(first, last):
         i = numba.uint64(k)
-        dx, dy, dz = row3(disturbance, i)
         omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
-        commands_i, saturated[i] = plant.clamp_speeds(row4(command, i), low[i], high[i])
-        rotors = (speeds_i, commands_i,
-                  plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
-                  mixer_of(mixer, i), row4(gyroscopic, i), (dx, dy, dz))
-        inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
-        new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
-            omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None, rotors,
-            row3(limit, i))
+        stepped, saturated[i], inertia_i, tensor_i = _rotor_step(
+            omega_i, q_i, speeds_i, rotors, step.command, step.disturbance, model, tensor, i)
+        new_omega, clamped_i, new_q, _, new_rotors, control, torque = stepped
         qx, qy, qz, qw = new_q
         ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
         scale, ordinary = compiled.ordinary_scale(ax, ay, az, aw)
         norm = compiled.norm4_scaled(ax, ay, az, aw, scale)
         unit = (qx / norm, qy / norm, qz / norm, qw / norm)
         a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
-        good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a, e,
-                                                                      None)
+        if hold:
+            good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a,
+                                                                          e, None)
+        else:
+            good = ordinary
         redo[i] = not good
         w = new_rotors[0]
         kept = (acceleration[0, i], acceleration[1, i], acceleration[2, i], energy[i])
@@ -155,38 +246,36 @@ def _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, appl
         acceleration[2, i] = a[2] if good else kept[2]
         energy[i] = e if good else kept[3]
         clamped[i] = clamped_i and good
-        thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+        thrust[i] = plant.rotor_thrust(w, row4(rotors.thrust_row, i))
 
 
-def _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
-                acceleration, energy, clamped, diverged, speeds, up, down, low, high, mixer,
-                gyroscopic, thrust_row, thrust, redo, first, last):
+def _rotor_redo(state, model, step, saved, tensor, rotors, first, last):
     """
     Step again, one by one, the vehicles :func:`_rotor_chunk` marked, from their kept state.
 
-    With the exact normalisation (:func:`.quaternion.normalize`); a state that is not
-    finite, or one already diverged, is held: the rotors' torque and thrust at the held
-    state, as Simulator reports them.
+    With the exact normalisation (:func:`.quaternion.normalize`); with the hold (saved
+    given) a state that is not finite, or one already diverged, is held: the rotors'
+    torque and thrust at the held state, as Simulator reports them.
     """
+    omega, q, diverged = state.omega, state.q, state.diverged
+    speeds, thrust, redo = rotors.speeds, rotors.thrust, rotors.redo
+    applied, acceleration, energy, clamped = (step.applied, step.acceleration, step.energy,
+                                              step.clamped)
+    hold = holds(saved)
     for k in range(first, last):
         i = numba.uint64(k)
         if not redo[i]:
             continue
         omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
-        mixer_i, gyroscopic_i = mixer_of(mixer, i), row4(gyroscopic, i)
-        if not diverged[i]:
-            dx, dy, dz = row3(disturbance, i)
-            commands_i, _ = plant.clamp_speeds(row4(command, i), low[i], high[i])
-            rotors = (speeds_i, commands_i,
-                      plant.rotor_time_constants(speeds_i, commands_i, up[i], down[i]),
-                      mixer_i, gyroscopic_i, (dx, dy, dz))
-            inertia_i, tensor_i = principal_of(inertia, i), tensor_of(inertia, tensor, i)
-            new_omega, clamped_i, new_q, _, new_rotors, control, torque = plant.advance(
-                omega_i, q_i, (0.0, 0.0, 0.0), (dx, dy, dz), h, inertia_i, tensor_i, None,
-                rotors, row3(limit, i))
+        mixer_i, gyroscopic_i = mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i)
+        if not (hold and diverged[i]):
+            stepped, _, inertia_i, tensor_i = _rotor_step(
+                omega_i, q_i, speeds_i, rotors, step.command, step.disturbance, model, tensor,
+                i)
+            new_omega, clamped_i, new_q, _, new_rotors, control, torque = stepped
             unit = quaternion.normalize(new_q[0], new_q[1], new_q[2], new_q[3])
             a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
-            if plant.is_finite_state(new_omega, unit, a, e, None):
+            if not hold or plant.is_finite_state(new_omega, unit, a, e, None):
                 omega[0, i], omega[1, i], omega[2, i] = new_omega
                 q[0, i], q[1, i], q[2, i], q[3, i] = unit
                 w = new_rotors[0]
@@ -195,62 +284,59 @@ def _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, appli
                 acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
                 energy[i] = e
                 clamped[i] = clamped_i
-                thrust[i] = plant.rotor_thrust(w, row4(thrust_row, i))
+                thrust[i] = plant.rotor_thrust(w, row4(rotors.thrust_row, i))
                 continue
             diverged[i] = True
         clamped[i] = False
         applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
             omega_i[0], omega_i[1], omega_i[2], speeds_i, mixer_i, gyroscopic_i)
-        thrust[i] = plant.rotor_thrust(speeds_i, row4(thrust_row, i))
+        thrust[i] = plant.rotor_thrust(speeds_i, row4(rotors.thrust_row, i))
 
 
-compiled.jitable(_advance_chunk, _output_or_hold_chunk, _rotor_chunk, _rotor_redo, plant.saturate,
-                 plant.clamp_rates, plant.advance, plant.outputs, plant.is_finite_state,
-                 plant.clamp_speeds, plant.rotor_time_constants, plant.rotor_thrust)
+def plant_chunk(state, model, step, saved, tensor, lag, rotors, first, last):
+    """
+    Take the plant step of vehicles first..last in place: every rule around the RK4, once.
+
+    The held command saturated (or with the rotors, clamped to their speed range), the
+    disturbance added, the RK4 step and the rate clamp (:func:`.plant.advance`), the
+    quaternion renormalised, the outputs at the new state, and the divergence hold: with
+    saved (10, N) rows, a vehicle whose new state is not finite, or that diverged before,
+    keeps its last finite state (saved None: no hold, the env's rule). The records:
+    :class:`PlantState`, :class:`PlantModel`, :class:`PlantStep`; the models, each a bare
+    argument None when off: tensor (9, N) rows (:func:`.compiled.tensor_of`), lag a
+    :class:`Lag`, rotors a :class:`Rotors` (the command is then 4 rotor speeds).
+    """
+    if rotors is None:
+        actuator, time_constant = lag_rows(lag)
+        _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, first, last)
+        compiled.normalize_chunk(state.q, first, last)
+        if saved is not None:
+            _output_or_hold_chunk(state, model, step, saved, tensor, actuator, first, last)
+    else:
+        _rotor_chunk(state, model, step, saved, tensor, rotors, first, last)
+        _rotor_redo(state, model, step, saved, tensor, rotors, first, last)
+
+
+compiled.jitable(holds, _torque_chunk, _output_or_hold_chunk, _rotor_step, _rotor_chunk,
+                 _rotor_redo, plant_chunk, plant.saturate, plant.clamp_rates, plant.advance,
+                 plant.outputs, plant.is_finite_state, plant.clamp_speeds,
+                 plant.rotor_time_constants, plant.rotor_thrust)
 
 
 @compiled.jit
-def plant_rows(omega, q, command, disturbance, inertia, tensor, actuator, time_constant,
-               max_torque, limit, h, saved, acting, applied, acceleration, energy, saturated,
-               clamped, diverged, speeds, up, down, low, high, mixer, gyroscopic, thrust_row,
-               thrust):
+def plant_rows(state, model, step, saved, tensor, lag, rotors):
     """
     One plant step of N vehicles in place: :class:`BatchPlant`'s compiled step.
 
-    omega (3, N) rad/s, q (4, N), actuator (3, N) N m or None: the state, advanced (or
-    held, diverged); command, disturbance (3, N) N m; inertia (3, N) kg m^2 and tensor
-    (9, N) or None (:func:`.compiled.tensor_of`); time_constant (N,) s with the lag;
-    max_torque, limit (3, N) N m, rad/s; h s. Scratch: saved (10, N), acting (3, N).
-    Written: applied (3, N) N m (the control torque on the body), acceleration (3, N)
-    rad/s^2 and energy (N,) J (kept for held vehicles), saturated, clamped, diverged (N,).
-
-    The rotors, all None without them: speeds (4, N) rad/s, the state; command is then
-    (4, N) rotor speeds, clamped to [low, high] (N,) rad/s; up, down (N,) s, the time
-    constants; mixer (12, N) rows b_x, b_y, b_z of 4 each (N m s^2); gyroscopic (4, N)
-    J_r s_i (kg m^2); thrust_row (4, N) e_i k_f (N s^2). Written: thrust (N,) N. With
-    the rotors the step is one pass over the rows (:func:`_rotor_chunk`), and the rare
-    vehicles it cannot finish (a quaternion far from unit norm, a state that is not
-    finite) a second, one by one (:func:`_rotor_redo`).
+    The records and models of :func:`plant_chunk`, over every vehicle in chunks of
+    :data:`.compiled.CHUNK`. With the rotors the step is one pass over the rows
+    (:func:`_rotor_chunk`), and the rare vehicles it cannot finish (a quaternion far
+    from unit norm, a state that is not finite) a second, one by one (:func:`_rotor_redo`).
     """
-    n = omega.shape[1]
+    n = state.omega.shape[1]
     for first in range(0, n, compiled.CHUNK):
-        last = min(first + compiled.CHUNK, n)
-        if speeds is None:
-            _advance_chunk(omega, q, command, disturbance, inertia, tensor, actuator,
-                           time_constant, max_torque, limit, h, saved, acting, applied,
-                           saturated, clamped, first, last)
-            compiled.normalize_chunk(q, first, last)
-            _output_or_hold_chunk(omega, q, inertia, tensor, actuator, saved, acting, applied,
-                                  acceleration, energy, clamped, diverged, first, last)
-        else:
-            # saved's first row marks the vehicles to step again (0.0 or 1.0).
-            redo = saved[0]
-            _rotor_chunk(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
-                         acceleration, energy, saturated, clamped, diverged, speeds, up, down,
-                         low, high, mixer, gyroscopic, thrust_row, thrust, redo, first, last)
-            _rotor_redo(omega, q, command, disturbance, inertia, tensor, limit, h, applied,
-                        acceleration, energy, clamped, diverged, speeds, up, down, low, high,
-                        mixer, gyroscopic, thrust_row, thrust, redo, first, last)
+        plant_chunk(state, model, step, saved, tensor, lag, rotors, first,
+                    min(first + compiled.CHUNK, n))
 
 
 def signatures():
@@ -303,10 +389,11 @@ class BatchPlant:
         self.diverged = np.zeros(n, dtype=bool)
         self._acceleration = np.zeros((3, n))
         self._energy = np.zeros(n)
-        self._scratch = (np.zeros((10, n)), np.zeros((3, n)))
+        self._saved, self._acting = np.zeros((10, n)), np.zeros((3, n))
         # The rotors' state (rad/s) and thrust (N), with the rotors.
         self.rotor_speeds = np.zeros((4, n)) if self.motors else None
         self._thrust = np.zeros(n) if self.motors else None
+        self._redo = np.zeros(n, dtype=np.bool_) if self.motors else None
         self.reset()
 
     def configure(self, vehicles, command):
@@ -421,13 +508,14 @@ class BatchPlant:
         applied = np.empty((3, self.n))
         saturated = np.empty(self.n, dtype=np.bool_)
         clamped = np.empty(self.n, dtype=np.bool_)
-        rotors = (None,) * 7 if self.rotor_rows is None else self.rotor_rows
-        up, down, low, high, mixer, gyroscopic, thrust_row = rotors
-        rows = (self.omega, self.orientation, command, d, self.inertia, self.tensor,
-                self.actuator, self.time_constant, self.max_torque, self.limit, self.h,
-                *self._scratch, applied, self._acceleration, self._energy, saturated, clamped,
-                self.diverged, self.rotor_speeds, up, down, low, high, mixer, gyroscopic,
-                thrust_row, self._thrust)
+        lag = None if self.actuator is None else Lag(self.actuator, self.time_constant)
+        rotors = None
+        if self.rotor_rows is not None:
+            rotors = Rotors(self.rotor_speeds, *self.rotor_rows, self._thrust, self._redo)
+        rows = (PlantState(self.omega, self.orientation, self.diverged),
+                PlantModel(self.inertia, self.max_torque, self.limit, self.h),
+                PlantStep(command, d, applied, self._acceleration, self._energy, saturated,
+                          clamped, self._acting), self._saved, self.tensor, lag, rotors)
         return rows, (applied, saturated, clamped, d)
 
     def step(self, command, disturbance=None):

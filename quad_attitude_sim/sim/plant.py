@@ -6,7 +6,7 @@ and the rate clamp (:func:`advance`: :func:`.rigid_body.step_body`, :func:`clamp
 the quaternion renormalised (:func:`.quaternion.normalize`), the outputs at the new
 state (:func:`outputs`), and the divergence hold: a step whose state is not finite
 (:func:`is_finite_state`) is not taken, the body keeps its last finite state until reset.
-:class:`.simulator.Simulator` calls these functions as they are; the batch kernels of
+:class:`.simulator.Simulator` takes them in one call of :func:`step`; the batch kernels of
 :mod:`.batch` and :mod:`..envs.task` compile them, so N bodies in a batch follow the same
 rules, bit for bit.
 
@@ -21,11 +21,11 @@ are 4 floats, rotors 1 to 4.
 
 import math
 
-from ..physics import rigid_body
+from ..physics import quaternion, rigid_body
 from ..physics.limits import clip
 
 __all__ = ['advance', 'clamp_rates', 'clamp_speeds', 'is_finite_state', 'outputs',
-           'rotor_thrust', 'rotor_time_constants', 'saturate']
+           'rotor_thrust', 'rotor_time_constants', 'saturate', 'step']
 
 
 def saturate(command, limit):
@@ -84,6 +84,26 @@ def advance(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
         control = (new_lag[0], new_lag[1], new_lag[2])
         acting = (new_lag[0] + lag[4], new_lag[1] + lag[5], new_lag[2] + lag[6])
     return new_omega, clamped, new_q, new_lag, new_rotors, control, acting
+
+
+def step(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
+    """
+    Take one plant step of one body: advance, renormalise, outputs, and whether it is finite.
+
+    The arguments of :func:`advance`, q a unit quaternion. Returns (finite, omega,
+    clamped, q, lag, rotors, control, acceleration, energy): finite False when some
+    value of the new state is not finite (:func:`is_finite_state`; the caller then holds
+    its last finite state), the new omega (rad/s) clamped and whether the clamp acted,
+    q renormalised, lag and rotors advanced (None when off), the control torque (N m)
+    and the outputs at the new state under the torque acting then (rad/s^2, J).
+    """
+    new_omega, clamped, new_q, new_lag, new_rotors, control, acting = advance(
+        omega, q, applied, total, h, inertia, tensor, lag, rotors, limit)
+    unit = quaternion.normalize(*new_q)
+    acceleration, energy = outputs(new_omega, acting, inertia, tensor)
+    finite = is_finite_state(new_omega, unit, acceleration, energy,
+                             None if lag is None else control)
+    return finite, new_omega, clamped, unit, new_lag, new_rotors, control, acceleration, energy
 
 
 def outputs(omega, torque, inertia, tensor):

@@ -449,32 +449,37 @@ class Simulator:
         time_ns = self.time_ns = time_ns + self._step_ns
         if self.diverged:
             return self._result(self._applied_now(), expired, False, _NO_DRIFT)
-        if self._motors:
-            return self._step_rotors(step, time_ns, expired)
         before, disturbance = self.angular_velocity, self._disturbance
-        if self._lag_on:
+        lag = rotors = None
+        applied, total, torque_free = self._applied, self._total, self._torque_free
+        if self._motors:
+            speeds, commands = self.rotor_speeds, self._motor_commands
+            up, down = self._time_constants
+            rotors = (speeds, commands, plant.rotor_time_constants(speeds, commands, up, down),
+                      self._mixer, self._gyroscopic, disturbance)
+            applied, total, torque_free = ZERO, disturbance, False
+        elif self._lag_on:
             ux, uy, uz = self.actuator_torque
             dx, dy, dz = disturbance
             lag = (ux, uy, uz, self._time_constant, dx, dy, dz)
             # Torque-free only if tau_a was zero and stays zero over the whole step.
             torque_free = (self.actuator_torque == ZERO and self._applied == ZERO
                            and disturbance == ZERO)
-        else:
-            lag, torque_free = None, self._torque_free
-        omega, clamped, q, _, _, actuator, acting = plant.advance(
-            before, self.orientation, self._applied, self._total, self._h, self._principal,
-            self._tensor_fields, lag, None, self._rate_limit)
-        orientation = quaternion.normalize(*q)
-        held = acceleration, energy = plant.outputs(omega, acting, self._principal,
-                                                    self._tensor_fields)
-        if not plant.is_finite_state(omega, orientation, acceleration, energy,
-                                     None if lag is None else actuator):
+        finite, omega, clamped, orientation, _, rotors, control, acceleration, energy = \
+            plant.step(before, self.orientation, applied, total, self._h, self._principal,
+                       self._tensor_fields, lag, rotors, self._rate_limit)
+        if not finite:
             # Hold the last finite state until reset: nothing non-finite leaves here.
             self.diverged = True
             return self._result(self._applied_now(), expired, False, _NO_DRIFT)
-        self.angular_velocity, self.orientation, self._held = omega, orientation, held
+        self.angular_velocity, self.orientation = omega, orientation
+        self._held = acceleration, energy
         if self._lag_on:
-            self.actuator_torque = actuator
+            self.actuator_torque = control
+        speeds, thrust = (), 0.0
+        if self._motors:
+            speeds = self.rotor_speeds = rotors[0]
+            thrust = plant.rotor_thrust(speeds, self._thrust_row)
         if torque_free and not clamped:
             energy_drift, momentum_drift = self._track_invariants(before, omega, energy)
         else:
@@ -482,36 +487,9 @@ class Simulator:
         measured = self._sample_all(omega)
         until = self._dropout_until_ns
         return _new(StepResult, (
-            step, time_ns, omega, orientation, actuator, disturbance, acceleration, energy,
-            self._saturated, clamped, expired, False, energy_drift, momentum_drift,
-            self._readings(measured), (), 0.0, until is not None and time_ns <= until))
-
-    def _step_rotors(self, step, time_ns, expired):
-        """Take step (ending at time_ns) with the rotors: Simulator.step in motors mode."""
-        before, disturbance, speeds = self.angular_velocity, self._disturbance, self.rotor_speeds
-        commands = self._motor_commands
-        up, down = self._time_constants
-        rotors = (speeds, commands, plant.rotor_time_constants(speeds, commands, up, down),
-                  self._mixer, self._gyroscopic, disturbance)
-        omega, clamped, q, _, rotors, control, acting = plant.advance(
-            before, self.orientation, ZERO, disturbance, self._h, self._principal,
-            self._tensor_fields, None, rotors, self._rate_limit)
-        orientation = quaternion.normalize(*q)
-        held = acceleration, energy = plant.outputs(omega, acting, self._principal,
-                                                    self._tensor_fields)
-        if not plant.is_finite_state(omega, orientation, acceleration, energy, None):
-            self.diverged = True
-            return self._result(self._applied_now(), expired, False, _NO_DRIFT)
-        self.angular_velocity, self.orientation, self._held = omega, orientation, held
-        speeds = self.rotor_speeds = rotors[0]
-        self._invariant_reference = None
-        measured = self._sample_all(omega)
-        until = self._dropout_until_ns
-        return _new(StepResult, (
             step, time_ns, omega, orientation, control, disturbance, acceleration, energy,
-            self._saturated, clamped, expired, False, None, None, self._readings(measured),
-            speeds, plant.rotor_thrust(speeds, self._thrust_row),
-            until is not None and time_ns <= until))
+            self._saturated, clamped, expired, False, energy_drift, momentum_drift,
+            self._readings(measured), speeds, thrust, until is not None and time_ns <= until))
 
     def current_result(self):
         """
