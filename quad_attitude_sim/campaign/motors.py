@@ -265,6 +265,7 @@ def rotors_of(config, cols, rows, steps):
     """Return the :class:`~..control.rotor_loop.Rotors` of the runs at positions rows."""
     from ..control import rotor_loop
     from ..control.allocation import Allocator
+    from ..sim import batch as plant_batch
     n = len(rows)
     v, c = config.vehicle, config.controller
 
@@ -295,19 +296,20 @@ def rotors_of(config, cols, rows, steps):
                      first * step_ns + np.rint(length * 1e9).astype(np.int64), rotor_loop.NEVER)
     hover = np.array(hover_speeds(c))
     allocator = Allocator.of(c)
-    return rotor_loop.Rotors(
+    plant = plant_batch.Rotors(
         speeds=np.ascontiguousarray(np.broadcast_to(hover[:, None], (4, n))),
-        command=np.zeros((4, n)), up=take('rotors.time_constant_up'),
-        down=take('rotors.time_constant_down'), low=take('rotors.min_speed'),
-        high=take('rotors.max_speed'), mixer=mixer_rows, gyroscopic=gyroscopic,
-        thrust_row=thrust_rows, faulted_mixer=faulted_mixer, faulted_thrust=faulted_thrust,
+        up=take('rotors.time_constant_up'), down=take('rotors.time_constant_down'),
+        low=take('rotors.min_speed'), high=take('rotors.max_speed'), mixer=mixer_rows,
+        gyroscopic=gyroscopic, thrust_row=thrust_rows, thrust=np.zeros(n),
+        redo=np.zeros(n, dtype=np.bool_))
+    return rotor_loop.Rotors(
+        plant=plant, command=np.zeros((4, n)), faulted_mixer=faulted_mixer,
+        faulted_thrust=faulted_thrust,
         motor_step=_first_sample(take('faults.time'), step_ns, steps),
         stuck_axes=np.ascontiguousarray(stuck_axes), stuck_step=stuck_step,
         stuck=np.zeros((3, n)), drop_first=first, drop_end=end, drop_until=until,
         last_update=np.full(n, -1, dtype=np.int64), dropped=np.zeros(n, dtype=np.bool_),
-        allocation=rotor_loop.allocation_row(allocator, c.hover_thrust),
-        applied=np.zeros((3, n)), acceleration=np.zeros((3, n)), energy=np.zeros(n),
-        saturated=np.zeros(n, dtype=np.bool_), thrust=np.zeros(n), redo=np.zeros(n))
+        allocation=rotor_loop.allocation_row(allocator, c.hover_thrust))
 
 
 def sim_changes(config, row):

@@ -15,12 +15,11 @@ rotors and an :class:`.controller.AttitudeController` with ``output: motors``, u
 2. :func:`fault_chunk`, at t_k before the step: the faults that start at sample k,
    a motor's efficiency (its faulted mixer rows take the place of the healthy ones)
    and stuck gyro axes (they hold the reading of t_k);
-3. :func:`step_chunk`, the plant step with the rotors, the compiled one of
-   :class:`~..sim.batch.BatchPlant` (:func:`..sim.batch._rotor_chunk` and
-   :func:`..sim.batch._rotor_redo`), then the gyro's reading with its stuck axes held,
-   and whether the imu of t_{k+1} is dropped.
+3. the plant step with the rotors, the package's one (:func:`..sim.batch.plant_chunk`
+   with the plant's :class:`~..sim.batch.Rotors`), then :func:`read_chunk`, the gyro's
+   reading with its stuck axes held, and whether the imu of t_{k+1} is dropped.
 
-The rows are a :class:`Rotors` of arrays, the kernel's one ``rotors`` argument (None
+The rows are a :class:`Rotors` record, the kernel's one ``rotors`` argument (None
 without the rotors, so that their branches are compiled out of the other signatures).
 
 Rows: (4, N) rotor values rad/s; (12, N) mixer rows b_x, b_y, b_z (N m s^2); (N,) per
@@ -38,7 +37,7 @@ from ..physics.compiled import quaternion_of, row3
 from ..sim import batch as plant_batch, sensors
 
 __all__ = ['ALLOCATION', 'NEVER', 'Rotors', 'allocation_row', 'control_chunk', 'example',
-           'fault_chunk', 'step_chunk']
+           'fault_chunk', 'read_chunk']
 
 # A fault step of a run whose fault never starts.
 NEVER = np.iinfo(np.int64).max
@@ -49,15 +48,8 @@ ALLOCATION = 35
 class Rotors(NamedTuple):
     """The rotors' and the faults' rows of N vehicles (module docstring for the shapes)."""
 
-    speeds: np.ndarray          # (4, N) rad/s, the rotors' state, advanced in place
+    plant: plant_batch.Rotors   # the plant's rotors: state, ranges, mixer in force, thrust
     command: np.ndarray         # (4, N) rad/s, the speed commands held over the step
-    up: np.ndarray              # (N,) s, the time constant spinning up
-    down: np.ndarray            # (N,) s, spinning down
-    low: np.ndarray             # (N,) rad/s, the plant's speed range
-    high: np.ndarray            # (N,) rad/s
-    mixer: np.ndarray           # (12, N) the mixer in force (healthy, then faulted)
-    gyroscopic: np.ndarray      # (4, N) J_r s_i, kg m^2
-    thrust_row: np.ndarray      # (4, N) e_i k_f in force, N s^2
     faulted_mixer: np.ndarray   # (12, N) the mixer with the motor fault
     faulted_thrust: np.ndarray  # (4, N) e_i k_f with the motor fault
     motor_step: np.ndarray      # (N,) int64, the sample at which the motor fault starts
@@ -70,12 +62,6 @@ class Rotors(NamedTuple):
     last_update: np.ndarray     # (N,) int64 ns, the controller's last update (-1: none)
     dropped: np.ndarray         # (N,) bool, the imu of the coming sample is dropped
     allocation: np.ndarray      # (ALLOCATION,) the controller's allocation (allocation_row)
-    applied: np.ndarray         # (3, N) scratch: the rotors' torque, N m
-    acceleration: np.ndarray    # (3, N) scratch, rad/s^2
-    energy: np.ndarray          # (N,) scratch, J
-    saturated: np.ndarray       # (N,) bool scratch: a speed command was clamped
-    thrust: np.ndarray          # (N,) scratch, N
-    redo: np.ndarray            # (N,) scratch: the vehicles the one-pass step left
 
 
 def allocation_row(allocator, hover_thrust):
@@ -105,17 +91,20 @@ def _allocator_of(a):
     return rows, columns, a[32], a[33], a[34]
 
 
-def control_chunk(time_ns, max_interval_ns, error, scale, gains, feed_forward, anti_windup,
-                  measured, last_omega, integral, torque, cut, rotors, first, last):
+def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
     """
     Update the controller of vehicles first..last whose imu arrived; write their commands.
 
-    As :meth:`.controller.AttitudeController.update` with ``output: motors``: error and
-    scale the attitude error and its rotation scale; measured the rate read (rad/s).
-    Writes torque (N m), integral, last_omega, cut and the rotors' speed commands; a
-    vehicle whose imu was dropped keeps all of them, as the controller saw nothing.
+    As :meth:`.controller.AttitudeController.update` with ``output: motors``, at time_ns,
+    on the closed loop's scratch rows (:mod:`.batch`): the attitude error and its
+    rotation scale, the rate read (rad/s). Writes the torque (N m), integral, last rate,
+    cut and the rotors' speed commands; a vehicle whose imu was dropped keeps all of
+    them, as the controller saw nothing.
     """
     rows, columns, low, high, hover = _allocator_of(rotors.allocation)
+    gains, feed_forward, anti_windup = law.gains, law.feed_forward, law.anti_windup
+    measured, last_omega, integral = scratch[13:16], scratch[16:19], scratch[19:22]
+    error, scale, torque = scratch[25:29], scratch[29], scratch[30:33]
     dropped, last_update, command = rotors.dropped, rotors.last_update, rotors.command
     for k in range(first, last):
         i = numba.uint64(k)
@@ -125,7 +114,7 @@ def control_chunk(time_ns, max_interval_ns, error, scale, gains, feed_forward, a
         if previous < 0:
             fresh, dt = True, 0.0
         else:
-            fresh, dt = controller.update_timing(time_ns, previous, max_interval_ns)
+            fresh, dt = controller.update_timing(time_ns, previous, law.max_interval_ns)
         g = _gains_of(gains, i)
         rate = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
         omega_i, last_i, integral_i = row3(measured, i), row3(last_omega, i), row3(integral, i)
@@ -145,34 +134,42 @@ def control_chunk(time_ns, max_interval_ns, error, scale, gains, feed_forward, a
 
 def fault_chunk(k, measured, rotors, first, last):
     """Start the faults of sample k of vehicles first..last: a motor's, stuck gyro axes."""
+    mixer, thrust_row = rotors.plant.mixer, rotors.plant.thrust_row
     for j in range(first, last):
         i = numba.uint64(j)
         if rotors.motor_step[i] == k:
             for r in range(12):
-                rotors.mixer[r, i] = rotors.faulted_mixer[r, i]
+                mixer[r, i] = rotors.faulted_mixer[r, i]
             for r in range(4):
-                rotors.thrust_row[r, i] = rotors.faulted_thrust[r, i]
+                thrust_row[r, i] = rotors.faulted_thrust[r, i]
         if rotors.stuck_step[i] == k:
             for c in range(3):
                 rotors.stuck[c, i] = measured[c, i]
 
 
-def _read_chunk(k, step_ns, omega, step_clamped, clamped, gyro_on, gyro_normals, gyro, bias,
-                gyro_active, sampling, offset, sample_dt, measured, rotors, first, last):
-    """After the step to t_{k+1}: the clamp's flag, the gyro's reading, stuck axes, dropout."""
-    now_ns = (k + 1) * step_ns
+def read_chunk(sample, run, state, gyro, loop, rotors, first, last):
+    """
+    After the step to t_{k+1}: the clamp's flag, the gyro's reading, stuck axes, dropout.
+
+    The gyro's reading as :func:`.batch.after_control` takes it (the truth for a vehicle
+    whose gyro is off), its stuck axes held, and whether the imu of t_{k+1} is dropped.
+    """
+    k, offset = sample.k, sample.offset
+    now_ns = (k + 1) * run.step_ns
+    omega, step_clamped, clamped = state.omega, loop.flags[0], loop.clamped
+    measured = loop.scratch[13:16]
+    on, normals, noise, bias, active = gyro.on, gyro.normals, gyro.noise, gyro.bias, gyro.active
     for j in range(first, last):
         i = numba.uint64(j)
         if step_clamped[i]:
             clamped[i] = True
-        if gyro_on and gyro_active[i]:
-            if sampling:
+        if on and active[i]:
+            if sample.sampling:
                 reading, new_bias = sensors.gyro_sample(
                     row3(omega, i), row3(bias, i),
-                    (gyro_normals[offset, i], gyro_normals[offset + 1, i],
-                     gyro_normals[offset + 2, i], gyro_normals[offset + 3, i],
-                     gyro_normals[offset + 4, i], gyro_normals[offset + 5, i]),
-                    sample_dt, gyro[0, i], gyro[1, i])
+                    (normals[offset, i], normals[offset + 1, i], normals[offset + 2, i],
+                     normals[offset + 3, i], normals[offset + 4, i], normals[offset + 5, i]),
+                    sample.sample_dt, noise[0, i], noise[1, i])
                 measured[0, i], measured[1, i], measured[2, i] = reading
                 bias[0, i], bias[1, i], bias[2, i] = new_bias
         else:
@@ -186,47 +183,24 @@ def _read_chunk(k, step_ns, omega, step_clamped, clamped, gyro_on, gyro_normals,
                              and now_ns <= rotors.drop_until[i])
 
 
-def step_chunk(k, step_ns, h, omega, q, inertia, tensor, limit, disturbance, step_clamped,
-               diverged, clamped, gyro_on, gyro_normals, gyro, bias, gyro_active, sampling,
-               offset, sample_dt, measured, rotors, first, last):
-    """
-    Take step k of vehicles first..last with their rotors, then read their gyros.
-
-    The plant step of :class:`~..sim.batch.BatchPlant` with the rotors (the divergence
-    hold included), then :func:`_read_chunk`.
-    """
-    r = rotors
-    plant_batch._rotor_chunk(omega, q, r.command, disturbance, inertia, tensor, limit, h,
-                             r.applied, r.acceleration, r.energy, r.saturated, step_clamped,
-                             diverged, r.speeds, r.up, r.down, r.low, r.high, r.mixer,
-                             r.gyroscopic, r.thrust_row, r.thrust, r.redo, first, last)
-    plant_batch._rotor_redo(omega, q, r.command, disturbance, inertia, tensor, limit, h,
-                            r.applied, r.acceleration, r.energy, step_clamped, diverged,
-                            r.speeds, r.up, r.down, r.low, r.high, r.mixer, r.gyroscopic,
-                            r.thrust_row, r.thrust, r.redo, first, last)
-    _read_chunk(k, step_ns, omega, step_clamped, clamped, gyro_on, gyro_normals, gyro, bias,
-                gyro_active, sampling, offset, sample_dt, measured, rotors, first, last)
-
-
 compiled.jitable(allocation._dot, allocation.forward, allocation._lesser, allocation._greater,
                  allocation._rotor_gain, allocation._gain, allocation._move,
                  allocation._desaturate, allocation._clip, allocation._roots,
                  allocation.allocate, controller._rewind, controller.allocate_command,
                  controller.update_timing, controller.rate_command, controller.rate_control,
                  controller.rate_torque, controller._axis_output, sensors.gyro_sample,
-                 _gains_of, _triple, _allocator_of, control_chunk, fault_chunk, _read_chunk,
-                 step_chunk)
+                 _gains_of, _triple, _allocator_of, control_chunk, fault_chunk, read_chunk)
 
 
 def example(n=1):
     """Return a :class:`Rotors` of n healthy vehicles, for a signature (nothing runs)."""
     one = np.ones(n)
     never = np.full(n, NEVER, dtype=np.int64)
+    plant = plant_batch.Rotors(np.zeros((4, n)), one.copy(), one.copy(), np.zeros(n),
+                               one.copy(), np.zeros((12, n)), np.zeros((4, n)),
+                               np.zeros((4, n)), np.zeros(n), np.zeros(n, dtype=np.bool_))
     return Rotors(
-        np.zeros((4, n)), np.zeros((4, n)), one.copy(), one.copy(), np.zeros(n), one.copy(),
-        np.zeros((12, n)), np.zeros((4, n)), np.zeros((4, n)), np.zeros((12, n)),
-        np.zeros((4, n)), never.copy(), np.zeros((3, n), dtype=np.bool_), never.copy(),
-        np.zeros((3, n)), never.copy(), never.copy(), never.copy(),
-        np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.bool_), np.zeros(ALLOCATION),
-        np.zeros((3, n)), np.zeros((3, n)), np.zeros(n), np.zeros(n, dtype=np.bool_),
-        np.zeros(n), np.zeros(n))
+        plant, np.zeros((4, n)), np.zeros((12, n)), np.zeros((4, n)), never.copy(),
+        np.zeros((3, n), dtype=np.bool_), never.copy(), np.zeros((3, n)), never.copy(),
+        never.copy(), never.copy(), np.full(n, -1, dtype=np.int64),
+        np.zeros(n, dtype=np.bool_), np.zeros(ALLOCATION))
