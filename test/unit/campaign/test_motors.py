@@ -138,9 +138,13 @@ def test_the_shipped_rotor_campaign_loads_and_its_first_runs_replay_exactly():
 
 
 def test_the_runner_precompiles_the_rotor_kernel_and_runs_the_campaign(tmp_path):
+    from quad_attitude_sim.control import batch
     c = config.parse(dict(CRAZYFLIE, campaign={'runs': 10, 'duration': 0.2, 'block': 4}))
     runner.prepare_kernels(c)
+    ready = set(batch.closed_loop_rows.overloads)
     done = runner.run(c, str(tmp_path / 'out'))
+    # The blocks ran on the signature compiled before them: none compiled on the way.
+    assert set(batch.closed_loop_rows.overloads) == ready
     table = runner.read(done['results'])
     again = runs.evaluate(c, 1)
     assert table.num_rows == 10
