@@ -121,6 +121,9 @@ class Config:
     kind: str = 'reference'  # the controller: reference, python, compiled, policy
     target: str = None       # 'module:Class', 'module:function' or an ONNX file
     output: str = 'torque'   # what the controller commands: torque (N m)
+    fleet: int = 8           # node kinds: vehicles per fleet_sim
+    lockstep_timeout: float = 10.0   # node kinds: wall-clock s for a node's answer
+    startup_timeout: float = 60.0    # node kinds: wall-clock s for the fleet's nodes to start
 
     @property
     def steps(self):
@@ -304,7 +307,7 @@ def parse(document):
     """Validate a campaign mapping (the YAML's top level); return a :class:`Config`."""
     document = _mapping('', document, SECTIONS)
     campaign = _mapping('campaign', document.get('campaign', {}),
-                        ('runs', 'duration', 'seed', 'block'))
+                        ('runs', 'duration', 'seed', 'block') + NODE_CAMPAIGN_KEYS)
     runs = _integer('campaign.runs', campaign.get('runs', 1000), 1)
     duration = _number('campaign.duration', campaign.get('duration', 4.0))
     if not duration > 0.0:
@@ -406,12 +409,44 @@ def parse(document):
             thresholds[key] = _number(f'pass.{key}', value)
             if thresholds[key] < 0.0:
                 raise ParameterError(f'pass.{key}', value, 'must be >= 0')
+    nodes = _node_campaign(campaign, controller_kind)
     return Config(runs, duration, seed, block, vehicle, controller, sampled, kind,
                   sample_time or h, efficiency, fault_time, band, transient, thresholds,
-                  document, controller_kind, target, output)
+                  document, controller_kind, target, output, **nodes)
 
 
-def load(path, controller=None):
+# The campaign keys of a campaign through ROS 2 controller nodes (docs/campaigns.md).
+NODE_CAMPAIGN_KEYS = ('fleet', 'lockstep_timeout', 'startup_timeout')
+# Fast DDS takes about 120 participants per domain and host: a node per process.
+MAX_COMMAND_FLEET = 100
+
+
+def _node_campaign(campaign, kind):
+    """Return the Config fields of the node keys; refuse one given without a node."""
+    if kind not in controllers.NODE_KINDS:
+        for key in NODE_CAMPAIGN_KEYS:
+            if key in campaign:
+                raise ParameterError(f'campaign.{key}', campaign[key],
+                                     'is only for a campaign through ROS 2 controller nodes '
+                                     '(controller.kind node or node_class)')
+        return {}
+    fleet = _integer('campaign.fleet', campaign.get('fleet', 8), 1)
+    if kind == 'node' and fleet > MAX_COMMAND_FLEET:
+        raise ParameterError('campaign.fleet', fleet,
+                             f'must be at most {MAX_COMMAND_FLEET} with a node command (one '
+                             'DDS participant per vehicle; Fast DDS takes about 120 per '
+                             'domain and host): use the class form for more')
+    out = {'fleet': fleet}
+    for key, default in (('lockstep_timeout', 10.0), ('startup_timeout', 60.0)):
+        value = _number(f'campaign.{key}', campaign.get(key, default))
+        if not 0.0 < value < math.inf:
+            raise ParameterError(f'campaign.{key}', value, 'must be finite and > 0 '
+                                 '(wall-clock s)')
+        out[key] = float(value)
+    return out
+
+
+def load(path, controller=None, node=None, node_class=None):
     """
     Read and validate a campaign YAML file; ParameterError or OSError on failure.
 
@@ -428,4 +463,7 @@ def load(path, controller=None):
     document = document if document is not None else {}
     if controller is not None:
         document = controllers.with_option(document, controller)
+    for kind, target in (('node', node), ('node_class', node_class)):
+        if target is not None:
+            document = controllers.with_node(document, kind, target)
     return parse(document)

@@ -42,7 +42,7 @@ import sys
 import numpy as np
 
 from . import runs
-from .kinds import check_output, KEYS, KINDS, parse, SUPPORTED, with_option
+from .kinds import check_output, KEYS, KINDS, NODE_KINDS, parse, SUPPORTED, with_option
 from ..sim.params import ParameterError
 
 __all__ = ['KEYS', 'KINDS', 'SUPPORTED', 'check', 'check_output', 'evaluate',
@@ -141,6 +141,9 @@ def identity(config):
     """Return what ``campaign.json`` stores of the controller: kind, target, source hash."""
     if config.kind == 'reference':
         return {'kind': 'reference'}
+    if config.kind in NODE_KINDS:
+        from . import nodes
+        return nodes.identity(config)
     path = source_file(config.target, config.kind)
     with open(path, 'rb') as f:
         digest = hashlib.sha256(f.read()).hexdigest()
@@ -207,6 +210,9 @@ def check(config):
     """
     if config.kind == 'reference':
         return
+    if config.kind in NODE_KINDS:
+        from . import nodes
+        return nodes.check(config)
     if config.kind == 'compiled':
         return _check_law(config)
     columns = runs.columns
@@ -409,6 +415,9 @@ def evaluate_block(config, block):
     """Return block's runs as {column: array} flown by the configuration's controller."""
     if config.kind == 'reference':
         return runs.evaluate(config, block)
+    if config.kind in NODE_KINDS:
+        from . import nodes
+        return nodes.evaluate_block(config, block)
     cols, steps, index_of_turbulence, groups = runs.prepare(config, block)
     figures = evaluate(config, cols, groups, steps, index_of_turbulence)
     figures['passed'] = runs.passed(config, figures)

@@ -3,16 +3,21 @@ The controller section of a campaign's configuration: its kind, target and param
 
 Parsed here (:func:`parse`, for :mod:`.config`), flown by :mod:`.controllers`. The kinds:
 ``reference`` (the package's cascade), ``python`` (``module:Class``), ``compiled``
-(``module:function``) and ``policy`` (an ONNX file).
+(``module:function``), ``policy`` (an ONNX file), and the ROS 2 nodes of
+:mod:`.nodes`: ``node`` (a command line, started once per vehicle) and ``node_class``
+(``module:Class``, an rclpy Node class).
 """
 
 from ..sim.params import ParameterError
 
-__all__ = ['KEYS', 'KINDS', 'SUPPORTED', 'check_output', 'parse', 'with_option']
+__all__ = ['KEYS', 'KINDS', 'NODE_KINDS', 'SUPPORTED', 'check_output', 'parse', 'with_node',
+           'with_option']
 
-KINDS = ('reference', 'python', 'compiled', 'policy')
+KINDS = ('reference', 'python', 'compiled', 'policy', 'node', 'node_class')
 # The kinds this version flies; the others are refused by name.
-SUPPORTED = ('reference', 'python', 'compiled', 'policy')
+SUPPORTED = KINDS
+# The kinds flown through ROS 2 controller nodes over DDS (:mod:`.nodes`).
+NODE_KINDS = ('node', 'node_class')
 # The controller section's keys of the controller itself (the others are the node's).
 KEYS = ('kind', 'target', 'parameters', 'observation')
 # A policy's observation modes (the env task's); the campaign flies attitude_error.
@@ -47,6 +52,16 @@ def parse(section):
     if observation is not None:
         raise ParameterError('controller.observation', observation,
                              'is only for kind policy')
+    if kind == 'node':
+        if not isinstance(target, str) or not target.split():
+            raise ParameterError('controller.target', target,
+                                 'must be the command line of a ROS 2 node for kind node '
+                                 "(e.g. 'attitude_controller --ros-args -p "
+                                 "setpoint_stamped:=true')")
+        if section.get('parameters') is not None:
+            raise ParameterError('controller.parameters', parameters,
+                                 'is not taken by a node: it gets the gains as a params file')
+        return kind, target, {}
     if kind == 'reference':
         for key, value in (('target', target), ('parameters', section.get('parameters'))):
             if value is not None:
@@ -56,9 +71,14 @@ def parse(section):
         return kind, None, {}
     if not isinstance(target, str) or target.count(':') != 1 or not all(target.split(':')):
         example = {'python': 'module:Class (e.g. examples.numpy_cascade:NumpyCascade)',
+                   'node_class': 'module:Class, an rclpy Node class (e.g. '
+                                 'quad_attitude_sim.ros.attitude_controller:AttitudeController)',
                    'compiled': 'module:function (e.g. examples.geometric_law:law)'}[kind]
         raise ParameterError('controller.target', target,
                              f'must be {example} for kind {kind}')
+    if kind == 'node_class' and section.get('parameters') is not None:
+        raise ParameterError('controller.parameters', parameters,
+                             'is not taken by a node: it gets the gains as parameters')
     return kind, target, _parameters(parameters)
 
 
@@ -77,6 +97,21 @@ def check_output(kind, output):
                              'is not yet supported by the campaign for a controller of your '
                              'own: the rotors are not in the campaign kernel (only torque)')
     return output
+
+
+def with_node(document, kind, target):
+    """Return document with ``--controller-node`` (kind node) or ``-class`` in its section."""
+    option = '--controller-node' + ('-class' if kind == 'node_class' else '')
+    if not isinstance(target, str) or not target.strip():
+        raise ParameterError(option, target, 'must be a command line' if kind == 'node'
+                             else 'must be module:Class')
+    document = dict(document)
+    section = document.get('controller', {})
+    section = dict(section) if isinstance(section, dict) else section
+    if isinstance(section, dict):
+        section['kind'], section['target'] = kind, target
+    document['controller'] = section
+    return document
 
 
 def with_option(document, option):

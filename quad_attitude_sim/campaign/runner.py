@@ -66,7 +66,7 @@ def block_columns(source, block):
 
 def block_table(columns):
     """
-    Return a block's columns as a pyarrow Table (int64 seeds, float64, bool).
+    Return a block's columns as a pyarrow Table (int64 seeds, float64, bool, strings).
 
     A figure that was not reached (NaN) is stored as null, so that tables compare
     equal value for value (``pyarrow.Table.equals``).
@@ -75,7 +75,8 @@ def block_table(columns):
 
     def column(values):
         values = np.asarray(values)
-        kind = {'i': pa.int64(), 'b': pa.bool_()}.get(values.dtype.kind, pa.float64())
+        kind = {'i': pa.int64(), 'b': pa.bool_(), 'O': pa.string(), 'U': pa.string()}.get(
+            values.dtype.kind, pa.float64())
         return pa.array(values, type=kind, from_pandas=True)
     return pa.table({name: column(values) for name, values in columns.items()})
 
@@ -269,7 +270,7 @@ def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on
     done = _prepare(config, out, resume)
     todo = [b for b in range(config.blocks) if b not in done]
     already = sum(_expected_rows(config, b) for b in done)
-    if todo:
+    if todo and config.kind not in controllers.NODE_KINDS:
         prepare_kernels(config, progress)
     start = time.perf_counter()
     with _bar(config, already, progress) as bar:
