@@ -59,7 +59,7 @@ def check(config):
                              'must be 1 for a campaign through nodes (fleet_sim in lockstep '
                              'offers every step)')
     for name, key in _GYRO.items():
-        if config.sampled[name].varies():
+        if config.sampled[name].varies:
             section = config.source.get('gyro', {})
             raise ParameterError(
                 key, section.get(key.split('.', 1)[1]) if isinstance(section, dict) else section,

@@ -6,7 +6,9 @@
 its key), runs every block with a progress bar (runs, runs per second, time left),
 writes ``DIR/results.parquet`` (one row per run), ``summary.txt``, ``summary.json`` and
 the figures, and prints the summary; ``--controller KIND:TARGET`` flies another
-controller (``docs/campaigns.md``, Your controller). ``study campaign-replay --out DIR --index I``
+controller (``docs/campaigns.md``, Your controller), ``--controller-node 'COMMAND'`` or
+``--controller-node-class module:Class`` a ROS 2 controller node over DDS (Your ROS 2
+node). ``study campaign-replay --out DIR --index I``
 runs run I again offline from its row, checks that every figure comes back bit for bit,
 and with ``--params-out P`` writes the parameter files that replay it over ROS; a run
 of a python controller is replayed by running its whole block again.
@@ -49,6 +51,15 @@ def add_parsers(sub):
                         'reference (the default), python:module:Class '
                         '(e.g. python:examples.numpy_cascade:NumpyCascade), '
                         'compiled:module:function or policy:FILE.onnx')
+    nodes = p.add_mutually_exclusive_group()
+    nodes.add_argument('--controller-node', metavar="'COMMAND'",
+                       help='fly the runs through a ROS 2 controller node: COMMAND is '
+                            'started once per vehicle with --ros-args -r __ns:=/<vehicle> '
+                            '-p use_sim_time:=true --params-file <its gains> appended '
+                            '(controller.kind node)')
+    nodes.add_argument('--controller-node-class', metavar='MODULE:CLASS',
+                       help='fly the runs through an rclpy Node class: a fleet\'s instances '
+                            'in one child process, one executor (controller.kind node_class)')
     p.add_argument('--no-figures', action='store_true', help='write no figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.add_argument('--method', default='monte-carlo',
@@ -81,9 +92,15 @@ def add_parsers(sub):
 
 def _campaign(args):
     from .. import campaign
-    config = campaign.load(args.config, controller=args.controller)
+    from ..sim.params import ParameterError
+    config = campaign.load(args.config, controller=args.controller,
+                           node=getattr(args, 'controller_node', None),
+                           node_class=getattr(args, 'controller_node_class', None))
     method = getattr(args, 'method', 'monte-carlo')
     if method != 'monte-carlo':
+        if config.kind in ('node', 'node_class'):
+            raise ParameterError('--method', method, 'is not yet supported through nodes: '
+                                 'run plain Monte Carlo')
         return _method(args, config, method)
     workers = max(1, min(args.workers, config.blocks))
     if not args.scheduler and args.workers > workers:
@@ -132,6 +149,8 @@ def _replay(args):
         with open(os.path.join(args.out, 'summary.json')) as f:
             index = json.load(f)['worst'][0]['index']
     row = campaign.row(results, index)
+    if config.kind in ('node', 'node_class'):
+        return _replay_node(args, config, row, index)
     if config.kind != 'reference':
         return _replay_block(args, config, state, row, index)
     _, figures = campaign.replay(config, row)
@@ -184,6 +203,27 @@ def _replay_block(args, config, state, row, index):
           f'{again["controller_failed"]}')
     print(f'its block ({int(index) // config.block}) run again with {config.target} equals '
           f'the campaign row bit for bit: {"yes" if same else "NO"}')
+    return 0 if same else 1
+
+
+def _replay_node(args, config, row, index):
+    """Replay a run of a node campaign: flown again alone through its node."""
+    from ..campaign import nodes
+    from ..campaign.runs import FIGURES
+    from ..control import metrics
+    from ..sim.params import ParameterError
+    if args.params_out:
+        raise ParameterError('--params-out', args.params_out,
+                             f'the nodes fly the reference cascade, not the node '
+                             f'{config.target!r}')
+    again = nodes.replay(config, index)
+    names = FIGURES + ('controller_failed', 'failure')
+    same = all(_same(again[k], row[k]) for k in names)
+    print(f'run {index}: ' + ', '.join(f'{k} {again[k]:.6g}' for k in metrics.FIELDS)
+          + f', diverged {again["diverged"]}, clamped {again["clamped"]}, failure '
+          f'{again["failure"] or "none"}')
+    print(f'run again through {config.target!r} (a fleet of one) equals the campaign row '
+          f'bit for bit: {"yes" if same else "NO"}')
     return 0 if same else 1
 
 

@@ -41,7 +41,9 @@ import time
 import numpy as np
 import rclpy
 from rclpy.context import Context
+from rclpy.task import Future
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
 
 from .fleet_lockstep import CONTROLLER_TIMEOUT
@@ -102,6 +104,8 @@ class CampaignFleet(FleetSim):
         self.saturated = np.zeros((steps, n), dtype=bool)
         self.clamped = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
+        # Done once every run flew its steps or failed: the supervisor's spin returns.
+        self.finished = Future()
 
     def _advance(self):
         if self.done:
@@ -115,6 +119,7 @@ class CampaignFleet(FleetSim):
         self.diverged[:] = plant.diverged
         if k >= self.steps:
             self.done = True
+            self.finished.set_result(True)
 
     def _on_torque_cmd(self, v, msg):
         i = v.index
@@ -150,6 +155,8 @@ class CampaignFleet(FleetSim):
         self._lockstep.timed_out[i] = True
         self.get_logger().error(f'{self.vehicles[i].name}: {reason}: {why}; its run failed, '
                                 'the fleet goes on without it')
+        if self.all_out() and not self.finished.done():
+            self.finished.set_result(False)
         self._lockstep.step_when_answered()
 
     def reason(self, i):
@@ -291,7 +298,8 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
                       lockstep_timeout=float(lockstep_timeout))
     fleet = CampaignFleet(steps, context=context, parameter_overrides=[
         _parameter(k, v) for k, v in parameters.items()])
-    executor = SingleThreadedExecutor(context=context)
+    fleet.get_logger().set_level(LoggingSeverity.WARN)
+    executor = _executor(context)
     executor.add_node(fleet)
     processes = []
     with tempfile.TemporaryDirectory(prefix='quad_attitude_sim_fleet_') as log_dir:
@@ -327,6 +335,15 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
             'pids': [p.pid for p in processes if p.pid is not None], 'logs': logs}
 
 
+def _executor(context):
+    """Return the fleet's executor: rclpy's EventsExecutor (QUAD_ATTITUDE_SIM_EXECUTOR)."""
+    from .node_main import executor_kind
+    if executor_kind() == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def _supervise(fleet, executor, processes, startup_timeout):
     """Spin the fleet until it is done or every run failed, watching the processes."""
     started = time.monotonic()
@@ -334,7 +351,8 @@ def _supervise(fleet, executor, processes, startup_timeout):
     fleet.hold_clock()
     next_check = 0.0
     while not (fleet.done or fleet.all_out()):
-        executor.spin_once(timeout_sec=_CHECK_S)
+        # Bounded: rclpy's EventsExecutor must not be spun without a timeout.
+        executor.spin_until_future_complete(fleet.finished, timeout_sec=_CHECK_S)
         now = time.monotonic()
         if now < next_check:
             continue

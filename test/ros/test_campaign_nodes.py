@@ -1,0 +1,170 @@
+"""
+Campaigns through ROS 2 controller nodes over real DDS: the compiled campaign's table.
+
+attitude_controller (installed, once per vehicle) and its node class (N instances in
+one process) fly the same campaign on 1 and 2 workers; every figure of every run is the
+compiled campaign's bit for bit, except saturation_time, which is fleet_sim's own
+saturation flag over DDS and is checked against that flag in the offline replay. The
+fault tests fly purpose-built misbehaving nodes (test/ros/nodes/bad_controller.py) and
+check each run's failure reason, that the other runs complete, and that no process
+outlives the campaign.
+"""
+
+import os
+import sys
+from types import SimpleNamespace
+
+from harness import executable
+import numpy as np
+import psutil
+import pytest
+from quad_attitude_sim import campaign
+from quad_attitude_sim.campaign import runner
+from quad_attitude_sim.cli import study
+from quad_attitude_sim.control import metrics
+from quad_attitude_sim.control.closed_loop import run_closed_loop
+from quad_attitude_sim.sim.params import ParameterError
+import yaml
+
+BAD = os.path.join(os.path.dirname(__file__), 'nodes', 'bad_controller.py')
+NODE_CLASS = 'quad_attitude_sim.ros.attitude_controller:AttitudeControllerNode'
+# The controller's limit above the vehicle's: fleet_sim's saturation flag acts.
+DOCUMENT = {
+    'campaign': {'runs': 16, 'duration': 1.0, 'seed': 7, 'block': 8},
+    'vehicle': {'max_torque': [0.1, 0.1, 0.1]},
+    'controller': {'max_torque': [0.15, 0.15, 0.15]},
+    'inertia': {'scale': {'uniform': [0.8, 1.2]}, 'ratio': {'uniform': [0.9, 0.97]},
+                'products': [{'uniform': [-2.0e-5, 2.0e-5]}, 0.0, 0.0]},
+    'actuator_time_constant': {'uniform': [0.00625, 0.03]},
+    'gyro': {'noise_density': 1.0e-4, 'bias_random_walk': 3.88e-5,
+             'bias': [0.002, -0.001, 0.0]},
+    'initial_angular_velocity': [{'uniform': [-0.5, 0.5]}, {'uniform': [-0.5, 0.5]}, 0.0],
+    'disturbance': {'profile': 'gust', 'torque': [{'uniform': [-0.03, 0.03]}, 0.0, 0.0],
+                    'start': {'uniform': [0.1, 0.3]}, 'duration': 0.1},
+    'setpoint': {'time': 0.3, 'roll': {'uniform': [-0.8, 0.8]},
+                 'pitch': {'uniform': [-0.6, 0.6]}},
+    'gains': {'attitude_gain': [{'uniform': [8.0, 12.0]}, 10.0, 5.0]},
+    'pass': {'rise_time': 0.5, 'overshoot': 25.0, 'final_error': 0.05},
+}
+
+
+def node_document(kind, target, **campaign_keys):
+    document = dict(DOCUMENT, campaign=dict(DOCUMENT['campaign'], **campaign_keys))
+    return dict(document, controller=dict(DOCUMENT['controller'], kind=kind, target=target))
+
+
+@pytest.fixture(scope='module')
+def compiled(tmp_path_factory):
+    out = tmp_path_factory.mktemp('compiled')
+    done = campaign.run(campaign.parse(DOCUMENT), str(out), figures=False)
+    return runner.read(done['results'])
+
+
+def sim_saturation_time(config, row):
+    """Return saturation_time as fleet_sim's flag counts it, from the offline replay."""
+    given = campaign.inputs(config, row)
+    run = run_closed_loop(given.sim, given.controller, given.steps,
+                          attitude_setpoint=given.setpoint, disturbance=given.disturbance)
+    cut = np.any(run.applied_torque != run.torque_cmd, axis=1)
+    step_time = float(row['setpoint.time'])
+    target = campaign.runs.target_of(row['setpoint.roll'], row['setpoint.pitch'],
+                                     row['setpoint.yaw'])
+    _, angle, _, _, _ = metrics.levels(target, config.settling_band)
+    running = metrics.of_run(SimpleNamespace(
+        time_ns=run.time_ns, attitude_setpoint=run.attitude_setpoint,
+        orientation=run.orientation, saturated=cut[:, None]), step_time, target,
+        config.settling_band, config.transient)
+    return metrics.finish(running, given.steps, given.sim.step_ns, step_time,
+                          angle)['saturation_time']
+
+
+@pytest.mark.parametrize('kind, workers', [('node', 1), ('node', 2), ('node_class', 1),
+                                           ('node_class', 2)])
+def test_a_node_campaign_is_the_compiled_campaign_bit_for_bit(tmp_path, compiled, kind,
+                                                              workers):
+    target = (f'{executable("attitude_controller")}' if kind == 'node' else NODE_CLASS)
+    document = node_document(kind, target, fleet=8)
+    config = campaign.parse(document)
+    done = campaign.run(config, str(tmp_path / 'out'), workers=workers, figures=False)
+    table = runner.read(done['results'])
+    assert table.num_rows == compiled.num_rows == 16
+    assert set(compiled.column_names) <= set(table.column_names)
+    for name in compiled.column_names:
+        if name != 'saturation_time':
+            assert table.column(name).equals(compiled.column(name)), name
+    assert table.column('failure').to_pylist() == [''] * 16
+    assert not any(table.column('controller_failed').to_pylist())
+    # Over DDS saturation_time is fleet_sim's own flag (the command cut to the vehicle's
+    # max_torque), not the controller's cut to its own larger limit.
+    rows = table.to_pylist()
+    seen = [row['saturation_time'] for row in rows]
+    assert seen == [sim_saturation_time(config, row) for row in rows]
+    assert any(s > 0.0 for s in seen) and seen != compiled.column('saturation_time').to_pylist()
+
+
+def test_the_replay_of_a_node_campaign_flies_the_run_again_through_its_node(tmp_path):
+    document = node_document('node', executable('attitude_controller'), runs=2, block=2)
+    path = tmp_path / 'nodes.yaml'
+    path.write_text(yaml.safe_dump(document))
+    out = tmp_path / 'out'
+    assert study.main(['campaign', '--config', str(path), '--out', str(out), '--workers', '1',
+                       '--quiet', '--no-figures']) == 0
+    assert study.main(['campaign-replay', '--out', str(out), '--index', '1']) == 0
+
+
+def alive(pids):
+    return [pid for pid in pids if psutil.pid_exists(pid)
+            and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE]
+
+
+def test_misbehaving_nodes_fail_their_runs_with_their_reasons_and_nothing_outlives_them(
+        tmp_path):
+    pids = tmp_path / 'pids'
+    pids.mkdir()
+    command = f'{sys.executable} {BAD} {pids}'
+    document = node_document('node', command, runs=6, block=6, lockstep_timeout=3.0)
+    done = campaign.run(campaign.parse(document), str(tmp_path / 'out'), figures=False)
+    table = runner.read(done['results'])
+    assert table.column('failure').to_pylist() == [
+        '', 'controller_timeout', 'controller_conflict', 'controller_wrong_stamp',
+        'controller_failed', 'controller_crashed']
+    assert table.column('controller_failed').to_pylist() == [False] + [True] * 5
+    # The run of the node that behaved has its figures; a failed run none, and fails.
+    margins = table.column('margin').to_pylist()
+    assert margins[1:] == [-np.inf] * 5 and not any(table.column('passed').to_pylist()[1:])
+    assert table.column('final_error')[0].is_valid
+    assert not any(v.is_valid for v in table.column('final_error')[1:])
+    started = [int(name) for name in os.listdir(pids)]
+    assert len(started) == 6 and alive(started) == []
+    summary = (tmp_path / 'out' / 'summary.txt').read_text()
+    assert 'controller_failed 5' in summary
+
+
+def test_a_command_that_does_not_start_fails_its_runs_and_the_campaign_goes_on(tmp_path):
+    document = node_document('node', str(tmp_path / 'no_such_controller'), runs=3, block=3)
+    done = campaign.run(campaign.parse(document), str(tmp_path / 'out'), figures=False)
+    table = runner.read(done['results'])
+    assert table.column('failure').to_pylist() == ['controller_not_started'] * 3
+    assert table.column('margin').to_pylist() == [-np.inf] * 3
+
+
+def test_a_node_class_that_does_not_import_is_refused_before_any_run(tmp_path):
+    with pytest.raises(ParameterError, match='controller.target'):
+        campaign.run(campaign.parse(node_document('node_class', 'no_such_module:Node')),
+                     str(tmp_path / 'out'))
+    assert not (tmp_path / 'out').exists()
+
+
+def test_a_fleet_above_100_with_a_command_is_refused_naming_the_key():
+    with pytest.raises(ParameterError, match='campaign.fleet'):
+        campaign.parse(node_document('node', 'attitude_controller', fleet=101))
+    assert campaign.parse(node_document('node_class', NODE_CLASS, fleet=101)).fleet == 101
+    with pytest.raises(ParameterError, match='campaign.fleet'):
+        campaign.parse(dict(DOCUMENT, campaign=dict(DOCUMENT['campaign'], fleet=8)))
+
+
+def test_a_sampled_gyro_is_refused_for_a_node_campaign_naming_the_key(tmp_path):
+    document = node_document('node', 'attitude_controller')
+    document['gyro'] = dict(document['gyro'], noise_density={'uniform': [0.0, 2.0e-4]})
+    with pytest.raises(ParameterError, match='gyro.noise_density'):
+        campaign.run(campaign.parse(document), str(tmp_path / 'out'))
