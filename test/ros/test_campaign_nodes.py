@@ -60,6 +60,14 @@ def compiled(tmp_path_factory):
     return runner.read(done['results'])
 
 
+@pytest.fixture(scope='module')
+def two_workers():
+    """Give a client of a local cluster of 2 worker processes, shared by the module."""
+    from distributed import Client
+    with runner.local_cluster(2) as cluster, Client(cluster) as client:
+        yield client
+
+
 def sim_saturation_time(config, row):
     """Return saturation_time as fleet_sim's flag counts it, from the offline replay."""
     given = campaign.inputs(config, row)
@@ -80,12 +88,13 @@ def sim_saturation_time(config, row):
 
 @pytest.mark.parametrize('kind, workers', [('node', 1), ('node', 2), ('node_class', 1),
                                            ('node_class', 2)])
-def test_a_node_campaign_is_the_compiled_campaign_bit_for_bit(tmp_path, compiled, kind,
-                                                              workers):
+def test_a_node_campaign_is_the_compiled_campaign_bit_for_bit(tmp_path, request, compiled,
+                                                              kind, workers):
     target = (f'{executable("attitude_controller")}' if kind == 'node' else NODE_CLASS)
     document = node_document(kind, target, fleet=8)
     config = campaign.parse(document)
-    done = campaign.run(config, str(tmp_path / 'out'), workers=workers, figures=False)
+    client = request.getfixturevalue('two_workers') if workers == 2 else None
+    done = campaign.run(config, str(tmp_path / 'out'), client=client, figures=False)
     table = runner.read(done['results'])
     assert table.num_rows == compiled.num_rows == 16
     assert set(compiled.column_names) <= set(table.column_names)

@@ -5,7 +5,6 @@ import signal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from harness import NodeProcess, spin_for, spin_until, stamp_ns
-import pytest
 from quad_attitude_sim.control import params as control_params
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.ros.qos import QOS
@@ -153,19 +152,24 @@ def test_a_fleet_of_3_in_lockstep_with_3_controller_nodes_equals_3_offline_runs(
           + ', each equal to its offline run')
 
 
-# The observer's readers can match after the fast loop's first commands (seen once in a
-# full-suite run: 82 of the 150 commands it needs); a rerun starts the discovery again.
-@pytest.mark.flaky(reruns=2)
 def test_a_vehicle_with_no_controller_times_out_and_the_other_two_complete(
         context, namespace):
     observer = Observer(context, namespace)
     fleet = NodeProcess(*fleet_args(2.0), namespace=namespace, name='fleet_sim')
-    nodes = controllers(namespace, NAMES[:2])    # none for uav2
+    nodes = []
     try:
+        # In lockstep the fleet holds state 0 until a command answers it: the observer has
+        # every vehicle's before the controllers start, so the fast loop cannot outrun its
+        # discovery; and it waits for the commands it checks, however late its torque
+        # readers matched.
+        assert spin_until(observer.executor, lambda: all(observer.imu[n] for n in NAMES),
+                          60), fleet.output()
+        nodes = controllers(namespace, NAMES[:2])    # none for uav2
         assert spin_until(observer.executor, lambda: observer.statuses('uav2'), 60), \
             fleet.output()
         assert spin_until(observer.executor, lambda: all(
-            len(observer.imu[n]) >= 200 for n in NAMES[:2]), 60), fleet.output()
+            len(observer.imu[n]) >= 200 and len(observer.torque[n]) >= 150
+            for n in NAMES[:2]), 60), fleet.output()
         output = fleet.output()
     finally:
         finish(nodes + [fleet])
