@@ -8,7 +8,9 @@ nodes' QoS (reliable, keep last 10). 'ping' sends the first message once its
 writer has matched a reader; each side answers every message it takes, holding
 the answer until its own writer has matched (as attitude_controller does), so
 there is exactly one message in flight. 'ping' prints 'count <monotonic ns>
-<messages taken>' every report period (s). Spun by ``rclpy.spin``.
+<messages taken>' every report period (s). Spun by ``rclpy.spin``. With ``--imu``
+the lockstep pair's message types: 'ping' sends a sensor_msgs/Imu and 'pong' answers
+each with a Vector3Stamped of its stamp (the simulator's imu out, the command back).
 """
 
 import argparse
@@ -22,6 +24,7 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import Imu
 
 
 def main():
@@ -29,6 +32,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('role', choices=('ping', 'pong'))
     parser.add_argument('--report-period', type=float, default=1.0, help='s')
+    parser.add_argument('--imu', action='store_true',
+                        help="ping sends Imu, pong answers Vector3Stamped (the pair's types)")
     args = parser.parse_args(remove_ros_args(sys.argv)[1:])
     role = args.role
     rclpy.init(args=sys.argv)
@@ -43,23 +48,30 @@ def main():
             return
         if role == 'ping' and not state['kicked']:
             state['kicked'] = True
-            pub.publish(Vector3Stamped())
+            pub.publish(out_type())
         elif state['held'] is not None:
             pub.publish(state['held'])
             state['held'] = None
 
     out_topic, in_topic = ('ping', 'pong') if role == 'ping' else ('pong', 'ping')
-    pub = node.create_publisher(Vector3Stamped, out_topic, qos,
+    ping_type = Imu if args.imu else Vector3Stamped
+    out_type, in_type = ((ping_type, Vector3Stamped) if role == 'ping'
+                         else (Vector3Stamped, ping_type))
+    pub = node.create_publisher(out_type, out_topic, qos,
                                 event_callbacks=PublisherEventCallbacks(matched=on_matched))
+    answer = out_type()
 
     def on_message(msg):
         state['count'] += 1
+        if out_type is not in_type:
+            answer.header.stamp = msg.header.stamp
+            msg = answer
         if state['matched']:
             pub.publish(msg)
         else:
             state['held'] = msg
 
-    node.create_subscription(Vector3Stamped, in_topic, on_message, qos)
+    node.create_subscription(in_type, in_topic, on_message, qos)
     if role == 'ping':
         node.create_timer(args.report_period, lambda: print(
             'count', time.monotonic_ns(), state['count'], flush=True),

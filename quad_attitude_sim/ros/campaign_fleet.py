@@ -106,11 +106,16 @@ class CampaignFleet(FleetSim):
         self.diverged = np.zeros(n, dtype=bool)
         # Done once every run flew its steps or failed: the supervisor's spin returns.
         self.finished = Future()
+        # Steady ns of the first step and of the last (the stepping's wall time).
+        self.first_ns = self.last_ns = None
 
     def _advance(self):
         if self.done:
             return
         super()._advance()
+        self.last_ns = time.monotonic_ns()
+        if self.first_ns is None:
+            self.first_ns = self.last_ns
         k = self.fleet.step_count
         plant = self._last.plant
         self.orientation[k] = plant.orientation
@@ -290,7 +295,8 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
     {'orientation': (steps + 1, 4, N), 'saturated': (steps, N) bool, 'clamped',
     'diverged': (N,) bool, 'failure': N reasons ('' for a run that completed),
     'pids': the controller processes, 'logs': per vehicle the tail of its node's output
-    when its run failed}.
+    when its run failed, 'stepping': (fleet steps, wall-clock s) from the first step to
+    the last}.
     """
     import yaml
     context, domain = process_context()
@@ -332,7 +338,9 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
     return {'orientation': fleet.orientation, 'saturated': fleet.saturated,
             'clamped': fleet.clamped.copy(), 'diverged': fleet.diverged.copy(),
             'failure': [fleet.reason(i) for i in range(n)],
-            'pids': [p.pid for p in processes if p.pid is not None], 'logs': logs}
+            'pids': [p.pid for p in processes if p.pid is not None], 'logs': logs,
+            'stepping': (fleet.fleet.step_count - 1, (fleet.last_ns - fleet.first_ns) / 1e9
+                         if fleet.first_ns is not None else 0.0)}
 
 
 def _executor(context):
