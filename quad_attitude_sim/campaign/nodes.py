@@ -66,8 +66,25 @@ def check(config):
                 "must be fixed for a campaign through nodes: fleet_sim's gyro figures are "
                 'shared by its vehicles (each has its own noise_seed)')
     if config.kind == 'node_class':
-        from .controllers import _import
-        _import(config.target)
+        _import_class(config.target)
+
+
+def _import_class(target):
+    """Import module:Class (the working directory on the path), or refuse it by name."""
+    import importlib
+    import os
+    import sys
+    name, _, attribute = target.partition(':')
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        module = importlib.import_module(name)
+    except Exception as error:  # noqa: B902 the user's module: any failure is reported
+        raise ParameterError('controller.target', target,
+                             f'does not import: {type(error).__name__}: {error}') from None
+    if not callable(getattr(module, attribute, None)):
+        raise ParameterError('controller.target', target,
+                             f'does not import: module {name} has no class {attribute}')
 
 
 def identity(config):
@@ -189,4 +206,3 @@ def replay(config, index, on_start=None):
     cols = runs.columns(config, block)
     alone = {name: values[at:at + 1] for name, values in cols.items()}
     return _row(evaluate_columns(config, alone, on_start), 0)
-

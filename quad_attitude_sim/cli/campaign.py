@@ -58,7 +58,7 @@ def add_parsers(sub):
                             '-p use_sim_time:=true --params-file <its gains> appended '
                             '(controller.kind node)')
     nodes.add_argument('--controller-node-class', metavar='MODULE:CLASS',
-                       help='fly the runs through an rclpy Node class: a fleet\'s instances '
+                       help="fly the runs through an rclpy Node class: a fleet's instances "
                             'in one child process, one executor (controller.kind node_class)')
     p.add_argument('--no-figures', action='store_true', help='write no figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')

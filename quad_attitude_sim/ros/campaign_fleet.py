@@ -41,10 +41,10 @@ import time
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.task import Future
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 from .fleet_lockstep import CONTROLLER_TIMEOUT
 from .fleet_sim import FleetSim

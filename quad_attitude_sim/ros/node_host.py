@@ -7,8 +7,9 @@ vehicles (``vehicles``: a list of ``{name, params_file}``). Each instance is mad
 ``Class(cli_args=['--ros-args', '-r', '__ns:=/<name>', '-p', 'use_sim_time:=true',
 '--params-file', <file>])``, the arguments a command of the command form gets, so the
 class takes what rclpy's Node takes (it passes them on to ``Node.__init__``). One
-SingleThreadedExecutor spins them all until SIGINT or SIGTERM. An instance that cannot
-be made ends the process with status 1, naming it.
+executor spins them all until SIGINT or SIGTERM: SingleThreadedExecutor, or rclpy's
+EventsExecutor with ``QUAD_ATTITUDE_SIM_EXECUTOR=events`` (as the package's nodes).
+An instance that cannot be made ends the process with status 1, naming it.
 """
 
 import importlib
@@ -20,12 +21,23 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from .node_main import EVENTS_SPIN_SLICE_S, executor_kind
 
 __all__ = ['main']
 
 
 def _ignore(signum, frame):
     pass
+
+
+def _executor():
+    """Return the executor of QUAD_ATTITUDE_SIM_EXECUTOR (single, or events)."""
+    if executor_kind() == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 def load(target):
@@ -45,7 +57,7 @@ def main(argv=None):
     signal.signal(signal.SIGINT, _ignore)
     rclpy.init(signal_handler_options=SignalHandlerOptions.ALL)
     nodes = []
-    executor = SingleThreadedExecutor()
+    executor = _executor()
     try:
         cls = load(spec['target'])
         for vehicle in spec['vehicles']:
@@ -53,7 +65,13 @@ def main(argv=None):
                 '--ros-args', '-r', f'__ns:=/{vehicle["name"]}', '-p', 'use_sim_time:=true',
                 '--params-file', vehicle['params_file']]))
             executor.add_node(nodes[-1])
-        executor.spin()
+        if isinstance(executor, SingleThreadedExecutor):
+            executor.spin()
+        else:
+            # rclpy's EventsExecutor must not be spun without a timeout.
+            never = Future()
+            while rclpy.ok():
+                executor.spin_until_future_complete(never, timeout_sec=EVENTS_SPIN_SLICE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # noqa: B902 the user's class: any failure is reported

@@ -21,13 +21,11 @@ import os
 import sys
 
 from geometry_msgs.msg import Vector3Stamped
+from quad_attitude_sim.ros.qos import QOS
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
-
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', '..', '..'))
-from quad_attitude_sim.ros.qos import QOS  # noqa: E402
 
 MODES = ('ok', 'silent', 'conflict', 'stamp', 'nan', 'die')
 ANSWERS = 5
