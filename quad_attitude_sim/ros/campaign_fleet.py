@@ -344,12 +344,16 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
 
 
 def _executor(context):
-    """Return the fleet's executor: rclpy's EventsExecutor (QUAD_ATTITUDE_SIM_EXECUTOR)."""
-    from .node_main import executor_kind
-    if executor_kind() == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
+    """
+    Return the fleet's executor: rclpy's EventsExecutor (SingleThreadedExecutor: env single).
+
+    A fleet's node has many entities; the EventsExecutor does not rebuild a wait set of
+    them for every callback (always spun with a timeout, as rclpy 7.1.6's needs).
+    """
+    if os.environ.get('QUAD_ATTITUDE_SIM_EXECUTOR') == 'single':
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
 
 
 def _supervise(fleet, executor, processes, startup_timeout):

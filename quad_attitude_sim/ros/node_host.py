@@ -7,8 +7,9 @@ vehicles (``vehicles``: a list of ``{name, params_file}``). Each instance is mad
 ``Class(cli_args=['--ros-args', '-r', '__ns:=/<name>', '-p', 'use_sim_time:=true',
 '--params-file', <file>])``, the arguments a command of the command form gets, so the
 class takes what rclpy's Node takes (it passes them on to ``Node.__init__``). One
-executor spins them all until SIGINT or SIGTERM: SingleThreadedExecutor, or rclpy's
-EventsExecutor with ``QUAD_ATTITUDE_SIM_EXECUTOR=events`` (as the package's nodes).
+executor spins them all until SIGINT or SIGTERM: rclpy's EventsExecutor (N nodes' entities
+in one wait set cost the SingleThreadedExecutor a rebuild per callback), or the
+SingleThreadedExecutor with ``QUAD_ATTITUDE_SIM_EXECUTOR=single``.
 An instance that cannot be made ends the process with status 1, naming it.
 """
 
@@ -23,7 +24,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from .node_main import EVENTS_SPIN_SLICE_S, executor_kind
+from .node_main import EVENTS_SPIN_SLICE_S
 
 __all__ = ['main']
 
@@ -33,11 +34,11 @@ def _ignore(signum, frame):
 
 
 def _executor():
-    """Return the executor of QUAD_ATTITUDE_SIM_EXECUTOR (single, or events)."""
-    if executor_kind() == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+    """Return the executor: rclpy's EventsExecutor, or SingleThreadedExecutor (env single)."""
+    if os.environ.get('QUAD_ATTITUDE_SIM_EXECUTOR') == 'single':
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
 
 
 def load(target):
