@@ -24,7 +24,8 @@ and its failure reason ('' when its run completed):
 * ``controller_crashed``: the node's process ended mid-run.
 
 A failed vehicle is out of the fleet's handshake at once (not offered, not waited for);
-the other vehicles fly on. Determinism comes from the lockstep and the stamps alone:
+the other vehicles fly on. A watchdog process kills the controllers' groups should the
+process flying the fleet end without ending them. Determinism comes from the lockstep and the stamps alone:
 nothing here waits a fixed time to synchronise.
 """
 
@@ -255,6 +256,31 @@ def _start(controller, names, params_files, domain, log_dir):
     return made
 
 
+# The fleet's watchdog: a process of its own that kills the controllers' groups if the
+# process flying the fleet ends without ending them (a Dask worker killed mid-block).
+_WATCHDOG = '''
+import os, signal, sys, time
+parent, groups = int(sys.argv[1]), [int(g) for g in sys.argv[2:]]
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+while os.getppid() == parent:
+    time.sleep(0.25)
+for group in groups:
+    try:
+        os.killpg(group, signal.SIGKILL)
+    except OSError:
+        pass
+'''
+
+
+def _watchdog(processes):
+    """Start the watchdog of the processes' groups; return its Popen (None if none)."""
+    groups = [str(p.pid) for p in processes if p.pid is not None]
+    if not groups:
+        return None
+    return subprocess.Popen([sys.executable, '-c', _WATCHDOG, str(os.getpid()), *groups],
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+
 def _end(processes):
     """End every process group: SIGINT, then SIGKILL after _END_S; reap them."""
     for p in processes:
@@ -315,8 +341,10 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
             with open(path, 'w') as f:
                 yaml.safe_dump({'/**': {'ros__parameters': values}}, f, sort_keys=False)
             files.append(path)
+        watchdog = None
         try:
             processes = _start(controller, names, files, domain, log_dir)
+            watchdog = _watchdog(processes)
             if on_start is not None:
                 on_start([p.pid for p in processes if p.pid is not None])
             for p in processes:
@@ -327,6 +355,9 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
             _supervise(fleet, executor, processes, startup_timeout)
         finally:
             _end(processes)
+            if watchdog is not None:
+                watchdog.kill()
+                watchdog.wait()
             logs = {}
             for i, name in enumerate(names):
                 if fleet.reason(i):

@@ -11,7 +11,9 @@ outlives the campaign.
 """
 
 import os
+import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 from harness import executable
@@ -122,8 +124,15 @@ def test_the_replay_of_a_node_campaign_flies_the_run_again_through_its_node(tmp_
 
 
 def alive(pids):
-    return [pid for pid in pids if psutil.pid_exists(pid)
-            and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE]
+    """Return the processes of pids that run (not ended, not a zombie)."""
+    out = []
+    for pid in list(pids):
+        try:
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                out.append(pid)
+        except psutil.NoSuchProcess:
+            pass
+    return out
 
 
 def test_misbehaving_nodes_fail_their_runs_with_their_reasons_and_nothing_outlives_them(
@@ -177,3 +186,35 @@ def test_a_sampled_gyro_is_refused_for_a_node_campaign_naming_the_key(tmp_path):
     document['gyro'] = dict(document['gyro'], noise_density={'uniform': [0.0, 2.0e-4]})
     with pytest.raises(ParameterError, match='gyro.noise_density'):
         campaign.run(campaign.parse(document), str(tmp_path / 'out'))
+
+
+def test_the_nodes_of_a_campaign_process_that_is_killed_mid_fleet_end_with_it(tmp_path):
+    pids = tmp_path / 'pids'
+    pids.mkdir()
+    document = node_document('node', f'{sys.executable} {BAD} {pids} silent', runs=2,
+                             block=2, lockstep_timeout=600.0)
+    path = tmp_path / 'silent.yaml'
+    path.write_text(yaml.safe_dump(document))
+    flying = subprocess.Popen([sys.executable, '-m', 'quad_attitude_sim.cli.study',
+                               'campaign', '--config', str(path), '--out',
+                               str(tmp_path / 'out'), '--workers', '1', '--quiet',
+                               '--no-figures'], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        # The silent nodes hold the fleet at state 0: they run until someone ends them.
+        assert wait_until(lambda: len(alive(int(n) for n in os.listdir(pids))) == 2, 60)
+    finally:
+        flying.kill()
+        flying.wait()
+    started = [int(n) for n in os.listdir(pids)]
+    assert wait_until(lambda: alive(started) == [], 30), alive(started)
+
+
+def wait_until(condition, timeout_s):
+    """Poll condition until it holds (True) or timeout_s wall-clock s pass (False)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True
