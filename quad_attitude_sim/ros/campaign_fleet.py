@@ -172,8 +172,9 @@ class CampaignFleet(FleetSim):
         return CONTROLLER_TIMEOUT if self._lockstep.timed_out[i] else ''
 
     def imu_matched(self, i):
-        """Return True when vehicle i's imu writer has matched a reader (its node's)."""
-        return any(pub.topic_name.endswith('/imu') and pub.get_subscription_count() > 0
+        """Return True when vehicle i's imu (or imu/data_raw) writer has matched a reader."""
+        return any(pub.topic_name.endswith(('/imu', '/imu/data_raw'))
+                   and pub.get_subscription_count() > 0
                    for pub in self.vehicles[i].outputs.publishers())
 
     def hold_clock(self):

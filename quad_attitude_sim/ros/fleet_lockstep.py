@@ -29,7 +29,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 
 from . import endpoints
-from .outputs import publish_state
+from .outputs import publish_raw, publish_state, raw_active
 from ..sim.params import ParameterError, ParameterSpec
 from ..sim.simulator import Simulator
 
@@ -161,12 +161,22 @@ class FleetLockstep:
         out = v.outputs
         if not out.refresh():
             return
+        raw = raw_active(out)
+        if raw:
+            # An estimator reads the raw IMU: every step from now on carries its sample.
+            node.fleet.sample_imu = True
         if self._initial[index] or node._last is None:
             # The initial state, as a Simulator of this vehicle's parameters offers it.
-            r = Simulator(node.fleet.params.vehicles[index]).current_result()
+            sim = Simulator(node.fleet.params.vehicles[index])
+            sim.sample_imu = raw
+            r = sim.current_result()
             publish_state(out, r.angular_velocity, r.angular_acceleration, r.applied_torque,
                           r.orientation, r.measured_angular_velocity, r.gyro_variance,
                           r.kinetic_energy)
+            if raw:
+                publish_raw(out, r.measured_angular_velocity, r.gyro_variance,
+                            r.measured_specific_force, r.accelerometer_variance,
+                            r.measured_magnetic_field, r.magnetometer_variance)
             return
         # The plant's current rows (a vehicle held meanwhile kept its own), the applied
         # torque of the last step.
@@ -178,6 +188,12 @@ class FleetLockstep:
                       tuple(plant.orientation[:, i].tolist()),
                       tuple(fleet._measured[:, i].tolist()),
                       result.gyro_variance, float(plant._energy[i]))
+        if raw and result.measured_specific_force is not None:
+            publish_raw(out, tuple(fleet._measured[:, i].tolist()), result.gyro_variance,
+                        tuple(result.measured_specific_force[:, i].tolist()),
+                        result.accelerometer_variance,
+                        tuple(result.measured_magnetic_field[:, i].tolist()),
+                        result.magnetometer_variance)
 
     def offer_waiting(self):
         """Offer their state again to the vehicles that have not answered it (on resume)."""

@@ -10,6 +10,7 @@ check each run's failure reason, that the other runs complete, and that no proce
 outlives the campaign.
 """
 
+import math
 import os
 import subprocess
 import sys
@@ -23,12 +24,13 @@ import pytest
 from quad_attitude_sim import campaign
 from quad_attitude_sim.campaign import runner
 from quad_attitude_sim.cli import study
-from quad_attitude_sim.control import metrics
+from quad_attitude_sim.control import metrics, params as control_params
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.sim.params import ParameterError
 import yaml
 
 BAD = os.path.join(os.path.dirname(__file__), 'nodes', 'bad_controller.py')
+ESTIMATOR_LOOP = os.path.join(os.path.dirname(__file__), 'nodes', 'estimator_loop.py')
 NODE_CLASS = 'quad_attitude_sim.ros.attitude_controller:AttitudeControllerNode'
 # The controller's limit above the vehicle's: fleet_sim's saturation flag acts.
 DOCUMENT = {
@@ -72,20 +74,7 @@ def two_workers():
 
 def sim_saturation_time(config, row):
     """Return saturation_time as fleet_sim's flag counts it, from the offline replay."""
-    given = campaign.inputs(config, row)
-    run = run_closed_loop(given.sim, given.controller, given.steps,
-                          attitude_setpoint=given.setpoint, disturbance=given.disturbance)
-    cut = np.any(run.applied_torque != run.torque_cmd, axis=1)
-    step_time = float(row['setpoint.time'])
-    target = campaign.runs.target_of(row['setpoint.roll'], row['setpoint.pitch'],
-                                     row['setpoint.yaw'])
-    _, angle, _, _, _ = metrics.levels(target, config.settling_band)
-    running = metrics.of_run(SimpleNamespace(
-        time_ns=run.time_ns, attitude_setpoint=run.attitude_setpoint,
-        orientation=run.orientation, saturated=cut[:, None]), step_time, target,
-        config.settling_band, config.transient)
-    return metrics.finish(running, given.steps, given.sim.step_ns, step_time,
-                          angle)['saturation_time']
+    return offline_figures(config, row, None)['saturation_time']
 
 
 @pytest.mark.parametrize('kind, workers', [('node', 1), ('node', 2), ('node_class', 1),
@@ -218,3 +207,42 @@ def wait_until(condition, timeout_s):
             return False
         time.sleep(0.1)
     return True
+
+
+def offline_figures(config, row, estimator):
+    """Return a run's figures from its offline loop with the estimator (sim saturation)."""
+    given = campaign.inputs(config, row)
+    run = run_closed_loop(given.sim, given.controller, given.steps,
+                          attitude_setpoint=given.setpoint, disturbance=given.disturbance,
+                          estimator=estimator)
+    cut = np.any(run.applied_torque != run.torque_cmd, axis=1)
+    step_time = float(row['setpoint.time'])
+    target = campaign.runs.target_of(row['setpoint.roll'], row['setpoint.pitch'],
+                                     row['setpoint.yaw'])
+    _, angle, _, _, _ = metrics.levels(target, config.settling_band)
+    running = metrics.of_run(SimpleNamespace(
+        time_ns=run.time_ns, attitude_setpoint=run.attitude_setpoint,
+        orientation=run.orientation, saturated=cut[:, None]), step_time, target,
+        config.settling_band, config.transient)
+    figures = metrics.finish(running, given.steps, given.sim.step_ns, step_time, angle)
+    return dict(figures, diverged=bool(run.diverged[-1]), clamped=bool(run.clamped.any()))
+
+
+def test_with_attitude_estimator_in_the_loop_each_run_is_its_offline_run_bit_for_bit(
+        tmp_path):
+    # The command: attitude_estimator (lockstep) and attitude_controller on its estimate.
+    command = f'{sys.executable} {ESTIMATOR_LOOP}'
+    config = campaign.parse(node_document('node', command, runs=8, block=8))
+    done = campaign.run(config, str(tmp_path / 'out'), figures=False)
+    rows = runner.read(done['results']).to_pylist()
+    estimator = control_params.estimator_defaults().with_changes(lockstep=True)
+    assert [row['failure'] for row in rows] == [''] * 8
+    for row in rows:
+        expected = offline_figures(config, row, estimator)
+        for name, value in expected.items():
+            seen = row[name]
+            assert seen == value or (seen is None and math.isnan(value)), (row['index'], name)
+    # The estimate is not the truth: the runs differ from the compiled campaign's.
+    compiled = campaign.parse(DOCUMENT)
+    plain = [offline_figures(compiled, row, None)['final_error'] for row in rows]
+    assert plain != [row['final_error'] for row in rows]
