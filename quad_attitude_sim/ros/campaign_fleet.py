@@ -25,8 +25,8 @@ and its failure reason ('' when its run completed):
 
 A failed vehicle is out of the fleet's handshake at once (not offered, not waited for);
 the other vehicles fly on. A watchdog process kills the controllers' groups should the
-process flying the fleet end without ending them. Determinism comes from the lockstep and the stamps alone:
-nothing here waits a fixed time to synchronise.
+process flying the fleet end without ending them. Determinism comes from the lockstep
+and the stamps alone: nothing here waits a fixed time to synchronise.
 """
 
 import json
@@ -259,7 +259,7 @@ def _start(controller, names, params_files, domain, log_dir):
 
 # The fleet's watchdog: a process of its own that kills the controllers' groups if the
 # process flying the fleet ends without ending them (a Dask worker killed mid-block).
-_WATCHDOG = '''
+_WATCHDOG = """
 import os, signal, sys, time
 parent, groups = int(sys.argv[1]), [int(g) for g in sys.argv[2:]]
 signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -270,7 +270,7 @@ for group in groups:
         os.killpg(group, signal.SIGKILL)
     except OSError:
         pass
-'''
+"""
 
 
 def _watchdog(processes):
