@@ -257,11 +257,11 @@ def _start(controller, names, params_files, domain, log_dir):
     return made
 
 
-# The fleet's watchdog: a process of its own that kills the controllers' groups if the
-# process flying the fleet ends without ending them (a Dask worker killed mid-block).
+# The fleet's watchdog: a process of its own that kills the controllers' groups (and
+# removes their folder) if the process flying the fleet ends without ending them.
 _WATCHDOG = """
-import os, signal, sys, time
-parent, groups = int(sys.argv[1]), [int(g) for g in sys.argv[2:]]
+import os, shutil, signal, sys, time
+parent, folder, groups = int(sys.argv[1]), sys.argv[2], [int(g) for g in sys.argv[3:]]
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 while os.getppid() == parent:
     time.sleep(0.25)
@@ -270,15 +270,17 @@ for group in groups:
         os.killpg(group, signal.SIGKILL)
     except OSError:
         pass
+shutil.rmtree(folder, ignore_errors=True)
 """
 
 
-def _watchdog(processes):
-    """Start the watchdog of the processes' groups; return its Popen (None if none)."""
+def _watchdog(processes, folder):
+    """Start the watchdog of the processes' groups (and folder); return its Popen or None."""
     groups = [str(p.pid) for p in processes if p.pid is not None]
     if not groups:
         return None
-    return subprocess.Popen([sys.executable, '-c', _WATCHDOG, str(os.getpid()), *groups],
+    return subprocess.Popen([sys.executable, '-c', _WATCHDOG, str(os.getpid()), folder,
+                             *groups],
                             stdin=subprocess.DEVNULL, start_new_session=True)
 
 
@@ -345,7 +347,7 @@ def fly(controller, names, fleet_parameters, controller_parameters, steps, locks
         watchdog = None
         try:
             processes = _start(controller, names, files, domain, log_dir)
-            watchdog = _watchdog(processes)
+            watchdog = _watchdog(processes, log_dir)
             if on_start is not None:
                 on_start([p.pid for p in processes if p.pid is not None])
             for p in processes:

@@ -192,11 +192,16 @@ def test_the_nodes_of_a_campaign_process_that_is_killed_mid_fleet_end_with_it(tm
     try:
         # The silent nodes hold the fleet at state 0: they run until someone ends them.
         assert wait_until(lambda: len(alive(int(n) for n in os.listdir(pids))) == 2, 60)
+        params = [a for n in os.listdir(pids) for a in psutil.Process(int(n)).cmdline()
+                  if a.endswith('.yaml')]
     finally:
         flying.kill()
         flying.wait()
     started = [int(n) for n in os.listdir(pids)]
     assert wait_until(lambda: alive(started) == [], 30), alive(started)
+    # The fleet's folder (its params files and logs) goes with them.
+    assert len(params) == 2
+    assert wait_until(lambda: not any(os.path.exists(p) for p in params), 30)
 
 
 def wait_until(condition, timeout_s):
