@@ -44,10 +44,8 @@ __all__ = ['FLEET_PARAMETERS', 'Fleet', 'FleetParams', 'FleetStep', 'OVERRIDES',
 # attitude_sim's parameters that a fleet has, shared by all vehicles.
 _NO_LOCKSTEP = ("the Fleet steps when told, no lockstep of its own (fleet_sim's node "
                 'parameter lockstep has it)')
-_NO_SENSOR_FAULT = 'a sensor fault of attitude_sim only (fleet_sim has motor_efficiency)'
 _NOT_SHARED = {'lockstep': _NO_LOCKSTEP, 'lockstep_handshake': _NO_LOCKSTEP,
-               'tf_rate': 'fleet_sim has no /tf (each vehicle has pose)',
-               'gyro_stuck_axes': _NO_SENSOR_FAULT, 'imu_dropout': _NO_SENSOR_FAULT}
+               'tf_rate': 'fleet_sim has no /tf (each vehicle has pose)'}
 # A sensor a fleet does not model says why (its FLEET_RULE): its parameters are not shared.
 _NOT_SHARED.update({spec.name: sensor.FLEET_RULE for sensor in SENSORS
                     if getattr(sensor, 'FLEET_RULE', None) for spec in sensor.Params.SPECS})
@@ -83,7 +81,12 @@ OVERRIDES = ('inertia', 'initial_angular_velocity', 'initial_orientation', 'iner
              'rotor_geometry', 'rotor_arm_length', 'rotor_arm_angles', 'rotor_arm_lengths',
              'rotor_spins', 'thrust_coefficient', 'drag_coefficient', 'rotor_min_speed',
              'rotor_max_speed', 'rotor_time_constant_up', 'rotor_time_constant_down',
-             'rotor_inertia', 'initial_rotor_speeds')
+             'rotor_inertia', 'initial_rotor_speeds',
+             # The faults, each vehicle its own (a FaultSchedule per vehicle).
+             'motor_efficiency', 'gyro_stuck_axes', 'imu_dropout') + tuple(
+    # The IMU's sensors' figures, from each sensor's own parameter section.
+    spec.name for sensor in SENSORS if getattr(sensor, 'IMU', False)
+    for spec in sensor.Params.SPECS)
 
 _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
 
@@ -225,16 +228,31 @@ class FleetStep(NamedTuple):
     plant: object               # BatchStep: rows (3, N), (4, N), (N,)
     command_expired: np.ndarray  # (N,) the command timed out at the start of this step
     measured_angular_velocity: np.ndarray  # (3, N) rad/s: the gyros' latest samples
-    gyro_variance: float        # (rad/s)^2 of those samples (0 while the gyros are off)
+    # The variances below are one float when every vehicle's is the same, else (N,).
+    gyro_variance: float        # (rad/s)^2 of those samples (0 where the gyro is off)
     # The accelerometers' and magnetometers' latest samples (3, N), m/s^2 and T, with
     # their variances; None while not sampled (noise off and Fleet.sample_imu False).
     measured_specific_force: np.ndarray = None
     accelerometer_variance: float = 0.0
     measured_magnetic_field: np.ndarray = None
     magnetometer_variance: float = 0.0
+    imu_dropped: np.ndarray = None  # (N,) an imu dropout: imu not published for this step
+
+    def variances(self, i):
+        """Return vehicle i's (gyro, accelerometer, magnetometer) variances, floats."""
+        return tuple(value if isinstance(value, float) else float(value[i]) for value in (
+            self.gyro_variance, self.accelerometer_variance, self.magnetometer_variance))
+
+
+def _one(values):
+    # One float for a value every vehicle shares (the common case), else the (N,) array.
+    if np.ndim(values) == 0:
+        return float(values)
+    return float(values[0]) if (values == values[0]).all() else values
 
 
 _NO_COMMAND = np.iinfo(np.int64).max
+_NO_DROPOUT = -1
 # The BatchPlant's state rows (None where a model is off), what a held vehicle keeps.
 _PLANT_STATE = ('omega', 'orientation', '_acceleration', '_energy', 'diverged', 'actuator',
                 'rotor_speeds', '_thrust')
@@ -257,10 +275,12 @@ class Fleet:
         self.n = n = len(params.names)
         self.plant = BatchPlant(params.vehicles)
         shared = params.shared
-        # The IMU's sensors as banks of n, each from its module (sensors.SENSORS).
+        # The IMU's sensors as banks of n, each from its module (sensors.SENSORS), with
+        # each vehicle's own figures as rows.
         self.gyros = gyro.bank(n, shared)
         self.accelerometers = accelerometer.bank(n, shared)
         self.magnetometers = magnetometer.bank(n, shared)
+        self._sensor_rows(params.vehicles)
         # As Simulator.sample_imu: sample the accelerometers and magnetometers while their
         # noise is off too.
         self.sample_imu = False
@@ -275,7 +295,40 @@ class Fleet:
         self._everyone = np.arange(n)
         self._timeouts(params)
         self._seeds = _noise_seeds(params)
+        self._faults = params.vehicles
         self.reset()
+
+    def _sensor_rows(self, vehicles):
+        # Each vehicle's figures as a row of its bank (the initial biases act at reset).
+        def rows(key):
+            return np.array([getattr(p, key) for p in vehicles], dtype=float).T
+
+        self.gyros.set_rows(rows('gyro_noise_density'), rows('gyro_bias_random_walk'),
+                            rows('gyro_bias'))
+        self.accelerometers.set_rows(
+            rows('accelerometer_noise_density'), rows('accelerometer_bias_random_walk'),
+            rows('accelerometer_bias'), rows('imu_offset'), rows('gravity'))
+        m = self.magnetometers
+        m.set_rows(rows('magnetometer_noise_density'), rows('magnetometer_bias'),
+                   rows('magnetic_field'))
+        # A hard-iron bias is constant: it acts at once.
+        m.bias[:] = m.initial_bias
+
+    def _follow_faults(self, vehicles):
+        # A runtime change of a vehicle's sensor faults, as Simulator._configure_faults.
+        for i, (old, new) in enumerate(zip(self._faults, vehicles)):
+            if new.gyro_stuck_axes != old.gyro_stuck_axes:
+                # Newly stuck axes hold the reading of now; the others read again.
+                mask = np.array([axis in new.gyro_stuck_axes for axis in 'xyz'])
+                self._stuck_values[:, i] = np.where(self._stuck_mask[:, i],
+                                                    self._stuck_values[:, i],
+                                                    self._measured[:, i])
+                self._stuck_mask[:, i] = mask
+            if new.imu_dropout != old.imu_dropout:
+                self.dropout_until_ns[i] = (self.time_ns + round(new.imu_dropout * 1e9)
+                                            if new.imu_dropout > 0.0 else _NO_DROPOUT)
+        self._faults = vehicles
+        self._any_stuck = bool(self._stuck_mask.any())
 
     def _timeouts(self, params):
         # The watchdog's timeout in integer ns (None: commands never expire), once per set.
@@ -295,21 +348,9 @@ class Fleet:
         self.plant.configure(params.vehicles, self.command)
         if self.motors:
             self._idle = np.array([[p.rotor_min_speed] * 4 for p in params.vehicles]).T.copy()
-        g, shared = self.gyros, params.shared
-        g.noise_density = shared.gyro_noise_density
-        g.bias_random_walk = shared.gyro_bias_random_walk
-        # Seeds and the initial bias are initial conditions: they act at the next reset.
-        g.initial_bias = tuple(shared.gyro_bias)
-        a = self.accelerometers
-        a.noise_density = shared.accelerometer_noise_density
-        a.bias_random_walk = shared.accelerometer_bias_random_walk
-        a.initial_bias = tuple(shared.accelerometer_bias)
-        a.offset, a.gravity = tuple(shared.imu_offset), shared.gravity
-        m = self.magnetometers
-        m.noise_density, m.field = shared.magnetometer_noise_density, shared.magnetic_field
-        # A hard-iron bias is constant: it acts at once.
-        m.initial_bias = tuple(shared.magnetometer_bias)
-        m.bias[:] = np.array(m.initial_bias)[:, None]
+        # Seeds and the initial biases are initial conditions: they act at the next reset.
+        self._sensor_rows(params.vehicles)
+        self._follow_faults(params.vehicles)
         self._timeouts(params)
         self._seeds = _noise_seeds(params)
         self._params = params
@@ -329,22 +370,35 @@ class Fleet:
         if every:
             self.time_ns = self.step_count = self._last_sample_ns = 0
             self._measured = self.plant.omega.copy()
-            self._variance = 0.0
+            self._variance = np.zeros(self.n)
             self._sensed = (None, 0.0, None, 0.0)
+            self._stuck_mask = np.zeros((3, self.n), dtype=bool)
+            self._stuck_values = self._measured.copy()
+            self.dropout_until_ns = np.full(self.n, _NO_DROPOUT, dtype=np.int64)
         else:
             self._measured[:, index] = self.plant.omega[:, index]
             if self._sensed[0] is not None:
                 force, field = self._sensed[0].copy(), self._sensed[2].copy()
                 force[:, index], field[:, index] = self._truths(index)
                 self._sensed = (force, self._sensed[1], field, self._sensed[3])
+        # Faults start at the run's time zero: stuck axes hold the initial reading.
+        vehicles = self._params.vehicles
+        for i in index.tolist():
+            p = vehicles[i]
+            self._stuck_mask[:, i] = [axis in p.gyro_stuck_axes for axis in 'xyz']
+            self._stuck_values[:, i] = self._measured[:, i]
+            self.dropout_until_ns[i] = (self.time_ns + round(p.imu_dropout * 1e9)
+                                        if p.imu_dropout > 0.0 else _NO_DROPOUT)
+        self._faults = vehicles
+        self._any_stuck = bool(self._stuck_mask.any())
 
     def _truths(self, index):
         # The true readings of vehicles index at their current state (no sample drawn).
         plant = self.plant
         q = plant.orientation[:, index]
         return (self.accelerometers.truth(q, plant.omega[:, index],
-                                          plant._acceleration[:, index]),
-                self.magnetometers.truth(q))
+                                          plant._acceleration[:, index], index),
+                self.magnetometers.truth(q, index))
 
     def snapshot(self, index):
         """Return vehicles index's state (a list of indices), for :meth:`restore`."""
@@ -413,18 +467,27 @@ class Fleet:
         result = self.plant.step(self.command, self.disturbance)
         g = self.gyros
         published = self.step_count % p.publish_decimation == 0
-        if g.active and published:
-            # As Simulator: a sample on published steps, dt since the last published step.
+        on = g.active_rows()
+        omega = result.angular_velocity
+        if published and on.any():
+            # As Simulator: a sample on published steps, dt since the last published step;
+            # a gyro that is off reads the truth.
             dt = (self.time_ns - self._last_sample_ns) / 1e9
-            self._measured = g.measure(result.angular_velocity, dt, self._everyone)
-            self._variance = g.noise_density * g.noise_density / dt
-        elif not g.active:
-            self._measured, self._variance = result.angular_velocity, 0.0
+            self._measured = g.measure(omega, dt, self._everyone)
+            self._variance = np.where(on, g.variance(dt), 0.0)
+        elif not on.all():
+            self._measured = np.where(on, self._measured, omega)
+            self._variance = np.where(on, self._variance, 0.0)
+        if self._any_stuck:
+            self._measured = np.where(self._stuck_mask, self._stuck_values, self._measured)
         if published:
             self._sample_imu(result, (self.time_ns - self._last_sample_ns) / 1e9)
             self._last_sample_ns = self.time_ns
+        until = self.dropout_until_ns
+        force, a_variance, field, m_variance = self._sensed
         return FleetStep(self.step_count, self.time_ns, result, expired, self._measured,
-                         self._variance, *self._sensed)
+                         _one(self._variance), force, _one(a_variance), field, _one(m_variance),
+                         (until != _NO_DROPOUT) & (self.time_ns <= until))
 
     def _sample_imu(self, result, dt):
         """Sample the accelerometers and magnetometers on a published step, dt s on."""

@@ -129,20 +129,46 @@ class AccelerometerBank(_NoiseBank):
         self.gravity = float(gravity)
         super().__init__(n, noise_density, bias_random_walk, initial_bias, block)
 
-    def truth(self, q, omega, omega_dot):
+    def set_rows(self, noise_density, bias_random_walk, initial_bias, offset=None,
+                 gravity=None):
+        """Give each accelerometer its own figures; offset (3, n) m and gravity (n,) m/s^2 too."""
+        super().set_rows(noise_density, bias_random_walk, initial_bias)
+        n = self.bias.shape[1]
+        self.offset = (np.broadcast_to(np.array(self.offset, dtype=float).reshape(3, -1), (3, n))
+                       if offset is None else np.array(offset, dtype=float).reshape(3, n))
+        self.gravity = np.array(self.gravity if gravity is None else gravity,
+                                dtype=float) * np.ones(n)
+
+    def truth(self, q, omega, omega_dot, index=None):
         """
         Return the true specific forces (3, k) m/s^2 of rows q (4, k), omega, omega_dot (3, k).
 
         At the pivot (offset zero) omega and omega_dot are not read (None will do).
+        index: the accelerometers of the rows (all by default), with figures per row.
         """
+        if self.per_row:
+            return self._truth_rows(q, omega, omega_dot, index)
         offset = self.offset if self.offset != ZERO else None
         if offset is not None:
             omega, omega_dot = _rows(omega), _rows(omega_dot)
         return np.array(specific_force(_rows(q), omega, omega_dot, offset, self.gravity))
 
+    def _truth_rows(self, q, omega, omega_dot, index):
+        index = slice(None) if index is None else index
+        gravity, offset = self.gravity[index], self.offset[:, index]
+        plain = np.array(specific_force(_rows(q), None, None, None, gravity))
+        at_pivot = ~offset.any(axis=0)
+        if at_pivot.all():
+            return plain
+        # As the single model: the offset's terms only where the IMU is off the pivot.
+        full = np.array(specific_force(_rows(q), _rows(omega), _rows(omega_dot), offset,
+                                       gravity))
+        return np.where(at_pivot, plain, full)
+
     def measure(self, q, omega, omega_dot, dt, index):
         """Return the readings (3, k) m/s^2 of accelerometers index at rows q, omega, omega_dot."""
-        return self._add(self.truth(q, omega, omega_dot), dt, index)
+        return self._add(self.truth(q, omega, omega_dot, index if self.per_row else None),
+                         dt, index)
 
 
 # The plug-in (:data:`..sensors.SENSORS`): one of the IMU's sensors, sampled with the others

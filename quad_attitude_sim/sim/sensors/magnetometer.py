@@ -94,13 +94,22 @@ class MagnetometerBank(_NoiseBank):
         self.field = tuple(float(v) for v in field)
         super().__init__(n, noise_density, 0.0, initial_bias, block)
 
-    def truth(self, q):
-        """Return the true fields (3, k) T of attitudes q (4, k)."""
+    def set_rows(self, noise_density, initial_bias, field):
+        """Give each magnetometer its own N (n,), hard-iron bias (3, n) and field (3, n) T."""
+        n = self.bias.shape[1]
+        super().set_rows(noise_density, np.zeros(n), initial_bias)
+        self.field = np.array(field, dtype=float).reshape(3, n)
+
+    def truth(self, q, index=None):
+        """Return the true fields (3, k) T of attitudes q (4, k) (of magnetometers index)."""
+        if self.per_row:
+            field = self.field[:, slice(None) if index is None else index]
+            return np.array(magnetic_field(_rows(q), tuple(field)))
         return np.array(magnetic_field(_rows(q), self.field))
 
     def measure(self, q, dt, index):
         """Return the readings (3, k) T of magnetometers index at attitudes q (4, k), dt s on."""
-        return self._add(self.truth(q), dt, index)
+        return self._add(self.truth(q, index if self.per_row else None), dt, index)
 
 
 # The plug-in (:data:`..sensors.SENSORS`): one of the IMU's sensors, sampled with the others

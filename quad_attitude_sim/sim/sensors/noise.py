@@ -101,26 +101,55 @@ class _NoiseBank:
         self.initial_bias = tuple(float(b) for b in initial_bias)
         self.bias = np.array(np.broadcast_to(np.array(self.initial_bias)[:, None], (3, int(n))))
         self._streams = NormalStreams(n, 6, block, self.key)
+        self.per_row = False
+
+    def set_rows(self, noise_density, bias_random_walk, initial_bias):
+        """
+        Give each sensor figures of its own: N and B (n,) and the initial bias (3, n).
+
+        From then on the figures are rows, each sensor exactly the single model of its
+        own figures (it draws only while active, by its own current bias); N and B act at
+        the next sample, the initial bias at the next :meth:`reset`.
+        """
+        n = self.bias.shape[1]
+        self.noise_density = np.array(noise_density, dtype=float).reshape(n)
+        self.bias_random_walk = np.array(bias_random_walk, dtype=float).reshape(n)
+        self.initial_bias = np.array(initial_bias, dtype=float).reshape(3, n)
+        self.per_row = True
+
+    def active_rows(self):
+        """Return (n,) whether each sensor's reading can differ from its truth now."""
+        if not self.per_row:
+            return np.full(self.bias.shape[1], self.active)
+        return ((self.noise_density > 0.0) | (self.bias_random_walk > 0.0)
+                | (self.bias != 0.0).any(axis=0))
 
     @property
     def active(self):
         """Return True when a measurement can differ from the truth (as the single model)."""
+        if self.per_row:
+            return bool(self.active_rows().any())
         return (self.noise_density > 0.0 or self.bias_random_walk > 0.0
                 or any(self.initial_bias))
 
     def variance(self, dt):
-        """Return the white noise's variance N^2 / dt (unit^2) for samples dt s apart."""
+        """Return the white noise's variance N^2 / dt (unit^2; (n,) with rows) dt s apart."""
         return self.noise_density * self.noise_density / dt
 
     def reset(self, index, seeds):
         """Restart sensors index (integers, no repeats) from seeds and the initial bias."""
         index = np.atleast_1d(np.asarray(index, dtype=np.int64))
         self._streams.seed(index, seeds)
-        self.bias[:, index] = np.array(self.initial_bias)[:, None]
+        if self.per_row:
+            self.bias[:, index] = self.initial_bias[:, index]
+        else:
+            self.bias[:, index] = np.array(self.initial_bias)[:, None]
 
     def _add(self, truth, dt, index):
         """Return the readings (3, k) of truths (3, k) of sensors index, dt s on."""
         truth = np.asarray(truth, dtype=float)
+        if self.per_row:
+            return self._add_rows(truth, dt, np.atleast_1d(np.asarray(index, dtype=np.int64)))
         if not self.active:
             return truth.copy()
         normals = self._streams.draw(index).T
@@ -133,6 +162,26 @@ class _NoiseBank:
             self.bias[:, rows] = bias
         white = self.noise_density / root
         return truth + bias + white * normals[0:3]
+
+    def _add_rows(self, truth, dt, index):
+        """_add with figures per row: the active sensors of index draw, the others read truth."""
+        on = self.active_rows()[index]
+        measured = truth.copy()
+        if not on.any():
+            return measured
+        rows = index[on]
+        normals = self._streams.draw(rows).T
+        root = math.sqrt(dt)
+        walk = self.bias_random_walk[rows] * root
+        bias = self.bias[:, rows]
+        moved = walk > 0.0
+        if moved.any():
+            # As the single model: a bias moves only where its walk is on.
+            bias = np.where(moved, bias + walk * normals[3:6], bias)
+            self.bias[:, rows] = bias
+        white = self.noise_density[rows] / root
+        measured[:, on] = truth[:, on] + bias + white * normals[0:3]
+        return measured
 
 
 def _rows(values):
