@@ -120,15 +120,24 @@ class FleetLockstep:
     def step_when_answered(self):
         """Step the fleet (not paused) when every vehicle still in its run has answered."""
         node = self._node
-        out = self._out()
-        waiting = [i for i, a in enumerate(self.answered) if not a and not out[i]]
-        if node.paused or waiting or all(out):
-            return
-        node._advance()
+        while True:
+            out = self._out()
+            waiting = [i for i, a in enumerate(self.answered) if not a and not out[i]]
+            if node.paused or waiting or all(self._out(dropouts=False)):
+                return
+            node._advance()
+            # Every vehicle left in an imu dropout: no state is offered, so no answer
+            # will come; the fleet steps on with the held commands until an imu is back.
+            if not all(self._out()):
+                return
 
-    def _out(self):
-        """Return per vehicle whether the fleet does not wait for it (timed out or held)."""
-        return [t or v.paused for t, v in zip(self.timed_out, self._node.vehicles)]
+    def _out(self, dropouts=True):
+        """Return per vehicle whether the fleet does not wait for it (timed out, held, dropped)."""
+        out = [t or v.paused for t, v in zip(self.timed_out, self._node.vehicles)]
+        last = self._node._last
+        if dropouts and last is not None and last.imu_dropped is not None:
+            out = [o or bool(d) for o, d in zip(out, last.imu_dropped)]
+        return out
 
     def vehicle_paused(self, index, paused):
         """Hold a vehicle (the fleet goes on without it) or resume it (offer it its state)."""
@@ -153,6 +162,9 @@ class FleetLockstep:
         node = self._node
         if self.timed_out[index] or node.vehicles[index].paused:
             return
+        if (node._last is not None and not self._initial[index]
+                and node._last.imu_dropped[index]):
+            return      # in an imu dropout: no state offered
         v = node.vehicles[index]
         stamp_ns = self.awaited_ns()
         stamp = node._stamp
@@ -177,7 +189,7 @@ class FleetLockstep:
                       tuple(result.plant.applied_torque[:, i].tolist()),
                       tuple(plant.orientation[:, i].tolist()),
                       tuple(fleet._measured[:, i].tolist()),
-                      result.gyro_variance, float(plant._energy[i]))
+                      result.variances(i)[0], float(plant._energy[i]))
 
     def offer_waiting(self):
         """Offer their state again to the vehicles that have not answered it (on resume)."""

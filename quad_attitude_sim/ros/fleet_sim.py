@@ -18,8 +18,11 @@ compiled once for the models in use (a line on stderr says so first).
 
 With ``actuation: motors`` a vehicle's input is ``<name>/motor_cmd``
 (sensor_msgs/JointState, 4 rotor speeds in rad/s, as attitude_sim's) in place of
-torque_cmd, and ``<name>/rotor_speeds`` is an output; motor_efficiency (a fault shared
-by every vehicle) is on diagnostics while not healthy and back to healthy on ``~/reset``.
+torque_cmd, and ``<name>/rotor_speeds`` is an output. The faults (motor_efficiency,
+gyro_stuck_axes, imu_dropout), shared or a vehicle's own (``<name>.imu_dropout``, set at
+runtime as the scenario node sets attitude_sim's), are on diagnostics while active and
+back to healthy on ``~/reset`` (a vehicle's own on its ``<name>/reset`` too); a vehicle
+in an imu dropout publishes no imu, imu/data_raw or imu/mag.
 
 With Fast DDS (the default RMW) and no profile file of the user's, the process
 loads ``config/fleet_sim.fastdds.xml`` (:func:`choose_dds_profile`): endpoints
@@ -52,6 +55,7 @@ from .outputs import make_outputs, publish_raw, publish_rotors, publish_state, r
 from .qos import QOS
 from ..sim import fleet as core_fleet
 from ..sim.params import ParameterError
+from ..sim.profiles import FAULTS
 
 NODE_NAME = 'fleet_sim'
 # The Fast DDS profile of the fleet, in the package's config directory.
@@ -399,7 +403,8 @@ class FleetSim(Node):
 
     def _on_reset(self, request, response, vehicle=None):
         if vehicle is None:
-            cleared = clear_faults(self, self._params.shared)
+            cleared = clear_faults(self, self._params.shared) + self._clear_vehicle_faults(
+                self.vehicles)
             self.fleet.reset()
             self._diverged_logged.clear()
             for v in self.vehicles:
@@ -414,6 +419,7 @@ class FleetSim(Node):
             response.message = f'{self.fleet.n} vehicles reset, t = 0' + (
                 f'; faults cleared: {", ".join(cleared)}' if cleared else '')
         else:
+            cleared = self._clear_vehicle_faults([vehicle])
             self.fleet.reset(vehicle.index)
             self._diverged_logged.discard(vehicle.index)
             vehicle.start_ns = self.fleet.time_ns
@@ -423,9 +429,37 @@ class FleetSim(Node):
             response.message = (
                 f'{vehicle.name} reset to omega {list(p.initial_angular_velocity)} rad/s, '
                 f'orientation {list(p.initial_orientation)} (normalised); fleet time goes on '
-                f'(t = {self.fleet.time_ns / _NS} s)')
+                f'(t = {self.fleet.time_ns / _NS} s)') + (
+                f'; faults cleared: {", ".join(cleared)}' if cleared else '')
         response.success = True
         return response
+
+    def _clear_vehicle_faults(self, vehicles):
+        """Set the faults vehicles set for themselves back to healthy; return the names."""
+        from rclpy.parameter import Parameter
+        p = self._params
+        changes = [Parameter(f'{v.name}.{key}', value=list(healthy) if isinstance(
+                       healthy, tuple) else healthy)
+                   for v in vehicles for key, healthy in FAULTS.items()
+                   if key in p.overrides[v.index] and p.overrides[v.index][key] != healthy]
+        if changes:
+            self.set_parameters(changes)
+        return [c.name for c in changes]
+
+    def _faults(self):
+        """Return the active faults, the fleet's and each vehicle's own, as texts."""
+        fleet, p = self.fleet, self._params
+        found = active_faults(p.shared, None)
+        dropped = ((fleet.dropout_until_ns >= 0)
+                   & (fleet.time_ns < fleet.dropout_until_ns)).nonzero()[0].tolist()
+        own = {i for i, given in enumerate(p.overrides) if any(key in given for key in FAULTS)}
+        for i in sorted(own | set(dropped)):
+            shown = active_faults(p.vehicles[i], None) + (['imu dropout'] if i in dropped
+                                                          else [])
+            shown = [text for text in shown if text not in found]
+            if shown:
+                found.append(f'{p.names[i]}: ' + ', '.join(shown))
+        return found
 
     def _on_pause(self, request, response, vehicle=None):
         if vehicle is not None:
@@ -478,20 +512,22 @@ class FleetSim(Node):
                         plant.kinetic_energy.tolist(),
                         None if plant.rotor_speeds is None else plant.rotor_speeds.T.tolist())
             i = v.index
+            gyro, accelerometer, magnetometer = result.variances(i)
+            dropped = bool(result.imu_dropped[i])
             publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
-                          result.gyro_variance, rows[5][i])
+                          gyro, rows[5][i], imu=not dropped)
             if rows[6] is not None:
                 publish_rotors(out, rows[6][i])
             if raw_active(out):
                 sampling = True
-                if result.measured_specific_force is None:
+                # A dropout silences the IMU: its raw topics too.
+                if result.measured_specific_force is None or dropped:
                     continue
                 if sensed is None:
                     sensed = (result.measured_specific_force.T.tolist(),
                               result.measured_magnetic_field.T.tolist())
-                publish_raw(out, rows[4][i], result.gyro_variance, sensed[0][i],
-                            result.accelerometer_variance, sensed[1][i],
-                            result.magnetometer_variance)
+                publish_raw(out, rows[4][i], gyro, sensed[0][i], accelerometer, sensed[1][i],
+                            magnetometer)
         # The accelerometers and magnetometers are sampled only while someone reads them.
         self.fleet.sample_imu = sampling
 
@@ -504,7 +540,7 @@ class FleetSim(Node):
         worst = max(range(fleet.n), key=rejected.__getitem__)
         diverged = fleet.plant.diverged.nonzero()[0].tolist()
         incompatible = self._qos_peers.check()
-        faults = active_faults(p, None)
+        faults = self._faults()
         if diverged:
             level = DiagnosticStatus.ERROR
             message = (f'{len(diverged)} vehicle(s) diverged, held at their last finite state: '
@@ -537,8 +573,9 @@ class FleetSim(Node):
             'clamped steps (all vehicles)': int(self.clamped_steps.sum()),
             'diverged vehicles': len(diverged),
             **{f'model: {name}': text for name, text in p.models().items()},
-            **{(name if name.startswith('fault') else f'model: {name}'): text
-               for name, text in p.actuation_models().items() if name != 'fault: gyro stuck axes'},
+            **{f'model: {name}': text for name, text in p.actuation_models().items()
+               if not name.startswith('fault')},
+            'faults': '; '.join(faults) or 'none',
             'vehicles publishing': (f'{len(published)}: ' + self._names(published)
                                     if published else 'none'),
             'incompatible QoS peers': '; '.join(incompatible) or 'none',

@@ -362,3 +362,44 @@ def test_the_installed_fast_dds_profile_sets_only_the_initial_history_allocation
         assert [e.tag.split('}')[1] for e in profile.iter()] == [
             kind, 'topic', 'resourceLimitsQos', 'allocated_samples']
         assert profile.find('p:topic/p:resourceLimitsQos/p:allocated_samples', ns).text == '1'
+
+
+def test_a_vehicle_fault_set_at_runtime_changes_its_imu_only(fleet):
+    # As the scenario node sets attitude_sim's faults: ros2 param set <name>.<fault>.
+    rig = fleet(vehicle_count=2, command_timeout=0.0)
+    imu = {name: rig.record(Imu, f'{name}/imu') for name in rig.names}
+    for name in rig.names:
+        rig.torque_pub(name)
+    assert spin_until(rig.executor, lambda: rig.matched() and all(imu.values()), 10.0)
+
+    def set_parameter(name, value):
+        result = rig.call('fleet_sim/set_parameters', SetParameters, SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()])).results[0]
+        return result
+
+    refused = set_parameter('uav1.gyro_stuck_axes', 'w')
+    assert not refused.successful
+    assert "'uav1.gyro_stuck_axes'" in refused.reason and 'vehicle uav1' in refused.reason
+    assert set_parameter('uav1.gyro_stuck_axes', 'x').successful
+    for name in rig.names:
+        rig.send_torque(name, (0.01, 0.0, 0.0))
+    f = rig.sim.fleet
+    assert spin_until(rig.executor, lambda: f.plant.omega[0, 1] > 0.5, 10.0)
+    spin_for(rig.executor, 0.3)
+    # Both spin up alike; uav1's gyro x holds the reading of when it stuck (zero).
+    assert f.plant.omega[0, 0] == f.plant.omega[0, 1]
+    assert {m.angular_velocity.x for m in imu['uav1']} == {0.0}
+    assert imu['uav0'][-1].angular_velocity.x > 0.5
+    assert 'uav1: gyro stuck on x' in rig.fresh_status()['faults']
+    for received in imu.values():
+        received.clear()
+    assert set_parameter('uav1.imu_dropout', 1.0).successful
+    spin_for(rig.executor, 1.5)
+    stamps = {name: [stamp_ns(m) for m in imu[name]] for name in rig.names}
+    gaps = {name: set(np.diff(s).tolist()) for name, s in stamps.items()}
+    # uav1 is silent for the dropout's 1.0 s of simulated time; uav0 misses no step.
+    assert max(gaps['uav1']) == 1_000_000_000 + STEP_NS, gaps['uav1']
+    assert gaps['uav0'] == {STEP_NS}
+    response = rig.call('uav1/reset')
+    assert 'faults cleared: uav1.gyro_stuck_axes, uav1.imu_dropout' in response.message
+    assert rig.sim._params.vehicles[1].gyro_stuck_axes == ''
