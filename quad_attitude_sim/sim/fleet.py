@@ -19,14 +19,18 @@ overrides ``<name>.<key>`` for the keys of :data:`OVERRIDES`. Each vehicle's set
 is attitude_sim's rules applied to the shared values with its overrides, so a
 rule has one wording; a broken one names the vehicle (``uav1.inertia``).
 
+The IMU's sensors' figures (each sensor's own parameter section, :data:`.sensors.SENSORS`)
+and the faults (motor_efficiency, gyro_stuck_axes, imu_dropout) are overrides too: a
+vehicle's figures are rows of its bank, and its faults follow a runtime change as a
+Simulator's do (stuck axes hold the reading of then; a dropout runs from then), so a
+FaultSchedule applied to one vehicle flies as on its Simulator (a test compares them).
 What a fleet does not keep, unlike a Simulator: the invariant drift of torque-free
-stretches (diagnostics of attitude_sim only), and the sensor faults (stuck gyro axes,
-imu dropouts). A vehicle reset on its own restarts its state, inputs and gyro stream
-while fleet time goes on.
+stretches (diagnostics of attitude_sim only). A vehicle reset on its own restarts its
+state, inputs, sensor streams and faults while fleet time goes on.
 
 With ``actuation: motors`` each vehicle's held command is 4 rotor speeds (rad/s,
 :meth:`Fleet.command_motors`), idle at rotor_min_speed until one arrives or after it
-expires; motor_efficiency is shared by all vehicles.
+expires.
 """
 
 from dataclasses import dataclass
@@ -266,7 +270,12 @@ def _noise_seeds(params):
 
 
 class Fleet:
-    """N vehicles' held inputs, watchdogs and gyros around one BatchPlant."""
+    """
+    N vehicles' held inputs, watchdogs, IMU sensors and faults around one BatchPlant.
+
+    ``dropout_until_ns`` (N,): the simulated ns up to which each vehicle's imu dropout
+    lasts, -1 for none (a step's ``imu_dropped`` says whether its imu is silent).
+    """
 
     def __init__(self, params):
         from .batch import BatchPlant
