@@ -403,3 +403,31 @@ def test_a_vehicle_fault_set_at_runtime_changes_its_imu_only(fleet):
     response = rig.call('uav1/reset')
     assert 'faults cleared: uav1.gyro_stuck_axes, uav1.imu_dropout' in response.message
     assert rig.sim._params.vehicles[1].gyro_stuck_axes == ''
+
+
+def test_in_lockstep_a_vehicle_in_an_imu_dropout_is_not_waited_for(fleet):
+    # The fleet's dropout (0.05 s) silences both, uav1's own (0.1 s) uav1 longer: while
+    # every vehicle is silent the fleet steps on by itself, then waits for uav0 alone.
+    rig = fleet(vehicle_count=2, lockstep=True, publish_clock=True, imu_dropout=0.05,
+                **{'uav1.imu_dropout': 0.1})
+    imu = {name: rig.record(Imu, f'{name}/imu') for name in rig.names}
+
+    def answer(name):
+        def on_imu(msg):
+            command = Vector3Stamped()
+            command.header.stamp = msg.header.stamp
+            rig.torque_pub(name).publish(command)
+        return on_imu
+
+    for name in rig.names:
+        rig.torque_pub(name)
+        rig.probe.create_subscription(Imu, f'{name}/imu', answer(name), DEEP)
+    f = rig.sim.fleet
+    assert spin_until(rig.executor, lambda: f.time_ns >= 0.3e9, 20.0)
+    steps = {name: [stamp_ns(m) // STEP_NS for m in imu[name]] for name in rig.names}
+    # Offered at start, silent on the steps that end within the dropout, then each step.
+    assert steps['uav0'][:3] == [0, 5, 6], steps['uav0']
+    assert steps['uav1'][:3] == [0, 9, 10], steps['uav1']
+    for name, first in (('uav0', 5), ('uav1', 9)):
+        assert steps[name][1:] == list(range(first, first + len(steps[name]) - 1))
+    assert not any(rig.sim._lockstep.timed_out)
