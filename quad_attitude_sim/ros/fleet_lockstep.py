@@ -2,10 +2,10 @@
 fleet_sim in lockstep: the handshake of attitude_sim, one per vehicle, one step for all.
 
 With ``lockstep: true`` fleet_sim has no step timer. Each vehicle is offered the state
-that awaits its command (its ``imu`` and the other outputs that have subscribers),
-stamped with the fleet's time: at start once that vehicle's imu writer has matched a
-reader, again on every new match while unanswered, after a reset and on resume. A
-vehicle's ``torque_cmd`` (``motor_cmd`` with the motors) is taken only when it carries
+that awaits its command (its ``imu`` and the other outputs that have subscribers, the raw
+IMU topics among them), stamped with the fleet's time: at start once that vehicle's imu
+writer has matched a reader, again on every new match while unanswered, after a reset
+and on resume. A vehicle's ``torque_cmd`` (``motor_cmd`` with the motors) is taken only when it carries
 the stamp awaited and is that vehicle's first answer to it; any other is stale
 (counted). The fleet steps once every vehicle that is still in its run has answered:
 every vehicle's command for its current state has arrived, each matched by its stamp.
@@ -29,7 +29,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 
 from . import endpoints
-from .outputs import publish_state
+from .outputs import publish_raw, publish_state
 from ..sim.params import ParameterError, ParameterSpec
 from ..sim.simulator import Simulator
 
@@ -179,6 +179,9 @@ class FleetLockstep:
             publish_state(out, r.angular_velocity, r.angular_acceleration, r.applied_torque,
                           r.orientation, r.measured_angular_velocity, r.gyro_variance,
                           r.kinetic_energy)
+            publish_raw(out, r.measured_angular_velocity, r.gyro_variance,
+                        r.measured_specific_force, r.accelerometer_variance,
+                        r.measured_magnetic_field, r.magnetometer_variance)
             return
         # The plant's current rows (a vehicle held meanwhile kept its own), the applied
         # torque of the last step.
@@ -190,6 +193,11 @@ class FleetLockstep:
                       tuple(plant.orientation[:, i].tolist()),
                       tuple(fleet._measured[:, i].tolist()),
                       result.variances(i)[0], float(plant._energy[i]))
+        if result.measured_specific_force is not None:
+            gyro, accelerometer, magnetometer = result.variances(i)
+            publish_raw(out, tuple(fleet._measured[:, i].tolist()), gyro,
+                        tuple(result.measured_specific_force[:, i].tolist()), accelerometer,
+                        tuple(result.measured_magnetic_field[:, i].tolist()), magnetometer)
 
     def offer_waiting(self):
         """Offer their state again to the vehicles that have not answered it (on resume)."""

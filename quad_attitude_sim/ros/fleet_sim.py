@@ -528,8 +528,9 @@ class FleetSim(Node):
                               result.measured_magnetic_field.T.tolist())
                 publish_raw(out, rows[4][i], gyro, sensed[0][i], accelerometer, sensed[1][i],
                             magnetometer)
-        # The accelerometers and magnetometers are sampled only while someone reads them.
-        self.fleet.sample_imu = sampling
+        # The accelerometers and magnetometers are sampled only while someone reads them
+        # (always in lockstep, whose offers carry them).
+        self.fleet.sample_imu = sampling or lockstep is not None
 
     def _publish_diagnostics(self):
         fleet, p = self.fleet, self._params.shared

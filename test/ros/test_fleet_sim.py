@@ -411,6 +411,7 @@ def test_in_lockstep_a_vehicle_in_an_imu_dropout_is_not_waited_for(fleet):
     rig = fleet(vehicle_count=2, lockstep=True, publish_clock=True, imu_dropout=0.05,
                 **{'uav1.imu_dropout': 0.1})
     imu = {name: rig.record(Imu, f'{name}/imu') for name in rig.names}
+    raw = rig.record(Imu, 'uav0/imu/data_raw')
 
     def answer(name):
         def on_imu(msg):
@@ -424,10 +425,15 @@ def test_in_lockstep_a_vehicle_in_an_imu_dropout_is_not_waited_for(fleet):
         rig.probe.create_subscription(Imu, f'{name}/imu', answer(name), DEEP)
     f = rig.sim.fleet
     assert spin_until(rig.executor, lambda: f.time_ns >= 0.3e9, 20.0)
-    steps = {name: [stamp_ns(m) // STEP_NS for m in imu[name]] for name in rig.names}
+    # A state is offered again on each new match while unanswered: each step once here.
+    steps = {name: sorted({stamp_ns(m) // STEP_NS for m in imu[name]}) for name in rig.names}
     # Offered at start, silent on the steps that end within the dropout, then each step.
     assert steps['uav0'][:3] == [0, 5, 6], steps['uav0']
     assert steps['uav1'][:3] == [0, 9, 10], steps['uav1']
     for name, first in (('uav0', 5), ('uav1', 9)):
         assert steps[name][1:] == list(range(first, first + len(steps[name]) - 1))
     assert not any(rig.sim._lockstep.timed_out)
+    # imu/data_raw goes with each offer (the initial one too) and is silent with imu.
+    raw_steps = sorted({stamp_ns(m) // STEP_NS for m in raw})
+    assert raw_steps[:3] == [0, 5, 6], raw_steps
+    assert raw[0].linear_acceleration.z == 9.80665
