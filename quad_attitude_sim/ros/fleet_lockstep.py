@@ -5,9 +5,9 @@ With ``lockstep: true`` fleet_sim has no step timer. Each vehicle is offered the
 that awaits its command (its ``imu`` and the other outputs that have subscribers, the raw
 IMU topics among them), stamped with the fleet's time: at start once that vehicle's imu
 writer has matched a reader, again on every new match while unanswered, after a reset
-and on resume. A vehicle's ``torque_cmd`` (``motor_cmd`` with the motors) is taken only when it carries
-the stamp awaited and is that vehicle's first answer to it; any other is stale
-(counted). The fleet steps once every vehicle that is still in its run has answered:
+and on resume. A vehicle's ``torque_cmd`` (``motor_cmd`` with the motors) is taken only
+when it carries the stamp awaited and is that vehicle's first answer to it; any other is
+stale (counted). The fleet steps once every vehicle that is still in its run has answered:
 every vehicle's command for its current state has arrived, each matched by its stamp.
 
 ``lockstep_timeout`` (wall-clock s, since simulated time stands still in lockstep): a
