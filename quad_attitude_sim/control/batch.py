@@ -43,6 +43,7 @@ import numba
 import numpy as np
 
 from . import controller, metrics, rotor_loop
+from .gains_rows import gains_of
 from ..physics import compiled, primitives, quaternion
 from ..physics.compiled import quaternion_of, row3
 from ..sim import batch as plant_batch
@@ -138,16 +139,6 @@ class Sample(NamedTuple):
     sample_dt: float         # s since the gyro's last reading
     first: int               # the vehicles of the chunk
     last: int
-
-
-def gains_of(gains, i):
-    """Return vehicle i's controller gains from rows (24, N), as control_law takes them."""
-    return ((gains[0, i], gains[1, i], gains[2, i]), (gains[3, i], gains[4, i], gains[5, i]),
-            (gains[6, i], gains[7, i], gains[8, i]), (gains[9, i], gains[10, i], gains[11, i]),
-            (gains[12, i], gains[13, i], gains[14, i]),
-            (gains[15, i], gains[16, i], gains[17, i]),
-            (gains[18, i], gains[19, i], gains[20, i]),
-            (gains[21, i], gains[22, i], gains[23, i]))
 
 
 def running_of(running, i):

@@ -32,6 +32,7 @@ import numba
 import numpy as np
 
 from . import allocation, controller
+from .gains_rows import gains_of
 from ..physics import compiled
 from ..physics.compiled import quaternion_of, row3
 from ..sim import batch as plant_batch, sensors
@@ -71,17 +72,6 @@ def allocation_row(allocator, hover_thrust):
                     + [allocator.low, allocator.high, hover_thrust], dtype=float)
 
 
-def _gains_of(gains, i):
-    """Return vehicle i's controller gains from rows (24, N), as control_law takes them."""
-    return (_triple(gains, 0, i), _triple(gains, 3, i), _triple(gains, 6, i),
-            _triple(gains, 9, i), _triple(gains, 12, i), _triple(gains, 15, i),
-            _triple(gains, 18, i), _triple(gains, 21, i))
-
-
-def _triple(rows, r, i):
-    return (rows[r, i], rows[r + 1, i], rows[r + 2, i])
-
-
 def _allocator_of(a):
     """Return (rows, columns, low, high, hover thrust) of an allocation row."""
     rows = ((a[0], a[1], a[2], a[3]), (a[4], a[5], a[6], a[7]), (a[8], a[9], a[10], a[11]),
@@ -115,7 +105,7 @@ def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
             fresh, dt = True, 0.0
         else:
             fresh, dt = controller.update_timing(time_ns, previous, law.max_interval_ns)
-        g = _gains_of(gains, i)
+        g = gains_of(gains, i)
         rate = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
         omega_i, last_i, integral_i = row3(measured, i), row3(last_omega, i), row3(integral, i)
         out, new_integral, saturated = controller.rate_control(
@@ -189,7 +179,7 @@ compiled.jitable(allocation._dot, allocation.forward, allocation._lesser, alloca
                  allocation.allocate, controller._rewind, controller.allocate_command,
                  controller.update_timing, controller.rate_command, controller.rate_control,
                  controller.rate_torque, controller._axis_output, sensors.gyro_sample,
-                 _gains_of, _triple, _allocator_of, control_chunk, fault_chunk, read_chunk)
+                 _allocator_of, control_chunk, fault_chunk, read_chunk)
 
 
 def example(n=1):
