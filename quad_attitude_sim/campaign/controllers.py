@@ -58,6 +58,8 @@ VEHICLE_VALUES = ('step_size', 'step_ns', 'max_torque', 'max_angular_velocity',
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 _AXES = ('x', 'y', 'z')
 _SHAPE = 'torque (N, 3) float64 N m, or (torque, saturated (N,) bool)'
+_MOTORS_SHAPE = ('rotor speeds (N, 4) float64 rad/s (output: motors), or (speeds, saturated '
+                 '(N,) bool)')
 
 
 def _import(target):
@@ -161,6 +163,27 @@ def parameters_of(config, cols, rows=None):
                     out[f'{prefix}.{name}.{axis}'] = np.full(n, v)
             else:
                 out[f'{prefix}.{name}'] = np.full(n, value)
+    if config.motors:
+        out.update(_allocation_values(config.controller, n))
+    return out
+
+
+def _allocation_values(controller, n):
+    """
+    Return the cascade's allocation as reset() gets it with the rotors (arrays of n runs).
+
+    ``controller.hover_thrust`` (N), ``controller.rotor_min_speed`` and ``.rotor_max_speed``
+    (rad/s), and ``controller.allocation.R.J``, the rows of the healthy mixer the
+    controller allocates with (:class:`~..control.allocation.Allocator`'s): R ``thrust``
+    (N s^2), ``x``, ``y``, ``z`` (N m s^2), J the rotor 1 to 4.
+    """
+    from ..control.allocation import Allocator
+    allocator = Allocator.of(controller)
+    out = {f'controller.{name}': np.full(n, float(getattr(controller, name)))
+           for name in ('hover_thrust', 'rotor_min_speed', 'rotor_max_speed')}
+    for name, row in zip(('thrust',) + _AXES, allocator.rows):
+        for j, value in enumerate(row):
+            out[f'controller.allocation.{name}.{j + 1}'] = np.full(n, value)
     return out
 
 
@@ -173,22 +196,26 @@ def _maker(config):
     return load_class(config.target)
 
 
-def _outputs(target, result, n):
-    """Return (torque, saturated or None) of update's result, or raise naming the shape."""
+def _outputs(target, result, n, motors=False):
+    """
+    Return (command, saturated or None) of update's result, or raise naming the shape.
+
+    command: torque (n, 3), or with motors (``output: motors``) rotor speeds (n, 4).
+    """
+    shape = (_MOTORS_SHAPE if motors else _SHAPE).replace('N', str(n))
     saturated = None
     if isinstance(result, tuple):
         if len(result) != 2:
             raise ParameterError('controller.target', target,
                                  f'update returned a tuple of {len(result)}: it must return '
-                                 f'{_SHAPE.replace("N", str(n))}')
+                                 f'{shape}')
         result, saturated = result
-    if not isinstance(result, np.ndarray) or result.shape != (n, 3) or \
+    if not isinstance(result, np.ndarray) or result.shape != (n, 4 if motors else 3) or \
             result.dtype != np.float64:
         got = (f'shape {result.shape} dtype {result.dtype}' if isinstance(result, np.ndarray)
                else type(result).__name__)
         raise ParameterError('controller.target', target,
-                             f'update returned {got}: it must return '
-                             f'{_SHAPE.replace("N", str(n))}')
+                             f'update returned {got}: it must return {shape}')
     if saturated is not None and (not isinstance(saturated, np.ndarray) or
                                   saturated.shape != (n,) or saturated.dtype != np.bool_):
         got = (f'shape {saturated.shape} dtype {saturated.dtype}'
@@ -226,7 +253,7 @@ def check(config):
         raise ParameterError('controller.target', config.target,
                              f'failed on a probe of {n} runs: {type(error).__name__}: '
                              f'{error}') from None
-    _, saturated = _outputs(config.target, result, n)
+    _, saturated = _outputs(config.target, result, n, config.motors)
     if saturated is None and 'saturation_time' in config.thresholds:
         raise ParameterError('pass.saturation_time', config.thresholds['saturation_time'],
                              f'needs the saturation of the controller, and '
@@ -320,8 +347,11 @@ class _Group:
                                      config.settling_band, config.transient,
                                      config.vehicle.publish_decimation, index_of_turbulence)
         self.scratch = self.records[5].scratch
-        # The controller's command, written here before each call (views of the rows).
-        self.torque = self.scratch[stepped.TORQUE]
+        self.rotors = self.g.rotors
+        # The controller's command, written here before each call (views of the rows):
+        # the torque, or with the rotors their 4 speeds.
+        self.command = (self.scratch[stepped.TORQUE] if self.rotors is None
+                        else self.rotors.command)
         self.cut = self.records[5].flags[stepped.CUT]
 
     def call(self, config, start, k, steps, time, turbulence_from, turbulence_to, sampling,
@@ -329,12 +359,21 @@ class _Group:
         from ..control import batch, stepped
         sample = batch.Sample(int(k), float(time), int(turbulence_from), int(turbulence_to),
                               bool(sampling), int(offset), float(sample_dt), 0, self.g.n)
-        stepped.sample_rows(bool(start), sample, *self.records)
+        stepped.sample_rows(bool(start), sample, *self.records, self.rotors)
 
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
         from ..control import stepped
-        return self.scratch[stepped.MEASURED] if self.g.gyro_on else self.g.omega
+        # With the rotors the reading row holds the truth without a gyro, and stuck axes.
+        if self.g.gyro_on or self.rotors is not None:
+            return self.scratch[stepped.MEASURED]
+        return self.g.omega
+
+    def dropped(self):
+        """Return (n,) bool: the vehicles whose imu of this sample was dropped (rotors)."""
+        if self.rotors is None:
+            return np.zeros(self.g.n, dtype=bool)
+        return self.rotors.dropped
 
 
 def evaluate(config, cols, groups, steps, index_of_turbulence):
@@ -367,18 +406,20 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
             rate[part.rows] = part.rate().T
             setpoint[part.rows] = np.where((time < part.g.step_time)[:, None], IDENTITY,
                                            part.g.target.T)
-        torque, saturated = _outputs(config.target, controller.update(
-            time, attitude.copy(), rate.copy(), setpoint.copy()), n)
+        command, saturated = _outputs(config.target, controller.update(
+            time, attitude.copy(), rate.copy(), setpoint.copy()), n, config.motors)
         reported = reported and saturated is not None
-        failed |= ~np.isfinite(torque).all(axis=1)
-        torque = np.where(failed[:, None], 0.0, torque)
+        failed |= ~np.isfinite(command).all(axis=1)
+        command = np.where(failed[:, None], 0.0, command)
         cut = (saturated if saturated is not None else np.zeros(n, dtype=bool)) & ~failed
         upto = int(index_of_turbulence[k]) if k < steps else cursor
         sampling = (k + 1) % v.publish_decimation == 0
         now_ns = time_ns + v.step_ns
         for part in parts:
-            part.torque[:] = torque[part.rows].T
-            part.cut[:] = cut[part.rows]
+            # A vehicle whose imu was dropped keeps its command, as the cascade's does.
+            held = part.dropped()
+            part.command[:] = np.where(held, part.command, command[part.rows].T)
+            part.cut[:] = np.where(held, part.cut, cut[part.rows])
             part.call(config, False, k, steps, time, cursor, max(cursor, upto), sampling,
                       6 * samples, (now_ns - last_sample_ns) / 1e9)
         cursor = max(cursor, upto)

@@ -113,14 +113,22 @@ def parse(fixed, controller_fixed):
 def check_controller(config_vehicle, controller, kind):
     """Refuse a controller that cannot fly the rotors (or a rotor one without them)."""
     if config_vehicle.motors:
-        if kind != 'reference':
+        if kind == 'compiled':
             raise ParameterError('controller.kind', kind,
-                                 'with vehicle.actuation motors only the reference cascade '
-                                 'flies the campaign (output motors)')
+                                 'cannot fly vehicle.actuation motors yet: a compiled law '
+                                 'writes a torque u (3,), and the campaign kernel has no '
+                                 'allocation pass for a law; use kind python (update returns '
+                                 'rotor speeds (N, 4) rad/s) or the reference cascade')
+        if kind == 'policy':
+            raise ParameterError('controller.kind', kind,
+                                 "cannot fly vehicle.actuation motors: the env task's action "
+                                 'is a torque (3 values in [-1, 1]), not 4 rotor speeds; use '
+                                 'kind python or the reference cascade')
         if controller.output != 'motors':
             raise ParameterError('controller.output', controller.output,
-                                 "must be 'motors' with vehicle.actuation motors: the cascade "
-                                 'allocates its torque to the rotors')
+                                 "must be 'motors' with vehicle.actuation motors: the "
+                                 'controller commands the 4 rotor speeds (the cascade '
+                                 'allocates its torque to them)')
     elif controller.output == 'motors':
         raise ParameterError('controller.output', controller.output,
                              "needs vehicle.actuation 'motors' (and a preset or the rotors' "

@@ -8,7 +8,9 @@ compiled passes of :mod:`.batch`: the run's figures (:func:`.metrics.sample`), t
 k < n the disturbance, the plant step with the command held, the quaternion's
 renormalisation, the divergence hold and the gyro's sample. The caller runs its
 controller between two calls on the state the rows hold, so a vehicle's plant, gyro,
-disturbance and figures are those of the reference kernel given the same commands.
+disturbance and figures are those of the reference kernel given the same commands. With
+the rotors (``output: motors``) the controller's commands are the 4 rotor speeds, which
+go to the rotors' plant step as they are.
 
 Rows and units as in :mod:`.batch`; the records' rows (the state, the loop's scratch,
 flags and figures, the gyro's bias) persist between calls.
@@ -27,7 +29,8 @@ CUT = 1
 
 
 @compiled.jit
-def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tensor, lag):
+def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tensor, lag,
+                rotors):
     """
     Start the loops of N vehicles (start), or take sample k's body after the controller.
 
@@ -37,7 +40,10 @@ def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tenso
     figures with the controller's saturation (loop.flags[1]), and for k < run.steps the
     disturbance, the plant step under the controller's torque (loop.scratch[30:33], N m)
     and the gyro's reading when sampling. The other arguments are
-    :func:`.batch.closed_loop_rows`'s; the records' rows persist between calls.
+    :func:`.batch.closed_loop_rows`'s; the records' rows persist between calls. rotors
+    (:class:`.rotor_loop.Rotors`, None without them): the command is the rotor speeds
+    (rotors.command, rad/s, the controller's own, no allocation), the faults start
+    before the step, and the gyro's reading holds its stuck axes.
     """
     n = state.omega.shape[1]
     for first in range(0, n, batch.CHUNK):
@@ -46,4 +52,4 @@ def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tenso
             batch.start_chunk(run, state, disturbance, loop, first, last)
         else:
             batch.after_control(batch.chunk_of(sample, first, last), run, state, model,
-                                disturbance, gyro, loop, tensor, lag, None)
+                                disturbance, gyro, loop, tensor, lag, rotors)

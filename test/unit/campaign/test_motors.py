@@ -185,8 +185,11 @@ def test_a_preset_sets_the_vehicle_the_rotors_and_the_controller():
     ({'faults': {'motor': {'uniform': [1, 4]}}}, 'faults.motor'),
     ({'faults': {'gyro_stuck_axes': 'w'}}, 'faults.gyro_stuck_axes'),
     ({'faults': {'imu_dropout': -0.1}}, 'faults.imu_dropout'),
-    ({'controller': {'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'}},
+    ({'controller': {'kind': 'compiled', 'target': 'examples.geometric_law:law'}},
      'controller.kind'),
+    ({'controller': {'kind': 'policy', 'target': 'policy.onnx'}}, 'controller.kind'),
+    ({'controller': {'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade',
+                     'output': 'torque'}}, 'controller.output'),
     ({'controller': {'output': 'torque'}}, 'controller.output'),
     ({'vehicle': {'actuation': 'motors', 'preset': 'no_such_vehicle'}}, 'vehicle.preset'),
 ])
@@ -239,3 +242,52 @@ def test_study_campaign_replay_runs_a_rotor_run_again_bit_for_bit_and_writes_its
     assert sim.with_changes(lockstep=False, lockstep_handshake=False, publish_clock=False,
                             command_timeout=inputs.sim.command_timeout) == inputs.sim
     assert scene.faults.as_dict() == inputs.faults.as_dict()
+
+
+# The rotor campaign without dropouts (a python controller is called for every run at
+# every sample; the command of a run whose imu is dropped is held, which the cascade's
+# own integral does not see).
+PYTHON_ROTORS = dict(CRAZYFLIE, campaign={'runs': 24, 'duration': 0.8, 'seed': 4, 'block': 24},
+                     faults={k: v for k, v in CRAZYFLIE['faults'].items()
+                             if not k.startswith('imu_dropout')})
+USER = 'user_controllers'
+
+
+def python_rotors(name):
+    return dict(PYTHON_ROTORS, controller={'kind': 'python', 'target': f'{USER}:{name}'})
+
+
+def test_a_python_controller_commands_the_rotors_as_the_cascade_does_bit_for_bit():
+    # The cascade and its allocation, interpreted per run in the controller, through the
+    # stepped kernel's rotor plant step: the same arithmetic as the compiled kernel's.
+    from quad_attitude_sim.campaign import controllers
+    reference = runs.evaluate(config.parse(PYTHON_ROTORS), 0)
+    c = config.parse(python_rotors('RotorCascade'))
+    controllers.check(c)
+    out = controllers.evaluate_block(c, 0)
+    for name in FIGURES:
+        assert all(same(a, b) for a, b in zip(out[name], reference[name])), name
+    assert not out['controller_failed'].any()
+    # The faults act on the python controller's runs too: some fail, some pass.
+    assert (out['faults.time'] < c.duration).any()
+    assert 0 < out['passed'].sum() < len(out['passed'])
+
+
+def test_a_python_rotor_controller_that_gives_nan_fails_that_run_only():
+    from quad_attitude_sim.campaign import controllers
+    reference = runs.evaluate(config.parse(PYTHON_ROTORS), 0)
+    out = controllers.evaluate_block(config.parse(python_rotors('NanRotorCascade')), 0)
+    assert list(np.flatnonzero(out['controller_failed'])) == [3]
+    assert not out['passed'][3] and out['margin'][3] == -np.inf
+    others = np.arange(len(out['index'])) != 3
+    for name in FIGURES:
+        assert all(same(a, b) for a, b in zip(out[name][others], reference[name][others])), name
+
+
+def test_a_python_controller_giving_torque_to_the_rotors_is_refused_naming_n_4():
+    from quad_attitude_sim.campaign import controllers
+    c = config.parse(python_rotors('TorqueForRotors'))
+    with pytest.raises(ParameterError) as caught:
+        controllers.check(c)
+    assert caught.value.name == 'controller.target'
+    assert 'shape (2, 3)' in str(caught.value) and 'rotor speeds (2, 4)' in str(caught.value)
