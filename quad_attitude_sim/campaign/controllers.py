@@ -19,13 +19,17 @@ The controller a campaign flies: the package's compiled cascade, or the user's o
   the gyro's reading (body FLU, rad/s) and setpoint (N, 4) the attitude setpoint in
   force. It returns the torque (N, 3) float64 in N m, or ``(torque, saturated)`` with
   saturated (N,) bool, whether the command was cut on some axis (without it
-  ``saturation_time`` is null). Between two updates the block's plant is stepped by the
+  ``saturation_time`` is null). With the rotors (``vehicle.actuation: motors``) it
+  returns the 4 rotor speeds (N, 4) float64 in rad/s instead (the plant's rotors take
+  them as they are), reset() also gets the cascade's allocation
+  (:func:`_allocation_values`), and a run whose imu is dropped keeps its command.
+  Between two updates the block's plant is stepped by the
   compiled plant step of the reference kernel (:mod:`..control.stepped`), so the plant,
   the gyro, the disturbance and the figures are the reference kernel's code.
 
 A controller is refused before any block runs (:func:`check`), naming it and what it
 should have given, when it does not import, has the wrong signature, or returns the
-wrong shape or dtype on a probe of two runs. A run whose torque is not finite is
+wrong shape or dtype on a probe of two runs. A run whose command is not finite is
 marked ``controller_failed`` and fails; its command is 0 from then on, and the
 campaign goes on. The table's rows of a ``python`` block depend on the whole block
 (numpy's products can depend on the batch's shape), so a run is replayed by running
@@ -370,7 +374,7 @@ class _Group:
         return self.g.omega
 
     def dropped(self):
-        """Return (n,) bool: the vehicles whose imu of this sample was dropped (rotors)."""
+        """Return (n,) bool, True for a vehicle whose imu of this sample was lost (rotors)."""
         if self.rotors is None:
             return np.zeros(self.g.n, dtype=bool)
         return self.rotors.dropped
