@@ -15,7 +15,8 @@ every key and its unit are in ``docs/campaigns.md``; in short::
     actuator_time_constant, gyro: {noise_density, bias_random_walk, bias},
     initial_angular_velocity, disturbance: {profile, ...}, setpoint: {time, roll, pitch,
     yaw}, gains: {attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain},
-    faults: {motor_efficiency, time}, metrics: {settling_band, transient}, pass: {...}
+    faults: {motor_efficiency, time}, metrics: {settling_band, transient}, pass: {...},
+    estimator: the attitude estimator, its sensors and the field (:mod:`.estimation`)
 
 A sampled value is a number (fixed) or a distribution: ``{uniform: [lo, hi]}``,
 ``{loguniform: [lo, hi]}`` (lo > 0) or ``{choice: [v, ...]}``, each optionally with
@@ -58,7 +59,7 @@ PASS_KEYS = ('rise_time', 'overshoot', 'settling_time', 'peak_error', 'final_err
              'saturation_time', 'clamped')
 SECTIONS = ('campaign', 'vehicle', 'controller', 'inertia', 'actuator_time_constant', 'gyro',
             'initial_angular_velocity', 'disturbance', 'setpoint', 'gains', 'faults',
-            'metrics', 'pass')
+            'metrics', 'pass', 'estimator')
 # Within the configuration's triangle inequality test, as sim.params allows.
 _SLACK = 1e-12
 
@@ -121,6 +122,8 @@ class Config:
     kind: str = 'reference'  # the controller: reference, python, compiled, policy
     target: str = None       # 'module:Class', 'module:function' or an ONNX file
     output: str = 'torque'   # what the controller commands: torque (N m)
+    estimator: object = None  # EstimatorParams (its fixed values): the controller flies on
+    # the estimate; None: on the true attitude
 
     @property
     def steps(self):
@@ -375,6 +378,13 @@ def parse(document):
         else:
             sampled[f'parameters.{name}'] = distribution(key, value)
 
+    from . import estimation
+    estimator = estimation.parse(document.get('estimator'), sampled, h)
+    if estimator is not None and controller_kind != 'reference':
+        raise ParameterError('estimator', '{...}',
+                             f"flies with controller.kind 'reference' only, not "
+                             f"'{controller_kind}'")
+
     faults = _mapping('faults', document.get('faults', {}), ('motor_efficiency', 'time'))
     efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))
     if not 0.0 <= efficiency <= 1.0:
@@ -408,7 +418,7 @@ def parse(document):
                 raise ParameterError(f'pass.{key}', value, 'must be >= 0')
     return Config(runs, duration, seed, block, vehicle, controller, sampled, kind,
                   sample_time or h, efficiency, fault_time, band, transient, thresholds,
-                  document, controller_kind, target, output)
+                  document, controller_kind, target, output, estimator)
 
 
 def load(path, controller=None):

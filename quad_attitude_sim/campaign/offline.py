@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import estimation
 from .config import AXES, PRODUCT_AXES
 from .runs import margin, passed, target_of
 from ..control import metrics
@@ -32,6 +33,7 @@ class Inputs(NamedTuple):
     steps: int
     setpoint: object     # attitude_steps Profile
     disturbance: object  # torque Profile, or None for none
+    estimator: object = None  # EstimatorParams, or None: the controller reads the truth
 
 
 def _vector(row, name, names=AXES):
@@ -66,7 +68,8 @@ def inputs(config, row):
         gyro_noise_density=float(row['gyro_noise_density']),
         gyro_bias_random_walk=float(row['gyro_bias_random_walk']),
         gyro_bias=_vector(row, 'gyro_bias'), noise_seed=int(row['noise_seed']),
-        initial_angular_velocity=_vector(row, 'initial_angular_velocity'))
+        initial_angular_velocity=_vector(row, 'initial_angular_velocity'),
+        **estimation.sim_changes(config, row))
     controller = config.controller.with_changes(**{
         key: _vector(row, key) for key in ('attitude_gain', 'rate_gain', 'rate_integral_gain',
                                            'rate_derivative_gain')})
@@ -74,7 +77,8 @@ def inputs(config, row):
         'profile': 'attitude_steps', 'times': [float(row['setpoint.time'])],
         'roll': [float(row['setpoint.roll'])], 'pitch': [float(row['setpoint.pitch'])],
         'yaw': [float(row['setpoint.yaw'])]})
-    return Inputs(sim, controller, config.steps, setpoint, _disturbance(config, row))
+    return Inputs(sim, controller, config.steps, setpoint, _disturbance(config, row),
+                  estimation.estimator_of(config, row))
 
 
 def replay(config, row):
@@ -87,7 +91,8 @@ def replay(config, row):
     run_inputs = inputs(config, row)
     run = run_closed_loop(run_inputs.sim, run_inputs.controller, run_inputs.steps,
                           attitude_setpoint=run_inputs.setpoint,
-                          disturbance=run_inputs.disturbance)
+                          disturbance=run_inputs.disturbance,
+                          estimator=run_inputs.estimator)
     step_time = float(row['setpoint.time'])
     target = target_of(float(row['setpoint.roll']), float(row['setpoint.pitch']),
                        float(row['setpoint.yaw']))

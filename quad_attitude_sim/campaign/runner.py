@@ -243,13 +243,17 @@ def prepare_kernels(config, progress=False):
     """
     Compile (or load) the closed-loop kernel for every model combination config can draw.
 
+    With the configuration's estimator, its variant of each (the only ones it calls).
+
     Run before the blocks, so that each worker loads the kernels from the cache this
     process filled, none compiling them; announced on stderr when it compiles, with a
     progress bar with progress. Returns the number of signatures compiled.
     """
     from ..control import batch
     from ..physics import compiled
-    return compiled.prepare(batch.signatures(model_combinations(config)), progress=progress)
+    return compiled.prepare(batch.signatures(model_combinations(config),
+                                             estimator=config.estimator is not None),
+                            progress=progress)
 
 
 def run(config, out, workers=1, scheduler=None, resume=False, progress=False, on_block=None,

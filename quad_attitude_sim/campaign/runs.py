@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from . import estimation
 from .config import AXES, ParameterError, PRODUCT_AXES
 from ..control import metrics
 from ..physics import quaternion
@@ -94,7 +95,7 @@ def derive(config, out):
         out[f'inertia_products.{axis}'] = scale * out[f'inertia_p{axis}']
     if config.disturbance == 'gust':
         out['disturbance.end'] = out['disturbance.start'] + out['disturbance.duration']
-    return out
+    return estimation.derive(config, out)
 
 
 def target_of(roll, pitch, yaw):
@@ -199,7 +200,8 @@ def group_inputs(config, cols, rows, steps, index_of_turbulence):
         gyro_normals=gyro_normals, gyro=np.ascontiguousarray(np.array([noise, walk])),
         bias=bias, gyro_active=active, axis=np.empty((3, n)), levels=np.empty((3, n)),
         angle=np.empty(n), running=np.empty((batch.RUNNING, n)),
-        diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_))
+        diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_),
+        estimator=estimation.rows(config, cols, rows, steps))
 
 
 def _group(config, cols, rows, steps, index_of_turbulence):
@@ -208,6 +210,8 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     v, c = config.vehicle, config.controller
     g = group_inputs(config, cols, rows, steps, index_of_turbulence)
     n = g.n
+    # Only given when on: an estimator of None would be a signature of its own.
+    estimator = {} if g.estimator is None else {'estimator': g.estimator}
     batch.closed_loop_rows(
         steps, v.step_ns, c.max_update_interval_ns, g.omega, g.q, g.inertia, g.tensor,
         g.actuator, g.time_constant, g.max_torque, g.limit, g.gains, c.feed_forward,
@@ -216,7 +220,7 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         g.turbulent, g.turbulence, index_of_turbulence, g.phi, g.kick, g.sigma, g.gyro_on,
         g.gyro_normals, g.gyro, g.bias, g.gyro_active,
         v.publish_decimation, g.running, g.diverged, g.clamped, np.empty((batch.SCRATCH, n)),
-        np.empty((2, n), dtype=np.bool_))
+        np.empty((2, n), dtype=np.bool_), **estimator)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

@@ -26,7 +26,8 @@ actuator lag (actuator rows or None) are each a signature; the gyro and the turb
 are arrays with a neutral value when off (no normals, a run's gyro flagged inactive), so
 they add none. The rotor model and its motor efficiency fault join as the ``rotors``
 argument of :func:`..sim.plant.advance` (None here); an efficiency of 1.0 is the neutral
-value. An estimator joins between the gyro's reading and the controller's input.
+value. The estimator (:mod:`.estimation_kernel`) joins between the sensors' readings and
+the controller's input, as one optional argument (None: off, a signature of its own).
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
@@ -36,7 +37,7 @@ integral_limit, max_rate_setpoint, max_torque, inertia (3 rows each, the control
 import numba
 import numpy as np
 
-from . import controller, metrics
+from . import controller, estimation_kernel, metrics
 from ..physics import compiled, primitives, quaternion
 from ..physics.compiled import lag_of, principal_of, quaternion_of, row3, state_of, tensor_of
 from ..sim import plant, profiles, sensors
@@ -264,7 +265,7 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                      window_torque,
                      turbulent, turbulence, turbulence_index, phi, kick, sigma, gyro_on,
                      gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
-                     clamped, scratch, flags):
+                     clamped, scratch, flags, estimator=None):
     """
     Run the closed loop of N vehicles for steps steps, in place; keep only the figures.
 
@@ -286,7 +287,8 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
     gyro_active (N,) bool (an inactive gyro reads the truth), sampled every
     decimation-th step. Written: running (9, N) (:func:`.metrics.sample`'s values after
     the last sample), diverged and clamped (N,) bool. Scratch: scratch (SCRATCH, N)
-    float, flags (2, N) bool.
+    float, flags (2, N) bool. estimator: None, or an
+    :class:`.estimation_kernel.Estimation`: the controller flies on its estimate.
     """
     n = omega.shape[1]
     h = step_ns / 1e9
@@ -317,12 +319,15 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
             else:
                 fresh, dt = controller.update_timing(time_ns, time_ns - step_ns,
                                                      max_interval_ns)
-            _error_chunk(time, q, step_time, target, error, first, last)
-            _scale_chunk(error, scale, first, last)
             # Without a gyro the controller reads the true rate, omega itself.
-            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup,
-                        measured if gyro_on else omega, last_omega, integral, torque, cut,
-                        first, last)
+            seen_q, seen_rate = q, measured if gyro_on else omega
+            if estimator is not None:
+                estimation_kernel.filter_chunk(estimator, seen_rate, k == 0, h, first, last)
+                seen_q, seen_rate = estimator.attitude, estimator.rates
+            _error_chunk(time, seen_q, step_time, target, error, first, last)
+            _scale_chunk(error, scale, first, last)
+            _rate_chunk(fresh, dt, error, scale, gains, feed_forward, anti_windup, seen_rate,
+                        last_omega, integral, torque, cut, first, last)
             _metrics_chunk(k, steps, time, q, step_time, target, axis, levels, transient, cut,
                            running, first, last)
             if k == steps:
@@ -342,17 +347,23 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                                       step_clamped, diverged, clamped, gyro_on, gyro_normals, gyro,
                                       bias, gyro_active, sampling, 6 * samples,
                                       (now_ns - last_sample_ns) / 1e9, measured, first, last)
+            if estimator is not None:
+                estimation_kernel.read_chunk(estimator, omega, q, sampling, samples > 0,
+                                             6 * samples, (now_ns - last_sample_ns) / 1e9,
+                                             first, last)
             if sampling:
                 samples += 1
                 last_sample_ns = now_ns
 
 
-def signatures(combinations=((False, False), (False, True), (True, False), (True, True))):
+def signatures(combinations=((False, False), (False, True), (True, False), (True, True)),
+               estimator=False):
     """
     Return (kernel, arguments) of :func:`closed_loop_rows` for each (tensor, lag) combination.
 
     combinations: (full inertia tensor, actuator lag) pairs, by default all four the
-    package uses (:func:`..physics.compiled.prepare`).
+    package uses (:func:`..physics.compiled.prepare`); estimator: with the estimator
+    (an :class:`.estimation_kernel.Estimation`), compiled on first use, not warmed.
     """
     n = 1
     one = np.ones((3, n))
@@ -374,7 +385,8 @@ def signatures(combinations=((False, False), (False, True), (True, False), (True
             np.zeros((2, n)), np.zeros((3, n)), np.zeros(n, dtype=np.bool_), 1,
             np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),
             np.zeros(n, dtype=np.bool_), np.zeros((SCRATCH, n)),
-            np.zeros((2, n), dtype=np.bool_))))
+            np.zeros((2, n), dtype=np.bool_))
+            + ((estimation_kernel.example(n),) if estimator else ())))
     return examples
 
 
