@@ -19,6 +19,11 @@ The Monte Carlo campaign's benchmarks, as ratios against baselines measured in t
   steps), ``compiled`` (``examples/compiled_cascade.py``, the cascade as a fused law)
   and ``geometric`` (``examples/geometric_law.py``), and ``policy``, an MLP of 64 x 64
   (tanh) in onnxruntime on the CPU, a PD law in its weights (both reported, no target).
+* ``estimator``: body-steps per second of one block of N = 4096 runs of the target case
+  with the estimator (its defaults: config/imu_adis16448.yaml's accelerometer and
+  magnetometer noise) and that file's gyro noise, against the reference campaign with
+  the same gyro noise (the controller on the true attitude), and the ideal plant's
+  (no noise) beside them; repeats interleaved.
 * ``cluster``: one campaign on a local Dask cluster of 1 worker process and of 2,
   each cluster started and warmed before the clock starts; the ratio of their times.
 * ``million``: the installed ``study campaign`` of 1e6 runs of 4 s in a subprocess on 2
@@ -43,7 +48,7 @@ from quad_attitude_sim.ros.testing import executable
 
 from .common import interleaved
 
-__all__ = ['CONFIG', 'TARGETS', 'run', 'table_lines']
+__all__ = ['CONFIG', 'TARGETS', 'estimator', 'run', 'table_lines']
 
 # Targets: (figure, relation, limit, what it says), as the runner's.
 TARGETS = (
@@ -51,6 +56,7 @@ TARGETS = (
     ('cluster 2 / 1 workers', '>=', 1.6, '>= 1.6 x one worker'),
     ('python controller / reference', '>=', 0.2, '>= 0.2 x the compiled reference'),
     ('compiled law / reference', '>=', 0.8, '>= 0.8 x the compiled reference'),
+    ('estimator / reference', '>=', 0.25, '>= 0.25 x the reference with the same noise'),
 )
 
 IDEAL = {
@@ -72,8 +78,10 @@ MODELS = dict(
     gyro={'noise_density': {'uniform': [0.0, 2e-4]}, 'bias_random_walk': 3.88e-5},
     disturbance={'profile': 'turbulence', 'sigma': [{'uniform': [0.0, 0.01]}, 0.005, 0.0]})
 CONFIG = {'full': {'n': 100_000, 'repeats': 5, 'controllers': {'n': 4096, 'repeats': 3},
+                   'estimator': {'n': 4096, 'repeats': 3},
                    'cluster': {'runs': 131_072, 'block': 16_384, 'repeats': 3}},
           'smoke': {'n': 2_000, 'repeats': 1, 'controllers': {'n': 256, 'repeats': 1},
+                    'estimator': {'n': 256, 'repeats': 1},
                     'cluster': {'runs': 2_000, 'block': 500, 'repeats': 1}}}
 # The controllers of the user's that controllers() flies, as controller sections.
 FLOWN = {
@@ -203,6 +211,29 @@ def controllers(n=4096, repeats=3):
             'ratio': {name: rate[name] / rate['reference'] for name in flown}}
 
 
+# config/imu_adis16448.yaml's gyro, as the estimator's sensors default to its noise.
+ADIS_GYRO = {'noise_density': 3.3937e-04, 'bias_random_walk': 3.8785e-05}
+
+
+def estimator(n=4096, repeats=3):
+    """Return the body-steps per second of one block with the estimator, and without it."""
+    from quad_attitude_sim.campaign import config, runs
+    block = dict(IDEAL['campaign'], runs=n, block=n)
+    parsed = {'ideal': config.parse(dict(IDEAL, campaign=block)),
+              'reference': config.parse(dict(IDEAL, campaign=block, gyro=ADIS_GYRO)),
+              'estimator': config.parse(dict(IDEAL, campaign=block, gyro=ADIS_GYRO,
+                                             estimator={}))}
+    steps = parsed['reference'].steps
+    load = _load()
+    # The warm-up run compiles or loads every kernel; the best of the repeats counts.
+    seconds, _ = interleaved({name: (lambda c=c: runs.evaluate(c, 0))
+                              for name, c in parsed.items()}, repeats)
+    rate = {name: n * steps / min(times) for name, times in seconds.items()}
+    return {'n': n, 'steps': steps, 'load': load, 'load_after': _load(),
+            'body_steps_per_s': rate, 'ratio': rate['estimator'] / rate['reference'],
+            'ideal_ratio': rate['estimator'] / rate['ideal']}
+
+
 _TWO_PROCESSES = """
 import sys, time
 sys.path.insert(0, {root!r})
@@ -322,6 +353,8 @@ def run(mode='full', with_million=False, with_cluster=True):
     figures['controllers'] = controllers(**c['controllers'])
     ratios['python controller / reference'] = figures['controllers']['ratio']['python']
     ratios['compiled law / reference'] = figures['controllers']['ratio']['compiled']
+    figures['estimator'] = estimator(**c['estimator'])
+    ratios['estimator / reference'] = figures['estimator']['ratio']
     if with_cluster:
         figures['cluster'] = cluster(**c['cluster'])
         ratios['cluster 2 / 1 workers'] = figures['cluster']['ratio']
@@ -347,6 +380,12 @@ def table_lines(f):
                      f'{rate["reference"]:>12.4g} {rate["python"]:>12.4g} '
                      f'{rate["compiled"]:>12.4g} body-steps/s (geometric law '
                      f'{rate["geometric"]:.4g}, policy MLP 64 x 64 {rate["policy"]:.4g})')
+    if 'estimator' in f:
+        e = f['estimator']
+        rate = e['body_steps_per_s']
+        lines.append(f'{"campaign: N=" + str(e["n"]) + " reference / estimator":<44} '
+                     f'{rate["reference"]:>12.4g} {rate["estimator"]:>12.4g} body-steps/s '
+                     f'({e["ratio"]:.2f}x; the ideal plant {rate["ideal"]:.4g})')
     if 'cluster' in f:
         c = f['cluster']
         lines.append(f'{"campaign: " + str(c["runs"]) + " runs, 1 / 2 workers":<44} '

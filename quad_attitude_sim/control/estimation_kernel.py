@@ -37,7 +37,7 @@ import numpy as np
 
 from . import estimator
 from ..physics import compiled, quaternion
-from ..physics.compiled import quaternion_of, row3
+from ..physics.compiled import row3, row4
 from ..sim import sensors
 
 __all__ = ['Estimation', 'example', 'filter_chunk', 'first_estimate', 'read_chunk']
@@ -72,7 +72,7 @@ class Estimation(NamedTuple):
 
 def _read_one(e, omega, q, i, sample, offset, dt):
     """Write vehicle i's accelerometer and magnetometer readings: a sample, or the truth."""
-    q_i = quaternion_of(q, i)
+    q_i = row4(q, i)
     force = sensors.specific_force(q_i, row3(omega, i), row3(omega, i), None, e.gravity[i])
     field = sensors.magnetic_field(q_i, row3(e.field, i))
     if sample and e.accel_active[i]:
@@ -115,7 +115,7 @@ def _update_one(e, rate, i, fresh, dt):
     if fresh or not e.propagate[i]:
         r = (gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2])
     else:
-        q_i = quaternion_of(e.q, i)
+        q_i = row4(e.q, i)
         accel = row3(e.force, i)
         mag = row3(e.field_body, i)
         fuse = e.use_mag[i]
@@ -131,7 +131,7 @@ def _update_one(e, rate, i, fresh, dt):
         e.q[0, i], e.q[1, i], e.q[2, i], e.q[3, i] = new_q
         e.bias[0, i], e.bias[1, i], e.bias[2, i] = b
     e.rates[0, i], e.rates[1, i], e.rates[2, i] = r
-    a = quaternion.multiply(IDENTITY, quaternion_of(e.q, i))
+    a = quaternion.multiply(IDENTITY, row4(e.q, i))
     e.attitude[0, i], e.attitude[1, i], e.attitude[2, i], e.attitude[3, i] = a
 
 
