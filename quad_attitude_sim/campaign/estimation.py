@@ -27,8 +27,8 @@ import math
 
 import numpy as np
 
-from ..control import params as control_params
 from ..control import estimation_kernel
+from ..control import params as control_params
 from ..physics import quaternion
 from ..sim import sensors
 from ..sim.params import ParameterError

@@ -210,8 +210,6 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     v, c = config.vehicle, config.controller
     g = group_inputs(config, cols, rows, steps, index_of_turbulence)
     n = g.n
-    # Only given when on: an estimator of None would be a signature of its own.
-    estimator = {} if g.estimator is None else {'estimator': g.estimator}
     batch.closed_loop_rows(
         steps, v.step_ns, c.max_update_interval_ns, g.omega, g.q, g.inertia, g.tensor,
         g.actuator, g.time_constant, g.max_torque, g.limit, g.gains, c.feed_forward,
@@ -220,7 +218,7 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         g.turbulent, g.turbulence, index_of_turbulence, g.phi, g.kick, g.sigma, g.gyro_on,
         g.gyro_normals, g.gyro, g.bias, g.gyro_active,
         v.publish_decimation, g.running, g.diverged, g.clamped, np.empty((batch.SCRATCH, n)),
-        np.empty((2, n), dtype=np.bool_), **estimator)
+        np.empty((2, n), dtype=np.bool_), g.estimator)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

@@ -27,7 +27,8 @@ are arrays with a neutral value when off (no normals, a run's gyro flagged inact
 they add none. The rotor model and its motor efficiency fault join as the ``rotors``
 argument of :func:`..sim.plant.advance` (None here); an efficiency of 1.0 is the neutral
 value. The estimator (:mod:`.estimation_kernel`) joins between the sensors' readings and
-the controller's input, as one optional argument (None: off, a signature of its own).
+the controller's input, as one argument, always given (None: off; with an estimator, a
+signature of its own).
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
@@ -265,7 +266,7 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
                      window_torque,
                      turbulent, turbulence, turbulence_index, phi, kick, sigma, gyro_on,
                      gyro_normals, gyro, bias, gyro_active, decimation, running, diverged,
-                     clamped, scratch, flags, estimator=None):
+                     clamped, scratch, flags, estimator):
     """
     Run the closed loop of N vehicles for steps steps, in place; keep only the figures.
 
@@ -287,8 +288,8 @@ def closed_loop_rows(steps, step_ns, max_interval_ns, omega, q, inertia, tensor,
     gyro_active (N,) bool (an inactive gyro reads the truth), sampled every
     decimation-th step. Written: running (9, N) (:func:`.metrics.sample`'s values after
     the last sample), diverged and clamped (N,) bool. Scratch: scratch (SCRATCH, N)
-    float, flags (2, N) bool. estimator: None, or an
-    :class:`.estimation_kernel.Estimation`: the controller flies on its estimate.
+    float, flags (2, N) bool. estimator: None (always given: its None is the signature's),
+    or an :class:`.estimation_kernel.Estimation`: the controller flies on its estimate.
     """
     n = omega.shape[1]
     h = step_ns / 1e9
@@ -386,7 +387,7 @@ def signatures(combinations=((False, False), (False, True), (True, False), (True
             np.zeros((RUNNING, n)), np.zeros(n, dtype=np.bool_),
             np.zeros(n, dtype=np.bool_), np.zeros((SCRATCH, n)),
             np.zeros((2, n), dtype=np.bool_))
-            + ((estimation_kernel.example(n),) if estimator else ())))
+            + (estimation_kernel.example(n) if estimator else None,)))
     return examples
 
 

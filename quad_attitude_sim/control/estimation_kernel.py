@@ -29,7 +29,6 @@ Rows: (3, N) and (4, N) as in :mod:`.batch`; ``normals`` (6 S, N) for S publishe
 samples down a column, each sensor's stream as the single sensor draws it.
 """
 
-import math
 from typing import NamedTuple
 
 import numba

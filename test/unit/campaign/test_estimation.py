@@ -160,7 +160,7 @@ def test_no_estimator_section_changes_nothing():
     assert c.estimator is None
     cols = runs.columns(c, 0)
     assert not [k for k in cols if k.startswith(('estimator', 'accelerometer', 'magnet'))]
-    assert len(batch.signatures()[0][1]) == len(batch.signatures(estimator=True)[0][1]) - 1
+    assert batch.signatures()[0][1][-1] is None
     assert isinstance(batch.signatures(estimator=True)[0][1][-1],
                       estimation_kernel.Estimation)
 
