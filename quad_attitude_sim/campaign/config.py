@@ -380,10 +380,10 @@ def parse(document):
 
     from . import estimation
     estimator = estimation.parse(document.get('estimator'), sampled, h)
-    if estimator is not None and controller_kind != 'reference':
+    if estimator is not None and controller_kind == 'compiled':
         raise ParameterError('estimator', '{...}',
-                             f"flies with controller.kind 'reference' only, not "
-                             f"'{controller_kind}'")
+                             "flies with controller.kind 'reference', 'python' or 'policy', "
+                             "not 'compiled'")
 
     faults = _mapping('faults', document.get('faults', {}), ('motor_efficiency', 'time'))
     efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))

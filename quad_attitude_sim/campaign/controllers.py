@@ -353,7 +353,7 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
     """
     if config.kind == 'compiled':
         return _fly_law(config, cols, groups, steps, index_of_turbulence)
-    from ..control import metrics
+    from ..control import estimation_kernel, metrics
     n = len(cols['index'])
     v = config.vehicle
     parts = [_Group(config, cols, rows, steps, index_of_turbulence) for rows in groups]
@@ -369,8 +369,15 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
         time_ns = k * v.step_ns
         time = time_ns / 1e9
         for part in parts:
-            attitude[part.rows] = part.g.q.T
-            rate[part.rows] = part.rate().T
+            e = part.g.estimator
+            if e is None:
+                attitude[part.rows] = part.g.q.T
+                rate[part.rows] = part.rate().T
+            else:
+                # The estimator's update on the sensors' readings: its attitude and rate.
+                estimation_kernel.filter_rows(e, part.rate(), k == 0, v.step_ns / 1e9)
+                attitude[part.rows] = e.attitude.T
+                rate[part.rows] = e.rates.T
             setpoint[part.rows] = np.where((time < part.g.step_time)[:, None], IDENTITY,
                                            part.g.target.T)
         torque, saturated = _outputs(config.target, controller.update(
@@ -387,6 +394,10 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
             part.cut[:] = cut[part.rows]
             part.call(config, False, k, steps, time, cursor, max(cursor, upto), sampling,
                       6 * samples, (now_ns - last_sample_ns) / 1e9)
+            if part.g.estimator is not None and k < steps:
+                estimation_kernel.read_rows(part.g.estimator, part.g.omega, part.g.q, sampling,
+                                            samples > 0, 6 * samples,
+                                            (now_ns - last_sample_ns) / 1e9)
         cursor = max(cursor, upto)
         if k < steps and sampling:
             samples += 1

@@ -123,7 +123,8 @@ def write_params(config, row, directory):
     setpoint step and the disturbance profile, with the run's turbulence seed); and
     attitude_sim_profiles.yaml, the same two profiles as attitude_sim's own (a second
     ``--params-file`` of attitude_sim, in place of the scenario node, with the
-    controller's ``setpoint_stamped``: the exact inputs of the offline run).
+    controller's ``setpoint_stamped``: the exact inputs of the offline run); with the
+    estimator, attitude_estimator.yaml (the run's, in lockstep).
     """
     run_inputs = inputs(config, row)
     os.makedirs(directory, exist_ok=True)
@@ -142,6 +143,8 @@ def write_params(config, row, directory):
              'scenario': scenario,
              'attitude_sim_profiles': {topic: scenario[topic]
                                        for topic in ('attitude_setpoint', 'disturbance')}}
+    if run_inputs.estimator is not None:
+        files['attitude_estimator'] = run_inputs.estimator.with_changes(lockstep=True).as_dict()
     paths = []
     for name, values in files.items():
         node = 'attitude_sim' if name == 'attitude_sim_profiles' else name

@@ -22,6 +22,10 @@ imu/data_raw and imu/mag), with the same functions compiled (numba):
   reads ``attitude`` (the estimate in the world frame ENU) and ``rates`` (rad/s, the
   gyro corrected by the bias estimate).
 
+For a controller outside the kernel (``controller.kind: python`` or ``policy``),
+:func:`filter_rows` and :func:`read_rows` run the two passes over every vehicle, one call
+each per sample.
+
 The estimate's first value (the estimator's first sample, from the readings at t = 0, or
 its initial_orientation) is set by the caller (:func:`first_estimate`), interpreted.
 
@@ -39,7 +43,8 @@ from ..physics import compiled, quaternion
 from ..physics.compiled import row3, row4
 from ..sim import sensors
 
-__all__ = ['Estimation', 'example', 'filter_chunk', 'first_estimate', 'read_chunk']
+__all__ = ['Estimation', 'example', 'filter_chunk', 'filter_rows', 'first_estimate',
+           'read_chunk', 'read_rows']
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -148,6 +153,18 @@ def filter_chunk(e, rate, fresh, dt, first, last):
 compiled.jitable(estimator._wrap, estimator.filter_step, sensors.specific_force,
                  sensors.magnetic_field, sensors.gyro_sample, _read_one, read_chunk,
                  _update_one, filter_chunk)
+
+
+@compiled.jit
+def filter_rows(e, rate, fresh, dt):
+    """Run :func:`filter_chunk` over every vehicle (a controller outside the kernel)."""
+    filter_chunk(e, rate, fresh, dt, 0, rate.shape[1])
+
+
+@compiled.jit
+def read_rows(e, omega, q, sampling, sampled, offset, dt):
+    """Run :func:`read_chunk` over every vehicle (a controller outside the kernel)."""
+    read_chunk(e, omega, q, sampling, sampled, offset, dt, 0, omega.shape[1])
 
 
 def first_estimate(params, heading, accel, mag):

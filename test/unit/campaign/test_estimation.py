@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 import pytest
-from quad_attitude_sim.campaign import config, estimation, offline, runner, runs
+from quad_attitude_sim.campaign import config, controllers, estimation, offline, runner, runs
 from quad_attitude_sim.control import batch, estimation_kernel, estimator
 from quad_attitude_sim.control import params as control_params
 from quad_attitude_sim.control.closed_loop import run_closed_loop
@@ -190,13 +190,35 @@ def test_bad_estimator_sections_are_refused_naming_the_key(section, key):
     assert caught.value.name == key, str(caught.value)
 
 
-def test_the_estimator_with_a_controller_of_another_kind_is_refused():
-    with pytest.raises(ParameterError, match="'reference' only"):
-        config.parse({'estimator': {}, 'controller': {'kind': 'python',
-                                                      'target': 'user_controllers:Damper'}})
+def test_the_estimator_with_a_compiled_law_is_refused():
+    with pytest.raises(ParameterError, match="not 'compiled'") as caught:
+        config.parse({'estimator': {}, 'controller': {'kind': 'compiled',
+                                                      'target': 'examples.geometric_law:law'}})
+    assert caught.value.name == 'estimator'
 
 
-def test_a_replayed_row_is_run_closed_loop_with_its_estimator():
+def test_the_numpy_cascade_flies_on_the_estimate_as_the_kernel_within_1e_9():
+    # The python path runs the kernel's estimator passes between its plant steps, and the
+    # cascade gets the estimate: the reference kernel's table within the numpy cascade's
+    # own 1e-9 (test_controllers: numpy's sqrt and arctan2 an ulp or so off per sample).
+    document = with_estimator(24, disturbance=DISTURBANCES['gust'])
+    reference = runs.evaluate(config.parse(document), 0)
+    mine_config = config.parse(dict(document, controller={
+        'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'}))
+    controllers.check(mine_config)
+    mine = controllers.evaluate_block(mine_config, 0)
+    assert not mine['controller_failed'].any()
+    for name in runs.FIGURES:
+        a, b = np.asarray(reference[name]), np.asarray(mine[name])
+        if a.dtype == bool:
+            assert np.array_equal(a, b), name
+            continue
+        finite = np.isfinite(a)
+        assert np.array_equal(finite, np.isfinite(b)), name
+        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+
+
+def test_a_replayed_row_is_run_closed_loop_with_its_estimator(tmp_path):
     # The row's inputs are the offline loop's: its sensors, its field and its estimator.
     c = config.parse(with_estimator(3))
     cols = runs.columns(c, 0)
@@ -212,3 +234,12 @@ def test_a_replayed_row_is_run_closed_loop_with_its_estimator():
     # The controller flew on the estimate: without it the same run goes otherwise.
     truth = run_closed_loop(inputs.sim, inputs.controller, 4, attitude_setpoint=inputs.setpoint)
     assert not np.array_equal(run.torque_cmd, truth.torque_cmd)
+    # The nodes' files carry the same estimator, in lockstep.
+    paths = offline.write_params(c, row, str(tmp_path))
+    with open(tmp_path / 'attitude_estimator.yaml') as f:
+        written = yaml.safe_load(f)['/**/attitude_estimator']['ros__parameters']
+    assert str(tmp_path / 'attitude_estimator.yaml') in paths
+    assert written['lockstep'] is True and written['gain'] == row['estimator.gain']
+    with open(tmp_path / 'attitude_sim.yaml') as f:
+        sim = yaml.safe_load(f)['/**/attitude_sim']['ros__parameters']
+    assert sim['magnetic_field'] == [row[f'magnetic_field.{a}'] for a in 'xyz']
