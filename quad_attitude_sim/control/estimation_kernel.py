@@ -23,8 +23,8 @@ imu/data_raw and imu/mag), with the same functions compiled (numba):
   gyro corrected by the bias estimate).
 
 For a controller outside the kernel (``controller.kind: python`` or ``policy``),
-:func:`filter_rows` and :func:`read_rows` run the two passes over every vehicle, one call
-each per sample.
+:func:`filter_rows` runs the filter over every vehicle before it, and the plant's sample
+(:func:`.stepped.sample_rows`) reads the sensors as the kernel does.
 
 The estimate's first value (the estimator's first sample, from the readings at t = 0, or
 its initial_orientation) is set by the caller (:func:`first_estimate`), interpreted.
@@ -44,7 +44,7 @@ from ..physics.compiled import row3, row4
 from ..sim import sensors
 
 __all__ = ['Estimation', 'example', 'filter_chunk', 'filter_rows', 'first_estimate',
-           'read_chunk', 'read_rows']
+           'read_chunk']
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -159,12 +159,6 @@ compiled.jitable(estimator._wrap, estimator.filter_step, sensors.specific_force,
 def filter_rows(e, rate, fresh, dt):
     """Run :func:`filter_chunk` over every vehicle (a controller outside the kernel)."""
     filter_chunk(e, rate, fresh, dt, 0, rate.shape[1])
-
-
-@compiled.jit
-def read_rows(e, omega, q, sampling, sampled, offset, dt):
-    """Run :func:`read_chunk` over every vehicle (a controller outside the kernel)."""
-    read_chunk(e, omega, q, sampling, sampled, offset, dt, 0, omega.shape[1])
 
 
 def first_estimate(params, heading, accel, mag):
