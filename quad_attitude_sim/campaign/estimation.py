@@ -148,15 +148,24 @@ def _vector(cols, name, rows):
     return np.ascontiguousarray(np.array([cols[f'{name}.{a}'][rows] for a in 'xyz']))
 
 
+# Sensors per block of the streams' transpose.
+_BLOCK = 256
+
+
 def _streams(seeds, active, key, samples):
     """Return the normals (6 samples, n) of the active sensors, each its own stream."""
-    normals = np.zeros((6 * samples if active.any() else 0, len(active)))
-    if active.any():
-        which = np.flatnonzero(active)
-        streams = np.empty((len(which), 6 * samples))
-        for j, seed in enumerate(seeds[which].tolist()):
-            generator(seed, key).standard_normal(out=streams[j])
-        normals[:, which] = streams.T
+    if not active.any():
+        return np.zeros((0, len(active)))
+    which = np.flatnonzero(active)
+    streams = np.empty((len(which), 6 * samples))
+    for j, seed in enumerate(seeds[which].tolist()):
+        generator(seed, key).standard_normal(out=streams[j])
+    everyone = len(which) == len(active)
+    normals = (np.empty if everyone else np.zeros)((6 * samples, len(active)))
+    # The transpose a block of streams at a time: each block's rows stay in the cache.
+    for start in range(0, len(which), _BLOCK):
+        columns = slice(start, start + _BLOCK) if everyone else which[start:start + _BLOCK]
+        normals[:, columns] = streams[start:start + _BLOCK].T
     return normals
 
 
