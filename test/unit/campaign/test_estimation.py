@@ -2,6 +2,8 @@
 
 import math
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -243,3 +245,30 @@ def test_a_replayed_row_is_run_closed_loop_with_its_estimator(tmp_path):
     with open(tmp_path / 'attitude_sim.yaml') as f:
         sim = yaml.safe_load(f)['/**/attitude_sim']['ros__parameters']
     assert sim['magnetic_field'] == [row[f'magnetic_field.{a}'] for a in 'xyz']
+
+
+def test_study_campaign_with_the_estimator_replays_a_run_bit_for_bit(tmp_path):
+    # Over the command line: the runner prepares the estimator's kernel, runs two blocks,
+    # and campaign-replay finds the row again offline (run_closed_loop with the estimator).
+    document = {'campaign': {'runs': 8, 'duration': 0.6, 'seed': 4, 'block': 4},
+                'gyro': {'noise_density': 3.4e-4, 'bias_random_walk': 3.9e-5},
+                'setpoint': {'time': 0.1, 'roll': {'uniform': [-0.5, 0.5]}},
+                'estimator': {'gain': {'uniform': [1.0, 4.0]},
+                              'magnetic_field': {'declination': {'uniform': [-0.5, 0.5]}}}}
+    path = tmp_path / 'c.yaml'
+    path.write_text(yaml.safe_dump(document))
+    root = os.path.abspath(ROOT)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [root] + os.environ.get('PYTHONPATH', '').split(os.pathsep)))
+    study = [sys.executable, '-m', 'quad_attitude_sim.cli.study']
+    out = str(tmp_path / 'out')
+    done = subprocess.run(study + ['campaign', '--config', str(path), '--out', out,
+                                   '--workers', '1', '--quiet', '--no-figures'],
+                          cwd=root, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    for index in ('5', '2'):
+        replay = subprocess.run(study + ['campaign-replay', '--out', out, '--index', index],
+                                cwd=root, env=env, capture_output=True, text=True,
+                                timeout=600)
+        assert replay.returncode == 0, replay.stderr
+        assert 'equals the campaign row bit for bit: yes' in replay.stdout
