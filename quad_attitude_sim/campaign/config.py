@@ -380,10 +380,6 @@ def parse(document):
 
     from . import estimation
     estimator = estimation.parse(document.get('estimator'), sampled, h)
-    if estimator is not None and controller_kind == 'compiled':
-        raise ParameterError('estimator', '{...}',
-                             "flies with controller.kind 'reference', 'python' or 'policy', "
-                             "not 'compiled'")
 
     faults = _mapping('faults', document.get('faults', {}), ('motor_efficiency', 'time'))
     efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))

@@ -300,7 +300,7 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
         law_rows = fused.LawRows(_law_parameters(config, cols, names, rows),
                                  np.zeros((g.n, size)), failed, np.empty((g.n, fused.INPUTS)),
                                  np.empty((g.n, 3)))
-        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag)
+        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag, g.estimator)
         done = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
         done.update(diverged=g.diverged, clamped=g.clamped, controller_failed=failed)
         for name, values in done.items():

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from . import batch
+from . import batch, estimation_kernel
 from ..physics import compiled
 from ..physics.compiled import quaternion_of, row3
 
@@ -77,14 +77,15 @@ def _law_chunk(time, q, rate, run, law, loop, first, last):
         cut[i] = saturated
 
 
-def law_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag):
+def law_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag, estimator):
     """
     Run the closed loop of N vehicles under the law for run.steps steps; keep the figures.
 
     The template of :func:`kernel`'s copies, one per law (its _law_chunk calls the law).
 
     The arguments of :func:`.batch.closed_loop_rows` with law a :class:`LawRows` in place
-    of the cascade's :class:`.batch.Law` (its memory zeroed and failed written here).
+    of the cascade's :class:`.batch.Law` (its memory zeroed and failed written here); with
+    an estimator the law's attitude and rate are its estimate.
     """
     n = state.omega.shape[1]
     measured, memory, failed = loop.scratch[13:16], law.memory, law.failed
@@ -98,10 +99,14 @@ def law_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag):
         counters = (0, 0, 0)
         for k in range(run.steps + 1):
             sample, counters = batch.sample_at(k, run, disturbance, gyro, counters, first, last)
-            _law_chunk(sample.time, state.q, measured if gyro.on else state.omega, run, law,
-                       loop, first, last)
+            seen_q, seen_rate = state.q, measured if gyro.on else state.omega
+            if estimator is not None:
+                estimation_kernel.filter_chunk(estimator, seen_rate, k == 0, model.h, first,
+                                               last)
+                seen_q, seen_rate = estimator.attitude, estimator.rates
+            _law_chunk(sample.time, seen_q, seen_rate, run, law, loop, first, last)
             batch.after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                                None)
+                                estimator)
 
 
 _KERNELS = {}

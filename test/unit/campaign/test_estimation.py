@@ -192,11 +192,20 @@ def test_bad_estimator_sections_are_refused_naming_the_key(section, key):
     assert caught.value.name == key, str(caught.value)
 
 
-def test_the_estimator_with_a_compiled_law_is_refused():
-    with pytest.raises(ParameterError, match="not 'compiled'") as caught:
-        config.parse({'estimator': {}, 'controller': {'kind': 'compiled',
-                                                      'target': 'examples.geometric_law:law'}})
-    assert caught.value.name == 'estimator'
+def test_the_cascade_as_a_compiled_law_flies_on_the_estimate_bit_for_bit():
+    # The fused kernel runs the same filter before its law: the reference cascade as a
+    # compiled law gives the reference kernel's table with the estimator, every bit.
+    document = with_estimator(24, disturbance=DISTURBANCES['gust'])
+    reference = runs.evaluate(config.parse(document), 0)
+    law = config.parse(dict(document, controller={
+        'kind': 'compiled', 'target': 'examples.compiled_cascade:law'}))
+    controllers.check(law)
+    mine = controllers.evaluate_block(law, 0)
+    for name in runs.FIGURES:
+        assert all(same(a, b) for a, b in zip(reference[name], mine[name])), name
+    # A run of the law replays alone, with its estimator.
+    row = controllers.replay(law, controllers.identity(law), 5)
+    assert all(same(row[name], mine[name][5]) for name in runs.FIGURES)
 
 
 def test_the_numpy_cascade_flies_on_the_estimate_as_the_kernel_within_1e_9():
