@@ -17,7 +17,8 @@ every key and its unit are in ``docs/campaigns.md``; in short::
     yaw}, gains: {attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain},
     rotors: {thrust_coefficient, ...} (vehicle.actuation motors), faults: {motor_efficiency,
     motor, time, gyro_stuck_axes, gyro_stuck_time, imu_dropout, imu_dropout_time},
-    metrics: {settling_band, transient}, pass: {...}
+    metrics: {settling_band, transient}, pass: {...},
+    estimator: the attitude estimator, its sensors and the field (:mod:`.estimation`)
 
 A sampled value is a number (fixed) or a distribution: ``{uniform: [lo, hi]}``,
 ``{loguniform: [lo, hi]}`` (lo > 0) or ``{choice: [v, ...]}``, each optionally with
@@ -60,7 +61,7 @@ PASS_KEYS = ('rise_time', 'overshoot', 'settling_time', 'peak_error', 'final_err
              'saturation_time', 'clamped')
 SECTIONS = ('campaign', 'vehicle', 'controller', 'inertia', 'actuator_time_constant', 'gyro',
             'initial_angular_velocity', 'disturbance', 'setpoint', 'gains', 'rotors', 'faults',
-            'metrics', 'pass')
+            'metrics', 'pass', 'estimator')
 # The vehicle keys of the rotors (docs/campaigns.md, Rotors and faults).
 MOTOR_KEYS = ('actuation', 'preset')
 # Within the configuration's triangle inequality test, as sim.params allows.
@@ -127,6 +128,8 @@ class Config:
     output: str = 'torque'   # what the controller commands: torque (N m) or motors
     # With vehicle.actuation motors (the rotors and faults sections sampled): True.
     motors: bool = False
+    estimator: object = None  # EstimatorParams (its fixed values): the controller flies on
+    # the estimate; None: on the true attitude
     fleet: int = 8           # node kinds: vehicles per fleet_sim
     lockstep_timeout: float = 10.0   # node kinds: wall-clock s for a node's answer
     startup_timeout: float = 60.0    # node kinds: wall-clock s for the fleet's nodes to start
@@ -412,6 +415,13 @@ def parse(document):
         fault_time = _number('faults.time', faults.get('time', 0.0))
         if fault_time < 0.0:
             raise ParameterError('faults.time', fault_time, 'must be >= 0 (s)')
+    from . import estimation
+    # Drawn after every other value: the section leaves the other draws as they are.
+    estimator = estimation.parse(document.get('estimator'), sampled, h)
+    if estimator is not None and vehicle.motors:
+        raise ParameterError('estimator', '{...}', 'does not join vehicle.actuation motors in '
+                             'the campaign kernel: fly the estimator with torque, or the '
+                             'rotors on the true attitude')
 
     metric = _mapping('metrics', document.get('metrics', {}), tuple(METRIC_DEFAULTS))
     band = _number('metrics.settling_band', metric.get('settling_band', 0.02))
@@ -435,7 +445,8 @@ def parse(document):
     nodes = _node_campaign(campaign, controller_kind)
     return Config(runs, duration, seed, block, vehicle, controller, sampled, kind,
                   sample_time or h, efficiency, fault_time, band, transient, thresholds,
-                  document, controller_kind, target, output, vehicle.motors, **nodes)
+                  document, controller_kind, target, output, vehicle.motors, estimator,
+                  **nodes)
 
 
 # The campaign keys of a campaign through ROS 2 controller nodes (docs/campaigns.md).

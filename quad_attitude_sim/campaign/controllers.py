@@ -339,7 +339,7 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
         law_rows = fused.LawRows(_law_parameters(config, cols, names, rows),
                                  np.zeros((g.n, size)), failed, np.empty((g.n, fused.INPUTS)),
                                  np.empty((g.n, 3)))
-        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag)
+        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag, g.estimator)
         done = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
         done.update(diverged=g.diverged, clamped=g.clamped, controller_failed=failed)
         for name, values in done.items():
@@ -371,7 +371,7 @@ class _Group:
         from ..control import batch, stepped
         sample = batch.Sample(int(k), float(time), int(turbulence_from), int(turbulence_to),
                               bool(sampling), int(offset), float(sample_dt), 0, self.g.n)
-        stepped.sample_rows(bool(start), sample, *self.records, self.rotors)
+        stepped.sample_rows(bool(start), sample, *self.records, self.rotors, self.g.estimator)
 
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
@@ -398,7 +398,7 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
     """
     if config.kind == 'compiled':
         return _fly_law(config, cols, groups, steps, index_of_turbulence)
-    from ..control import metrics
+    from ..control import estimation_kernel, metrics
     n = len(cols['index'])
     v = config.vehicle
     parts = [_Group(config, cols, rows, steps, index_of_turbulence) for rows in groups]
@@ -414,8 +414,15 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
         time_ns = k * v.step_ns
         time = time_ns / 1e9
         for part in parts:
-            attitude[part.rows] = part.g.q.T
-            rate[part.rows] = part.rate().T
+            e = part.g.estimator
+            if e is None:
+                attitude[part.rows] = part.g.q.T
+                rate[part.rows] = part.rate().T
+            else:
+                # The estimator's update on the sensors' readings: its attitude and rate.
+                estimation_kernel.filter_rows(e, part.rate(), k == 0, v.step_ns / 1e9)
+                attitude[part.rows] = e.attitude.T
+                rate[part.rows] = e.rates.T
             setpoint[part.rows] = np.where((time < part.g.step_time)[:, None], IDENTITY,
                                            part.g.target.T)
         command, saturated = _outputs(config.target, controller.update(

@@ -348,5 +348,5 @@ def schedule(config, row):
 def kernel_signatures(combinations):
     """Return (kernel, arguments) of closed_loop_rows with the rotors, per (tensor, lag)."""
     from ..control import batch, rotor_loop
-    return [(kernel, args[:-1] + (rotor_loop.example(),))
+    return [(kernel, args[:-2] + (rotor_loop.example(), None))
             for kernel, args in batch.signatures(combinations)]

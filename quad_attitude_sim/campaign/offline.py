@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import motors
+from . import estimation, motors
 from .config import AXES, PRODUCT_AXES
 from .runs import margin, passed, target_of
 from ..control import metrics
@@ -34,6 +34,7 @@ class Inputs(NamedTuple):
     setpoint: object     # attitude_steps Profile
     disturbance: object  # torque Profile, or None for none
     faults: object = None  # FaultSchedule with the rotors, else None
+    estimator: object = None  # EstimatorParams, or None: the controller reads the truth
 
 
 def _vector(row, name, names=AXES):
@@ -69,7 +70,8 @@ def inputs(config, row):
         gyro_bias_random_walk=float(row['gyro_bias_random_walk']),
         gyro_bias=_vector(row, 'gyro_bias'), noise_seed=int(row['noise_seed']),
         initial_angular_velocity=_vector(row, 'initial_angular_velocity'),
-        **(motors.sim_changes(config, row) if config.motors else {}))
+        **(motors.sim_changes(config, row) if config.motors else {}),
+        **estimation.sim_changes(config, row))
     controller = config.controller.with_changes(**{
         key: _vector(row, key) for key in ('attitude_gain', 'rate_gain', 'rate_integral_gain',
                                            'rate_derivative_gain')})
@@ -78,7 +80,8 @@ def inputs(config, row):
         'roll': [float(row['setpoint.roll'])], 'pitch': [float(row['setpoint.pitch'])],
         'yaw': [float(row['setpoint.yaw'])]})
     return Inputs(sim, controller, config.steps, setpoint, _disturbance(config, row),
-                  motors.schedule(config, row) if config.motors else None)
+                  motors.schedule(config, row) if config.motors else None,
+                  estimation.estimator_of(config, row))
 
 
 def replay(config, row):
@@ -91,7 +94,8 @@ def replay(config, row):
     run_inputs = inputs(config, row)
     run = run_closed_loop(run_inputs.sim, run_inputs.controller, run_inputs.steps,
                           attitude_setpoint=run_inputs.setpoint,
-                          disturbance=run_inputs.disturbance, faults=run_inputs.faults)
+                          disturbance=run_inputs.disturbance, faults=run_inputs.faults,
+                          estimator=run_inputs.estimator)
     step_time = float(row['setpoint.time'])
     target = target_of(float(row['setpoint.roll']), float(row['setpoint.pitch']),
                        float(row['setpoint.yaw']))
@@ -123,7 +127,8 @@ def write_params(config, row, directory):
     the rotors the run's fault schedule, which the scenario sets on attitude_sim); and
     attitude_sim_profiles.yaml, the same two profiles as attitude_sim's own (a second
     ``--params-file`` of attitude_sim, in place of the scenario node, with the
-    controller's ``setpoint_stamped``: the exact inputs of the offline run).
+    controller's ``setpoint_stamped``: the exact inputs of the offline run); with the
+    estimator, attitude_estimator.yaml (the run's, in lockstep).
     """
     run_inputs = inputs(config, row)
     os.makedirs(directory, exist_ok=True)
@@ -144,6 +149,8 @@ def write_params(config, row, directory):
              'scenario': scenario,
              'attitude_sim_profiles': {topic: scenario[topic]
                                        for topic in ('attitude_setpoint', 'disturbance')}}
+    if run_inputs.estimator is not None:
+        files['attitude_estimator'] = run_inputs.estimator.with_changes(lockstep=True).as_dict()
     paths = []
     for name, values in files.items():
         node = 'attitude_sim' if name == 'attitude_sim_profiles' else name

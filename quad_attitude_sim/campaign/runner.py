@@ -244,6 +244,8 @@ def prepare_kernels(config, progress=False):
     """
     Compile (or load) the closed-loop kernel for every model combination config can draw.
 
+    With the configuration's estimator, its variant of each (the only ones it calls).
+
     Run before the blocks, so that each worker loads the kernels from the cache this
     process filled, none compiling them; announced on stderr when it compiles, with a
     progress bar with progress. Returns the number of signatures compiled.
@@ -253,7 +255,7 @@ def prepare_kernels(config, progress=False):
     from .motors import kernel_signatures
     combinations = model_combinations(config)
     examples = (kernel_signatures(combinations) if config.motors
-                else batch.signatures(combinations))
+                else batch.signatures(combinations, estimator=config.estimator is not None))
     return compiled.prepare(examples, progress=progress)
 
 

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from . import motors
+from . import estimation, motors
 from .config import AXES, ParameterError, PRODUCT_AXES
 from ..control import metrics
 from ..physics import quaternion
@@ -96,7 +96,7 @@ def derive(config, out):
         out[f'inertia_products.{axis}'] = scale * out[f'inertia_p{axis}']
     if config.disturbance == 'gust':
         out['disturbance.end'] = out['disturbance.start'] + out['disturbance.duration']
-    return out
+    return estimation.derive(config, out)
 
 
 def target_of(roll, pitch, yaw):
@@ -202,7 +202,8 @@ def group_inputs(config, cols, rows, steps, index_of_turbulence):
         bias=bias, gyro_active=active, axis=np.empty((3, n)), levels=np.empty((3, n)),
         angle=np.empty(n), running=np.empty((batch.RUNNING, n)),
         diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_),
-        rotors=motors.rotors_of(config, cols, rows, steps) if config.motors else None)
+        rotors=motors.rotors_of(config, cols, rows, steps) if config.motors else None,
+        estimator=estimation.rows(config, cols, rows, steps))
 
 
 def _group(config, cols, rows, steps, index_of_turbulence):
@@ -216,7 +217,7 @@ def _group(config, cols, rows, steps, index_of_turbulence):
     law = batch.Law(g.gains, bool(c.feed_forward), bool(c.anti_windup),
                     int(c.max_update_interval_ns))
     batch.closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag,
-                           g.rotors)
+                           g.rotors, g.estimator)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

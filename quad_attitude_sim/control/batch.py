@@ -30,7 +30,10 @@ tensor's (9, N) rows, and lag, a :class:`..sim.batch.Lag`; each is a signature. 
 and the turbulence are arrays with a neutral value when off (no normals, a run's gyro
 flagged inactive), so they add none. A new optional pass (an estimator, the rotors) joins
 as one more bare argument of the kernels and of :func:`after_control`, None when off: the
-rotors and the faults are rotors, a :class:`.rotor_loop.Rotors` (:mod:`.rotor_loop`).
+rotors and the faults are rotors, a :class:`.rotor_loop.Rotors` (:mod:`.rotor_loop`); the
+estimator (:mod:`.estimation_kernel`, an :class:`.estimation_kernel.Estimation`) reads
+the accelerometer and magnetometer at the end of the body after the controller, and its
+filter runs before the controller, which then flies on its estimate.
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
@@ -42,7 +45,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from . import controller, metrics, rotor_loop
+from . import controller, estimation_kernel, metrics, rotor_loop
 from .gains_rows import gains_of
 from ..physics import compiled, primitives, quaternion
 from ..physics.compiled import quaternion_of, row3
@@ -303,7 +306,8 @@ def _gyro_chunk(sample, state, gyro, loop, first, last):
                 omega[2, i]
 
 
-def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag, rotors):
+def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag, rotors,
+                  estimator):
     """
     Take the sample's body after the controller, for vehicles sample.first..sample.last.
 
@@ -315,7 +319,7 @@ def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, la
     called where it acts in this body. rotors (:class:`.rotor_loop.Rotors`): the faults
     of sample k start before the step, the command is the rotor speeds, and the gyro's
     reading holds its stuck axes (:func:`.rotor_loop.fault_chunk`, :func:`.rotor_loop.
-    read_chunk`).
+    read_chunk`). estimator: its sensors read after the gyro.
     """
     first, last = sample.first, sample.last
     _metrics_chunk(sample, run, state.q, loop, first, last)
@@ -341,6 +345,10 @@ def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, la
         plant_batch.plant_chunk(state, model, step, scratch[0:10], tensor, lag, rotors.plant,
                                 first, last)
         rotor_loop.read_chunk(sample, run, state, gyro, loop, rotors, first, last)
+    if estimator is not None:
+        estimation_kernel.read_chunk(estimator, state.omega, state.q, sample.sampling,
+                                     sample.offset > 0, sample.offset, sample.sample_dt,
+                                     first, last)
 
 
 compiled.jitable(start_chunk, setpoint_of, _error_chunk, _scale_chunk, _rate_chunk,
@@ -379,7 +387,8 @@ compiled.jitable(sample_at, chunk_of)
 
 
 @compiled.jit
-def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag, rotors):
+def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag, rotors,
+                     estimator):
     """
     Run the closed loop of N vehicles for run.steps steps, in place; keep only the figures.
 
@@ -389,7 +398,9 @@ def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, la
     (:class:`Law`), the :class:`Disturbance`, the :class:`Gyro` and the figures and
     scratch (:class:`Loop`). The models, None when off: tensor (9, N) rows
     (:func:`..physics.compiled.tensor_of`), lag a :class:`..sim.batch.Lag`, rotors the
-    rotors and the faults (:class:`.rotor_loop.Rotors`; the controller allocates to them).
+    rotors and the faults (:class:`.rotor_loop.Rotors`; the controller allocates to them),
+    estimator an :class:`.estimation_kernel.Estimation` (the controller flies on its
+    estimate; the configuration does not join it with the rotors).
     """
     n = state.omega.shape[1]
     scratch, measured, cut = loop.scratch, loop.scratch[13:16], loop.flags[1]
@@ -406,17 +417,21 @@ def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, la
                 time_ns = k * run.step_ns
                 fresh, dt = controller.update_timing(time_ns, time_ns - run.step_ns,
                                                      law.max_interval_ns)
-            _error_chunk(sample.time, state.q, run, error, first, last)
+            # Without a gyro the controller reads the true rate, omega itself.
+            seen_q, seen_rate = state.q, measured if gyro.on else state.omega
+            if estimator is not None:
+                estimation_kernel.filter_chunk(estimator, seen_rate, k == 0, model.h, first,
+                                               last)
+                seen_q, seen_rate = estimator.attitude, estimator.rates
+            _error_chunk(sample.time, seen_q, run, error, first, last)
             _scale_chunk(error, scale, first, last)
             if rotors is None:
-                # Without a gyro the controller reads the true rate, omega itself.
-                _rate_chunk(fresh, dt, law, measured if gyro.on else state.omega, scratch, cut,
-                            first, last)
+                _rate_chunk(fresh, dt, law, seen_rate, scratch, cut, first, last)
             else:
                 rotor_loop.control_chunk(k * run.step_ns, law, scratch, cut, rotors, first,
                                          last)
             after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                          rotors)
+                          rotors, estimator)
 
 
 def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence):
@@ -442,19 +457,23 @@ def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence)
             g.tensor, lag)
 
 
-def signatures(combinations=((False, False), (False, True), (True, False), (True, True))):
+def signatures(combinations=((False, False), (False, True), (True, False), (True, True)),
+               estimator=False):
     """
     Return (kernel, arguments) of :func:`closed_loop_rows` for each (tensor, lag) combination.
 
     combinations: (full inertia tensor, actuator lag) pairs, by default all four the
-    package uses (:func:`..physics.compiled.prepare`).
+    package uses (:func:`..physics.compiled.prepare`); estimator: with the estimator
+    (an :class:`.estimation_kernel.Estimation`), compiled on first use, not warmed.
     """
     examples = []
     for full, lagged in combinations:
         run, state, model, disturbance, gyro, loop, tensor, lag = example(full, lagged)
         law = Law(np.ones((24, 1)), True, True, 500_000_000)
         examples.append((closed_loop_rows, (run, state, model, law, disturbance, gyro, loop,
-                                            tensor, lag, None)))
+                                            tensor, lag, None,
+                                            estimation_kernel.example() if estimator
+                                            else None)))
     return examples
 
 

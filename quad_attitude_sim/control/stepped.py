@@ -30,7 +30,7 @@ CUT = 1
 
 @compiled.jit
 def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                rotors):
+                rotors, estimator):
     """
     Start the loops of N vehicles (start), or take sample k's body after the controller.
 
@@ -43,7 +43,9 @@ def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tenso
     :func:`.batch.closed_loop_rows`'s; the records' rows persist between calls. rotors
     (:class:`.rotor_loop.Rotors`, None without them): the command is the rotor speeds
     (rotors.command, rad/s, the controller's own, no allocation), the faults start
-    before the step, and the gyro's reading holds its stuck axes.
+    before the step, and the gyro's reading holds its stuck axes. estimator: its sensors
+    read after the gyro; its filter is :func:`.estimation_kernel.filter_rows`, before the
+    controller.
     """
     n = state.omega.shape[1]
     for first in range(0, n, batch.CHUNK):
@@ -52,4 +54,4 @@ def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tenso
             batch.start_chunk(run, state, disturbance, loop, first, last)
         else:
             batch.after_control(batch.chunk_of(sample, first, last), run, state, model,
-                                disturbance, gyro, loop, tensor, lag, rotors)
+                                disturbance, gyro, loop, tensor, lag, rotors, estimator)
