@@ -378,6 +378,7 @@ class _Fleet:
         self.diverged = np.zeros(n, dtype=np.bool_)
         self.bounds = (np.array(np.broadcast_to(self.max_torque[:, None], (3, n))),
                        np.array(np.broadcast_to(self.limit[:, None], (3, n))))
+        self._entry = None
         # Compiled (or loaded) now, before the first step, with progress on stderr.
         compiled.prepare(self.signatures(), progress=True, processes=compiled.cores())
 
@@ -486,7 +487,11 @@ class _Fleet:
 
     def step(self, actions):
         np.copyto(self.action, actions)
-        task.step_rows(*self._step_arguments())
+        arguments = self._step_arguments()
+        if self._entry is None:
+            # The compiled step of these models, called without the dispatcher's typing.
+            self._entry = self.compiled.entry(task.step_rows, arguments)
+        self._entry(*arguments)
         if (self.turbulence is not None or self.gyro is not None
                 or self.accelerometers is not None):
             self._sense(np.flatnonzero(self.active))

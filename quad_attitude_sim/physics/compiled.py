@@ -33,12 +33,13 @@ from . import limits, primitives, quaternion, rigid_body
 # The compile and cache machinery, re-exported for the kernels' modules and the tools.
 from .kernel_cache import (_absent, _Cache, _MODELS, _OPTIONS, _Store,  # noqa: F401
                            announce, cache_dir, cache_root, cores, describe, dispatchers,
-                           estimate_s, jit, PREFIX, prepare, prune, sources_digest, STALE_S)
+                           entry, estimate_s, jit, PREFIX, prepare, prune, sources_digest,
+                           STALE_S)
 
 __all__ = ['CHUNK', 'NO_ORIENTATION', 'announce', 'cache_dir', 'cache_root',
-           'compile_signatures', 'cores', 'dispatchers', 'jit', 'jitable', 'normalize_rows',
-           'ordinary_hypot4', 'prepare', 'prune', 'rk4', 'rk4_model_rows', 'rk4_rows',
-           'rk4_signature', 'signatures', 'sources_digest', 'tensor_rows']
+           'compile_signatures', 'cores', 'dispatchers', 'entry', 'jit', 'jitable',
+           'normalize_rows', 'ordinary_hypot4', 'prepare', 'prune', 'rk4', 'rk4_model_rows',
+           'rk4_rows', 'rk4_signature', 'signatures', 'sources_digest', 'tensor_rows']
 
 # Bodies per chunk of a multi-step run: every step of a chunk is taken before the next
 # chunk starts, so the chunk's rows stay in the core's L2 cache across steps.
@@ -398,9 +399,18 @@ jitable(row3, row4, mixer_of, principal_of, stage_torque, store_quaternion, stor
 
 # The RK4 loop over bodies ----------------------------------------------------------------
 
-def _chunk(omega, q, inertia, t1, t2, t4, h, lx, ly, lz, tensor, actuator, time_constant,
-           disturbance, first, last):
-    """Take one RK4 step of bodies first..last in place, rates clamped to +-limit."""
+def _chunk(body, torques, h, limit, tensor, lag, first, last):
+    """
+    Take one RK4 step of bodies first..last in place, rates clamped to +-limit.
+
+    body: the rows (omega, q or None for no attitude, inertia); torques: the rows at t,
+    t + h/2 and t + h; limit: 3 floats (rad/s); lag: (actuator, time_constant,
+    disturbance), each None when off (:func:`rk4_model_rows`).
+    """
+    omega, q, inertia = body
+    t1, t2, t4 = torques
+    lx, ly, lz = limit
+    actuator, time_constant, disturbance = lag
     for k in range(first, last):
         i = numba.uint64(k)
         new_omega, new_q, new_lag, _ = rigid_body.step_body(
@@ -430,21 +440,27 @@ def record_rows(record, rows, k, first, last):
 jitable(_chunk, record_rows)
 
 
-def _loop(omega, orientation, inertia, t1, t2, t4, h, steps, limit, record, tensor, actuator,
-          time_constant, disturbance, actuator_record):
-    """Run rk4_rows and rk4_model_rows: chunks of bodies, every step of a chunk at once."""
+def _loop(body, torques, h, steps, limit, records, tensor, lag):
+    """
+    Run rk4_rows and rk4_model_rows: chunks of bodies, every step of a chunk at once.
+
+    body: the rows (omega, orientation, inertia); records: (record, actuator_record); the
+    rest as :func:`_chunk` takes them, limit (3,) rad/s.
+    """
+    omega, orientation, inertia = body
+    record, actuator_record = records
+    actuator = lag[0]
     n = omega.shape[1]
     attitude = orientation.shape[1] == n and n > 0
-    lx, ly, lz = limit[0], limit[1], limit[2]
+    bound = (limit[0], limit[1], limit[2])
     for first in range(0, n, CHUNK):
         last = min(first + CHUNK, n)
         for k in range(steps):
             if attitude:
-                _chunk(omega, orientation, inertia, t1, t2, t4, h, lx, ly, lz, tensor,
-                       actuator, time_constant, disturbance, first, last)
+                _chunk((omega, orientation, inertia), torques, h, bound, tensor, lag, first,
+                       last)
             else:
-                _chunk(omega, None, inertia, t1, t2, t4, h, lx, ly, lz, tensor, actuator,
-                       time_constant, disturbance, first, last)
+                _chunk((omega, None, inertia), torques, h, bound, tensor, lag, first, last)
             record_rows(record, omega, k, first, last)
             record_rows(actuator_record, actuator, k, first, last)
 
@@ -469,8 +485,8 @@ def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, 
     array to keep only the final state. No checks: a wrong shape reads or writes out of
     bounds (:func:`rk4` checks).
     """
-    _loop(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps, limit,
-          record, None, None, None, None, None)
+    _loop((omega, orientation, inertia), (torque_start, torque_mid, torque_end), h, steps,
+          limit, (record, None), None, (None, None, None))
 
 
 @jit
@@ -493,8 +509,8 @@ def rk4_model_rows(omega, orientation, inertia, torque_start, torque_mid, torque
 
     With every model None it is exactly :func:`rk4_rows`.
     """
-    _loop(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps, limit,
-          record, tensor, actuator, time_constant, disturbance, actuator_record)
+    _loop((omega, orientation, inertia), (torque_start, torque_mid, torque_end), h, steps,
+          limit, (record, actuator_record), tensor, (actuator, time_constant, disturbance))
 
 
 # The checked entry point -----------------------------------------------------------------

@@ -488,6 +488,20 @@ def prune():
     return removed
 
 
+def entry(kernel, args):
+    """
+    Return kernel's compiled entry point for the types of args (compiled or loaded now).
+
+    A call of it skips the dispatcher's typing of every argument, a walk in Python for a
+    record (a namedtuple of arrays) at each call. The caller keeps it for arguments of
+    these same types only (the same models None, each array of the same dtype, number
+    of dimensions and layout), and takes another for any other.
+    """
+    sig = tuple(kernel.typeof_pyval(a) for a in args)
+    kernel.compile(sig)
+    return kernel.overloads[sig].entry_point
+
+
 def dispatchers():
     """Return every compiled entry point (made by :func:`jit`) of the loaded package modules."""
     found = []

@@ -180,10 +180,11 @@ def _output_or_hold_chunk(state, model, step, saved, tensor, actuator, first, la
             energy[i] = e
 
 
-def _rotor_step(omega_i, q_i, speeds_i, rotors, command, disturbance, model, tensor, i):
+def _rotor_step(omega_i, q_i, speeds_i, rotors, step, model, tensor, i):
     """Return vehicle i's step with the rotors: commands clamped, advanced (plant.advance)."""
-    commands_i, saturated = plant.clamp_speeds(row4(command, i), rotors.low[i], rotors.high[i])
-    d = row3(disturbance, i)
+    commands_i, saturated = plant.clamp_speeds(row4(step.command, i), rotors.low[i],
+                                               rotors.high[i])
+    d = row3(step.disturbance, i)
     models = (speeds_i, commands_i,
               plant.rotor_time_constants(speeds_i, commands_i, rotors.up[i], rotors.down[i]),
               mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i), d)
@@ -213,7 +214,7 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
         i = numba.uint64(k)
         omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
         stepped, saturated[i], inertia_i, tensor_i = _rotor_step(
-            omega_i, q_i, speeds_i, rotors, step.command, step.disturbance, model, tensor, i)
+            omega_i, q_i, speeds_i, rotors, step, model, tensor, i)
         new_omega, clamped_i, new_q, _, new_rotors, control, torque = stepped
         qx, qy, qz, qw = new_q
         ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
@@ -270,8 +271,7 @@ def _rotor_redo(state, model, step, saved, tensor, rotors, first, last):
         mixer_i, gyroscopic_i = mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i)
         if not (hold and diverged[i]):
             stepped, _, inertia_i, tensor_i = _rotor_step(
-                omega_i, q_i, speeds_i, rotors, step.command, step.disturbance, model, tensor,
-                i)
+                omega_i, q_i, speeds_i, rotors, step, model, tensor, i)
             new_omega, clamped_i, new_q, _, new_rotors, control, torque = stepped
             unit = quaternion.normalize(new_q[0], new_q[1], new_q[2], new_q[3])
             a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
@@ -394,6 +394,12 @@ class BatchPlant:
         self.rotor_speeds = np.zeros((4, n)) if self.motors else None
         self._thrust = np.zeros(n) if self.motors else None
         self._redo = np.zeros(n, dtype=np.bool_) if self.motors else None
+        self._entry = None
+        # The step's outputs besides the state, written in place by every step.
+        self._applied = np.zeros((3, n))
+        self._saturated = np.zeros(n, dtype=np.bool_)
+        self._clamped = np.zeros(n, dtype=np.bool_)
+        self._no_disturbance = np.zeros((3, n))
         self.reset()
 
     def configure(self, vehicles, command):
@@ -498,16 +504,14 @@ class BatchPlant:
         """Return plant_rows' arguments of a step, and (applied, saturated, clamped, d)."""
         command = np.ascontiguousarray(command, dtype=float)
         if disturbance is None:
-            d = np.zeros((3, self.n))
+            d = self._no_disturbance
         else:
             d = np.ascontiguousarray(disturbance, dtype=float)
         width = 4 if self.motors else 3
         if command.shape != (width, self.n) or d.shape != (3, self.n):
             raise ValueError(f'command must have shape ({width}, {self.n}) and disturbance '
                              f'(3, {self.n})')
-        applied = np.empty((3, self.n))
-        saturated = np.empty(self.n, dtype=np.bool_)
-        clamped = np.empty(self.n, dtype=np.bool_)
+        applied, saturated, clamped = self._applied, self._saturated, self._clamped
         lag = None if self.actuator is None else Lag(self.actuator, self.time_constant)
         rotors = None
         if self.rotor_rows is not None:
@@ -526,15 +530,21 @@ class BatchPlant:
         its max_torque), or with the rotors (4, N) rad/s, rotor speed commands (clamped
         here to the speed range); disturbance: (3, N) N m or None for zero, added after
         saturation (not lagged). Diverged vehicles stay held until :meth:`reset`.
-        Returns a :class:`BatchStep` of new arrays.
+
+        Returns a :class:`BatchStep` of the batch's own rows, not copies: the state
+        (omega, orientation, diverged, rotor speeds) and the step's outputs, each valid
+        until the next step, :meth:`reset` or :meth:`configure` writes it in place, and
+        disturbance_torque the disturbance given (or zeros). Copy what must outlive it.
         """
         rows, outputs = self._arguments(command, disturbance)
-        plant_rows(*rows)
+        # The compiled step of these models, called without the dispatcher's typing.
+        models = (self.tensor is None, self.actuator is None)
+        if self._entry is None or self._entry[0] != models:
+            self._entry = (models, compiled.entry(plant_rows, rows))
+        self._entry[1](*rows)
         applied, saturated, clamped, d = outputs
         return BatchStep(
-            angular_velocity=self.omega.copy(), orientation=self.orientation.copy(),
-            applied_torque=applied, disturbance_torque=d.copy(),
-            angular_acceleration=self._acceleration.copy(), kinetic_energy=self._energy.copy(),
-            saturated=saturated, clamped=clamped, diverged=self.diverged.copy(),
-            rotor_speeds=None if self.rotor_speeds is None else self.rotor_speeds.copy(),
-            thrust=None if self._thrust is None else self._thrust.copy())
+            angular_velocity=self.omega, orientation=self.orientation, applied_torque=applied,
+            disturbance_torque=d, angular_acceleration=self._acceleration,
+            kinetic_energy=self._energy, saturated=saturated, clamped=clamped,
+            diverged=self.diverged, rotor_speeds=self.rotor_speeds, thrust=self._thrust)
