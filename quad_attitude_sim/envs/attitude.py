@@ -368,13 +368,11 @@ class _Fleet:
                 full(sim.rotor_max_speed),
                 np.array(np.broadcast_to(np.array(sum(model.mixer, ()))[:, None], (12, n))),
                 np.array(np.broadcast_to(np.array(model.gyroscopic)[:, None], (4, n))),
-                np.zeros((4, n)), np.zeros(n), np.zeros(n, dtype=np.bool_))
-        # The plant step's rows: the command, its outputs (unread by the task) and the
-        # shared bounds as rows; the task holds no diverged vehicle (its observation is).
+                np.zeros((4, n)), None, np.zeros(n, dtype=np.bool_))
+        # The plant step's rows: the command (its outputs are not kept: the task holds no
+        # diverged vehicle, its observation does) and the shared bounds as rows.
         self.command = np.zeros((4 if sim.motors else 3, n))
-        self.outputs = (np.zeros((3, n)), np.zeros((3, n)), np.zeros(n),
-                        np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_),
-                        np.zeros((3, n)))
+        self.outputs = (None,) * 6
         self.diverged = np.zeros(n, dtype=np.bool_)
         self.bounds = (np.array(np.broadcast_to(self.max_torque[:, None], (3, n))),
                        np.array(np.broadcast_to(self.limit[:, None], (3, n))))

@@ -239,9 +239,7 @@ def example(n, tensor=None, lagged=False, rotors=False):
     one, zero = np.ones((3, n)), np.zeros((3, n))
     state = plant_batch.PlantState(np.zeros((3, n)), q, np.zeros(n, dtype=np.bool_))
     model = plant_batch.PlantModel(one, one.copy(), np.full((3, n), np.inf), 0.01)
-    step = plant_batch.PlantStep(np.zeros((width, n)), zero, zero.copy(), zero.copy(),
-                                 np.zeros(n), np.zeros(n, dtype=np.bool_),
-                                 np.zeros(n, dtype=np.bool_), zero.copy())
+    step = plant_batch.PlantStep(np.zeros((width, n)), zero, *(None,) * 6)
     rules = Task(q.copy(), np.zeros((n, width)), np.ones(n, dtype=np.bool_), np.ones(3),
                  np.full(3, np.inf), np.ones(3), 1.0, 10, 0.0, 1000.0)
     episode = Episode(np.zeros(n, dtype=np.int64),
@@ -254,7 +252,7 @@ def example(n, tensor=None, lagged=False, rotors=False):
     if rotors:
         rotor_rows = plant_batch.Rotors(np.zeros((4, n)), np.full(n, 0.02), np.full(n, 0.02),
                                         np.zeros(n), np.full(n, 1000.0), np.zeros((12, n)),
-                                        np.zeros((4, n)), np.zeros((4, n)), np.zeros(n),
+                                        np.zeros((4, n)), np.zeros((4, n)), None,
                                         np.zeros(n, dtype=np.bool_))
     return state, model, step, rules, episode, tensor, lag, rotor_rows
 

@@ -78,7 +78,11 @@ class PlantModel(NamedTuple):
 
 
 class PlantStep(NamedTuple):
-    """One plant step's inputs and outputs of N vehicles (rows, written in place)."""
+    """
+    One plant step's inputs and outputs of N vehicles (rows, written in place).
+
+    Without the divergence hold (saved None) an output may be None: not kept.
+    """
 
     command: np.ndarray       # (3, N) N m, or (4, N) rad/s rotor speeds with the rotors
     disturbance: np.ndarray   # (3, N) N m, added after saturation (not lagged)
@@ -108,7 +112,7 @@ class Rotors(NamedTuple):
     mixer: np.ndarray        # (12, N) rows b_x, b_y, b_z of 4 each (N m s^2)
     gyroscopic: np.ndarray   # (4, N) J_r s_i (kg m^2)
     thrust_row: np.ndarray   # (4, N) e_i k_f (N s^2)
-    thrust: np.ndarray       # (N,) N written: the collective thrust
+    thrust: np.ndarray       # (N,) N written: the collective thrust (None: not kept)
     redo: np.ndarray         # (N,) bool scratch: the vehicles stepped again one by one
 
 
@@ -130,6 +134,45 @@ def holds(saved):
     return True
 
 
+def put3(rows, i, values):
+    """Write 3 values into column i of rows (3, N); nothing when rows is None (not kept)."""
+
+
+@numba.extending.overload(put3, jit_options=compiled._OPTIONS)
+def _put3(rows, i, values):
+    if compiled._absent(rows):
+        return lambda rows, i, values: None
+
+    def put(rows, i, values):
+        rows[0, i], rows[1, i], rows[2, i] = values[0], values[1], values[2]
+    return put
+
+
+def put1(row, i, value):
+    """Write value into row[i] (N,); nothing when row is None (not kept)."""
+
+
+@numba.extending.overload(put1, jit_options=compiled._OPTIONS)
+def _put1(row, i, value):
+    if compiled._absent(row):
+        return lambda row, i, value: None
+
+    def put(row, i, value):
+        row[i] = value
+    return put
+
+
+def take4(rows, row, i):
+    """Return (rows[0..2, i], row[i]), or zeros when rows is None (nothing kept)."""
+
+
+@numba.extending.overload(take4, jit_options=compiled._OPTIONS)
+def _take4(rows, row, i):
+    if compiled._absent(rows):
+        return lambda rows, row, i: (0.0, 0.0, 0.0, 0.0)
+    return lambda rows, row, i: (rows[0, i], rows[1, i], rows[2, i], row[i])
+
+
 # The compiled step -----------------------------------------------------------------------
 
 def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, first, last):
@@ -140,22 +183,24 @@ def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, fi
     saturated, clamped, acting = step.saturated, step.clamped, step.acting
     for k in range(first, last):
         i = numba.uint64(k)
-        applied_i, saturated[i] = plant.saturate(row3(command, i), row3(max_torque, i))
+        applied_i, cut = plant.saturate(row3(command, i), row3(max_torque, i))
+        put1(saturated, i, cut)
         dx, dy, dz = row3(disturbance, i)
         total = (applied_i[0] + dx, applied_i[1] + dy, applied_i[2] + dz)
         omega_i, q_i = row3(omega, i), quaternion_of(q, i)
         if saved is not None:
             compiled.save_state(saved, omega, q, actuator, i)
-        new_omega, clamped[i], new_q, _, _, control, torque = plant.advance(
+        new_omega, clamped_i, new_q, _, _, control, torque = plant.advance(
             omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
             None, row3(limit, i))
+        put1(clamped, i, clamped_i)
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         if actuator is not None:
             actuator[0, i], actuator[1, i], actuator[2, i] = control
-        applied[0, i], applied[1, i], applied[2, i] = control
-        acting[0, i], acting[1, i], acting[2, i] = torque
+        put3(applied, i, control)
+        put3(acting, i, torque)
 
 
 def _output_or_hold_chunk(state, model, step, saved, tensor, actuator, first, last):
@@ -213,8 +258,9 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
     for k in range(first, last):
         i = numba.uint64(k)
         omega_i, q_i, speeds_i = row3(omega, i), quaternion_of(q, i), row4(speeds, i)
-        stepped, saturated[i], inertia_i, tensor_i = _rotor_step(
+        stepped, cut, inertia_i, tensor_i = _rotor_step(
             omega_i, q_i, speeds_i, rotors, step, model, tensor, i)
+        put1(saturated, i, cut)
         new_omega, clamped_i, new_q, _, new_rotors, control, torque = stepped
         qx, qy, qz, qw = new_q
         ax, ay, az, aw = abs(qx), abs(qy), abs(qz), abs(qw)
@@ -229,7 +275,7 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
             good = ordinary
         redo[i] = not good
         w = new_rotors[0]
-        kept = (acceleration[0, i], acceleration[1, i], acceleration[2, i], energy[i])
+        kept = take4(acceleration, energy, i)
         omega[0, i] = new_omega[0] if good else omega_i[0]
         omega[1, i] = new_omega[1] if good else omega_i[1]
         omega[2, i] = new_omega[2] if good else omega_i[2]
@@ -241,13 +287,12 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
         speeds[1, i] = w[1] if good else speeds_i[1]
         speeds[2, i] = w[2] if good else speeds_i[2]
         speeds[3, i] = w[3] if good else speeds_i[3]
-        applied[0, i], applied[1, i], applied[2, i] = control
-        acceleration[0, i] = a[0] if good else kept[0]
-        acceleration[1, i] = a[1] if good else kept[1]
-        acceleration[2, i] = a[2] if good else kept[2]
-        energy[i] = e if good else kept[3]
-        clamped[i] = clamped_i and good
-        thrust[i] = plant.rotor_thrust(w, row4(rotors.thrust_row, i))
+        put3(applied, i, control)
+        put3(acceleration, i, (a[0] if good else kept[0], a[1] if good else kept[1],
+                               a[2] if good else kept[2]))
+        put1(energy, i, e if good else kept[3])
+        put1(clamped, i, clamped_i and good)
+        put1(thrust, i, plant.rotor_thrust(w, row4(rotors.thrust_row, i)))
 
 
 def _rotor_redo(state, model, step, saved, tensor, rotors, first, last):
@@ -280,17 +325,17 @@ def _rotor_redo(state, model, step, saved, tensor, rotors, first, last):
                 q[0, i], q[1, i], q[2, i], q[3, i] = unit
                 w = new_rotors[0]
                 speeds[0, i], speeds[1, i], speeds[2, i], speeds[3, i] = w
-                applied[0, i], applied[1, i], applied[2, i] = control
-                acceleration[0, i], acceleration[1, i], acceleration[2, i] = a
-                energy[i] = e
-                clamped[i] = clamped_i
-                thrust[i] = plant.rotor_thrust(w, row4(rotors.thrust_row, i))
+                put3(applied, i, control)
+                put3(acceleration, i, a)
+                put1(energy, i, e)
+                put1(clamped, i, clamped_i)
+                put1(thrust, i, plant.rotor_thrust(w, row4(rotors.thrust_row, i)))
                 continue
             diverged[i] = True
-        clamped[i] = False
-        applied[0, i], applied[1, i], applied[2, i] = rigid_body.rotor_torque(
-            omega_i[0], omega_i[1], omega_i[2], speeds_i, mixer_i, gyroscopic_i)
-        thrust[i] = plant.rotor_thrust(speeds_i, row4(rotors.thrust_row, i))
+        put1(clamped, i, False)
+        put3(applied, i, rigid_body.rotor_torque(omega_i[0], omega_i[1], omega_i[2], speeds_i,
+                                                 mixer_i, gyroscopic_i))
+        put1(thrust, i, plant.rotor_thrust(speeds_i, row4(rotors.thrust_row, i)))
 
 
 def plant_chunk(state, model, step, saved, tensor, lag, rotors, first, last):
