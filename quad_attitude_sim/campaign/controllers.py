@@ -324,12 +324,10 @@ class _Group:
         self.torque = self.scratch[stepped.TORQUE]
         self.cut = self.records[5].flags[stepped.CUT]
 
-    def call(self, config, start, k, steps, time, turbulence_from, turbulence_to, sampling,
-             offset, sample_dt):
-        from ..control import batch, stepped
-        sample = batch.Sample(int(k), float(time), int(turbulence_from), int(turbulence_to),
-                              bool(sampling), int(offset), float(sample_dt), 0, self.g.n)
-        stepped.sample_rows(bool(start), sample, *self.records)
+    def call(self, start, sample):
+        """Start the group's loops (start), or take sample's body after the controller."""
+        from ..control import stepped
+        stepped.sample_rows(start, sample, *self.records)
 
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
@@ -347,14 +345,14 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
     """
     if config.kind == 'compiled':
         return _fly_law(config, cols, groups, steps, index_of_turbulence)
-    from ..control import metrics
+    from ..control import batch, metrics
     n = len(cols['index'])
     v = config.vehicle
     parts = [_Group(config, cols, rows, steps, index_of_turbulence) for rows in groups]
     controller = _maker(config)()
     controller.reset(parameters_of(config, cols))
     for part in parts:
-        part.call(config, True, 0, steps, 0.0, 0, 0, False, 0, 0.0)
+        part.call(True, batch.Sample(0, 0.0, 0, 0, False, 0, 0.0, 0, 0))
     failed = np.zeros(n, dtype=bool)
     reported = True
     cursor = samples = last_sample_ns = 0
@@ -376,11 +374,13 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
         upto = int(index_of_turbulence[k]) if k < steps else cursor
         sampling = (k + 1) % v.publish_decimation == 0
         now_ns = time_ns + v.step_ns
+        # The sample's step (first and last are the kernel's: every vehicle of a part).
+        sample = batch.Sample(k, time, cursor, max(cursor, upto), bool(sampling), 6 * samples,
+                              (now_ns - last_sample_ns) / 1e9, 0, 0)
         for part in parts:
             part.torque[:] = torque[part.rows].T
             part.cut[:] = cut[part.rows]
-            part.call(config, False, k, steps, time, cursor, max(cursor, upto), sampling,
-                      6 * samples, (now_ns - last_sample_ns) / 1e9)
+            part.call(False, sample)
         cursor = max(cursor, upto)
         if k < steps and sampling:
             samples += 1
