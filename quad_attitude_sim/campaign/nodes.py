@@ -52,8 +52,43 @@ def vehicle_name(index):
     return f'run{int(index)}'
 
 
+# What a node campaign flies of the document: section -> its keys (None: all of them).
+# Any other section or key (a model fleet_sim's lockstep does not take) is refused.
+_FLOWN = {'campaign': None, 'vehicle': ('max_torque', 'max_angular_velocity', 'step_size',
+                                         'publish_decimation', 'command_timeout'), 'controller': None, 'inertia': None,
+          'actuator_time_constant': None, 'gyro': None, 'initial_angular_velocity': None,
+          'disturbance': None, 'setpoint': None, 'gains': None,
+          'faults': ('motor_efficiency', 'time'), 'metrics': None, 'pass': None}
+# Keys flown only at their neutral value.
+_NEUTRAL = {('vehicle', 'actuation'): 'torque', ('controller', 'output'): 'torque',
+            ('faults', 'motor_efficiency'): 1.0}
+
+
+def _check_flown(document):
+    """Refuse a section or key of document a node campaign does not fly, naming it."""
+    rule = ('is not flown by a campaign through nodes (fleet_sim in lockstep takes the '
+            'vehicle, its sensors and its profiles; flown sections: ' + ', '.join(_FLOWN) + ')')
+    for section, value in document.items():
+        if section not in _FLOWN:
+            raise ParameterError(str(section), value, rule)
+        keys = _FLOWN[section]
+        for key, given in (value.items() if isinstance(value, dict) else ()):
+            neutral = _NEUTRAL.get((section, key), _NEUTRAL)
+            if given == neutral:
+                continue
+            if neutral is not _NEUTRAL:
+                raise ParameterError(f'{section}.{key}', given,
+                                     f'must be {neutral!r} for a campaign through nodes: '
+                                     f'{given!r} is not flown by fleet_sim in lockstep')
+            if keys is not None and key not in keys:
+                raise ParameterError(f'{section}.{key}', given,
+                                     'is not flown by a campaign through nodes (flown: '
+                                     + ', '.join(keys) + ')')
+
+
 def check(config):
     """Refuse, before any block, a node campaign fleet_sim cannot fly, naming the key."""
+    _check_flown(config.source)
     if config.vehicle.publish_decimation != 1:
         raise ParameterError('vehicle.publish_decimation', config.vehicle.publish_decimation,
                              'must be 1 for a campaign through nodes (fleet_sim in lockstep '

@@ -10,6 +10,7 @@ check each run's failure reason, that the other runs complete, and that no proce
 outlives the campaign.
 """
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -175,6 +176,36 @@ def test_a_sampled_gyro_is_refused_for_a_node_campaign_naming_the_key(tmp_path):
     document['gyro'] = dict(document['gyro'], noise_density={'uniform': [0.0, 2.0e-4]})
     with pytest.raises(ParameterError, match='gyro.noise_density'):
         campaign.run(campaign.parse(document), str(tmp_path / 'out'))
+
+
+# What later configurations parse and fleet_sim's lockstep does not fly: (where, added).
+UNFLOWN = [('vehicle.actuation', {'vehicle': {'actuation': 'motors'}}),
+           ('vehicle.preset', {'vehicle': {'preset': 'x250'}}),
+           ('rotors', {'rotors': {'thrust_coefficient': 1.0e-5}}),
+           ('estimator', {'estimator': {'kind': 'complementary'}}),
+           ('faults.gyro_stuck_axes', {'faults': {'gyro_stuck_axes': [0]}}),
+           ('controller.output', {'controller': {'output': 'motors'}})]
+
+
+@pytest.mark.parametrize('key, added', UNFLOWN, ids=[key for key, _ in UNFLOWN])
+def test_a_section_or_key_nodes_do_not_fly_is_refused_before_any_fleet(tmp_path, key, added):
+    config = campaign.parse(node_document('node', 'attitude_controller'))
+    document = dict(config.source)
+    for section, values in added.items():
+        document[section] = dict(document.get(section, {}), **values)
+    # The document as a configuration with that section parses it (this branch refuses it).
+    config = dataclasses.replace(config, source=document)
+    with pytest.raises(ParameterError, match=key.replace('.', r'\.')) as error:
+        campaign.run(config, str(tmp_path / 'out'))
+    assert 'campaign through nodes' in str(error.value)
+    assert not (tmp_path / 'out').exists()
+
+
+def test_a_neutral_actuation_is_flown():
+    config = campaign.parse(node_document('node', 'attitude_controller'))
+    document = dict(config.source, vehicle=dict(config.source['vehicle'], actuation='torque'),
+                    faults={'motor_efficiency': 1.0})
+    campaign.controllers.check(dataclasses.replace(config, source=document))
 
 
 def test_the_nodes_of_a_campaign_process_that_is_killed_mid_fleet_end_with_it(tmp_path):
