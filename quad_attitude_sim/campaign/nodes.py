@@ -54,9 +54,10 @@ def vehicle_name(index):
 
 # What a node campaign flies of the document: section -> its keys (None: all of them).
 # Any other section or key (a model fleet_sim's lockstep does not take) is refused.
-_FLOWN = {'campaign': None, 'vehicle': ('max_torque', 'max_angular_velocity', 'step_size',
-                                         'publish_decimation', 'command_timeout'), 'controller': None, 'inertia': None,
-          'actuator_time_constant': None, 'gyro': None, 'initial_angular_velocity': None,
+_FLOWN = {'campaign': None,
+          'vehicle': ('max_torque', 'max_angular_velocity', 'step_size', 'publish_decimation',
+                      'command_timeout'),
+          'controller': None, 'inertia': None, 'actuator_time_constant': None, 'gyro': None, 'initial_angular_velocity': None,
           'disturbance': None, 'setpoint': None, 'gains': None,
           'faults': ('motor_efficiency', 'time'), 'metrics': None, 'pass': None}
 # Keys flown only at their neutral value.
