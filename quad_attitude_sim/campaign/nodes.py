@@ -57,7 +57,8 @@ def vehicle_name(index):
 _FLOWN = {'campaign': None,
           'vehicle': ('max_torque', 'max_angular_velocity', 'step_size', 'publish_decimation',
                       'command_timeout'),
-          'controller': None, 'inertia': None, 'actuator_time_constant': None, 'gyro': None, 'initial_angular_velocity': None,
+          'controller': None, 'inertia': None, 'actuator_time_constant': None, 'gyro': None,
+          'initial_angular_velocity': None,
           'disturbance': None, 'setpoint': None, 'gains': None,
           'faults': ('motor_efficiency', 'time'), 'metrics': None, 'pass': None}
 # Keys flown only at their neutral value.
