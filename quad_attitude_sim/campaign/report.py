@@ -85,6 +85,11 @@ def summarise(config, path, confidence=0.95):
     positions = stats.worst(_ranking(config, figures))
     worst = [{'index': int(index[k]), **{name: _plain(figures[name][k]) for name in FIGURES}}
              for k in positions.tolist()]
+    if 'failure' in file.schema_arrow.names:
+        # A node campaign's failure reason (null for a run whose node answered).
+        reasons = file.read(['failure']).column(0).take(positions).to_pylist()
+        for w, reason in zip(worst, reasons):
+            w['failure'] = reason
     del figures
     names = _parameters(config)
     # The regression's design matrix, whole: (1 + parameters) float64 columns of n rows.
@@ -168,7 +173,8 @@ def _lines(summary, config, timing=None):
     for w in summary['worst'][:5]:
         lines.append(f'  {w["index"]}: {_margin(w["margin"])} ' + ', '.join(
             f'{k} {w[k]:.4g}' if isinstance(w[k], float) else
-            f'{k} {"not reached" if w[k] is None else w[k]}' for k in metrics.FIELDS))
+            f'{k} {"not reached" if w[k] is None else w[k]}' for k in metrics.FIELDS)
+            + (f', failure {w["failure"]}' if w.get('failure') else ''))
     lines.append('sensitivity of failure (standardised logistic coefficient +- its standard '
                  'error; failure rate in the lowest and highest decile):')
     if summary['logistic'] in ('no failure', 'all failed'):

@@ -146,6 +146,15 @@ def test_misbehaving_nodes_fail_their_runs_with_their_reasons_and_nothing_outliv
     assert len(started) == 6 and alive(started) == []
     summary = (tmp_path / 'out' / 'summary.txt').read_text()
     assert 'controller_failed 5' in summary
+    # Each of the worst runs printed (all of margin -inf) with its reason, if it has one.
+    reasons = table.column('failure').to_pylist()
+    worst = summary[summary.index('worst runs'):summary.index('sensitivity of failure')]
+    lines = worst.splitlines()[1:]
+    assert len(lines) == 5
+    for line in lines:
+        reason = reasons[int(line.split(':', 1)[0])]
+        assert line.endswith(f', failure {reason}') if reason else 'failure' not in line
+    assert sum('failure controller_' in line for line in lines) >= 4
 
 
 def test_a_command_that_does_not_start_fails_its_runs_and_the_campaign_goes_on(tmp_path):
