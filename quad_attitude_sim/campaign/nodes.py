@@ -37,14 +37,10 @@ _AXES = ('x', 'y', 'z')
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 # The runs' values fleet_sim takes per vehicle (the others are shared by the fleet).
 _OWN = ('inertia', 'inertia_products', 'actuator_time_constant', 'noise_seed',
-        'initial_angular_velocity')
-# fleet_sim's shared values a campaign's vehicle sets (with the gyro's, checked equal).
-_SHARED = ('step_size', 'max_torque', 'max_angular_velocity', 'gyro_noise_density',
-           'gyro_bias_random_walk', 'gyro_bias')
-# The gyro's sampled columns and their configuration keys.
-_GYRO = {'gyro_noise_density': 'gyro.noise_density',
-         'gyro_bias_random_walk': 'gyro.bias_random_walk', 'gyro_bias.x': 'gyro.bias',
-         'gyro_bias.y': 'gyro.bias', 'gyro_bias.z': 'gyro.bias'}
+        'initial_angular_velocity', 'gyro_noise_density', 'gyro_bias_random_walk',
+        'gyro_bias')
+# fleet_sim's shared values a campaign's vehicle sets.
+_SHARED = ('step_size', 'max_torque', 'max_angular_velocity')
 
 
 def vehicle_name(index):
@@ -95,13 +91,6 @@ def check(config):
         raise ParameterError('vehicle.publish_decimation', config.vehicle.publish_decimation,
                              'must be 1 for a campaign through nodes (fleet_sim in lockstep '
                              'offers every step)')
-    for name, key in _GYRO.items():
-        if config.sampled[name].varies:
-            section = config.source.get('gyro', {})
-            raise ParameterError(
-                key, section.get(key.split('.', 1)[1]) if isinstance(section, dict) else section,
-                "must be fixed for a campaign through nodes: fleet_sim's gyro figures are "
-                'shared by its vehicles (each has its own noise_seed)')
     if config.kind == 'node_class':
         _import_class(config.target)
 

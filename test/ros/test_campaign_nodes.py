@@ -41,8 +41,10 @@ DOCUMENT = {
     'inertia': {'scale': {'uniform': [0.8, 1.2]}, 'ratio': {'uniform': [0.9, 0.97]},
                 'products': [{'uniform': [-2.0e-5, 2.0e-5]}, 0.0, 0.0]},
     'actuator_time_constant': {'uniform': [0.00625, 0.03]},
-    'gyro': {'noise_density': 1.0e-4, 'bias_random_walk': 3.88e-5,
-             'bias': [0.002, -0.001, 0.0]},
+    # Sampled per run: fleet_sim takes each vehicle's gyro figures.
+    'gyro': {'noise_density': {'uniform': [0.5e-4, 2.0e-4]},
+             'bias_random_walk': {'uniform': [1.0e-5, 5.0e-5]},
+             'bias': [{'uniform': [-0.003, 0.003]}, -0.001, 0.0]},
     'initial_angular_velocity': [{'uniform': [-0.5, 0.5]}, {'uniform': [-0.5, 0.5]}, 0.0],
     'disturbance': {'profile': 'gust', 'torque': [{'uniform': [-0.03, 0.03]}, 0.0, 0.0],
                     'start': {'uniform': [0.1, 0.3]}, 'duration': 0.1},
@@ -178,13 +180,6 @@ def test_a_fleet_above_100_with_a_command_is_refused_naming_the_key():
     assert campaign.parse(node_document('node_class', NODE_CLASS, fleet=101)).fleet == 101
     with pytest.raises(ParameterError, match='campaign.fleet'):
         campaign.parse(dict(DOCUMENT, campaign=dict(DOCUMENT['campaign'], fleet=8)))
-
-
-def test_a_sampled_gyro_is_refused_for_a_node_campaign_naming_the_key(tmp_path):
-    document = node_document('node', 'attitude_controller')
-    document['gyro'] = dict(document['gyro'], noise_density={'uniform': [0.0, 2.0e-4]})
-    with pytest.raises(ParameterError, match='gyro.noise_density'):
-        campaign.run(campaign.parse(document), str(tmp_path / 'out'))
 
 
 # What later configurations parse and fleet_sim's lockstep does not fly: (where, added).
