@@ -99,7 +99,7 @@ def columns(spec, sim, controller):
         cols[f'initial_angular_velocity.{axis}'] = np.array([float(value)])
     for name, value in spec.parameters.items():
         cols[name] = np.array([value])
-    holder = SimpleNamespace(controller=controller, vehicle=sim)
+    holder = SimpleNamespace(controller=controller, vehicle=sim, motors=False)
     return parameters_of(holder, cols)
 
 
@@ -116,7 +116,8 @@ class Vehicle:
         self._law = None
         if spec.kind == 'compiled':
             module, law, names, size = controllers.load_law(spec.target)
-            holder = SimpleNamespace(controller=controller, vehicle=sim, target=spec.target)
+            holder = SimpleNamespace(controller=controller, vehicle=sim, target=spec.target,
+                                     motors=False)
             self._law = law
             self._p = controllers._law_parameters(holder, values, names)[0]
             self._s = np.zeros(size)
