@@ -80,8 +80,8 @@ def parse(section, sampled, h):
     """
     if section is None:
         return None
-    from .config import _check_support, _described, _mapping, _non_negative, _vector
-    from .config import distribution
+    from .draws import _check_support, _described, _mapping, _non_negative, _vector
+    from .draws import distribution
     section = _mapping('estimator', section, tuple(SAMPLED) + FIXED + (
         'accelerometer', 'magnetometer', 'magnetic_field'))
     fixed = {key: section[key] for key in FIXED if key in section}
