@@ -92,7 +92,8 @@ def test_numba_is_imported_by_the_kernel_modules_only():
     kernels = {'quad_attitude_sim.physics.compiled', 'quad_attitude_sim.physics.kernel_cache',
                'quad_attitude_sim.sim.batch',
                'quad_attitude_sim.envs.task', 'quad_attitude_sim.control.batch',
-               'quad_attitude_sim.control.fused', 'quad_attitude_sim.control.rotor_loop'}
+               'quad_attitude_sim.control.fused', 'quad_attitude_sim.control.rotor_loop',
+               'quad_attitude_sim.control.estimation_kernel'}
     users = set()
     for path in PACKAGE.rglob('*.py'):
         tree = ast.parse(path.read_text())

@@ -150,9 +150,12 @@ def test_each_fleet_vehicle_with_rotors_is_a_simulator_with_the_watchdog_bit_for
         fleet.command_torque(0, (0.0, 0.0, 0.0))
 
 
-def test_a_fleet_refuses_the_sensor_faults_of_attitude_sim():
+def test_a_fleet_takes_the_sensor_faults_of_attitude_sim_and_refuses_bad_ones():
+    # Every vehicle's own (test_fleet_per_vehicle) and the fleet's, by attitude_sim's rules.
     from quad_attitude_sim.sim import fleet as core_fleet
     from quad_attitude_sim.sim.params import ParameterError
     for name, value in (('gyro_stuck_axes', 'x'), ('imu_dropout', 0.1)):
-        with pytest.raises(ParameterError, match='attitude_sim only'):
+        core_fleet.validate_fleet({name: value})
+    for name, value in (('gyro_stuck_axes', 'w'), ('imu_dropout', -0.1)):
+        with pytest.raises(ParameterError, match=name):
             core_fleet.validate_fleet({name: value})
