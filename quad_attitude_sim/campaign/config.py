@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import math
 
 from . import kinds as controllers, motors
-from .draws import AXES, Distribution, KINDS  # noqa: F401  (the configuration's names)
 from .draws import (_check_support, _described, _integer, _mapping, _non_negative, _number,
                     _positive, _vector, distribution)
+from .draws import AXES, Distribution, KINDS  # noqa: F401  (the configuration's names)
 from ..control import params as control_params
 from ..sim import params
 from ..sim.params import ParameterError
