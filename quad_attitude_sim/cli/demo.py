@@ -482,8 +482,14 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
 
         def alive():
             return all(p.poll() is None for p in processes.values())
-        # The loop is closed once the controller answers imu (torque_cmd arrives).
-        if not _spin_until(executor, lambda: recorder.count('torque_cmd') > 0 or not alive(),
+        # The loop is closed once the controller answers imu (torque_cmd arrives), and the
+        # recording holds it once imu and applied_torque arrive too: each reader of the
+        # recorder matches on its own, so the scenario's steps start after all three.
+
+        def recording():
+            return all(recorder.count(topic) > 0
+                       for topic in ('torque_cmd', 'imu', 'applied_torque'))
+        if not _spin_until(executor, lambda: recording() or not alive(),
                            START_TIMEOUT_S) or not alive():
             raise DemoError('the loop did not close: ' + _log_tail(sim) + ' / '
                             + _log_tail(control))
