@@ -30,7 +30,8 @@ CACHE = os.path.join(os.path.expanduser('~'), '.cache', 'quad_attitude_sim', 'ag
 SKIP = ('machine', 'smoke', 'domain', 'load_at_start', 'load_at_end', 'raw', 'targets',
         'rounds', 'n', 'N', 'num_envs', 'steps', 'count', 'min', 'max')
 LOWER = ('_us', '_ns', 'ns_per', 'us_per', '_ms', 'seconds', 'latency', 'wall_s', '_s.')
-HIGHER = ('per_s', 'steps_s', '_hz', 'rate', 'throughput')
+# Each mark ends a name's part ('.'): 'per_s.' is a rate, 'us_per_step' is not.
+HIGHER = ('per_s.', 'steps_s.', '_hz.', 'rate', 'throughput')
 
 
 def _run(command, cwd):

@@ -89,6 +89,8 @@ def test_against_compares_shared_figures_by_their_sense():
              'ratios': {'a / b': 1.0}, 'machine': {'cpus': 2}}] * 3
     current = [{'rk4_step_us': {'project': 2.2}, 'env_steps_per_s': {'vector_env': 104.0},
                 'ratios': {'a / b': 9.0}, 'only_here_us': 1.0}] * 3
+    base = [dict(r, simulator_us_per_step={'motors': 10.0}) for r in base]
+    current = [dict(r, simulator_us_per_step={'motors': 11.0}) for r in current]
     rows = {row[0]: row[4] for row in against.compare(base, current, 0.05)}
     assert rows == {'rk4_step_us.project': 'WORSE', 'env_steps_per_s.vector_env': 'same',
-                    'ratios.a / b': ''}
+                    'ratios.a / b': '', 'simulator_us_per_step.motors': 'WORSE'}
