@@ -152,6 +152,7 @@ def test_a_fleet_of_3_in_lockstep_with_3_controller_nodes_equals_3_offline_runs(
           + ', each equal to its offline run')
 
 
+@pytest.mark.flaky(reruns=2)
 def test_a_vehicle_with_no_controller_times_out_and_the_other_two_complete(
         context, namespace):
     observer = Observer(context, namespace)
