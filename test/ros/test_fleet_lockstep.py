@@ -5,6 +5,7 @@ import signal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from harness import NodeProcess, spin_for, spin_until, stamp_ns
+import pytest
 from quad_attitude_sim.control import params as control_params
 from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.ros.qos import QOS
