@@ -25,6 +25,7 @@ import pathlib
 
 import numpy as np
 
+from .draws import _described
 from ..sim import mixer, profiles
 from ..sim.params import ParameterError
 
@@ -169,15 +170,6 @@ def rotors(section, vehicle, h, distribution, check_support, sampled):
                              f'{low.high!r} against max_speed from {high.low!r} rad/s')
     for key, dist in dists.items():
         sampled[f'rotors.{key}'] = dist
-
-
-def _described(dist):
-    if dist.kind == 'fixed':
-        return dist.values[0]
-    out = {dist.kind: list(dist.values)}
-    if dist.zero:
-        out['zero'] = dist.zero
-    return out
 
 
 def _stuck(key, value, distribution):
