@@ -417,11 +417,11 @@ def record(duration, out, namespace='', omega0=TIMESERIES_OMEGA0, stream=sys.std
              f'omega0 = {profiles.describe_vector(omega0)} rad/s\nscenario: '
              f'{scenario.torque_cmd.describe()} on torque_cmd at {scenario.rate:g} Hz')
     written = figures.timeseries_figures(
-        out, setup, angular_velocity=data['angular_velocity'],
-        torque=data['applied_torque'], torque_cmd=data['torque_cmd'],
-        angular_acceleration=data['angular_acceleration'],
-        kinetic_energy=(None if data['kinetic_energy'] is None else
-                        (data['kinetic_energy'][0], data['kinetic_energy'][1][:, 0])),
+        out, setup, figures.Timeseries(
+            angular_velocity=data['angular_velocity'], torque=data['applied_torque'],
+            torque_cmd=data['torque_cmd'], angular_acceleration=data['angular_acceleration'],
+            kinetic_energy=(None if data['kinetic_energy'] is None else
+                            (data['kinetic_energy'][0], data['kinetic_energy'][1][:, 0]))),
         energy_note=' (not conserved: the torques do work)',
         xlabel='Time since the first torque_cmd arrived (s)')
     if data['applied_torque'] is None and 'torque' in written:
@@ -546,12 +546,13 @@ def record_closed_loop(duration, out, namespace='', stream=sys.stdout):
             f'attitude_controller, {study._controller_line(controller)}\nscenario: '
             f'{scenario.attitude_setpoint.describe()}; it started at t = {shift:.2f} s')
     written = figures.closed_loop_figures(
-        out, line, t + shift, euler,
-        euler_setpoint=None if setpoints is None else (
-            setpoints[0] + shift, quaternion.to_euler_array(setpoints[1])),
-        rates=values[:, 4:7],
-        torque=None if torques is None else (torques[0] + shift, torques[1]),
-        max_torque=controller.max_torque, xlabel="Time since the recording's start (s)")
+        out, line, figures.ClosedLoop(
+            t + shift, euler,
+            euler_setpoint=None if setpoints is None else (
+                setpoints[0] + shift, quaternion.to_euler_array(setpoints[1])),
+            rates=values[:, 4:7],
+            torque=None if torques is None else (torques[0] + shift, torques[1]),
+            max_torque=controller.max_torque), xlabel="Time since the recording's start (s)")
     times = scenario.attitude_setpoint.step_times()
     rows = study.step_metrics(t, euler, saturated, study.STEP_ANGLE, times, end=duration)
     written['metrics'] = study.write_metrics_csv(os.path.join(out, 'closed_loop_metrics.csv'),

@@ -8,14 +8,16 @@ callers pass the numbers to plot.
 
 import os
 import textwrap
+from typing import NamedTuple
 
 import matplotlib
 matplotlib.use('Agg')  # noqa: E402 no display on a build machine or in CI
 from matplotlib import pyplot as plt, ticker, transforms  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ['AXES', 'CLOSED_LOOP_FILES', 'closed_loop_figures', 'line_plot', 'polytope_sections',
-           'rotor_layout', 'timeseries_figures', 'TIMESERIES_FILES']
+__all__ = ['AXES', 'CLOSED_LOOP_FILES', 'ClosedLoop', 'closed_loop_figures', 'line_plot',
+           'polytope_sections', 'rotor_layout', 'Timeseries', 'timeseries_figures',
+           'TIMESERIES_FILES']
 
 AXES = ('x', 'y', 'z')
 # Matplotlib's first three default colours, so axis x, y, z look the same everywhere.
@@ -31,20 +33,27 @@ TIMESERIES_FILES = {
 }
 
 
-def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
-              loglog=False, legend_loc='best', xticks=None, logx=False, logy=False):
+# The log argument of line_plot: the axes drawn logarithmic.
+_LOG_AXES = {None: (False, False), 'x': (True, False), 'y': (False, True), 'both': (True, True)}
+
+
+def line_plot(path, series, labels, setup=None, shade=None, legend_loc='best', log=None,
+              xticks=None):
     """
     Write one figure of line series to path (PNG) and return path.
 
     series: a list of dicts with ``x``, ``y``, ``label`` and optional
     matplotlib keyword arguments (``color``, ``linestyle``, ``marker``).
-    setup: a line stating the set-up, shown under the title. shade: optional
-    (x_from, x_to, label) span drawn in grey (e.g. a disturbance window).
-    legend_loc 'below' puts the legend under the axes, clear of the curves.
-    xticks: values to mark (and label) on the x axis instead of the defaults.
-    logx: a logarithmic x axis only (a frequency response in dB).
-    logy: a logarithmic y axis only.
+    labels: (xlabel, ylabel, title). setup: a line stating the set-up, shown under the
+    title. shade: optional (x_from, x_to, label) span drawn in grey (e.g. a disturbance
+    window). legend_loc 'below' puts the legend under the axes, clear of the curves.
+    log: the logarithmic axes, 'x' (a frequency response in dB), 'y' or 'both' (None:
+    linear). xticks: values to mark (and label) on the x axis instead of the defaults.
     """
+    xlabel, ylabel, title = labels
+    if log not in _LOG_AXES:
+        raise ValueError(f"log must be None, 'x', 'y' or 'both', got {log!r}")
+    logx, logy = _LOG_AXES[log]
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     try:
         for s in series:
@@ -52,10 +61,10 @@ def line_plot(path, series, xlabel, ylabel, title, setup=None, shade=None,
             ax.plot(s['x'], s['y'], label=s['label'], **style)
         if shade is not None:
             ax.axvspan(shade[0], shade[1], color='grey', alpha=0.3, label=shade[2])
-        if loglog or logx or logy:
-            if loglog or logx:
+        if logx or logy:
+            if logx:
                 ax.set_xscale('log')
-            if loglog or logy:
+            if logy:
                 ax.set_yscale('log')
             ax.grid(True, which='both')
         else:
@@ -108,29 +117,37 @@ def _axes_series(t, values, symbol, suffix='', **style):
                  **style) for i, a in enumerate(AXES)]
 
 
-def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torque_cmd=None,
-                       angular_acceleration=None, kinetic_energy=None, energy_note='',
-                       xlabel='Time (s)'):
+class Timeseries(NamedTuple):
+    """
+    The data of the study's Figs. 2-5: each (t, values), t in s, or None (not plotted).
+
+    values of shape (n, 3), kinetic_energy's of shape (n,).
+    """
+
+    angular_velocity: tuple = None      # rad/s (Fig. 2)
+    torque: tuple = None                # the applied torque, N m (Fig. 3)
+    torque_cmd: tuple = None            # the commanded torque as published, N m (Fig. 3)
+    angular_acceleration: tuple = None  # rad/s^2 (Fig. 4)
+    kinetic_energy: tuple = None        # J (Fig. 5)
+
+
+def timeseries_figures(out_dir, setup, data, energy_note='', xlabel='Time (s)'):
     """
     Write the study's Figs. 2-5 into out_dir and return {name: path} of those written.
 
-    Each data argument is (t, values) with t in s and values of shape (n, 3)
-    (kinetic_energy: shape (n,)), or None when there is nothing to plot:
-    angular_velocity in rad/s (Fig. 2); torque, the applied torque in N m,
-    and torque_cmd, the commanded torque as published, in N m (Fig. 3, either
-    or both); angular_acceleration in rad/s^2 (Fig. 4); kinetic_energy in J
-    (Fig. 5). A figure with no data is not written. setup is the set-up line
-    under each title; energy_note is added to Fig. 5's title; xlabel names
-    the time axis.
+    data: a :class:`Timeseries`; Fig. 3 shows torque and torque_cmd (either or both). A
+    figure with no data is not written. setup is the set-up line under each title;
+    energy_note is added to Fig. 5's title; xlabel names the time axis.
     """
+    angular_velocity, torque, torque_cmd, angular_acceleration, kinetic_energy = data
     written = {}
     path = {k: os.path.join(out_dir, v) for k, v in TIMESERIES_FILES.items()}
     if angular_velocity is not None:
         t, w = angular_velocity
         written['angular_velocity'] = line_plot(
-            path['angular_velocity'], _axes_series(t, w, r'\omega'), xlabel,
-            'Angular velocity (rad/s)',
-            'Fig. 2 Time evolution of angular velocity components', setup, legend_loc='below')
+            path['angular_velocity'], _axes_series(t, w, r'\omega'),
+            (xlabel, 'Angular velocity (rad/s)',
+             'Fig. 2 Time evolution of angular velocity components'), setup, legend_loc='below')
     if torque is not None or torque_cmd is not None:
         series = []
         if torque is not None:
@@ -139,22 +156,23 @@ def timeseries_figures(out_dir, setup, angular_velocity=None, torque=None, torqu
             series += _axes_series(*torque_cmd, r'\tau', ' commanded',
                                    linestyle='--' if torque is not None else '-')
         written['torque'] = line_plot(
-            path['torque'], series, xlabel, 'Torque (N m)',
-            'Fig. 3 Control torques as a function of time', setup, legend_loc='below')
+            path['torque'], series,
+            (xlabel, 'Torque (N m)', 'Fig. 3 Control torques as a function of time'), setup,
+            legend_loc='below')
     if angular_acceleration is not None:
         t, a = angular_acceleration
         written['angular_acceleration'] = line_plot(
-            path['angular_acceleration'], _axes_series(t, a, r'\dot{\omega}'), xlabel,
-            'Angular acceleration (rad/s$^2$)',
-            'Fig. 4 Angular acceleration components versus time', setup, legend_loc='below')
+            path['angular_acceleration'], _axes_series(t, a, r'\dot{\omega}'),
+            (xlabel, 'Angular acceleration (rad/s$^2$)',
+             'Fig. 4 Angular acceleration components versus time'), setup, legend_loc='below')
     if kinetic_energy is not None:
         t, e = kinetic_energy
         written['kinetic_energy'] = line_plot(
             path['kinetic_energy'],
             [{'x': t, 'y': e, 'label': '$E = \\frac{1}{2}\\sum J_i \\omega_i^2$',
               'color': 'tab:purple'}],
-            xlabel, 'Kinetic energy (J)',
-            'Fig. 5 Rotational kinetic energy over time' + energy_note, setup,
+            (xlabel, 'Kinetic energy (J)',
+             'Fig. 5 Rotational kinetic energy over time' + energy_note), setup,
             legend_loc='below')
     return written
 
@@ -168,19 +186,31 @@ CLOSED_LOOP_FILES = {
 EULER = ('roll', 'pitch', 'yaw')
 
 
-def closed_loop_figures(out_dir, setup, t, euler, euler_setpoint=None, rates=None,
-                        rate_command=None, torque=None, max_torque=None,
-                        xlabel='Time (s)'):
+class ClosedLoop(NamedTuple):
+    """
+    The data of the closed-loop step-response figures (None: not plotted).
+
+    euler_setpoint (m, 3) is on t or on its own time axis (a (t, values) pair), and so
+    is rate_command; torque is a (t, values) pair.
+    """
+
+    t: np.ndarray                     # s
+    euler: np.ndarray                 # (n, 3) roll, pitch, yaw in rad
+    euler_setpoint: object = None     # rad
+    rates: np.ndarray = None          # (n, 3) rad/s
+    rate_command: object = None       # the rate setpoint the rate loop followed, rad/s
+    torque: tuple = None              # N m
+    max_torque: tuple = None          # 3 limits, N m, drawn as dotted lines
+
+
+def closed_loop_figures(out_dir, setup, data, xlabel='Time (s)'):
     """
     Write the closed-loop step-response figures into out_dir; return {name: path} written.
 
-    t in s; euler (n, 3) roll, pitch, yaw in rad, with euler_setpoint (m, 3) on
-    the same or its own time axis (a (t, values) pair); rates (n, 3) in rad/s
-    with rate_command (the rate setpoint the rate loop followed, rad/s; a
-    (t, values) pair or values on t); torque (a (t, values) pair, N m) with
-    max_torque (3 limits, N m) drawn as dotted lines. Angles are plotted in
-    degrees. A figure whose data is None is not written.
+    data: a :class:`ClosedLoop`. Angles are plotted in degrees. A figure whose data is
+    None is not written.
     """
+    t, euler, euler_setpoint, rates, rate_command, torque, max_torque = data
     written = {}
     path = {k: os.path.join(out_dir, v) for k, v in CLOSED_LOOP_FILES.items()}
 
@@ -193,17 +223,19 @@ def closed_loop_figures(out_dir, setup, t, euler, euler_setpoint=None, rates=Non
         series += [{'x': ts, 'y': np.degrees(sp[:, i]), 'label': f'{EULER[i]} setpoint',
                     'color': AXIS_COLOURS[i], 'linestyle': '--', 'drawstyle': 'steps-post'}
                    for i in range(3)]
-    written['attitude'] = line_plot(path['attitude'], series, xlabel, 'Euler angle (deg)',
-                                    'Closed loop: attitude against its setpoint', setup,
-                                    legend_loc='below')
+    written['attitude'] = line_plot(
+        path['attitude'], series,
+        (xlabel, 'Euler angle (deg)', 'Closed loop: attitude against its setpoint'), setup,
+        legend_loc='below')
     if rates is not None:
         series = _axes_series(t, rates, r'\omega')
         if rate_command is not None:
             tr, cmd = pair(rate_command)
             series += _axes_series(tr, cmd, r'\omega', ' setpoint', linestyle='--')
-        written['rates'] = line_plot(path['rates'], series, xlabel, 'Angular velocity (rad/s)',
-                                     'Closed loop: body rates and the rate setpoints', setup,
-                                     legend_loc='below')
+        written['rates'] = line_plot(
+            path['rates'], series,
+            (xlabel, 'Angular velocity (rad/s)', 'Closed loop: body rates and the rate setpoints'),
+            setup, legend_loc='below')
     if torque is not None:
         tt, tau = pair(torque)
         # Each command is held over its step (zero-order hold): drawn as steps.
@@ -216,9 +248,10 @@ def closed_loop_figures(out_dir, setup, t, euler, euler_setpoint=None, rates=Non
                                    'color': AXIS_COLOURS[i], 'linestyle': ':',
                                    'label': (f'$\\pm$max_torque$_{AXES[i]}$' if sign > 0
                                              else '_nolegend_')})
-        written['torque'] = line_plot(path['torque'], series, xlabel, 'Torque command (N m)',
-                                      'Closed loop: torques and their saturation limits',
-                                      setup, legend_loc='below')
+        written['torque'] = line_plot(
+            path['torque'], series,
+            (xlabel, 'Torque command (N m)', 'Closed loop: torques and their saturation limits'),
+            setup, legend_loc='below')
     return written
 
 

@@ -184,9 +184,9 @@ def closed_loop(setup):
     line = _loop_line(sim, controller) + f'\nsetpoint: {setpoint.describe()}'
     if flown is not None:
         line += f'; {setup.flown.kind} controller {setup.flown.target}'
-    written = figures.closed_loop_figures(
-        setup.out, line, t, euler, euler_setpoint=euler_sp, rates=run.angular_velocity,
-        rate_command=run.rate_command, torque=run.torque_cmd, max_torque=controller.max_torque)
+    written = figures.closed_loop_figures(setup.out, line, figures.ClosedLoop(
+        t, euler, euler_setpoint=euler_sp, rates=run.angular_velocity,
+        rate_command=run.rate_command, torque=run.torque_cmd, max_torque=controller.max_torque))
     result.figures.extend(written.values())
     f = np.array(SWEEP_FREQUENCIES)
     result.figures.append(figures.line_plot(
@@ -196,9 +196,9 @@ def closed_loop(setup):
          for i, (name, b) in enumerate(zip(figures.EULER, bandwidths))]
         + [{'x': [f[0], f[-1]], 'y': [-10.0 * math.log10(2.0)] * 2, 'label': '-3 dB',
             'color': 'grey', 'linestyle': ':'}],
-        'Setpoint frequency (Hz)', 'Closed-loop gain (dB)',
-        'Closed loop: small-signal attitude response (1 degree sine on one axis)',
-        _loop_line(sim, controller), legend_loc='lower left', logx=True))
+        ('Setpoint frequency (Hz)', 'Closed-loop gain (dB)',
+         'Closed loop: small-signal attitude response (1 degree sine on one axis)'),
+        _loop_line(sim, controller), legend_loc='lower left', log='x'))
     result.csv.append(_write_csv(_out(setup, 'closed_loop.csv'), [
         ('t [s]', t),
         *[(f'{name} [rad]', euler[:, i]) for i, name in enumerate(figures.EULER)],
@@ -334,7 +334,7 @@ def rejection(setup):
           'color': 'tab:orange'},
          {'x': [t[0], t[-1]], 'y': [1.0, 1.0], 'label': '1 degree', 'color': 'grey',
           'linestyle': ':'}],
-        'Time (s)', 'Attitude deviation (deg)', 'Closed loop: rejection of the gust',
+        ('Time (s)', 'Attitude deviation (deg)', 'Closed loop: rejection of the gust'),
         line + f'\n{gust.describe()}', shade=(gust.values['start'], end, 'Gust'),
         legend_loc='upper right'))
     result.figures.append(figures.line_plot(
@@ -343,8 +343,8 @@ def rejection(setup):
           'color': 'tab:blue'},
          {'x': t, 'y': np.degrees(dev_plain), 'label': 'without (rate_integral_gain = 0)',
           'color': 'tab:red', 'linestyle': '--'}],
-        'Time (s)', 'Attitude deviation (deg)',
-        'Closed loop: a constant disturbance, with and without the integral',
+        ('Time (s)', 'Attitude deviation (deg)',
+         'Closed loop: a constant disturbance, with and without the integral'),
         line + f'\nconstant {_vec(REJECTION_CONSTANT)} N m from t = {REJECTION_START:g} s',
         legend_loc='center right'))
     result.figures.append(figures.line_plot(
@@ -353,8 +353,8 @@ def rejection(setup):
           'color': figures.AXIS_COLOURS[i]} for i, a in enumerate(figures.AXES)]
         + [{'x': [t[0], t[-1]], 'y': [-d[i]] * 2, 'label': f'$-d_{a}$', 'linestyle': ':',
             'color': figures.AXIS_COLOURS[i]} for i, a in enumerate(figures.AXES)],
-        'Time (s)', 'Rate integral term (N m)',
-        'Closed loop: the integral learns the constant disturbance', line,
+        ('Time (s)', 'Rate integral term (N m)',
+         'Closed loop: the integral learns the constant disturbance'), line,
         legend_loc='below'))
     result.csv.append(_write_csv(_out(setup, 'rejection.csv'), [
         ('t [s]', t), ('gust_y [N m]', gusty.disturbance[:, 1]),

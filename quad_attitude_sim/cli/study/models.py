@@ -236,13 +236,14 @@ def fidelity(setup):
         f'{i} {c[0]} = {c[1]}' for i, c in enumerate(cases)))
     loop = 'closed loop' if closed else 'open loop'
     result.figures.append(figures.line_plot(
-        _out(setup, 'fidelity_attitude_error.png'), series_error, 'Time (s)',
-        'Attitude error (deg)', f'Fidelity ({loop}): attitude error against the ideal plant',
-        setup_line, legend_loc='lower center' if closed else 'lower right', logy=True))
+        _out(setup, 'fidelity_attitude_error.png'), series_error,
+        ('Time (s)', 'Attitude error (deg)',
+         f'Fidelity ({loop}): attitude error against the ideal plant'),
+        setup_line, legend_loc='lower center' if closed else 'lower right', log='y'))
     result.figures.append(figures.line_plot(
-        _out(setup, 'fidelity_torque.png'), series_torque, 'Time (s)',
-        r'$\tau_x$ acting: control + disturbance (N m)',
-        f'Fidelity ({loop}): torque on x, the first {FIDELITY_TORQUE_WINDOW:g} s', setup_line,
+        _out(setup, 'fidelity_torque.png'), series_torque,
+        ('Time (s)', r'$\tau_x$ acting: control + disturbance (N m)',
+         f'Fidelity ({loop}): torque on x, the first {FIDELITY_TORQUE_WINDOW:g} s'), setup_line,
         legend_loc='lower left'))
     result.csv.append(_write_csv(_out(setup, 'fidelity.csv'), columns))
     return result
@@ -340,11 +341,12 @@ def allan(setup):
                        'label': r'$\sqrt{N^2/\tau + B^2\tau/3}$', 'color': 'black',
                        'linestyle': ':'})
     result.figures.append(figures.line_plot(
-        _out(setup, 'allan_deviation.png'), series, r'Cluster time $\tau$ (s)',
-        'Allan deviation (rad/s)', 'Allan deviation of the simulated gyro',
+        _out(setup, 'allan_deviation.png'), series,
+        (r'Cluster time $\tau$ (s)', 'Allan deviation (rad/s)',
+         'Allan deviation of the simulated gyro'),
         f'zero true rate, {n} samples every {h:g} s, N = {noise:.3g} rad/s/sqrt(Hz) '
         f'(MPU-6000 class), B = {walk:.3g} rad/s^2/sqrt(Hz), seed {FIDELITY_SEED}',
-        loglog=True, legend_loc='lower left'))
+        log='both', legend_loc='lower left'))
     result.csv.append(_write_csv(_out(setup, 'allan_deviation.csv'), [
         ('tau [s]', tau), *[(f'adev_{a} [rad/s]', adev[:, i])
                             for i, a in enumerate(figures.AXES)],

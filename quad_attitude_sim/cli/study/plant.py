@@ -60,8 +60,8 @@ def convergence(setup):
         _out(setup, 'convergence.png'),
         [{'x': hs, 'y': errors, 'label': 'RK4 error (quadrotor)', 'marker': 'o'},
          {'x': hs, 'y': reference_line, 'label': '$O(h^4)$ reference', 'linestyle': '--'}],
-        'Time step size h (s)', f'L2 norm of error at t = {duration:g} s (rad/s)',
-        'RK4 Convergence Study: Quadrotor Dynamics', setup_line, loglog=True,
+        ('Time step size h (s)', f'L2 norm of error at t = {duration:g} s (rad/s)',
+         'RK4 Convergence Study: Quadrotor Dynamics'), setup_line, log='both',
         legend_loc='upper left', xticks=hs))
     result.csv.append(_write_csv(_out(setup, 'convergence.csv'), [
         ('h [s]', hs), ('l2_error [rad/s]', errors),
@@ -116,7 +116,7 @@ def stability(setup):
         _out(setup, 'stability.png'),
         [{'x': t, 'y': omega[:, i], 'label': f'$\\omega_{a}$'}
          for i, a in enumerate(figures.AXES)],
-        'Time (s)', 'Angular velocity (rad/s)', 'Stability Test: Zero Torque',
+        ('Time (s)', 'Angular velocity (rad/s)', 'Stability Test: Zero Torque'),
         _setup_line(setup, omega0), legend_loc='upper left'))
     result.csv.append(_write_csv(_out(setup, 'stability.csv'), [
         ('t [s]', t), *_omega_columns(omega), ('kinetic_energy [J]', energy),
@@ -154,7 +154,7 @@ def control_authority(setup):
         [dict(x=t, y=wx[:, i], label=f'$\\tau_x$ = {T:g} N m',
               **({'color': colours[i]} if i < len(colours) else {}))
          for i, T in enumerate(setup.torques)],
-        'Time (s)', r'$\omega_x$ (rad/s)', r'Control Authority: Effect of Torque on $\omega_x$',
+        ('Time (s)', r'$\omega_x$ (rad/s)', r'Control Authority: Effect of Torque on $\omega_x$'),
         _setup_line(setup, omega0, ', tau = [T, -T, T/2]'), legend_loc='lower left'))
     result.csv.append(_write_csv(_out(setup, 'control_authority.csv'), [
         ('t [s]', t), *[(f'omega_x_T{T:g} [rad/s]', wx[:, i])
@@ -201,7 +201,8 @@ def sensitivity(setup):
     result.figures.append(figures.line_plot(
         _out(setup, 'sensitivity.png'),
         [{'x': t, 'y': wx[:, i], 'label': labels[i]} for i in range(len(labels))],
-        'Time (s)', r'$\omega_x$ (rad/s)', r'Parameter Sensitivity: Effect of $J_x$ on $\omega_x$',
+        ('Time (s)', r'$\omega_x$ (rad/s)',
+         r'Parameter Sensitivity: Effect of $J_x$ on $\omega_x$'),
         f'omega0 = {_vec(omega0)} rad/s, tau = {_vec(SENSITIVITY_TORQUE)} N m, '
         f'J_y, J_z = {jy:g}, {jz:g} kg m$^2$, h = {h:g} s, {_clamp_text(setup)}',
         legend_loc='upper left'))
@@ -267,8 +268,8 @@ def disturbance(setup):
         [{'x': t, 'y': wy, 'label': r'$\omega_y$ (affected by gust)', 'color': 'orange'},
          {'x': t, 'y': free_y, 'label': r'$\omega_y$ without the gust', 'color': 'grey',
           'linestyle': ':'}],
-        'Time (s)', 'Angular velocity (rad/s)',
-        r'Disturbance Rejection: Impulse Torque on $\omega_y$',
+        ('Time (s)', 'Angular velocity (rad/s)',
+         r'Disturbance Rejection: Impulse Torque on $\omega_y$'),
         _setup_line(setup, omega0, f', {gust.describe()}'),
         shade=(start, end, 'Disturbance'), legend_loc='lower right'))
     result.csv.append(_write_csv(_out(setup, 'disturbance.csv'), [
@@ -328,8 +329,9 @@ def timeseries(setup):
                       'energy_gained': gained, 'work': work}
     setup_line = _setup_line(setup, omega0) + f'\ntorque: {profile.describe()}, at RK4 stage times'
     written = figures.timeseries_figures(
-        setup.out, setup_line, angular_velocity=(t, omega), torque=(t, torque),
-        angular_acceleration=(t, alpha), kinetic_energy=(t, energy),
+        setup.out, setup_line, figures.Timeseries(
+            angular_velocity=(t, omega), torque=(t, torque), angular_acceleration=(t, alpha),
+            kinetic_energy=(t, energy)),
         energy_note=' (not conserved: the torques do work)')
     result.figures.extend(written.values())
     result.csv.append(_write_csv(_out(setup, 'timeseries.csv'), [

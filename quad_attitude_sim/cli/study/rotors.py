@@ -193,8 +193,8 @@ def motor_saturation(setup):
           'color': figures.AXIS_COLOURS[i]} for i in range(3)]
         + [{'x': t, 'y': np.degrees(euler['box'][:, i]), 'label': f'{figures.EULER[i]}, box',
             'color': figures.AXIS_COLOURS[i], 'linestyle': ':'} for i in range(3)],
-        'Time (s)', 'Euler angle (deg)', 'Step response with the rotors in the loop (solid) '
-        'and with the torque box (dotted)', line, legend_loc='below'))
+        ('Time (s)', 'Euler angle (deg)', 'Step response with the rotors in the loop (solid) '
+         'and with the torque box (dotted)'), line, legend_loc='below'))
     result.figures.append(figures.line_plot(
         _out(setup, 'motor_saturation_torque.png'),
         [{'x': t, 'y': motors.torque_cmd[:, i], 'label': f'$\\tau_{a}$ demanded',
@@ -203,15 +203,15 @@ def motor_saturation(setup):
         + [{'x': t, 'y': motors.applied_torque[:, i], 'label': f'$\\tau_{a}$ allocated',
             'color': figures.AXIS_COLOURS[i], 'drawstyle': 'steps-post'}
            for i, a in enumerate(figures.AXES)],
-        'Time (s)', 'Torque (N m)', "The controller's torque and what the allocation gives "
-        '(desaturation: yaw first)', line, legend_loc='below'))
+        ('Time (s)', 'Torque (N m)', "The controller's torque and what the allocation gives "
+         '(desaturation: yaw first)'), line, legend_loc='below'))
     result.figures.append(figures.line_plot(
         _out(setup, 'motor_saturation_speeds.png'),
         [{'x': t, 'y': motors.rotor_speeds[:, i], 'label': f'rotor {i + 1}'} for i in range(4)]
         + [{'x': [t[0], t[-1]], 'y': [v, v], 'label': label, 'color': 'grey',
             'linestyle': ':'} for v, label in ((sim.rotor_max_speed, 'speed limits'),
                                                (sim.rotor_min_speed, '_nolegend_'))],
-        'Time (s)', 'Rotor speed (rad/s)', 'Rotor speeds during the steps', line,
+        ('Time (s)', 'Rotor speed (rad/s)', 'Rotor speeds during the steps'), line,
         legend_loc='below'))
     result.csv.append(_write_csv(_out(setup, 'motor_saturation.csv'), [
         ('t [s]', t),
@@ -326,18 +326,19 @@ def faults(setup):
         _out(setup, 'faults_level.png'),
         [{'x': t, 'y': np.degrees(_tilt(run.orientation)), 'label': label}
          for label, run in runs.items()],
-        'Time (s)', 'Tilt from level (deg)', 'Holding level with a weak and a lost motor',
+        ('Time (s)', 'Tilt from level (deg)', 'Holding level with a weak and a lost motor'),
         line, shade=(fault_time, t[-1], 'fault'), legend_loc='center right'))
     result.figures.append(figures.line_plot(
-        _out(setup, 'faults_lost_motor_yaw.png'), series, 'Time (s)', 'Yaw rate (rad/s)',
-        f'A quad cannot hold yaw with a lost motor (motor {FAULT_MOTOR} at t = '
-        f'{fault_time:g} s)', line, legend_loc='best'))
+        _out(setup, 'faults_lost_motor_yaw.png'), series,
+        ('Time (s)', 'Yaw rate (rad/s)',
+         f'A quad cannot hold yaw with a lost motor (motor {FAULT_MOTOR} at t = '
+         f'{fault_time:g} s)'), line, legend_loc='best'))
     result.figures.append(figures.line_plot(
         _out(setup, 'faults_speeds.png'),
         [{'x': t, 'y': runs[f'motor {FAULT_MOTOR} at 50 %'].rotor_speeds[:, i],
           'label': f'rotor {i + 1}'} for i in range(4)],
-        'Time (s)', 'Rotor speed (rad/s)', f'Rotor speeds, motor {FAULT_MOTOR} at 50 % from '
-        f't = {fault_time:g} s: the controller raises it (its integral)', line,
+        ('Time (s)', 'Rotor speed (rad/s)', f'Rotor speeds, motor {FAULT_MOTOR} at 50 % from '
+         f't = {fault_time:g} s: the controller raises it (its integral)'), line,
         legend_loc='below'))
     result.csv.append(_write_csv(_out(setup, 'faults.csv'), [
         ('t [s]', t), *[(f'tilt_{i} [rad]', _tilt(run.orientation))

@@ -136,8 +136,8 @@ def estimation(setup):
          {'x': t, 'y': error[:, 1], 'label': 'pitch error', 'color': figures.AXIS_COLOURS[1]},
          {'x': [t[0], t[-1]], 'y': [1.0, 1.0], 'label': '1 degree', 'color': 'grey',
           'linestyle': ':'}],
-        'Time (s)', '|error| (deg)', 'Estimator convergence from a 30 degree wrong start',
-        setup_line, logy=True))
+        ('Time (s)', '|error| (deg)', 'Estimator convergence from a 30 degree wrong start'),
+        setup_line, log='y'))
     convergence_csv = [('t [s]', t), ('roll_error [deg]', error[:, 0]),
                        ('pitch_error [deg]', error[:, 1])]
 
@@ -167,8 +167,9 @@ def estimation(setup):
         + f' (the bias alone integrates to {math.degrees(YAW_BIAS) * d["yaw"]:.1f} deg)')
     result.numbers['yaw_drift_deg'] = drift
     result.figures.append(figures.line_plot(
-        _out(setup, 'estimation_yaw.png'), yaw_series, 'Time (s)', 'Yaw error (deg)',
-        'Yaw estimate with a 0.5 deg/s gyro bias on z: without and with the magnetometer',
+        _out(setup, 'estimation_yaw.png'), yaw_series,
+        ('Time (s)', 'Yaw error (deg)',
+         'Yaw estimate with a 0.5 deg/s gyro bias on z: without and with the magnetometer'),
         setup_line))
 
     # Closed loop on the truth and on the estimate.
@@ -204,10 +205,10 @@ def estimation(setup):
     result.numbers['closed_loop'] = loop_numbers
     result.summary += _failed_lines(setup, flown)
     result.figures.append(figures.line_plot(
-        _out(setup, 'estimation_closed_loop.png'), loop_series, 'Time (s)',
-        'Attitude error to the setpoint (deg)',
-        'Closed loop: 30 degree roll steps flown on the truth and on the estimate',
-        _loop_line(loop, controller) + '\n' + setup_line, logy=True))
+        _out(setup, 'estimation_closed_loop.png'), loop_series,
+        ('Time (s)', 'Attitude error to the setpoint (deg)',
+         'Closed loop: 30 degree roll steps flown on the truth and on the estimate'),
+        _loop_line(loop, controller) + '\n' + setup_line, log='y'))
 
     # Allan deviation of the accelerometer and the magnetometer.
     n = _steps(setup.duration or DURATIONS['estimation'], h)
@@ -232,10 +233,10 @@ def estimation(setup):
              for a, axis in enumerate(figures.AXES)]
             + [{'x': tau, 'y': white, 'label': r'$N/\sqrt{\tau}$', 'color': 'black',
                 'linestyle': '--'}],
-            r'Cluster time $\tau$ (s)', f'Allan deviation ({unit})',
-            f'Allan deviation of the simulated {name} (white noise only)',
+            (r'Cluster time $\tau$ (s)', f'Allan deviation ({unit})',
+             f'Allan deviation of the simulated {name} (white noise only)'),
             f'at rest, {n} samples every {h:g} s, N = {density:.3g} {unit}/sqrt(Hz), seed '
-            f'{FIDELITY_SEED}', loglog=True, legend_loc='lower left'))
+            f'{FIDELITY_SEED}', log='both', legend_loc='lower left'))
         allan_csv += [(f'tau_{name} [s]', tau), *[(f'adev_{name}_{a} [{unit}]', adev[:, i])
                                                   for i, a in enumerate(figures.AXES)]]
     result.csv.append(_write_csv(_out(setup, 'estimation_convergence.csv'), convergence_csv))
