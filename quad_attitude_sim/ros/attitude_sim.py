@@ -431,7 +431,7 @@ class AttitudeSim(Node):
         out.refresh()
         publish_state(out, result.angular_velocity, result.angular_acceleration,
                       result.applied_torque, result.orientation,
-                      result.measured_angular_velocity, result.gyro_variance,
+                      (result.measured_angular_velocity, result.gyro_variance),
                       result.kinetic_energy, imu=not result.imu_dropped)
         if not result.imu_dropped:
             # A dropout silences the IMU: its raw topics too.

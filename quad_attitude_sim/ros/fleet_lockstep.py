@@ -183,7 +183,7 @@ class FleetLockstep:
             sim.sample_imu = raw
             r = sim.current_result()
             publish_state(out, r.angular_velocity, r.angular_acceleration, r.applied_torque,
-                          r.orientation, r.measured_angular_velocity, r.gyro_variance,
+                          r.orientation, (r.measured_angular_velocity, r.gyro_variance),
                           r.kinetic_energy)
             if raw:
                 publish_raw(out, r.measured_angular_velocity, r.gyro_variance,
@@ -198,8 +198,8 @@ class FleetLockstep:
                       tuple(plant._acceleration[:, i].tolist()),
                       tuple(result.plant.applied_torque[:, i].tolist()),
                       tuple(plant.orientation[:, i].tolist()),
-                      tuple(fleet._measured[:, i].tolist()),
-                      result.variances(i)[0], float(plant._energy[i]))
+                      (tuple(fleet._measured[:, i].tolist()), result.variances(i)[0]),
+                      float(plant._energy[i]))
         if raw and result.measured_specific_force is not None:
             gyro, accelerometer, magnetometer = result.variances(i)
             publish_raw(out, tuple(fleet._measured[:, i].tolist()), gyro,

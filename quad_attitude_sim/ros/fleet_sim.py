@@ -514,8 +514,8 @@ class FleetSim(Node):
             i = v.index
             gyro, accelerometer, magnetometer = result.variances(i)
             dropped = bool(result.imu_dropped[i])
-            publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i], rows[4][i],
-                          gyro, rows[5][i], imu=not dropped)
+            publish_state(out, rows[0][i], rows[1][i], rows[2][i], rows[3][i],
+                          (rows[4][i], gyro), rows[5][i], imu=not dropped)
             if rows[6] is not None:
                 publish_rotors(out, rows[6][i])
             if raw_active(out):

@@ -70,15 +70,16 @@ _VECTOR_OUTPUTS = ('angular_velocity', 'angular_acceleration', 'applied_torque')
 
 
 def publish_state(out, angular_velocity, angular_acceleration, applied_torque, orientation,
-                  measured, gyro_variance, kinetic_energy, imu=True):
+                  gyro, kinetic_energy, imu=True):
     """
     Fill and publish the active outputs of :func:`make_outputs` (refreshed) with one state.
 
-    Vectors are 3 floats (rad/s, rad/s^2, N m), orientation [x, y, z, w]; measured is
-    the gyro's reading for imu (the truth while its model is off) with its variance
-    in (rad/s)^2; angular_velocity is always the truth. Headers are stamped already.
-    imu False (an imu dropout) leaves imu out.
+    Vectors are 3 floats (rad/s, rad/s^2, N m), orientation [x, y, z, w]; gyro is
+    (measured, gyro_variance): the gyro's reading for imu (the truth while its model is
+    off) and its variance in (rad/s)^2; angular_velocity is always the truth. Headers
+    are stamped already. imu False (an imu dropout) leaves imu out.
     """
+    measured, gyro_variance = gyro
     outputs = out.outputs
     for topic, vector in zip(_VECTOR_OUTPUTS,
                              (angular_velocity, angular_acceleration, applied_torque)):
