@@ -119,7 +119,7 @@ def _bare(n, steps):
     record = np.empty((0, n, 3))
 
     def run():
-        compiled.rk4_rows(omega, q, inertia, torque, torque, torque, 0.0125, steps, limit,
+        compiled.rk4_rows((omega, inertia, q, limit), (torque, torque, torque), 0.0125, steps,
                           record)
     return run
 

@@ -51,6 +51,7 @@ def bench_envs(n, steps, repeats, single_steps):
     omega, q = fleet.omega.copy(), fleet.orientation.copy()
     inertia, torque = fleet.inertia.copy(), np.full((3, n), 1e-3)
     inf, nothing = np.full(3, np.inf), np.empty((0, n, 3))
+    body, torques = (omega, inertia, q, inf), (torque, torque, torque)
 
     def run_vector():
         for a in actions:
@@ -58,7 +59,7 @@ def bench_envs(n, steps, repeats, single_steps):
 
     def run_bare():
         for _ in range(steps):
-            compiled.rk4_rows(omega, q, inertia, torque, torque, torque, H, 1, inf, nothing)
+            compiled.rk4_rows(body, torques, H, 1, nothing)
 
     def run_numpy():
         for a in actions:

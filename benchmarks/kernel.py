@@ -129,10 +129,10 @@ def bench_kernel_models(sizes, body_steps, repeats):
             'tensor': simulate(inertia_products=products),
             'lag': simulate(actuator_time_constant=0.02),
             'tensor_lag': simulate(inertia_products=products, actuator_time_constant=0.02),
-            'ideal_attitude': lambda: compiled.rk4(w, j, t, H, steps, orientation=q),
-            'tensor_lag_attitude': lambda: compiled.rk4(w, j, t, H, steps, orientation=q,
-                                                        tensor=tensor, actuator=u,
-                                                        time_constant=0.02),
+            'ideal_attitude': lambda: compiled.rk4(compiled.Body(w, j, q), t, H, steps),
+            'tensor_lag_attitude': lambda: compiled.rk4(compiled.Body(w, j, q), t, H, steps,
+                                                        tensor=tensor,
+                                                        lag=compiled.Lag(u, 0.02)),
         }
         seconds, _ = interleaved(variants, repeats)
         row = {'N': n, 'steps': steps}
@@ -210,8 +210,9 @@ def bench_single_body(steps, repeats):
             j = np.array(STUDY_J).reshape(3, 1)
             t = np.array(TORQUE).reshape(3, 1)
             step = compiled.rk4_rows
+            body, torques = (w, j, q, inf), (t, t, t)
             for _ in range(steps):
-                step(w, q, j, t, t, t, H, 1, inf, nothing)
+                step(body, torques, H, 1, nothing)
             return tuple(w[:, 0]) + (tuple(q[:, 0]) if attitude else ())
         return run
 
@@ -223,7 +224,7 @@ def bench_single_body(steps, repeats):
         for _ in range(steps):
             rows = np.array(w).reshape(3, 1)
             t = np.array(TORQUE).reshape(3, 1)
-            step(rows, no_q, np.array(STUDY_J).reshape(3, 1), t, t, t, H, 1, inf, nothing)
+            step((rows, np.array(STUDY_J).reshape(3, 1), no_q, inf), (t, t, t), H, 1, nothing)
             w = tuple(rows[:, 0].tolist())
         return w
 
@@ -236,9 +237,10 @@ def bench_single_body(steps, repeats):
         j = np.array(STUDY_J).reshape(3, 1)
         t = np.empty((3, 1))
         step = compiled.rk4_rows
+        body, torques = (w, j, q, inf), (t, t, t)
         for _ in range(steps):
             t[:, 0] = TORQUE
-            step(w, q, j, t, t, t, H, 1, inf, nothing)
+            step(body, torques, H, 1, nothing)
             out = tuple(w[:, 0].tolist()) + tuple(q[:, 0].tolist())
         return out
 

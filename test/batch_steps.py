@@ -69,7 +69,7 @@ def _step(omega, inertia, start, mid, end, h, orientation=None, model=None, lag=
     q = compiled.NO_ORIENTATION if orientation is None else _to_rows(quaternions[0], lead,
                                                                      n, 4)
     if lag is None and tensor is None:
-        compiled.rk4_rows(w, q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n))
+        compiled.rk4_rows((w, j, q, _NO_LIMIT), (t1, t2, t4), float(h), 1, _no_record(n))
         u = None
     else:
         u = d = time_constant = None
@@ -79,8 +79,9 @@ def _step(omega, inertia, start, mid, end, h, orientation=None, model=None, lag=
                                      .reshape(n))
             if not np.all(np.isfinite(time_constant) & (time_constant > 0.0)):
                 raise ValueError('time_constant must be finite and > 0 s for every body')
-        compiled.rk4_model_rows(w, q, j, t1, t2, t4, float(h), 1, _NO_LIMIT, _no_record(n),
-                                tensor, u, time_constant, d, None)
+        compiled.rk4_model_rows((w, j, q, _NO_LIMIT), (t1, t2, t4), float(h), 1,
+                                _no_record(n), tensor,
+                                None if u is None else (u, time_constant, _no_record(n)), d)
     out = (_from_rows(w, lead, 3),)
     if orientation is not None:
         out += (_from_rows(q, lead, 4),)

@@ -20,7 +20,7 @@ def rk4_step_timed(omega, inertia, torque_of_t, t, h):
     start = tuple(torque_of_t(t))
     mid = tuple(torque_of_t(t + 0.5 * h))
     end = tuple(torque_of_t(t + h))
-    return step_body(tuple(omega), None, start, mid, end, h, principal(inertia), None, None,
+    return step_body(tuple(omega), None, (start, mid, end), h, principal(inertia), None, None,
                      None)[0]
 
 
@@ -34,8 +34,9 @@ def rk4_step_model(omega, orientation, model, torque, h):
     bit :func:`rk4_step_attitude`'s.
     """
     inertia, tensor = _models(model)
-    new_omega, q, _, _ = step_body(tuple(omega), tuple(orientation), tuple(torque),
-                                   tuple(torque), tuple(torque), h, inertia, tensor, None, None)
+    s = tuple(torque)
+    new_omega, q, _, _ = step_body(tuple(omega), tuple(orientation), (s, s, s), h, inertia,
+                                   tensor, None, None)
     return new_omega, quaternion.normalize(*q)
 
 
@@ -54,6 +55,6 @@ def rk4_step_lagged(omega, orientation, actuator_torque, model, command, disturb
     ux, uy, uz = actuator_torque
     dx, dy, dz = disturbance
     s = tuple(command)
-    new_omega, q, lag, _ = step_body(tuple(omega), tuple(orientation), s, s, s, h, inertia,
+    new_omega, q, lag, _ = step_body(tuple(omega), tuple(orientation), (s, s, s), h, inertia,
                                      tensor, (ux, uy, uz, time_constant, dx, dy, dz), None)
     return new_omega, quaternion.normalize(*q), (lag[0], lag[1], lag[2])

@@ -22,12 +22,12 @@ def _rk4(tensor=False, lag=False):
     one, q = np.ones((3, 1)), np.zeros((4, 1))
     q[3] = 1.0
     if not tensor and not lag:
-        compiled.rk4_rows(one.copy(), q, one, one, one, one, 0.01, 1, np.full(3, np.inf),
+        compiled.rk4_rows((one.copy(), one, q, np.full(3, np.inf)), (one, one, one), 0.01, 1,
                           np.empty((0, 1, 3)))
         return
-    compiled.rk4(one.copy(), one, one, 0.01, orientation=q,
+    compiled.rk4(compiled.Body(one.copy(), one, q), one, 0.01,
                  tensor=compiled.tensor_rows(one, np.array([1e-4, 0.0, 0.0])) if tensor else None,
-                 actuator=np.zeros((3, 1)) if lag else None, time_constant=0.02 if lag else None)
+                 lag=compiled.Lag(np.zeros((3, 1)), 0.02) if lag else None)
 
 
 def _changes(tensor, lag):

@@ -22,6 +22,7 @@ imports them.
 
 import math
 import sys
+from typing import NamedTuple
 
 import llvmlite.binding
 import llvmlite.ir
@@ -36,7 +37,7 @@ from .kernel_cache import (_absent, _Cache, _MODELS, _OPTIONS, _Store,  # noqa: 
                            entry, estimate_s, jit, PREFIX, prepare, prune, sources_digest,
                            STALE_S)
 
-__all__ = ['CHUNK', 'NO_ORIENTATION', 'announce', 'cache_dir', 'cache_root',
+__all__ = ['Body', 'CHUNK', 'Lag', 'NO_ORIENTATION', 'announce', 'cache_dir', 'cache_root',
            'compile_signatures', 'cores', 'dispatchers', 'entry', 'jit', 'jitable',
            'normalize_rows', 'ordinary_hypot4', 'prepare', 'prune', 'rk4', 'rk4_model_rows',
            'rk4_rows', 'rk4_signature', 'signatures', 'sources_digest', 'tensor_rows']
@@ -414,11 +415,11 @@ def _chunk(body, torques, h, limit, tensor, lag, first, last):
     for k in range(first, last):
         i = numba.uint64(k)
         new_omega, new_q, new_lag, _ = rigid_body.step_body(
-            row3(omega, i), quaternion_of(q, i), stage_torque(t1, actuator, disturbance, i),
-            stage_torque(t2, actuator, disturbance, i),
-            stage_torque(t4, actuator, disturbance, i), h, principal_of(inertia, i),
-            tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None)
+            row3(omega, i), quaternion_of(q, i), (stage_torque(t1, actuator, disturbance, i),
+                                                  stage_torque(t2, actuator, disturbance, i),
+                                                  stage_torque(t4, actuator, disturbance, i)),
+            h, principal_of(inertia, i), tensor_of(inertia, tensor, i),
+            lag_of(actuator, time_constant, disturbance, i), None)
         omega[0, i] = limits.clip(new_omega[0], lx)
         omega[1, i] = limits.clip(new_omega[1], ly)
         omega[2, i] = limits.clip(new_omega[2], lz)
@@ -440,14 +441,14 @@ def record_rows(record, rows, k, first, last):
 jitable(_chunk, record_rows)
 
 
-def _loop(body, torques, h, steps, limit, records, tensor, lag):
+def _loop(body, torques, h, steps, records, tensor, lag):
     """
     Run rk4_rows and rk4_model_rows: chunks of bodies, every step of a chunk at once.
 
-    body: the rows (omega, orientation, inertia); records: (record, actuator_record); the
-    rest as :func:`_chunk` takes them, limit (3,) rad/s.
+    body: (omega, inertia, orientation, limit); records: (record, actuator_record); the
+    rest as :func:`_chunk` takes them.
     """
-    omega, orientation, inertia = body
+    omega, inertia, orientation, limit = body
     record, actuator_record = records
     actuator = lag[0]
     n = omega.shape[1]
@@ -468,31 +469,54 @@ def _loop(body, torques, h, steps, limit, records, tensor, lag):
 jitable(_loop)
 
 
+class Body(NamedTuple):
+    """
+    N bodies for :func:`rk4`: the state (rows, advanced in place) and its plant.
+
+    The raw kernels take the same 4 fields as a plain tuple (a plain tuple of arrays
+    is the quicker argument to pass), orientation and limit then arrays.
+    """
+
+    omega: np.ndarray               # (3, N) rad/s, overwritten with the result
+    inertia: np.ndarray             # (3, N) kg m^2, the principal moments (or the diagonal)
+    orientation: np.ndarray = None  # (4, N) [x, y, z, w], or a (4, 0) array: no attitude
+    limit: np.ndarray = None        # (3,) rad/s, the per-axis clamp (np.inf: none)
+
+
+class Lag(NamedTuple):
+    """
+    The actuator lag of N bodies for :func:`rk4` (a model: None when off), with its record.
+
+    The raw kernels take the same 3 fields as a plain tuple, all arrays.
+    """
+
+    actuator: np.ndarray            # (3, N) N m, tau_a, advanced in place
+    time_constant: np.ndarray       # (N,) s, each > 0 (for rk4 also one number)
+    record: np.ndarray = None       # as rk4_rows' record, for tau_a (rk4: None, not kept)
+
+
 @jit
-def rk4_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
-             limit, record):
+def rk4_rows(body, torques, h, steps, record):
     """
     Advance N bodies by steps RK4 steps of h seconds, in place: the ideal plant.
 
-    omega: (3, N) rad/s, overwritten with the result. orientation: (4, N)
-    quaternions [x, y, z, w] advanced in the same RK4 stages and renormalised
-    after every step, or a (4, 0) array for no attitude. inertia: (3, N) principal
-    moments, kg m^2. torque_start, torque_mid, torque_end: (3, N) N m at t, t + h/2,
-    t + h of every step; one array three times is a zero-order hold (held for all
-    steps). limit: (3,) rad/s, the per-axis rate clamp after every step (np.inf for
-    none: the same bits as no clamp). record: a (steps + 1, N, 3) array whose rows
-    1..steps receive omega after each step (row 0 is the caller's), or a (0, N, 3)
-    array to keep only the final state. No checks: a wrong shape reads or writes out of
-    bounds (:func:`rk4` checks).
+    body: (omega, inertia, orientation, limit), a plain tuple of arrays (the fields of a
+    :class:`Body`): omega (3, N) rad/s, overwritten with the result;
+    inertia (3, N) principal moments, kg m^2; orientation (4, N) quaternions
+    [x, y, z, w] advanced in the same RK4 stages and renormalised after every step, or a
+    (4, 0) array for no attitude; limit (3,) rad/s, the per-axis rate clamp after every
+    step (np.inf for none: the same bits as no clamp). torques: (torque_start,
+    torque_mid, torque_end), (3, N) N m each at t, t + h/2, t + h of every step; one
+    array three times is a zero-order hold (held for all steps). record: a
+    (steps + 1, N, 3) array whose rows 1..steps receive omega after each step (row 0 is
+    the caller's), or a (0, N, 3) array to keep only the final state. No checks: a wrong
+    shape reads or writes out of bounds (:func:`rk4` checks).
     """
-    _loop((omega, orientation, inertia), (torque_start, torque_mid, torque_end), h, steps,
-          limit, (record, None), None, (None, None, None))
+    _loop(body, torques, h, steps, (record, None), None, (None, None, None))
 
 
 @jit
-def rk4_model_rows(omega, orientation, inertia, torque_start, torque_mid, torque_end, h, steps,
-                   limit, record, tensor, actuator, time_constant, disturbance,
-                   actuator_record):
+def rk4_model_rows(body, torques, h, steps, record, tensor, lag, disturbance):
     """
     Advance N bodies by steps RK4 steps of h seconds, in place, with the fidelity models.
 
@@ -501,16 +525,21 @@ def rk4_model_rows(omega, orientation, inertia, torque_start, torque_mid, torque
     * tensor: (9, N) rows of each body's full inertia tensor and its factor, the
       fields of :class:`.rigid_body.InertiaTensor` after the diagonal (inertia then
       holds the diagonal); made by :func:`tensor_rows`;
-    * actuator: (3, N) the applied torque tau_a in N m, advanced in place, with
-      time_constant (N,) T in s, each > 0; the torque rows are then the saturated
-      command, disturbance (3, N) N m is the unlagged torque beside it (None: zero),
-      and actuator_record (as record) receives tau_a after each step (None: not kept);
+    * lag: (actuator, time_constant, record), a plain tuple (the fields of a
+      :class:`Lag`): the applied torque tau_a (3, N) in N m, advanced in place, T (N,) in
+      s, each > 0, and the record of tau_a (as record; a (0, N, 3) array keeps none); the
+      torque rows are then the saturated command, and disturbance
+      (3, N) N m is the unlagged torque beside it (None: zero);
     * disturbance without the lag: added to the torque at every stage.
 
     With every model None it is exactly :func:`rk4_rows`.
     """
-    _loop((omega, orientation, inertia), (torque_start, torque_mid, torque_end), h, steps,
-          limit, (record, actuator_record), tensor, (actuator, time_constant, disturbance))
+    if lag is None:
+        _loop(body, torques, h, steps, (record, None), tensor, (None, None, disturbance))
+    else:
+        actuator, time_constant, lag_record = lag
+        _loop(body, torques, h, steps, (record, lag_record), tensor,
+              (actuator, time_constant, disturbance))
 
 
 # The checked entry point -----------------------------------------------------------------
@@ -558,24 +587,28 @@ def _checked_record(name, record, steps, n):
 NO_ORIENTATION = np.empty((4, 0))
 
 
-def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=None,
-        torque_end=None, limit=None, record=None, tensor=None, actuator=None,
-        time_constant=None, disturbance=None, actuator_record=None):
+def rk4(body, torque, h, steps=1, record=None, tensor=None, lag=None, disturbance=None):
     """
     Check the rows and run :func:`rk4_rows`; the entry point for code holding its own rows.
 
     The raw kernels read and write by index without bounds checks; this refuses
-    anything but their layout with one ValueError line. torque_mid and torque_end
-    default to torque_start (a zero-order hold), orientation to none, limit (3 values,
-    rad/s) to no clamp, record to none. The models as in :func:`rk4_model_rows`, with
-    time_constant a number for all bodies or an (N,) row, each finite and > 0; with the
-    lag, no disturbance is a zero one. Returns omega (advanced in place).
+    anything but their layout with one ValueError line. body: a :class:`Body`, whose
+    orientation defaults to none and limit (3 values, rad/s) to no clamp. torque: the
+    (3, N) rows held over every step (a zero-order hold), or (torque_start, torque_mid,
+    torque_end), the rows at t, t + h/2 and t + h (either of the last two None: the
+    first). record defaults to none. The models as in :func:`rk4_model_rows`, with the
+    lag's time_constant a number for all bodies or an (N,) row, each finite and > 0,
+    and its record None for none; with the lag, no disturbance is a zero one. Returns
+    omega (advanced in place).
     """
+    omega, inertia, orientation, limit = body
     if not isinstance(omega, np.ndarray) or omega.ndim != 2:
         raise ValueError('omega must be a 2-D float64 numpy array of shape (3, N)')
     n = omega.shape[1]
     _checked('omega', omega, 3, n)
     _checked('inertia', inertia, 3, n)
+    torque_start, torque_mid, torque_end = (torque if isinstance(torque, tuple)
+                                            else (torque, None, None))
     _checked('torque_start', torque_start, 3, n)
     mid = torque_start if torque_mid is None else _checked('torque_mid', torque_mid, 3, n)
     end = torque_start if torque_end is None else _checked('torque_end', torque_end, 3, n)
@@ -593,22 +626,24 @@ def rk4(omega, inertia, torque_start, h, steps=1, orientation=None, torque_mid=N
         _checked('tensor', tensor, 9, n)
     if disturbance is not None:
         _checked('disturbance', disturbance, 3, n)
+    rows = (omega, inertia, q, bound)
+    torques = (torque_start, mid, end)
+    actuator, time_constant, actuator_record = (None, None, None) if lag is None else lag
     if actuator is None:
         if time_constant is not None or actuator_record is not None:
             raise ValueError('time_constant and actuator_record need actuator (the lag state)')
         if tensor is None and disturbance is None:
-            rk4_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record)
+            rk4_rows(rows, torques, float(h), steps, record)
         else:
-            rk4_model_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound,
-                           record, tensor, None, None, disturbance, None)
+            rk4_model_rows(rows, torques, float(h), steps, record, tensor, None, disturbance)
         return omega
     _checked('actuator', actuator, 3, n)
     if time_constant is None:
         raise ValueError('actuator (the lag state) needs time_constant (s)')
-    lag = _time_constants(time_constant, n)
-    rk4_model_rows(omega, q, inertia, torque_start, mid, end, float(h), steps, bound, record,
-                   tensor, actuator, lag, np.zeros((3, n)) if disturbance is None else
-                   disturbance, _checked_record('actuator_record', actuator_record, steps, n))
+    lag = (actuator, _time_constants(time_constant, n),
+           _checked_record('actuator_record', actuator_record, steps, n))
+    rk4_model_rows(rows, torques, float(h), steps, record, tensor, lag,
+                   np.zeros((3, n)) if disturbance is None else disturbance)
     return omega
 
 
@@ -640,13 +675,13 @@ def rk4_signature(tensor=False, lag=False):
     omega, inertia, q = np.zeros((3, 1)), np.ones((3, 1)), np.zeros((4, 1))
     q[3] = 1.0
     zero, nothing, inf = np.zeros((3, 1)), np.empty((0, 1, 3)), np.full(3, np.inf)
-    start = (omega, q, inertia, zero, zero, zero, 0.01, 1, inf, nothing)
+    start = ((omega, inertia, q, inf), (zero, zero, zero), 0.01, 1, nothing)
     if not tensor and not lag:
         return rk4_rows, start
     rows = np.zeros((9, 1))
     rows[3:6] = 1.0
-    models = (rows if tensor else None,) + ((zero, np.ones(1), zero, nothing) if lag else
-                                            (None,) * 4)
+    models = ((rows if tensor else None,) + (((zero, np.ones(1), nothing), zero) if lag
+                                             else (None, None)))
     return rk4_model_rows, start + models
 
 

@@ -98,15 +98,21 @@ def simulate(omega0, inertia, torque, h, steps, max_angular_velocity=None, t0=0.
                              '(0 for no lag at all)')
     models = (inertia_products if full else None, lag if lagged else None,
               actuator_torque0, disturbance)
+    times = (t0, h, steps)
     if len(shape) == 2:
-        return _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape,
-                               *models)
-    return _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, *models)
+        return _simulate_batch(omega0, inertia, torque, times, limit, record, shape, models)
+    return _simulate_one(omega0, inertia, torque, times, limit, record, models)
 
 
-def _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, products, lag,
-                  actuator0, disturbance):
-    """Run :func:`simulate` for one body in the interpreter, step by step."""
+def _simulate_one(omega0, inertia, torque, times, limit, record, models):
+    """
+    Run :func:`simulate` for one body in the interpreter, step by step.
+
+    times: (t0, h, steps); models: (products, lag, actuator0, disturbance), each None
+    when off; the rest as :func:`simulate` checked them.
+    """
+    t0, h, steps = times
+    products, lag, actuator0, disturbance = models
     w = tuple(map(float, omega0))
     j = tuple(map(float, inertia))
     tensor = None if products is None else tuple(rigid_body.InertiaTensor.of(j, products))
@@ -134,9 +140,10 @@ def _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, products
                 # Without the lag the disturbance is part of the torque at every stage.
                 start, mid, end = ((s[0] + d[0], s[1] + d[1], s[2] + d[2])
                                    for s in (start, mid, end))
-            w = rigid_body.step_body(w, None, start, mid, end, h, model, tensor, None, None)[0]
+            w = rigid_body.step_body(w, None, (start, mid, end), h, model, tensor, None,
+                                     None)[0]
         else:
-            w, _, lag, _ = rigid_body.step_body(w, None, start, mid, end, h, model, tensor,
+            w, _, lag, _ = rigid_body.step_body(w, None, (start, mid, end), h, model, tensor,
                                                 (u[0], u[1], u[2], time_constant, d[0], d[1],
                                                  d[2]), None)
             u = (lag[0], lag[1], lag[2])
@@ -153,15 +160,17 @@ def _simulate_one(omega0, inertia, torque, h, steps, limit, t0, record, products
     return result if u is None else result + (applied,)
 
 
-def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape, products,
-                    lag, actuator0, disturbance):
+def _simulate_batch(omega0, inertia, torque, times, limit, record, shape, models):
     """
     Run :func:`simulate` for N bodies in the compiled kernel.
 
-    The state is held as (3, N) rows. A zero-order hold is one kernel call for all steps
-    (chunk by chunk, so the rows stay in cache); a callable torque is evaluated here at
-    the stage times of every step, and each step is one kernel call.
+    The arguments as :func:`_simulate_one` takes them, and shape (N, 3). The state is
+    held as (3, N) rows. A zero-order hold is one kernel call for all steps (chunk by
+    chunk, so the rows stay in cache); a callable torque is evaluated here at the stage
+    times of every step, and each step is one kernel call.
     """
+    t0, h, steps = times
+    products, lag, actuator0, disturbance = models
     compiled = _compiled()
     n = shape[0]
     omega = _rows(omega0, shape)
@@ -182,15 +191,14 @@ def _simulate_batch(omega0, inertia, torque, h, steps, limit, t0, record, shape,
         if applied is not None:
             applied[0] = u.T
     plain = tensor is None and u is None and d is None
+    body = (omega, j, compiled.NO_ORIENTATION, bound)
 
     def run(t1, t2, t4, count, keep, keep_lag):
         if plain:
-            compiled.rk4_rows(omega, compiled.NO_ORIENTATION, j, t1, t2, t4, h, count,
-                              bound, keep)
+            compiled.rk4_rows(body, (t1, t2, t4), h, count, keep)
         else:
-            compiled.rk4_model_rows(omega, compiled.NO_ORIENTATION, j, t1, t2, t4, h,
-                                    count, bound, keep, tensor, u, time_constant, d,
-                                    keep_lag)
+            compiled.rk4_model_rows(body, (t1, t2, t4), h, count, keep, tensor,
+                                    None if u is None else (u, time_constant, keep_lag), d)
 
     nothing = _no_record(n)
     if not callable(torque):

@@ -250,8 +250,15 @@ def rotor_torque(wx, wy, wz, speeds, mixer, gyroscopic):
             bz[0] * q1 + bz[1] * q2 + bz[2] * q3 + bz[3] * q4)
 
 
-def _stage_rotors(wx, wy, wz, speeds, commands, time_constants, mixer, gyroscopic, d):
-    """Return (rotor rates, torque on the body (N m)) at one RK4 stage of the rotors."""
+def _stage_rotors(wx, wy, wz, speeds, model):
+    """
+    Return (rotor rates, torque on the body (N m)) at one RK4 stage of the rotors.
+
+    wx, wy, wz: the stage's rates (rad/s); speeds: the stage's 4 rotor speeds (rad/s);
+    model: (commands, time_constants, mixer, gyroscopic, d), the rotors argument of
+    :func:`step_body` after its speeds.
+    """
+    commands, time_constants, mixer, gyroscopic, d = model
     tx, ty, tz = rotor_torque(wx, wy, wz, speeds, mixer, gyroscopic)
     return (rotor_rates(speeds, commands, time_constants),
             (tx + d[0], ty + d[1], tz + d[2]))
@@ -263,7 +270,7 @@ def _advance4(values, rates, step):
             values[2] + step * rates[2], values[3] + step * rates[3])
 
 
-def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor, lag, rotors):
+def step_body(omega, q, torques, h, inertia, tensor, lag, rotors):
     """
     Advance one body by one classical RK4 step of h s; return (omega, q, lag, rotors).
 
@@ -282,8 +289,8 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
       tau_a is returned (None when lag is None). Without the lag the torque on the body
       is s itself.
 
-    torque_start, torque_mid and torque_end (3 floats each, N m) are s at t, t + h/2 and
-    t + h; a zero-order hold passes one triple three times. The stages, per axis::
+    torques: (torque_start, torque_mid, torque_end), 3 floats each (N m), s at t, t + h/2
+    and t + h; a zero-order hold passes one triple three times. The stages, per axis::
 
         a1 = f(w);             w2 = w + (h/2) a1;  a2 = f(w2);  w3 = w + (h/2) a2
         a3 = f(w3);            w4 = w + h a3;      a4 = f(w4)
@@ -295,11 +302,12 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
     taken at (q + c b_{k-1}, w_k).
     """
     wx, wy, wz = omega
+    torque_start, torque_mid, torque_end = torques
     half = 0.5 * h
     if rotors is not None:
         r1, commands, time_constants, mixer, gyroscopic, disturbance = rotors
-        k1, (tx, ty, tz) = _stage_rotors(wx, wy, wz, r1, commands, time_constants, mixer,
-                                         gyroscopic, disturbance)
+        model = (commands, time_constants, mixer, gyroscopic, disturbance)
+        k1, (tx, ty, tz) = _stage_rotors(wx, wy, wz, r1, model)
     elif lag is None:
         tx, ty, tz = torque_start
     else:
@@ -313,8 +321,7 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
     w2x, w2y, w2z = wx + half * a1x, wy + half * a1y, wz + half * a1z
     if rotors is not None:
         r2 = _advance4(r1, k1, half)
-        k2, (tx, ty, tz) = _stage_rotors(w2x, w2y, w2z, r2, commands, time_constants, mixer,
-                                         gyroscopic, disturbance)
+        k2, (tx, ty, tz) = _stage_rotors(w2x, w2y, w2z, r2, model)
     elif lag is None:
         tx, ty, tz = torque_mid
     else:
@@ -328,8 +335,7 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
     w3x, w3y, w3z = wx + half * a2x, wy + half * a2y, wz + half * a2z
     if rotors is not None:
         r3 = _advance4(r1, k2, half)
-        k3, (tx, ty, tz) = _stage_rotors(w3x, w3y, w3z, r3, commands, time_constants, mixer,
-                                         gyroscopic, disturbance)
+        k3, (tx, ty, tz) = _stage_rotors(w3x, w3y, w3z, r3, model)
     elif lag is not None:
         u3x, u3y, u3z = ux + half * g2x, uy + half * g2y, uz + half * g2z
         g3x = (sx - u3x) / time_constant
@@ -340,8 +346,7 @@ def step_body(omega, q, torque_start, torque_mid, torque_end, h, inertia, tensor
     w4x, w4y, w4z = wx + h * a3x, wy + h * a3y, wz + h * a3z
     if rotors is not None:
         r4 = _advance4(r1, k3, h)
-        k4, (tx, ty, tz) = _stage_rotors(w4x, w4y, w4z, r4, commands, time_constants, mixer,
-                                         gyroscopic, disturbance)
+        k4, (tx, ty, tz) = _stage_rotors(w4x, w4y, w4z, r4, model)
     elif lag is None:
         tx, ty, tz = torque_end
     else:
@@ -400,7 +405,7 @@ def rk4_step(omega, inertia, torque, h):
     model the node uses: the torque is constant for the whole step.
     """
     jx, jy, jz = inertia
-    return step_body(omega, None, torque, torque, torque, h,
+    return step_body(omega, None, (torque, torque, torque), h,
                      (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None, None)[0]
 
 
@@ -413,7 +418,7 @@ def rk4_step_attitude(omega, orientation, inertia, torque, h):
     (omega, orientation); omega is exactly what :func:`rk4_step` gives.
     """
     jx, jy, jz = inertia
-    new_omega, q, _, _ = step_body(omega, orientation, torque, torque, torque, h,
+    new_omega, q, _, _ = step_body(omega, orientation, (torque, torque, torque), h,
                                    (jx, jy, jz, jy - jz, jz - jx, jx - jy), None, None, None)
     return new_omega, quaternion.normalize(*q)
 

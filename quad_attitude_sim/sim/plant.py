@@ -70,7 +70,7 @@ def advance(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
     and the torque acting then (control plus the disturbance, or total; N m).
     """
     torque = total if lag is None else applied
-    free, new_q, new_lag, new_rotors = rigid_body.step_body(omega, q, torque, torque, torque,
+    free, new_q, new_lag, new_rotors = rigid_body.step_body(omega, q, (torque, torque, torque),
                                                             h, inertia, tensor, lag, rotors)
     new_omega, clamped = clamp_rates(free, limit)
     if rotors is not None:

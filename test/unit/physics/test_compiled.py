@@ -15,6 +15,17 @@ STUDY_J = (0.002, 0.002, 0.004)
 H = 0.0125
 
 
+def checked_rk4(omega, inertia, torque, h, steps=1, orientation=None, limit=None, record=None,
+                tensor=None, actuator=None, time_constant=None, disturbance=None,
+                actuator_record=None):
+    """Call compiled.rk4 with the rows and models given one by one (its records built here)."""
+    lag = None
+    if actuator is not None or time_constant is not None or actuator_record is not None:
+        lag = compiled.Lag(actuator, time_constant, actuator_record)
+    return compiled.rk4(compiled.Body(omega, inertia, orientation, limit), torque, h, steps,
+                        record, tensor, lag, disturbance)
+
+
 def bodies(n, seed):
     """Return random omega (rad/s), per-body inertia (kg m^2), torque (N m), quaternions."""
     rng = np.random.default_rng(seed)
@@ -121,7 +132,7 @@ def test_kernel_attitude_over_many_steps_with_clamp_equals_the_simulator_arithme
     w, qr, j, tau = rows
     record = np.empty((13, n, 3))
     record[0] = omega
-    compiled.rk4_rows(w, qr, j, tau, tau, tau, H, 12, np.array(limit), record)
+    compiled.rk4_rows((w, j, qr, np.array(limit)), (tau, tau, tau), H, 12, record)
     for i in range(0, n, 23):
         single, qi = single_run(omega[i], inertia[i], torque[i], 12, limit, tuple(q[i]))
         assert np.array_equal(record[:, i], single)
@@ -202,24 +213,23 @@ def test_batch_step_keeps_any_leading_shape(shape):
 
 
 def test_checked_entry_point_runs_the_kernel_and_refuses_a_wrong_layout():
-    from quad_attitude_sim.physics import compiled
     omega, inertia, torque, q = bodies(10, 9)
     w, j, t, qr = (np.ascontiguousarray(a.T) for a in (omega, inertia, torque, q))
     record = np.empty((4, 10, 3))
     record[0] = omega
-    compiled.rk4(w, j, t, H, steps=3, orientation=qr, limit=(30.0, 30.0, 30.0), record=record)
+    checked_rk4(w, j, t, H, steps=3, orientation=qr, limit=(30.0, 30.0, 30.0), record=record)
     single, qi = single_run(omega[4], inertia[4], torque[4], 3, (30.0, 30.0, 30.0), tuple(q[4]))
     assert np.array_equal(record[:, 4], single) and tuple(qr[:, 4]) == qi
     with pytest.raises(ValueError, match=r'inertia must have shape \(3, 10\)'):
-        compiled.rk4(w, j[:, :9].copy(), t, H)
+        checked_rk4(w, j[:, :9].copy(), t, H)
     with pytest.raises(ValueError, match='torque_start must be C-contiguous'):
-        compiled.rk4(w, j, np.asfortranarray(np.ones((3, 10))), H)
+        checked_rk4(w, j, np.asfortranarray(np.ones((3, 10))), H)
     with pytest.raises(ValueError, match='orientation must have shape'):
-        compiled.rk4(w, j, t, H, orientation=np.zeros((3, 10)))
+        checked_rk4(w, j, t, H, orientation=np.zeros((3, 10)))
     with pytest.raises(ValueError, match='record must be'):
-        compiled.rk4(w, j, t, H, steps=2, record=np.empty((2, 10, 3)))
+        checked_rk4(w, j, t, H, steps=2, record=np.empty((2, 10, 3)))
     with pytest.raises(ValueError, match='omega must be a 2-D'):
-        compiled.rk4(omega[0], j, t, H)
+        checked_rk4(omega[0], j, t, H)
 
 
 # The fidelity models in the kernel: full inertia tensor and actuator lag -----------------
@@ -300,8 +310,8 @@ def test_models_across_chunks_with_clamp_and_per_body_models_equal_single_runs(t
     if lag:
         applied[0] = actuator
         models['actuator_record'] = applied
-    compiled.rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
-                 orientation=rows['orientation'], limit=limit, record=record, **models)
+    checked_rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
+                orientation=rows['orientation'], limit=limit, record=record, **models)
     clamped = 0
     for i in (0, 1, compiled.CHUNK - 1, compiled.CHUNK, 2 * compiled.CHUNK, n - 1,
               *range(3, n, 4099)):
@@ -321,12 +331,11 @@ def test_models_across_chunks_with_clamp_and_per_body_models_equal_single_runs(t
 def test_models_over_many_steps_and_through_simulate_equal_single_runs():
     # 150 steps of tensor + lag with the quaternion (the checked entry point), and the same
     # bodies through integrate.simulate (no attitude there), against single bodies.
-    from quad_attitude_sim.physics import compiled
     n, steps, limit = 300, 150, (30.0, 30.0, 30.0)
     (omega, inertia, torque, q, products, time_constant, actuator,
      disturbance), rows, models = model_rows(n, 22, True, True)
-    compiled.rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
-                 orientation=rows['orientation'], limit=limit, **models)
+    checked_rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
+                orientation=rows['orientation'], limit=limit, **models)
     t, trail, applied = integrate.simulate(
         omega, inertia, torque, H, steps, max_angular_velocity=limit, inertia_products=products,
         actuator_time_constant=time_constant, actuator_torque0=actuator, disturbance=disturbance)
@@ -351,7 +360,6 @@ def test_models_over_many_steps_and_through_simulate_equal_single_runs():
 @pytest.mark.parametrize('tensor, lag', [(True, False), (False, True), (True, True)],
                          ids=['tensor', 'lag', 'tensor+lag'])
 def test_models_without_clamp_follow_the_unclamped_arithmetic_even_for_huge_rates(tensor, lag):
-    from quad_attitude_sim.physics import compiled
     n, steps = 64, 5
     (omega, inertia, torque, q, products, time_constant, actuator,
      disturbance), rows, models = model_rows(n, 23, tensor, lag)
@@ -360,8 +368,8 @@ def test_models_without_clamp_follow_the_unclamped_arithmetic_even_for_huge_rate
     record = np.empty((steps + 1, n, 3))
     record[0] = omega
     with np.errstate(all='ignore'):
-        compiled.rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
-                     orientation=rows['orientation'], record=record, **models)
+        checked_rk4(rows['omega'], rows['inertia'], rows['torque'], H, steps=steps,
+                    orientation=rows['orientation'], record=record, **models)
         for i in range(n):
             model = model_of(inertia[i], None if products is None else products[i])
             trail, qi, _ = single_model_run(
@@ -401,9 +409,9 @@ def test_model_kernel_equals_simulators_with_those_models_on():
         disturbance = rng.uniform(-0.02, 0.02, (n, 3))
         saturated = np.ascontiguousarray(np.clip(command, -np.array(max_torque),
                                                  max_torque).T)
-        compiled.rk4(omega, j, saturated, H, orientation=q, limit=(30.0, 30.0, 30.0),
-                     tensor=tensor, actuator=actuator, time_constant=lag,
-                     disturbance=np.ascontiguousarray(disturbance.T))
+        checked_rk4(omega, j, saturated, H, orientation=q, limit=(30.0, 30.0, 30.0),
+                    tensor=tensor, actuator=actuator, time_constant=lag,
+                    disturbance=np.ascontiguousarray(disturbance.T))
         for i, sim in enumerate(sims):
             sim.command_torque(command[i])
             sim.apply_disturbance(disturbance[i])
@@ -527,26 +535,25 @@ def test_tensor_rows_are_the_single_body_factor_and_refuse_a_bad_tensor():
 
 
 def test_checked_entry_point_refuses_wrong_model_rows():
-    from quad_attitude_sim.physics import compiled
     omega, inertia, torque, q = bodies(10, 28)
     w, j, t = (np.ascontiguousarray(a.T) for a in (omega, inertia, torque))
     u = np.zeros((3, 10))
     with pytest.raises(ValueError, match=r'tensor must have shape \(9, 10\)'):
-        compiled.rk4(w, j, t, H, tensor=np.zeros((12, 10)))
+        checked_rk4(w, j, t, H, tensor=np.zeros((12, 10)))
     with pytest.raises(ValueError, match='needs time_constant'):
-        compiled.rk4(w, j, t, H, actuator=u)
+        checked_rk4(w, j, t, H, actuator=u)
     with pytest.raises(ValueError, match='need actuator'):
-        compiled.rk4(w, j, t, H, time_constant=0.02)
+        checked_rk4(w, j, t, H, time_constant=0.02)
     with pytest.raises(ValueError, match=r'finite and > 0 s for every body'):
-        compiled.rk4(w, j, t, H, actuator=u, time_constant=np.array([0.02] * 9 + [0.0]))
+        checked_rk4(w, j, t, H, actuator=u, time_constant=np.array([0.02] * 9 + [0.0]))
     with pytest.raises(ValueError, match=r'shape \(10,\)'):
-        compiled.rk4(w, j, t, H, actuator=u, time_constant=np.full(9, 0.02))
+        checked_rk4(w, j, t, H, actuator=u, time_constant=np.full(9, 0.02))
     with pytest.raises(ValueError, match=r'disturbance must have shape \(3, 10\)'):
-        compiled.rk4(w, j, t, H, actuator=u, time_constant=0.02, disturbance=np.zeros((3, 9)))
+        checked_rk4(w, j, t, H, actuator=u, time_constant=0.02, disturbance=np.zeros((3, 9)))
     with pytest.raises(ValueError, match='actuator_record must be'):
-        compiled.rk4(w, j, t, H, steps=2, actuator=u, time_constant=0.02,
-                     actuator_record=np.empty((2, 10, 3)))
+        checked_rk4(w, j, t, H, steps=2, actuator=u, time_constant=0.02,
+                    actuator_record=np.empty((2, 10, 3)))
     before = w.copy()
     with pytest.raises(ValueError):
-        compiled.rk4(w, j, t, H, actuator=u, time_constant=-1.0)
+        checked_rk4(w, j, t, H, actuator=u, time_constant=-1.0)
     assert np.array_equal(w, before)   # refused before anything moved

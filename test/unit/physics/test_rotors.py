@@ -40,8 +40,8 @@ def test_gyroscopic_torque_is_minus_omega_cross_the_rotors_momentum():
 def _rotor_step(speeds, commands, time_constants, steps, omega=(0.0, 0.0, 0.0)):
     rotors = (speeds, commands, time_constants, ((0.0,) * 4,) * 3, ZERO4, (0.0, 0.0, 0.0))
     for _ in range(steps):
-        omega, _, _, rotors = rigid_body.step_body(omega, None, (0.0,) * 3, (0.0,) * 3,
-                                                   (0.0,) * 3, H, J, None, None, rotors)
+        omega, _, _, rotors = rigid_body.step_body(omega, None, ((0.0,) * 3,) * 3, H, J,
+                                                   None, None, rotors)
     return rotors[0], omega
 
 
@@ -78,6 +78,6 @@ def test_balanced_rotors_give_no_torque_and_the_body_stays_at_rest():
     hover = (800.0,) * 4
     assert rigid_body.rotor_torque(0.0, 0.0, 0.0, hover, mixer, ZERO4) == (0.0, 0.0, 0.0)
     rotors = (hover, hover, (0.05,) * 4, mixer, ZERO4, (0.0, 0.0, 0.0))
-    omega, _, _, rotors = rigid_body.step_body((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), *(
+    omega, _, _, rotors = rigid_body.step_body((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), (
         (0.0,) * 3,) * 3, H, J, None, None, rotors)
     assert omega == (0.0, 0.0, 0.0) and rotors[0] == hover
