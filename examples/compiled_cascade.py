@@ -50,8 +50,8 @@ def law(t, x, p, s, u):
     command = controller.rate_command(error, quaternion.rotation_scale(error), gains[0],
                                       gains[5])
     out, integral, cut = controller.rate_control(
-        fresh, dt, command, rate, (s[3], s[4], s[5]), (s[0], s[1], s[2]), gains,
-        p[24] != 0.0, p[25] != 0.0)
+        (fresh, dt), command, rate, ((s[3], s[4], s[5]), (s[0], s[1], s[2])), gains,
+        (p[24] != 0.0, p[25] != 0.0))
     u[0], u[1], u[2] = out
     s[0], s[1], s[2] = integral
     s[3], s[4], s[5] = rate

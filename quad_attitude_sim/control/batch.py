@@ -239,8 +239,8 @@ def _rate_chunk(fresh, dt, law, measured, scratch, cut, first, last):
         g = gains_of(gains, i)
         command = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
         out, new_integral, saturated = controller.rate_control(
-            fresh, dt, command, row3(measured, i), row3(last_omega, i), row3(integral, i), g,
-            feed_forward, anti_windup)
+            (fresh, dt), command, row3(measured, i), (row3(last_omega, i), row3(integral, i)),
+            g, (feed_forward, anti_windup))
         torque[0, i], torque[1, i], torque[2, i] = out
         integral[0, i], integral[1, i], integral[2, i] = new_integral
         last_omega[0, i], last_omega[1, i], last_omega[2, i] = row3(measured, i)
@@ -259,8 +259,8 @@ def _metrics_chunk(sample, run, q, loop, first, last):
         hold = not (stepped and time < step_time[i] + transient)
         store_running(running, i, metrics.sample(
             running_of(running, i), k, time, quaternion_of(q, i),
-            setpoint_of(time, step_time, target, i), stepped, hold, row3(axis, i),
-            levels[0, i], levels[1, i], levels[2, i], k < steps and cut[i]))
+            setpoint_of(time, step_time, target, i), (stepped, hold, k < steps and cut[i]),
+            (row3(axis, i), levels[0, i], levels[1, i], levels[2, i])))
 
 
 def _turbulence_chunk(disturbance, m, rows, first, last):

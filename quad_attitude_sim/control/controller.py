@@ -83,8 +83,9 @@ def update_timing(time_ns, last_time_ns, max_interval_ns):
     return False, (time_ns - last_time_ns) / 1e9
 
 
-def _axis_output(torque, integral, gain, error, dt, bound, limit, fresh, anti_windup):
+def _axis_output(torque, integral, gain, error, timing, bound, limit, anti_windup):
     """Return (output, integral, saturated) of one axis: the integral step and saturation."""
+    fresh, dt = timing
     held = clip(integral, bound)
     new = held
     if not fresh:
@@ -152,44 +153,46 @@ def rate_torque(fresh, dt, command, omega, last_omega, gains, feed_forward):
     return tx, ty, tz
 
 
-def rate_control(fresh, dt, command, omega, last_omega, integral, gains, feed_forward,
-                 anti_windup):
+def rate_control(timing, command, omega, memory, gains, switches):
     """
     Return (torque, integral, saturated) of the rate PID following command (rad/s).
 
     The arguments as in :func:`control_law`: :func:`rate_torque`, then the integral
     and saturation per axis.
     """
+    fresh, dt = timing
+    last_omega, integral = memory
+    feed_forward, anti_windup = switches
     rx, ry, rz = command
     wx, wy, wz = omega
     integral_gain, integral_limit, max_torque = gains[2], gains[4], gains[6]
     tx, ty, tz = rate_torque(fresh, dt, command, omega, last_omega, gains, feed_forward)
-    ox, ix, cut_x = _axis_output(tx, integral[0], integral_gain[0], rx - wx, dt,
-                                 integral_limit[0], max_torque[0], fresh, anti_windup)
-    oy, iy, cut_y = _axis_output(ty, integral[1], integral_gain[1], ry - wy, dt,
-                                 integral_limit[1], max_torque[1], fresh, anti_windup)
-    oz, iz, cut_z = _axis_output(tz, integral[2], integral_gain[2], rz - wz, dt,
-                                 integral_limit[2], max_torque[2], fresh, anti_windup)
+    ox, ix, cut_x = _axis_output(tx, integral[0], integral_gain[0], rx - wx, timing,
+                                 integral_limit[0], max_torque[0], anti_windup)
+    oy, iy, cut_y = _axis_output(ty, integral[1], integral_gain[1], ry - wy, timing,
+                                 integral_limit[1], max_torque[1], anti_windup)
+    oz, iz, cut_z = _axis_output(tz, integral[2], integral_gain[2], rz - wz, timing,
+                                 integral_limit[2], max_torque[2], anti_windup)
     return (ox, oy, oz), (ix, iy, iz), (cut_x, cut_y, cut_z)
 
 
-def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_setpoint,
-                rate_setpoint, attitude_mode, gains, feed_forward, anti_windup):
+def control_law(timing, orientation, omega, memory, setpoint, gains, switches):
     """
     Return (torque, integral, rate_command, saturated) of one update of the cascade.
 
-    fresh, dt: from :func:`update_timing` (fresh for the first update); orientation:
-    the measured quaternion [x, y, z, w] (finite, non-zero; normalised here); omega,
-    last_omega: the measured rate now and at the last update (rad/s; last_omega is
-    not read when fresh); integral: the rate integral (N m) after the last update;
-    attitude_setpoint: a unit quaternion; rate_setpoint: rad/s, used when
-    attitude_mode is False; gains: as :func:`gains` returns them; feed_forward,
-    anti_windup: booleans. Returns 3-tuples: the torque command (N m), the new
-    integral (N m), the limited rate setpoint the rate loop followed (rad/s) and
-    whether each axis was saturated. The law is the module docstring's:
-    :func:`attitude_error`, :func:`rate_command` (or the rate setpoint, limited) and
-    :func:`rate_control`.
+    timing: (fresh, dt) from :func:`update_timing` (fresh for the first update);
+    orientation: the measured quaternion [x, y, z, w] (finite, non-zero; normalised
+    here); omega: the measured rate (rad/s); memory: (last_omega, integral), the
+    measured rate at the last update (rad/s; not read when fresh) and the rate integral
+    (N m) after it; setpoint: (attitude_mode, attitude_setpoint, rate_setpoint), a
+    unit quaternion and rad/s, the rate setpoint used when attitude_mode is False;
+    gains: as :func:`gains` returns them; switches: (feed_forward, anti_windup),
+    booleans. Returns 3-tuples: the torque command (N m), the new integral (N m), the
+    limited rate setpoint the rate loop followed (rad/s) and whether each axis was
+    saturated. The law is the module docstring's: :func:`attitude_error`,
+    :func:`rate_command` (or the rate setpoint, limited) and :func:`rate_control`.
     """
+    attitude_mode, attitude_setpoint, rate_setpoint = setpoint
     max_rate = gains[5]
     if attitude_mode:
         qx, qy, qz, qw = orientation
@@ -198,8 +201,8 @@ def control_law(fresh, dt, orientation, omega, last_omega, integral, attitude_se
     else:
         sx, sy, sz = rate_setpoint
         command = (clip(sx, max_rate[0]), clip(sy, max_rate[1]), clip(sz, max_rate[2]))
-    torque, new_integral, saturated = rate_control(fresh, dt, command, omega, last_omega,
-                                                   integral, gains, feed_forward, anti_windup)
+    torque, new_integral, saturated = rate_control(timing, command, omega, memory, gains,
+                                                   switches)
     return torque, new_integral, command, saturated
 
 
@@ -324,13 +327,16 @@ class AttitudeController:
         else:
             fresh, dt = update_timing(time_ns, last, p.max_update_interval_ns)
             last_omega = self._last_omega
+        memory = (last_omega, self.integral)
+        switches = (p.feed_forward, p.anti_windup)
         torque, integral, command, saturated = control_law(
-            fresh, dt, (qx, qy, qz, qw), (wx, wy, wz), last_omega, self.integral,
-            self._attitude_setpoint, self._rate_setpoint, p.mode == 'attitude', gains(p),
-            p.feed_forward, p.anti_windup)
+            (fresh, dt), (qx, qy, qz, qw), (wx, wy, wz), memory,
+            (p.mode == 'attitude', self._attitude_setpoint, self._rate_setpoint), gains(p),
+            switches)
         if self._allocator is not None:
             torque, integral, saturated = self._allocate(
-                fresh, dt, command, (wx, wy, wz), last_omega, torque, integral, saturated)
+                (fresh, dt), command, (wx, wy, wz), memory, (torque, integral, saturated),
+                switches)
         self._last_time_ns = time_ns
         self._last_omega = (wx, wy, wz)
         self.integral = integral
@@ -339,31 +345,32 @@ class AttitudeController:
         self.torque = torque
         return torque
 
-    def _allocate(self, fresh, dt, command, omega, last_omega, out, integral, saturated):
+    def _allocate(self, timing, command, omega, memory, result, switches):
         """
-        Return (torque, integral, saturated) after allocating out (N m) and hover_thrust.
+        Return (torque, integral, saturated) after allocating result's torque (N m).
 
         :func:`allocate_command` with this update's values; sets motor_commands and
         allocation.
         """
         p, a = self._params, self._allocator
         out, integral, saturated, allocation = allocate_command(
-            a.rows, a.columns, a.low, a.high, p.hover_thrust, fresh, dt, command, omega,
-            last_omega, out, integral, saturated, self.integral, gains(p), p.feed_forward,
-            p.anti_windup)
+            (a.rows, a.columns, a.low, a.high, p.hover_thrust), timing, command, omega,
+            memory, result, gains(p), switches)
         self.allocation = Allocation(*allocation)
         self.motor_commands = self.allocation.speeds
         return out, integral, saturated
 
 
-def _rewind(out, integral, saturated, previous, growth, short, cut, pre, limit, max_torque):
+def _rewind(axis, previous, growth, short, cut, pre, limit, max_torque):
     """
     Return (out, integral, saturated, again) of one axis after an allocation.
 
-    The axis keeps its previous integral (clipped to limit) when the desaturation cut
-    its torque (short = out - allocated) in the direction its integral grew (growth), and
-    its torque is the pre-integral torque pre plus that integral, saturated again.
+    axis: the axis's (out, integral, saturated) before it. The axis keeps its previous
+    integral (clipped to limit) when the desaturation cut its torque (short = out -
+    allocated) in the direction its integral grew (growth), and its torque is the
+    pre-integral torque pre plus that integral, saturated again.
     """
+    out, integral, saturated = axis
     held = clip(previous, limit)
     if cut and integral != held and ((growth > 0.0 and short > 0.0)
                                      or (growth < 0.0 and short < 0.0)):
@@ -373,36 +380,41 @@ def _rewind(out, integral, saturated, previous, growth, short, cut, pre, limit, 
     return out, integral, saturated, False
 
 
-def allocate_command(rows, columns, low, high, hover_thrust, fresh, dt, command, omega,
-                     last_omega, out, integral, saturated, previous_integral, gains,
-                     feed_forward, anti_windup):
+def allocate_command(allocator, timing, command, omega, memory, result, gains, switches):
     """
     Return (torque, integral, saturated, allocation) of one update's allocation.
 
-    rows, columns, low, high: the :class:`~.allocation.Allocator`'s; hover_thrust N. The
-    other arguments are :func:`control_law`'s inputs and outputs of this update
-    (command the rate setpoint, out the torque, N m) and previous_integral the integral
-    before it. With anti_windup, an axis whose torque the desaturation cut in the
-    direction its integral grew keeps the integral it had (conditional integration
-    against the rotors' limits, as against max_torque), and the torque is allocated
-    again; the axes the desaturation cut count as saturated. allocation: the
-    :func:`~.allocation.allocate` tuple (speeds, thrust, torque, cut, thrust_lowered).
+    allocator: (rows, columns, low, high, hover_thrust), the
+    :class:`~.allocation.Allocator`'s and the hover thrust in N. The other arguments
+    are :func:`control_law`'s inputs of this update (command the rate setpoint, memory
+    the last rate and the integral before it) and result its (out, integral,
+    saturated), out the torque in N m. With anti_windup, an axis whose torque the
+    desaturation cut in the direction its integral grew keeps the integral it had
+    (conditional integration against the rotors' limits, as against max_torque), and the
+    torque is allocated again; the axes the desaturation cut count as saturated.
+    allocation: the :func:`~.allocation.allocate` tuple (speeds, thrust, torque, cut,
+    thrust_lowered).
     """
+    rows, columns, low, high, hover_thrust = allocator
+    fresh, dt = timing
+    last_omega, previous_integral = memory
+    feed_forward, anti_windup = switches
+    out, integral, saturated = result
     allocation = allocate(rows, columns, low, high, out, hover_thrust)
     if anti_windup and not fresh:
         pre = rate_torque(fresh, dt, command, omega, last_omega, gains, feed_forward)
         integral_gain, limit, max_torque = gains[2], gains[4], gains[6]
         achieved, cut = allocation[2], allocation[3]
         ox, ix, sx, ax = _rewind(
-            out[0], integral[0], saturated[0], previous_integral[0],
+            (out[0], integral[0], saturated[0]), previous_integral[0],
             integral_gain[0] * (command[0] - omega[0]) * dt, out[0] - achieved[0], cut[0],
             pre[0], limit[0], max_torque[0])
         oy, iy, sy, ay = _rewind(
-            out[1], integral[1], saturated[1], previous_integral[1],
+            (out[1], integral[1], saturated[1]), previous_integral[1],
             integral_gain[1] * (command[1] - omega[1]) * dt, out[1] - achieved[1], cut[1],
             pre[1], limit[1], max_torque[1])
         oz, iz, sz, az = _rewind(
-            out[2], integral[2], saturated[2], previous_integral[2],
+            (out[2], integral[2], saturated[2]), previous_integral[2],
             integral_gain[2] * (command[2] - omega[2]) * dt, out[2] - achieved[2], cut[2],
             pre[2], limit[2], max_torque[2])
         out, integral, saturated = (ox, oy, oz), (ix, iy, iz), (sx, sy, sz)

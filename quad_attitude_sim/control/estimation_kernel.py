@@ -127,11 +127,11 @@ def _update_one(e, rate, i, fresh, dt):
             hx, hy, _ = quaternion.rotate(q_i, mag)
             fuse = not (hx == 0.0 and hy == 0.0)
         if fuse:
-            new_q, b, r = estimator.filter_step(q_i, b, gyro, accel, mag, dt, e.gains[0, i],
-                                                e.gains[1, i], e.heading[i])
+            new_q, b, r = estimator.filter_step(q_i, b, gyro, accel, mag, dt,
+                                                (e.gains[0, i], e.gains[1, i]), e.heading[i])
         else:
-            new_q, b, r = estimator.filter_step(q_i, b, gyro, accel, None, dt, e.gains[0, i],
-                                                e.gains[1, i], e.heading[i])
+            new_q, b, r = estimator.filter_step(q_i, b, gyro, accel, None, dt,
+                                                (e.gains[0, i], e.gains[1, i]), e.heading[i])
         e.q[0, i], e.q[1, i], e.q[2, i], e.q[3, i] = new_q
         e.bias[0, i], e.bias[1, i], e.bias[2, i] = b
     e.rates[0, i], e.rates[1, i], e.rates[2, i] = r

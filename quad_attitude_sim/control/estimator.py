@@ -60,15 +60,17 @@ def _wrap(angle):
     return angle
 
 
-def filter_step(q, bias, gyro, accel, mag, dt, gain, bias_gain, heading):
+def filter_step(q, bias, gyro, accel, mag, dt, gains, heading):
     """
     Return (q, bias, rates) after one sample of the filter (see the module docstring).
 
     q: the ENU estimate [x, y, z, w] (unit); bias: rad/s; gyro: rad/s; accel: non-zero
     (any unit); mag: None, or the field in the body frame (any unit, horizontal part
-    non-zero); dt: s; gain k_P 1/s; bias_gain k_I 1/s^2; heading: the field's horizontal
-    direction in ENU, rad from east (pi/2 - declination). rates: gyro - bias, rad/s.
+    non-zero); dt: s; gains: (gain k_P 1/s, bias_gain k_I 1/s^2); heading: the field's
+    horizontal direction in ENU, rad from east (pi/2 - declination). rates: gyro - bias,
+    rad/s.
     """
+    gain, bias_gain = gains
     ax, ay, az = accel
     inverse = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
     ux, uy, uz = ax * inverse, ay * inverse, az * inverse
@@ -234,7 +236,7 @@ class AttitudeEstimator:
         if not fresh:
             dt = (time_ns - last) / 1e9
             self._q, self.bias, self.rates = filter_step(
-                self._q, self.bias, (gx, gy, gz), (ax, ay, az), mag, dt, p.gain, p.bias_gain,
+                self._q, self.bias, (gx, gy, gz), (ax, ay, az), mag, dt, (p.gain, p.bias_gain),
                 heading)
             if variances is not None:
                 self._variance(dt, variances, accel, mag)

@@ -74,19 +74,20 @@ def _cross(time, p, previous_p, previous_t, level):
     return previous_t + (level - previous_p) / (p - previous_p) * (time - previous_t)
 
 
-def sample(running, k, time, q, setpoint, stepped, hold, axis, low, high, inside,
-           saturated):
+def sample(running, k, time, q, setpoint, flags, step):
     """
     Return the running values with sample k folded in.
 
     time: t_k in s; q: the true unit attitude [x, y, z, w]; setpoint: the setpoint in
-    force at t_k (the target once stepped); stepped: t_k >= step_time; hold: the
-    sample counts for the peak error (outside the transient window); axis, low, high,
-    inside: from :func:`levels`; saturated: the command of this sample was saturated
-    and is held over a step (False for the last sample).
+    force at t_k (the target once stepped); flags: (stepped, hold, saturated): t_k >=
+    step_time, the sample counts for the peak error (outside the transient window), the
+    command of this sample was saturated and is held over a step (False for the last
+    sample); step: (axis, low, high, inside) from :func:`levels`.
     """
     (time_low, time_high, previous_p, previous_t, largest_p, last_outside, peak,
      saturated_samples, final) = running
+    stepped, hold, saturated = flags
+    axis, low, high, inside = step
     ex, ey, ez, _ = quaternion.multiply(quaternion.conjugate(setpoint), q)
     error = math.sqrt(ex * ex + ey * ey + ez * ez)
     if hold and error > peak:
@@ -157,6 +158,6 @@ def of_run(run, step_time, target, band, transient):
         setpoint = tuple(float(v) for v in run.attitude_setpoint[k])
         q = tuple(float(v) for v in run.orientation[k])
         saturated = k < steps and bool(run.saturated[k].any())
-        running = sample(running, k, t, q, setpoint, stepped, hold, axis, low, high, inside,
-                         saturated)
+        running = sample(running, k, t, q, setpoint, (stepped, hold, saturated),
+                         (axis, low, high, inside))
     return running

@@ -109,10 +109,10 @@ def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
         rate = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
         omega_i, last_i, integral_i = row3(measured, i), row3(last_omega, i), row3(integral, i)
         out, new_integral, saturated = controller.rate_control(
-            fresh, dt, rate, omega_i, last_i, integral_i, g, feed_forward, anti_windup)
+            (fresh, dt), rate, omega_i, (last_i, integral_i), g, (feed_forward, anti_windup))
         out, new_integral, saturated, allocated = controller.allocate_command(
-            rows, columns, low, high, hover, fresh, dt, rate, omega_i, last_i, out,
-            new_integral, saturated, integral_i, g, feed_forward, anti_windup)
+            (rows, columns, low, high, hover), (fresh, dt), rate, omega_i, (last_i, integral_i),
+            (out, new_integral, saturated), g, (feed_forward, anti_windup))
         torque[0, i], torque[1, i], torque[2, i] = out
         integral[0, i], integral[1, i], integral[2, i] = new_integral
         last_omega[0, i], last_omega[1, i], last_omega[2, i] = omega_i

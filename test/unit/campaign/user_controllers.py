@@ -138,12 +138,12 @@ class RotorCascade:
             command = controller.rate_command(error, quaternion.rotation_scale(error), g[0], g[5])
             omega = tuple(float(v) for v in rate[i])
             last = self.last[i] if self.last[i] is not None else omega
+            switches = (self.feed_forward, self.anti_windup)
             out, integral, cut = controller.rate_control(
-                fresh, dt, command, omega, last, self.integral[i], g, self.feed_forward,
-                self.anti_windup)
+                (fresh, dt), command, omega, (last, self.integral[i]), g, switches)
             out, integral, cut, allocated = controller.allocate_command(
-                rows, columns, low, high, hover, fresh, dt, command, omega, last, out, integral,
-                cut, self.integral[i], g, self.feed_forward, self.anti_windup)
+                (rows, columns, low, high, hover), (fresh, dt), command, omega,
+                (last, self.integral[i]), (out, integral, cut), g, switches)
             self.integral[i], self.last[i] = integral, omega
             speeds[i] = allocated[0]
             saturated[i] = cut[0] or cut[1] or cut[2]

@@ -23,7 +23,7 @@ def _filter_rows(q, bias, gyro, accel, mag, dt, gain, bias_gain, heading):
         new_q, new_bias, _ = estimator.filter_step(
             (q[0, i], q[1, i], q[2, i], q[3, i]), (bias[0, i], bias[1, i], bias[2, i]),
             (gyro[0, i], gyro[1, i], gyro[2, i]), (accel[0, i], accel[1, i], accel[2, i]),
-            (mag[0, i], mag[1, i], mag[2, i]), dt, gain, bias_gain, heading)
+            (mag[0, i], mag[1, i], mag[2, i]), dt, (gain, bias_gain), heading)
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
         bias[0, i], bias[1, i], bias[2, i] = new_bias
 
@@ -45,7 +45,7 @@ def test_a_compiled_batch_of_filters_gives_the_interpreted_bits():
         for i in range(n):
             ours_q[i], ours_b[i], _ = estimator.filter_step(
                 ours_q[i], ours_b[i], tuple(gyro[:, i]), tuple(accel[:, i]),
-                tuple(mag[:, i]), 0.0125, 2.0, 0.02, heading)
+                tuple(mag[:, i]), 0.0125, (2.0, 0.02), heading)
     assert all(tuple(q[:, i]) == ours_q[i] and tuple(bias[:, i]) == ours_b[i]
                for i in range(n))
     assert quaternion.IDENTITY not in ours_q
