@@ -175,9 +175,10 @@ def _take4(rows, row, i):
 
 # The compiled step -----------------------------------------------------------------------
 
-def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, first, last):
+def _torque_chunk(state, model, step, saved, tensor, lag, first, last):
     """Saturate, step and clamp vehicles first..last; keep their state before in saved."""
     omega, q = state.omega, state.q
+    actuator, time_constant = lag_rows(lag)
     inertia, max_torque, limit, h = model.inertia, model.max_torque, model.limit, model.h
     command, disturbance, applied = step.command, step.disturbance, step.applied
     saturated, clamped, acting = step.saturated, step.clamped, step.acting
@@ -197,8 +198,7 @@ def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, fi
         put1(clamped, i, clamped_i)
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
-        if actuator is not None:
-            actuator[0, i], actuator[1, i], actuator[2, i] = control
+        put3(actuator, i, control)
         put3(applied, i, control)
         put3(acting, i, torque)
 
@@ -352,10 +352,10 @@ def plant_chunk(state, model, step, saved, tensor, lag, rotors, first, last):
     :class:`Lag`, rotors a :class:`Rotors` (the command is then 4 rotor speeds).
     """
     if rotors is None:
-        actuator, time_constant = lag_rows(lag)
-        _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, first, last)
+        _torque_chunk(state, model, step, saved, tensor, lag, first, last)
         compiled.normalize_chunk(state.q, first, last)
         if saved is not None:
+            actuator = lag_rows(lag)[0]
             _output_or_hold_chunk(state, model, step, saved, tensor, actuator, first, last)
     else:
         _rotor_chunk(state, model, step, saved, tensor, rotors, first, last)
