@@ -304,10 +304,6 @@ def parse(document):
     from . import estimation
     # Drawn after every other value: the section leaves the other draws as they are.
     estimator = estimation.parse(document.get('estimator'), sampled, h)
-    if estimator is not None and vehicle.motors:
-        raise ParameterError('estimator', '{...}', 'does not join vehicle.actuation motors in '
-                             'the campaign kernel: fly the estimator with torque, or the '
-                             'rotors on the true attitude')
 
     metric = _mapping('metrics', document.get('metrics', {}), tuple(METRIC_DEFAULTS))
     band = _number('metrics.settling_band', metric.get('settling_band', 0.02))

@@ -368,8 +368,9 @@ class _Group:
 
     def call(self, start, sample):
         """Start the group's loops (start), or take sample's body after the controller."""
-        from ..control import stepped
-        stepped.sample_rows(start, sample, *self.records, self.rotors, self.g.estimator)
+        from ..control import batch, stepped
+        stepped.sample_rows(start, sample, batch.Rows(*self.records[:6]), *self.records[6:],
+                            self.rotors, self.g.faults, self.g.estimator)
 
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
@@ -381,9 +382,9 @@ class _Group:
 
     def dropped(self):
         """Return (n,) bool, True for a vehicle whose imu of this sample was lost (rotors)."""
-        if self.rotors is None:
+        if self.g.faults is None:
             return np.zeros(self.g.n, dtype=bool)
-        return self.rotors.dropped
+        return self.g.faults.dropped
 
 
 def evaluate(config, cols, groups, steps, index_of_turbulence):
@@ -418,7 +419,11 @@ def evaluate(config, cols, groups, steps, index_of_turbulence):
                 rate[part.rows] = part.rate().T
             else:
                 # The estimator's update on the sensors' readings: its attitude and rate.
-                estimation_kernel.filter_rows(e, part.rate(), k == 0, v.step_ns / 1e9)
+                if part.g.faults is None:
+                    estimation_kernel.filter_rows(e, part.rate(), k == 0, v.step_ns / 1e9)
+                else:
+                    estimation_kernel.filter_held_rows(e, part.rate(), time_ns,
+                                                       part.g.faults.dropped)
                 attitude[part.rows] = e.attitude.T
                 rate[part.rows] = e.rates.T
             setpoint[part.rows] = np.where((time < part.g.step_time)[:, None], IDENTITY,

@@ -220,7 +220,8 @@ def rows(config, cols, at, steps):
         accel_normals=_streams(seeds, accel_active, sensors.ACCELEROMETER, samples),
         field_body=field_body, mag_bias=mag_bias, mag_noise=mag_noise, mag_active=mag_active,
         mag_normals=_streams(seeds, mag_active, sensors.MAGNETOMETER, samples), field=field,
-        gravity=gravity)
+        gravity=gravity, interval_ns=interval_ns.astype(np.int64),
+        last_ns=np.full(n, -1, dtype=np.int64))
 
 
 def sim_changes(config, row):

@@ -12,11 +12,12 @@ plant's rotors, the ``faults`` section the fault schedule of each run
 sampled time, gyro axes stuck from a sampled time, and an imu dropout of a sampled
 length at a sampled time.
 
-The kernel's part (:func:`rotors_of`): each run's :class:`~..control.rotor_loop.Rotors`,
-the mixer rows made by :func:`..sim.mixer.rotor_model` itself on the block's arrays (so
-each run's rows are the bits of its Simulator's), and the sample at which each fault
-starts as the offline loop applies the schedule. The replay's part (:func:`sim_changes`,
-:func:`schedule`): the run's vehicle and fault schedule for
+The kernel's part (:func:`rotors_of`, :func:`faults_of`): each run's
+:class:`~..control.rotor_loop.Rotors`, the mixer rows made by
+:func:`..sim.mixer.rotor_model` itself on the block's arrays (so each run's rows are the
+bits of its Simulator's), and its :class:`~..control.rotor_loop.SensorFaults`: the sample
+at which each fault starts as the offline loop applies the schedule. The replay's part
+(:func:`sim_changes`, :func:`schedule`): the run's vehicle and fault schedule for
 :func:`..control.closed_loop.run_closed_loop`.
 """
 
@@ -29,8 +30,8 @@ from .draws import _described
 from ..sim import mixer, profiles
 from ..sim.params import ParameterError
 
-__all__ = ['FAULT_KEYS', 'ROTOR_KEYS', 'hover_speeds', 'parse', 'preset_path', 'rotors_of',
-           'schedule', 'sim_changes', 'STUCK_BITS']
+__all__ = ['FAULT_KEYS', 'ROTOR_KEYS', 'faults_of', 'hover_speeds', 'parse', 'preset_path',
+           'rotors_of', 'schedule', 'sim_changes', 'STUCK_BITS']
 
 # The rotors section's keys -> the attitude_sim parameter each samples.
 ROTOR_KEYS = {
@@ -282,18 +283,6 @@ def rotors_of(config, cols, rows, steps):
     mixer_rows, thrust_rows, gyroscopic = _model_rows(healthy, n)
     faulted_mixer, faulted_thrust, _ = _model_rows(faulted, n)
     step_ns = v.step_ns
-    stuck_bits = take('faults.gyro_stuck_axes').astype(np.int64)
-    stuck_axes = np.array([(stuck_bits & b) != 0 for b in (1, 2, 4)])
-    stuck_step = np.where(stuck_bits != 0, _first_sample(take('faults.gyro_stuck_time'),
-                                                         step_ns, steps), rotor_loop.NEVER)
-    length, start = take('faults.imu_dropout'), take('faults.imu_dropout_time')
-    first = _first_sample(start, step_ns, steps)
-    end = _first_sample(start + length, step_ns, steps + 1)
-    # The schedule gives the dropout on [start, start + length) only: a window with no
-    # sample in it never starts one.
-    first = np.where((length > 0.0) & (first < end), first, rotor_loop.NEVER)
-    until = np.where(first != rotor_loop.NEVER,
-                     first * step_ns + np.rint(length * 1e9).astype(np.int64), rotor_loop.NEVER)
     hover = np.array(hover_speeds(c))
     allocator = Allocator.of(c)
     plant = plant_batch.Rotors(
@@ -306,10 +295,40 @@ def rotors_of(config, cols, rows, steps):
         plant=plant, command=np.zeros((4, n)), faulted_mixer=faulted_mixer,
         faulted_thrust=faulted_thrust,
         motor_step=_first_sample(take('faults.time'), step_ns, steps),
+        last_update=np.full(n, -1, dtype=np.int64),
+        allocation=rotor_loop.allocation_row(allocator, c.hover_thrust))
+
+
+def faults_of(config, cols, rows, steps):
+    """
+    Return the :class:`~..control.rotor_loop.SensorFaults` of the runs at positions rows.
+
+    The sample at which each run's stuck axes stick, and its dropout's samples and end
+    (ns), as the offline loop applies the fault schedule (:func:`schedule`).
+    """
+    from ..control import rotor_loop
+    n = len(rows)
+    step_ns = config.vehicle.step_ns
+
+    def take(name):
+        return np.ascontiguousarray(cols[name][rows])
+
+    stuck_bits = take('faults.gyro_stuck_axes').astype(np.int64)
+    stuck_axes = np.array([(stuck_bits & b) != 0 for b in (1, 2, 4)])
+    stuck_step = np.where(stuck_bits != 0, _first_sample(take('faults.gyro_stuck_time'),
+                                                         step_ns, steps), rotor_loop.NEVER)
+    length, start = take('faults.imu_dropout'), take('faults.imu_dropout_time')
+    first = _first_sample(start, step_ns, steps)
+    end = _first_sample(start + length, step_ns, steps + 1)
+    # The schedule gives the dropout on [start, start + length) only: a window with no
+    # sample in it never starts one.
+    first = np.where((length > 0.0) & (first < end), first, rotor_loop.NEVER)
+    until = np.where(first != rotor_loop.NEVER,
+                     first * step_ns + np.rint(length * 1e9).astype(np.int64), rotor_loop.NEVER)
+    return rotor_loop.SensorFaults(
         stuck_axes=np.ascontiguousarray(stuck_axes), stuck_step=stuck_step,
         stuck=np.zeros((3, n)), drop_first=first, drop_end=end, drop_until=until,
-        last_update=np.full(n, -1, dtype=np.int64), dropped=np.zeros(n, dtype=np.bool_),
-        allocation=rotor_loop.allocation_row(allocator, c.hover_thrust))
+        dropped=np.zeros(n, dtype=np.bool_))
 
 
 def sim_changes(config, row):
@@ -337,8 +356,11 @@ def schedule(config, row):
     return profiles.FaultSchedule.from_dict(events)
 
 
-def kernel_signatures(combinations):
-    """Return (kernel, arguments) of closed_loop_rows with the rotors, per (tensor, lag)."""
-    from ..control import batch, rotor_loop
-    return [(kernel, args[:-2] + (rotor_loop.example(), None))
-            for kernel, args in batch.signatures(combinations)]
+def kernel_signatures(combinations, estimator=False):
+    """
+    Return (kernel, arguments) of closed_loop_rows with the rotors, per (tensor, lag).
+
+    With their sensor faults, and with the estimator when estimator.
+    """
+    from ..control import batch
+    return batch.signatures(combinations, estimator=estimator, rotors=True)

@@ -254,8 +254,9 @@ def prepare_kernels(config, progress=False):
     from ..physics import compiled
     from .motors import kernel_signatures
     combinations = model_combinations(config)
-    examples = (kernel_signatures(combinations) if config.motors
-                else batch.signatures(combinations, estimator=config.estimator is not None))
+    estimator = config.estimator is not None
+    examples = (kernel_signatures(combinations, estimator) if config.motors
+                else batch.signatures(combinations, estimator=estimator))
     return compiled.prepare(examples, progress=progress)
 
 

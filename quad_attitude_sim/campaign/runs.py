@@ -11,7 +11,8 @@ gets two integer seeds in [0, 2^63), the ``noise_seed`` of attitude_sim's gyro a
 
 :func:`evaluate` runs a block's closed loops in :func:`..control.batch.closed_loop_rows`,
 one call per combination of the models that need a signature (the full inertia tensor,
-the actuator lag; the rotors and faults of :mod:`.motors`), and returns one column per
+the actuator lag; the rotors and faults of :mod:`.motors`, the estimator of
+:mod:`.estimation`, alone or together), and returns one column per
 parameter and figure.
 
 :func:`margin` is each run's distance to failure against the configuration's
@@ -203,6 +204,7 @@ def group_inputs(config, cols, rows, steps, index_of_turbulence):
         angle=np.empty(n), running=np.empty((batch.RUNNING, n)),
         diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_),
         rotors=motors.rotors_of(config, cols, rows, steps) if config.motors else None,
+        faults=motors.faults_of(config, cols, rows, steps) if config.motors else None,
         estimator=estimation.rows(config, cols, rows, steps))
 
 
@@ -216,8 +218,8 @@ def _group(config, cols, rows, steps, index_of_turbulence):
         index_of_turbulence)
     law = batch.Law(g.gains, bool(c.feed_forward), bool(c.anti_windup),
                     int(c.max_update_interval_ns))
-    batch.closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag,
-                           g.rotors, g.estimator)
+    batch.closed_loop_rows(batch.Rows(run, state, model, disturbance, gyro, loop), law,
+                           tensor, lag, g.rotors, g.faults, g.estimator)
     figures = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
     figures['diverged'] = g.diverged
     figures['clamped'] = g.clamped

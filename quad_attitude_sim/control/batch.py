@@ -23,17 +23,22 @@ in rows, and the figures are accumulated as the run goes.
 
 The rows travel as records (namedtuples of arrays, unpacked once by each kernel): the
 plant's :class:`..sim.batch.PlantState` and :class:`..sim.batch.PlantModel`, the run's
-:class:`Run`, the cascade's :class:`Law`, the :class:`Disturbance`, the :class:`Gyro`,
-the figures and work rows :class:`Loop`, and per sample a :class:`Sample`. A model that
-is off is a bare argument None (numba removes its branches): tensor, the full inertia
-tensor's (9, N) rows, and lag, a :class:`..sim.batch.Lag`; each is a signature. The gyro
-and the turbulence are arrays with a neutral value when off (no normals, a run's gyro
-flagged inactive), so they add none. A new optional pass (an estimator, the rotors) joins
-as one more bare argument of the kernels and of :func:`after_control`, None when off: the
-rotors and the faults are rotors, a :class:`.rotor_loop.Rotors` (:mod:`.rotor_loop`); the
-estimator (:mod:`.estimation_kernel`, an :class:`.estimation_kernel.Estimation`) reads
-the accelerometer and magnetometer at the end of the body after the controller, and its
-filter runs before the controller, which then flies on its estimate.
+:class:`Run`, the :class:`Disturbance`, the :class:`Gyro` and the figures and work rows
+:class:`Loop`, which every loop takes, bundled in one :class:`Rows`; the cascade's
+:class:`Law`, and per sample a :class:`Sample`. A model that is off is a bare argument
+None (numba removes its branches): tensor, the full inertia tensor's (9, N) rows, and
+lag, a :class:`..sim.batch.Lag`; each is a signature. The gyro and the turbulence are
+arrays with a neutral value when off (no normals, a run's gyro flagged inactive), so
+they add none. An optional pass joins as one more bare argument of the kernels and of
+:func:`after_control`, None when off, and the passes join each other: rotors, a
+:class:`.rotor_loop.Rotors` (:mod:`.rotor_loop`: the allocation to the rotors, the
+motor fault); faults, a :class:`.rotor_loop.SensorFaults` (stuck gyro axes and imu
+dropouts, in the gyro's pass :func:`_gyro_chunk`; a dropped sample leaves the
+controller and the estimator as they were); the estimator (:mod:`.estimation_kernel`,
+an :class:`.estimation_kernel.Estimation`), which reads the accelerometer and
+magnetometer at the end of the body after the controller, after the gyro (with its
+stuck axes), and whose filter runs before the controller, which then flies on its
+estimate (with the rotors too).
 
 Rows: (3, N) rad/s, N m, kg m^2; (4, N) quaternions [x, y, z, w]; (N,) per vehicle;
 gains (24, N): attitude_gain, rate_gain, rate_integral_gain, rate_derivative_gain,
@@ -53,9 +58,9 @@ from ..sim import batch as plant_batch
 from ..sim import plant, profiles, sensors
 from ..sim.batch import Lag, PlantModel, PlantState, PlantStep
 
-__all__ = ['CHUNK', 'Disturbance', 'FLAGS', 'Gyro', 'Law', 'Loop', 'RUNNING', 'Run', 'SCRATCH',
-           'Sample', 'after_control', 'closed_loop_rows', 'compile_signatures', 'example',
-           'records', 'signatures']
+__all__ = ['CHUNK', 'Disturbance', 'FLAGS', 'Gyro', 'Law', 'Loop', 'RUNNING', 'Rows', 'Run',
+           'SCRATCH', 'Sample', 'after_control', 'closed_loop_rows', 'compile_signatures',
+           'example', 'records', 'signatures']
 
 # Vehicles per chunk: every sample of a chunk is taken before the next chunk starts, so
 # its rows (about 90 values per vehicle) stay in the core's L2 cache.
@@ -142,6 +147,17 @@ class Sample(NamedTuple):
     sample_dt: float         # s since the gyro's last reading
     first: int               # the vehicles of the chunk
     last: int
+
+
+class Rows(NamedTuple):
+    """The records every closed loop takes whatever its models: the always-on rows."""
+
+    run: Run
+    state: PlantState
+    model: PlantModel
+    disturbance: Disturbance
+    gyro: Gyro
+    loop: Loop
 
 
 def running_of(running, i):
@@ -283,15 +299,26 @@ def _window_chunk(time, disturbance, rows, first, last):
         rows[0, i], rows[1, i], rows[2, i] = d
 
 
-def _gyro_chunk(sample, state, gyro, loop, first, last):
-    """After the step: the run's clamp flag, then the gyro's reading of vehicles first..last."""
+def _gyro_chunk(sample, run, state, gyro, loop, faults, first, last):
+    """
+    After the step: the run's clamp flag, then the gyro's reading of vehicles first..last.
+
+    faults (a :class:`.rotor_loop.SensorFaults`, None without them): the axes that stick
+    at sample k hold the reading of t_k, the stuck axes hold theirs in this reading, and
+    whether the imu of t_{k+1} is dropped. With faults the reading row always holds what
+    the imu gives (the truth for a vehicle whose gyro is off, with its stuck axes);
+    without, it holds the gyro's reading only while some vehicle's gyro is on.
+    """
     omega, step_clamped, clamped = state.omega, loop.flags[0], loop.clamped
-    measured, offset = loop.scratch[13:16], sample.offset
+    measured, offset, k = loop.scratch[13:16], sample.offset, sample.k
     on, normals, noise, bias, active = gyro.on, gyro.normals, gyro.noise, gyro.bias, gyro.active
     for j in range(first, last):
         i = numba.uint64(j)
         if step_clamped[i]:
             clamped[i] = True
+        if faults is not None and faults.stuck_step[i] == k:
+            for c in range(3):
+                faults.stuck[c, i] = measured[c, i]
         if on and active[i]:
             if sample.sampling:
                 reading, new_bias = sensors.gyro_sample(
@@ -301,54 +328,61 @@ def _gyro_chunk(sample, state, gyro, loop, first, last):
                     sample.sample_dt, noise[0, i], noise[1, i])
                 measured[0, i], measured[1, i], measured[2, i] = reading
                 bias[0, i], bias[1, i], bias[2, i] = new_bias
-        elif on:
+        elif on or faults is not None:
             measured[0, i], measured[1, i], measured[2, i] = omega[0, i], omega[1, i], \
                 omega[2, i]
+        if faults is not None:
+            if faults.stuck_step[i] <= k:
+                for c in range(3):
+                    if faults.stuck_axes[c, i]:
+                        measured[c, i] = faults.stuck[c, i]
+            faults.dropped[i] = (faults.drop_first[i] <= k < faults.drop_end[i]
+                                 and (k + 1) * run.step_ns <= faults.drop_until[i])
 
 
-def after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag, rotors,
-                  estimator):
+def after_control(sample, rows, tensor, lag, rotors, faults, estimator):
     """
     Take the sample's body after the controller, for vehicles sample.first..sample.last.
 
-    The closed loops' one per-sample body: fold sample k into the figures; for k < n
-    the disturbance, the plant step under the controller's torque (the command rows of
-    loop.scratch; its cut in loop.flags) (:func:`..sim.batch.plant_chunk`, with the
-    divergence hold), the run's clamp flag and the gyro's reading. A pass that joins the
-    loop (the estimator, the rotors) is one more bare argument here, None when off,
-    called where it acts in this body. rotors (:class:`.rotor_loop.Rotors`): the faults
-    of sample k start before the step, the command is the rotor speeds, and the gyro's
-    reading holds its stuck axes (:func:`.rotor_loop.fault_chunk`, :func:`.rotor_loop.
-    read_chunk`). estimator: its sensors read after the gyro.
+    The closed loops' one per-sample body on the always-on records rows (a
+    :class:`Rows`): fold sample k into the figures; for k < n the disturbance, the
+    plant step under the controller's torque (the command rows of loop.scratch; its cut
+    in loop.flags) (:func:`..sim.batch.plant_chunk`, with the divergence hold), the
+    run's clamp flag and the gyro's reading. A pass that joins the loop is one more bare
+    argument here, None when off, called where it acts in this body. rotors
+    (:class:`.rotor_loop.Rotors`): the motor fault of sample k starts before the step,
+    and the command is the rotor speeds (:func:`.rotor_loop.fault_chunk`). faults
+    (:class:`.rotor_loop.SensorFaults`): the gyro's reading holds its stuck axes, and
+    the dropout's flag of the next sample (:func:`_gyro_chunk`). estimator: its sensors
+    read after the gyro (:func:`.estimation_kernel.read_chunk`).
     """
+    run, state, model, disturbance, loop = rows.run, rows.state, rows.model, \
+        rows.disturbance, rows.loop
     first, last = sample.first, sample.last
     _metrics_chunk(sample, run, state.q, loop, first, last)
     if sample.k == run.steps:
         return
     scratch, flags = loop.scratch, loop.flags
-    rows = scratch[22:25]
+    torques = scratch[22:25]
     if disturbance.turbulent:
         for m in range(sample.turbulence_from, sample.turbulence_to):
-            _turbulence_chunk(disturbance, m, rows, first, last)
+            _turbulence_chunk(disturbance, m, torques, first, last)
     else:
-        _window_chunk(sample.time, disturbance, rows, first, last)
+        _window_chunk(sample.time, disturbance, torques, first, last)
     if rotors is None:
-        step = PlantStep(scratch[30:33], rows, scratch[33:36], scratch[36:39], scratch[39],
+        step = PlantStep(scratch[30:33], torques, scratch[33:36], scratch[36:39], scratch[39],
                          flags[2], flags[0], scratch[10:13])
         plant_batch.plant_chunk(state, model, step, scratch[0:10], tensor, lag, None, first,
                                 last)
-        _gyro_chunk(sample, state, gyro, loop, first, last)
     else:
-        rotor_loop.fault_chunk(sample.k, scratch[13:16], rotors, first, last)
-        step = PlantStep(rotors.command, rows, scratch[33:36], scratch[36:39], scratch[39],
+        rotor_loop.fault_chunk(sample.k, rotors, first, last)
+        step = PlantStep(rotors.command, torques, scratch[33:36], scratch[36:39], scratch[39],
                          flags[2], flags[0], scratch[10:13])
         plant_batch.plant_chunk(state, model, step, scratch[0:10], tensor, lag, rotors.plant,
                                 first, last)
-        rotor_loop.read_chunk(sample, run, state, gyro, loop, rotors, first, last)
+    _gyro_chunk(sample, run, state, rows.gyro, loop, faults, first, last)
     if estimator is not None:
-        estimation_kernel.read_chunk(estimator, state.omega, state.q, sample.sampling,
-                                     sample.offset > 0, sample.offset, sample.sample_dt,
-                                     first, last)
+        estimation_kernel.read_chunk(estimator, state, sample)
 
 
 compiled.jitable(start_chunk, setpoint_of, _error_chunk, _scale_chunk, _rate_chunk,
@@ -387,51 +421,61 @@ compiled.jitable(sample_at, chunk_of)
 
 
 @compiled.jit
-def closed_loop_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag, rotors,
-                     estimator):
+def closed_loop_rows(rows, law, tensor, lag, rotors, faults, estimator):
     """
     Run the closed loop of N vehicles for run.steps steps, in place; keep only the figures.
 
-    The records of the module docstring: the run and its setpoint (:class:`Run`), the
-    state advanced in place (:class:`..sim.batch.PlantState`: omega, q, diverged written),
-    the plant (:class:`..sim.batch.PlantModel`, h = step_ns / 1e9), the cascade
-    (:class:`Law`), the :class:`Disturbance`, the :class:`Gyro` and the figures and
-    scratch (:class:`Loop`). The models, None when off: tensor (9, N) rows
+    rows: the always-on records of the module docstring (a :class:`Rows`): the run and
+    its setpoint (:class:`Run`), the state advanced in place
+    (:class:`..sim.batch.PlantState`: omega, q, diverged written), the plant
+    (:class:`..sim.batch.PlantModel`, h = step_ns / 1e9), the :class:`Disturbance`, the
+    :class:`Gyro` and the figures and scratch (:class:`Loop`); law: the cascade
+    (:class:`Law`). The models, None when off: tensor (9, N) rows
     (:func:`..physics.compiled.tensor_of`), lag a :class:`..sim.batch.Lag`, rotors the
-    rotors and the faults (:class:`.rotor_loop.Rotors`; the controller allocates to them),
-    estimator an :class:`.estimation_kernel.Estimation` (the controller flies on its
-    estimate; the configuration does not join it with the rotors).
+    rotors and the motor fault (:class:`.rotor_loop.Rotors`; the controller allocates
+    to them), faults the gyro's stuck axes and the imu dropouts
+    (:class:`.rotor_loop.SensorFaults`; with the rotors), estimator an
+    :class:`.estimation_kernel.Estimation` (the controller flies on its estimate; with
+    faults the estimator, as the controller, sees nothing of a dropped sample).
     """
+    run, state, model, gyro, loop = rows.run, rows.state, rows.model, rows.gyro, rows.loop
     n = state.omega.shape[1]
     scratch, measured, cut = loop.scratch, loop.scratch[13:16], loop.flags[1]
     error, scale = scratch[25:29], scratch[29]
     for first in range(0, n, CHUNK):
         last = min(first + CHUNK, n)
-        start_chunk(run, state, disturbance, loop, first, last)
+        start_chunk(run, state, rows.disturbance, loop, first, last)
         counters = (0, 0, 0)
         for k in range(run.steps + 1):
-            sample, counters = sample_at(k, run, disturbance, gyro, counters, first, last)
+            sample, counters = sample_at(k, run, rows.disturbance, gyro, counters, first,
+                                         last)
+            time_ns = k * run.step_ns
             if k == 0:
                 fresh, dt = True, 0.0
             else:
-                time_ns = k * run.step_ns
                 fresh, dt = controller.update_timing(time_ns, time_ns - run.step_ns,
                                                      law.max_interval_ns)
-            # Without a gyro the controller reads the true rate, omega itself.
+            # Without a gyro the controller reads the true rate, omega itself; with the
+            # faults the reading row holds it (with its stuck axes).
             seen_q, seen_rate = state.q, measured if gyro.on else state.omega
+            if faults is not None:
+                seen_rate = measured
             if estimator is not None:
-                estimation_kernel.filter_chunk(estimator, seen_rate, k == 0, model.h, first,
-                                               last)
+                if faults is None:
+                    estimation_kernel.filter_chunk(estimator, seen_rate, k == 0, model.h,
+                                                   first, last)
+                else:
+                    estimation_kernel.filter_held_chunk(estimator, seen_rate, time_ns,
+                                                        faults.dropped, first, last)
                 seen_q, seen_rate = estimator.attitude, estimator.rates
             _error_chunk(sample.time, seen_q, run, error, first, last)
             _scale_chunk(error, scale, first, last)
             if rotors is None:
                 _rate_chunk(fresh, dt, law, seen_rate, scratch, cut, first, last)
             else:
-                rotor_loop.control_chunk(k * run.step_ns, law, scratch, cut, rotors, first,
+                rotor_loop.control_chunk(time_ns, law, seen_rate, loop, rotors, faults, first,
                                          last)
-            after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                          rotors, estimator)
+            after_control(sample, rows, tensor, lag, rotors, faults, estimator)
 
 
 def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence):
@@ -458,22 +502,25 @@ def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence)
 
 
 def signatures(combinations=((False, False), (False, True), (True, False), (True, True)),
-               estimator=False):
+               estimator=False, rotors=False):
     """
     Return (kernel, arguments) of :func:`closed_loop_rows` for each (tensor, lag) combination.
 
     combinations: (full inertia tensor, actuator lag) pairs, by default all four the
     package uses (:func:`..physics.compiled.prepare`); estimator: with the estimator
-    (an :class:`.estimation_kernel.Estimation`), compiled on first use, not warmed.
+    (an :class:`.estimation_kernel.Estimation`); rotors: with the rotors and their
+    sensor faults (:mod:`.rotor_loop`). The variants with either are compiled where a
+    campaign first needs them (:func:`..campaign.runner.prepare_kernels`), not warmed.
     """
     examples = []
     for full, lagged in combinations:
         run, state, model, disturbance, gyro, loop, tensor, lag = example(full, lagged)
         law = Law(np.ones((24, 1)), True, True, 500_000_000)
-        examples.append((closed_loop_rows, (run, state, model, law, disturbance, gyro, loop,
-                                            tensor, lag, None,
-                                            estimation_kernel.example() if estimator
-                                            else None)))
+        examples.append((closed_loop_rows, (
+            Rows(run, state, model, disturbance, gyro, loop), law, tensor, lag,
+            rotor_loop.example() if rotors else None,
+            rotor_loop.faults_example() if rotors else None,
+            estimation_kernel.example() if estimator else None)))
     return examples
 
 

@@ -20,7 +20,9 @@ imu/data_raw and imu/mag), with the same functions compiled (numba):
   estimator's max_update_interval (a restarted time base). With use_mag, a field whose
   horizontal part (in the estimate's world frame) is zero is not fused. The controller
   reads ``attitude`` (the estimate in the world frame ENU) and ``rates`` (rad/s, the
-  gyro corrected by the bias estimate).
+  gyro corrected by the bias estimate). With imu dropouts (the rotors' faults)
+  :func:`filter_held_chunk` takes its place: a vehicle whose imu was dropped is not
+  updated, and dt runs from its own last update, as the estimator's update has it.
 
 For a controller outside the kernel (``controller.kind: python`` or ``policy``),
 :func:`filter_rows` runs the filter over every vehicle before it, and the plant's sample
@@ -43,8 +45,8 @@ from ..physics import compiled, quaternion
 from ..physics.compiled import row3, row4
 from ..sim import sensors
 
-__all__ = ['Estimation', 'example', 'filter_chunk', 'filter_rows', 'first_estimate',
-           'read_chunk']
+__all__ = ['Estimation', 'example', 'filter_chunk', 'filter_held_chunk', 'filter_held_rows',
+           'filter_rows', 'first_estimate', 'read_chunk']
 
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -72,6 +74,8 @@ class Estimation(NamedTuple):
     mag_normals: np.ndarray    # (6 S, N) its streams (0 rows when none is active)
     field: np.ndarray          # (3, N) T, the world field (ENU)
     gravity: np.ndarray        # (N,) m/s^2
+    interval_ns: np.ndarray    # (N,) int64, max_update_interval in ns
+    last_ns: np.ndarray        # (N,) int64 ns, the last update (-1: none), with dropouts
 
 
 def _read_one(e, omega, q, i, sample, offset, dt):
@@ -98,17 +102,20 @@ def _read_one(e, omega, q, i, sample, offset, dt):
     e.field_body[0, i], e.field_body[1, i], e.field_body[2, i] = field
 
 
-def read_chunk(e, omega, q, sampling, sampled, offset, dt, first, last):
+def read_chunk(e, state, sample):
     """
-    After a step: the accelerometer's and magnetometer's readings of vehicles first..last.
+    After a step: the accelerometer's and magnetometer's readings of a sample's vehicles.
 
-    e: an :class:`Estimation`; omega, q: the state after the step (held when diverged);
-    sampling: a published step, whose samples start at row offset of the normals, dt s
-    after the last; sampled: a published step came before (else the truth is read).
+    e: an :class:`Estimation`; state: the plant's state after the step (omega, q; held
+    when diverged); sample: a :class:`.batch.Sample`, whose vehicles first..last read.
+    On a published step (sample.sampling) the readings are samples, from row offset of
+    the normals, sample_dt s after the last; before the first one (offset 0) the truth.
     """
-    if not (sampling or not sampled):
+    sampling, offset = sample.sampling, sample.offset
+    if not (sampling or not offset > 0):
         return
-    for k in range(first, last):
+    omega, q, dt = state.omega, state.q, sample.sample_dt
+    for k in range(sample.first, sample.last):
         _read_one(e, omega, q, numba.uint64(k), sampling, offset, dt)
 
 
@@ -150,15 +157,41 @@ def filter_chunk(e, rate, fresh, dt, first, last):
         _update_one(e, rate, numba.uint64(k), fresh, dt)
 
 
+def filter_held_chunk(e, rate, time_ns, dropped, first, last):
+    """
+    Update the estimates of vehicles first..last whose imu arrived at time_ns (int ns).
+
+    As :func:`filter_chunk`, on each vehicle's own time base (e.last_ns, -1 before its
+    first update, and e.interval_ns): a vehicle whose imu was dropped (dropped (N,)
+    bool) keeps its estimate, attitude and rates, as the estimator saw nothing; the
+    next update's dt runs from its last one, which restarts the time base (no
+    propagation) when later than max_update_interval.
+    """
+    for k in range(first, last):
+        i = numba.uint64(k)
+        if dropped[i]:
+            continue
+        previous = e.last_ns[i]
+        fresh = previous < 0 or time_ns - previous > e.interval_ns[i]
+        _update_one(e, rate, i, fresh, (time_ns - previous) / 1e9)
+        e.last_ns[i] = time_ns
+
+
 compiled.jitable(estimator._wrap, estimator.filter_step, sensors.specific_force,
                  sensors.magnetic_field, sensors.gyro_sample, _read_one, read_chunk,
-                 _update_one, filter_chunk)
+                 _update_one, filter_chunk, filter_held_chunk)
 
 
 @compiled.jit
 def filter_rows(e, rate, fresh, dt):
     """Run :func:`filter_chunk` over every vehicle (a controller outside the kernel)."""
     filter_chunk(e, rate, fresh, dt, 0, rate.shape[1])
+
+
+@compiled.jit
+def filter_held_rows(e, rate, time_ns, dropped):
+    """Run :func:`filter_held_chunk` over every vehicle (a controller outside the kernel)."""
+    filter_held_chunk(e, rate, time_ns, dropped, 0, rate.shape[1])
 
 
 def first_estimate(params, heading, accel, mag):
@@ -188,4 +221,5 @@ def example(n=1, samples=0):
                       np.zeros(n), flags.copy(), flags.copy(), rows3.copy(), rows3.copy(),
                       np.zeros((2, n)), flags.copy(), np.zeros((6 * samples, n)), rows3.copy(),
                       rows3.copy(), np.zeros(n), flags.copy(), np.zeros((6 * samples, n)),
-                      rows3.copy(), np.ones(n))
+                      rows3.copy(), np.ones(n), np.ones(n, dtype=np.int64),
+                      np.full(n, -1, dtype=np.int64))

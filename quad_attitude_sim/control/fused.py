@@ -105,8 +105,8 @@ def law_rows(run, state, model, law, disturbance, gyro, loop, tensor, lag, estim
                                                last)
                 seen_q, seen_rate = estimator.attitude, estimator.rates
             _law_chunk(sample.time, seen_q, seen_rate, run, law, loop, first, last)
-            batch.after_control(sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                                None, estimator)
+            batch.after_control(sample, batch.Rows(run, state, model, disturbance, gyro, loop),
+                                tensor, lag, None, None, estimator)
 
 
 _KERNELS = {}

@@ -8,19 +8,21 @@ rotors and an :class:`.controller.AttitudeController` with ``output: motors``, u
 
 1. :func:`control_chunk`, the controller's update of each vehicle whose imu reached it:
    the rate loop (:func:`.controller.rate_command`, :func:`.controller.rate_control`)
-   and the allocation of its torque and hover thrust to 4 rotor speeds with the
-   anti-windup against the rotors' limits (:func:`.controller.allocate_command`), on
-   the vehicle's own timing (an imu dropout leaves the command held, and the next
-   update's dt runs from the last one);
-2. :func:`fault_chunk`, at t_k before the step: the faults that start at sample k,
-   a motor's efficiency (its faulted mixer rows take the place of the healthy ones)
-   and stuck gyro axes (they hold the reading of t_k);
+   on the rate it reads (the gyro's, or the estimator's rates) and the allocation of
+   its torque and hover thrust to 4 rotor speeds with the anti-windup against the
+   rotors' limits (:func:`.controller.allocate_command`), on the vehicle's own timing
+   (an imu dropout leaves the command held, and the next update's dt runs from the
+   last one);
+2. :func:`fault_chunk`, at t_k before the step: a motor's efficiency fault that starts
+   at sample k (its faulted mixer rows take the place of the healthy ones);
 3. the plant step with the rotors, the package's one (:func:`..sim.batch.plant_chunk`
-   with the plant's :class:`~..sim.batch.Rotors`), then :func:`read_chunk`, the gyro's
-   reading with its stuck axes held, and whether the imu of t_{k+1} is dropped.
+   with the plant's :class:`~..sim.batch.Rotors`), then the gyro's pass of
+   :mod:`.batch`, with the sensor faults (:class:`SensorFaults`: stuck axes that hold
+   the reading of t_k from their sample on, and whether the imu of t_{k+1} is dropped).
 
-The rows are a :class:`Rotors` record, the kernel's one ``rotors`` argument (None
-without the rotors, so that their branches are compiled out of the other signatures).
+The rows are a :class:`Rotors` record, the kernel's ``rotors`` argument, and a
+:class:`SensorFaults` record, its ``faults`` argument (each None when off, so that their
+branches are compiled out of the other signatures).
 
 Rows: (4, N) rotor values rad/s; (12, N) mixer rows b_x, b_y, b_z (N m s^2); (N,) per
 vehicle; steps (N,) int64 sample indices (:data:`NEVER` for a fault that never starts).
@@ -35,10 +37,10 @@ from . import allocation, controller
 from .gains_rows import gains_of
 from ..physics import compiled
 from ..physics.compiled import quaternion_of, row3
-from ..sim import batch as plant_batch, sensors
+from ..sim import batch as plant_batch
 
-__all__ = ['ALLOCATION', 'NEVER', 'Rotors', 'allocation_row', 'control_chunk', 'example',
-           'fault_chunk', 'read_chunk']
+__all__ = ['ALLOCATION', 'NEVER', 'Rotors', 'SensorFaults', 'allocation_row', 'control_chunk',
+           'example', 'fault_chunk', 'faults_example']
 
 # A fault step of a run whose fault never starts.
 NEVER = np.iinfo(np.int64).max
@@ -46,22 +48,27 @@ NEVER = np.iinfo(np.int64).max
 ALLOCATION = 35
 
 
-class Rotors(NamedTuple):
-    """The rotors' and the faults' rows of N vehicles (module docstring for the shapes)."""
+class SensorFaults(NamedTuple):
+    """The gyro's and the imu's faults of N vehicles: stuck axes and a dropout (module doc)."""
 
-    plant: plant_batch.Rotors   # the plant's rotors: state, ranges, mixer in force, thrust
-    command: np.ndarray         # (4, N) rad/s, the speed commands held over the step
-    faulted_mixer: np.ndarray   # (12, N) the mixer with the motor fault
-    faulted_thrust: np.ndarray  # (4, N) e_i k_f with the motor fault
-    motor_step: np.ndarray      # (N,) int64, the sample at which the motor fault starts
     stuck_axes: np.ndarray      # (3, N) bool, the gyro axes that stick
     stuck_step: np.ndarray      # (N,) int64, the sample at which they stick
     stuck: np.ndarray           # (3, N) rad/s, the reading they hold
     drop_first: np.ndarray      # (N,) int64, the first step k whose imu of t_{k+1} may drop
     drop_end: np.ndarray        # (N,) int64, the step at which the dropout's value ends
     drop_until: np.ndarray      # (N,) int64 ns, the dropout's end as attitude_sim sets it
-    last_update: np.ndarray     # (N,) int64 ns, the controller's last update (-1: none)
     dropped: np.ndarray         # (N,) bool, the imu of the coming sample is dropped
+
+
+class Rotors(NamedTuple):
+    """The rotors' rows of N vehicles and the motor fault (module docstring for the shapes)."""
+
+    plant: plant_batch.Rotors   # the plant's rotors: state, ranges, mixer in force, thrust
+    command: np.ndarray         # (4, N) rad/s, the speed commands held over the step
+    faulted_mixer: np.ndarray   # (12, N) the mixer with the motor fault
+    faulted_thrust: np.ndarray  # (4, N) e_i k_f with the motor fault
+    motor_step: np.ndarray      # (N,) int64, the sample at which the motor fault starts
+    last_update: np.ndarray     # (N,) int64 ns, the controller's last update (-1: none)
     allocation: np.ndarray      # (ALLOCATION,) the controller's allocation (allocation_row)
 
 
@@ -81,24 +88,27 @@ def _allocator_of(a):
     return rows, columns, a[32], a[33], a[34]
 
 
-def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
+def control_chunk(time_ns, law, rate, loop, rotors, faults, first, last):
     """
     Update the controller of vehicles first..last whose imu arrived; write their commands.
 
     As :meth:`.controller.AttitudeController.update` with ``output: motors``, at time_ns,
-    on the closed loop's scratch rows (:mod:`.batch`): the attitude error and its
-    rotation scale, the rate read (rad/s). Writes the torque (N m), integral, last rate,
-    cut and the rotors' speed commands; a vehicle whose imu was dropped keeps all of
-    them, as the controller saw nothing.
+    on the closed loop's rows (:mod:`.batch`): the attitude error and its rotation scale
+    (loop.scratch), and rate (3, N), the rate the controller reads (rad/s: the gyro's
+    reading, or the estimator's rates). Writes the torque (N m), integral, last rate,
+    cut and the rotors' speed commands; with faults (a :class:`SensorFaults`, None
+    without them) a vehicle whose imu was dropped keeps all of them, as the controller
+    saw nothing.
     """
     rows, columns, low, high, hover = _allocator_of(rotors.allocation)
     gains, feed_forward, anti_windup = law.gains, law.feed_forward, law.anti_windup
-    measured, last_omega, integral = scratch[13:16], scratch[16:19], scratch[19:22]
+    scratch, cut = loop.scratch, loop.flags[1]
+    last_omega, integral = scratch[16:19], scratch[19:22]
     error, scale, torque = scratch[25:29], scratch[29], scratch[30:33]
-    dropped, last_update, command = rotors.dropped, rotors.last_update, rotors.command
+    last_update, command = rotors.last_update, rotors.command
     for k in range(first, last):
         i = numba.uint64(k)
-        if dropped[i]:
+        if faults is not None and faults.dropped[i]:
             continue
         previous = last_update[i]
         if previous < 0:
@@ -106,12 +116,12 @@ def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
         else:
             fresh, dt = controller.update_timing(time_ns, previous, law.max_interval_ns)
         g = gains_of(gains, i)
-        rate = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
-        omega_i, last_i, integral_i = row3(measured, i), row3(last_omega, i), row3(integral, i)
+        command_rate = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
+        omega_i, last_i, integral_i = row3(rate, i), row3(last_omega, i), row3(integral, i)
         out, new_integral, saturated = controller.rate_control(
-            fresh, dt, rate, omega_i, last_i, integral_i, g, feed_forward, anti_windup)
+            fresh, dt, command_rate, omega_i, last_i, integral_i, g, feed_forward, anti_windup)
         out, new_integral, saturated, allocated = controller.allocate_command(
-            rows, columns, low, high, hover, fresh, dt, rate, omega_i, last_i, out,
+            rows, columns, low, high, hover, fresh, dt, command_rate, omega_i, last_i, out,
             new_integral, saturated, integral_i, g, feed_forward, anti_windup)
         torque[0, i], torque[1, i], torque[2, i] = out
         integral[0, i], integral[1, i], integral[2, i] = new_integral
@@ -122,8 +132,8 @@ def control_chunk(time_ns, law, scratch, cut, rotors, first, last):
         last_update[i] = time_ns
 
 
-def fault_chunk(k, measured, rotors, first, last):
-    """Start the faults of sample k of vehicles first..last: a motor's, stuck gyro axes."""
+def fault_chunk(k, rotors, first, last):
+    """Start the motor fault of sample k of vehicles first..last: its faulted mixer rows."""
     mixer, thrust_row = rotors.plant.mixer, rotors.plant.thrust_row
     for j in range(first, last):
         i = numba.uint64(j)
@@ -132,45 +142,6 @@ def fault_chunk(k, measured, rotors, first, last):
                 mixer[r, i] = rotors.faulted_mixer[r, i]
             for r in range(4):
                 thrust_row[r, i] = rotors.faulted_thrust[r, i]
-        if rotors.stuck_step[i] == k:
-            for c in range(3):
-                rotors.stuck[c, i] = measured[c, i]
-
-
-def read_chunk(sample, run, state, gyro, loop, rotors, first, last):
-    """
-    After the step to t_{k+1}: the clamp's flag, the gyro's reading, stuck axes, dropout.
-
-    The gyro's reading as :func:`.batch.after_control` takes it (the truth for a vehicle
-    whose gyro is off), its stuck axes held, and whether the imu of t_{k+1} is dropped.
-    """
-    k, offset = sample.k, sample.offset
-    now_ns = (k + 1) * run.step_ns
-    omega, step_clamped, clamped = state.omega, loop.flags[0], loop.clamped
-    measured = loop.scratch[13:16]
-    on, normals, noise, bias, active = gyro.on, gyro.normals, gyro.noise, gyro.bias, gyro.active
-    for j in range(first, last):
-        i = numba.uint64(j)
-        if step_clamped[i]:
-            clamped[i] = True
-        if on and active[i]:
-            if sample.sampling:
-                reading, new_bias = sensors.gyro_sample(
-                    row3(omega, i), row3(bias, i),
-                    (normals[offset, i], normals[offset + 1, i], normals[offset + 2, i],
-                     normals[offset + 3, i], normals[offset + 4, i], normals[offset + 5, i]),
-                    sample.sample_dt, noise[0, i], noise[1, i])
-                measured[0, i], measured[1, i], measured[2, i] = reading
-                bias[0, i], bias[1, i], bias[2, i] = new_bias
-        else:
-            measured[0, i], measured[1, i], measured[2, i] = omega[0, i], omega[1, i], \
-                omega[2, i]
-        if rotors.stuck_step[i] <= k:
-            for c in range(3):
-                if rotors.stuck_axes[c, i]:
-                    measured[c, i] = rotors.stuck[c, i]
-        rotors.dropped[i] = (rotors.drop_first[i] <= k < rotors.drop_end[i]
-                             and now_ns <= rotors.drop_until[i])
 
 
 compiled.jitable(allocation._dot, allocation.forward, allocation._lesser, allocation._greater,
@@ -178,19 +149,23 @@ compiled.jitable(allocation._dot, allocation.forward, allocation._lesser, alloca
                  allocation._desaturate, allocation._clip, allocation._roots,
                  allocation.allocate, controller._rewind, controller.allocate_command,
                  controller.update_timing, controller.rate_command, controller.rate_control,
-                 controller.rate_torque, controller._axis_output, sensors.gyro_sample,
-                 _allocator_of, control_chunk, fault_chunk, read_chunk)
+                 controller.rate_torque, controller._axis_output, _allocator_of,
+                 control_chunk, fault_chunk)
 
 
 def example(n=1):
     """Return a :class:`Rotors` of n healthy vehicles, for a signature (nothing runs)."""
     one = np.ones(n)
-    never = np.full(n, NEVER, dtype=np.int64)
     plant = plant_batch.Rotors(np.zeros((4, n)), one.copy(), one.copy(), np.zeros(n),
                                one.copy(), np.zeros((12, n)), np.zeros((4, n)),
                                np.zeros((4, n)), np.zeros(n), np.zeros(n, dtype=np.bool_))
-    return Rotors(
-        plant, np.zeros((4, n)), np.zeros((12, n)), np.zeros((4, n)), never.copy(),
-        np.zeros((3, n), dtype=np.bool_), never.copy(), np.zeros((3, n)), never.copy(),
-        never.copy(), never.copy(), np.full(n, -1, dtype=np.int64),
-        np.zeros(n, dtype=np.bool_), np.zeros(ALLOCATION))
+    return Rotors(plant, np.zeros((4, n)), np.zeros((12, n)), np.zeros((4, n)),
+                  np.full(n, NEVER, dtype=np.int64), np.full(n, -1, dtype=np.int64),
+                  np.zeros(ALLOCATION))
+
+
+def faults_example(n=1):
+    """Return a :class:`SensorFaults` of n vehicles without a fault, for a signature."""
+    never = np.full(n, NEVER, dtype=np.int64)
+    return SensorFaults(np.zeros((3, n), dtype=np.bool_), never.copy(), np.zeros((3, n)),
+                        never.copy(), never.copy(), never.copy(), np.zeros(n, dtype=np.bool_))

@@ -29,8 +29,7 @@ CUT = 1
 
 
 @compiled.jit
-def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tensor, lag,
-                rotors, estimator):
+def sample_rows(start, sample, rows, tensor, lag, rotors, faults, estimator):
     """
     Start the loops of N vehicles (start), or take sample k's body after the controller.
 
@@ -39,19 +38,21 @@ def sample_rows(start, sample, run, state, model, disturbance, gyro, loop, tenso
     :class:`.batch.Sample`; its first and last are ignored): fold sample k into the
     figures with the controller's saturation (loop.flags[1]), and for k < run.steps the
     disturbance, the plant step under the controller's torque (loop.scratch[30:33], N m)
-    and the gyro's reading when sampling. The other arguments are
-    :func:`.batch.closed_loop_rows`'s; the records' rows persist between calls. rotors
-    (:class:`.rotor_loop.Rotors`, None without them): the command is the rotor speeds
-    (rotors.command, rad/s, the controller's own, no allocation), the faults start
-    before the step, and the gyro's reading holds its stuck axes. estimator: its sensors
-    read after the gyro; its filter is :func:`.estimation_kernel.filter_rows`, before the
-    controller.
+    and the gyro's reading when sampling. rows (a :class:`.batch.Rows`) and the models
+    are :func:`.batch.closed_loop_rows`'s; the records' rows persist between calls.
+    rotors (:class:`.rotor_loop.Rotors`, None without them): the command is the rotor
+    speeds (rotors.command, rad/s, the controller's own, no allocation), and the motor
+    fault starts before the step; faults (:class:`.rotor_loop.SensorFaults`, or None):
+    the gyro's reading holds its stuck axes, and faults.dropped flags the next sample's
+    dropout. estimator: its sensors read after the gyro; its filter is
+    :func:`.estimation_kernel.filter_rows`, before the controller.
     """
+    run, state, disturbance, loop = rows.run, rows.state, rows.disturbance, rows.loop
     n = state.omega.shape[1]
     for first in range(0, n, batch.CHUNK):
         last = min(first + batch.CHUNK, n)
         if start:
             batch.start_chunk(run, state, disturbance, loop, first, last)
         else:
-            batch.after_control(batch.chunk_of(sample, first, last), run, state, model,
-                                disturbance, gyro, loop, tensor, lag, rotors, estimator)
+            batch.after_control(batch.chunk_of(sample, first, last), rows, tensor, lag,
+                                rotors, faults, estimator)

@@ -232,7 +232,8 @@ def jit(function):
 
 # Arguments whose value switches a model on (None: off), and the model's name.
 _MODELS = {'tensor': 'full inertia tensor', 'actuator': 'actuator lag', 'lag': 'actuator lag',
-           'speeds': 'rotors', 'rotors': 'rotors', 'estimator': 'estimator'}
+           'speeds': 'rotors', 'rotors': 'rotors', 'faults': 'sensor faults',
+           'estimator': 'estimator'}
 # Seconds of one core to compile each kernel's first signature in a process (with the
 # functions it shares with the others) and each further one: the announcement's estimate.
 _ESTIMATE_S = {'rk4_rows': (7.0, 4.0), 'rk4_model_rows': (9.0, 6.0),

@@ -1,0 +1,77 @@
+"""The estimator and the rotors with their faults in one campaign kernel, bit for bit."""
+
+import numpy as np
+from quad_attitude_sim.campaign import config, offline, runner, runs
+from quad_attitude_sim.control import batch
+from test_campaign_estimation import ESTIMATOR
+from test_motors import check_block, CRAZYFLIE, same
+
+# The Crazyflie's campaign of test_motors (sampled rotors, a motor-efficiency fault, stuck
+# axes, dropouts, both inertia models, the gyro) flown on the estimate of test_campaign_
+# estimation's sampled estimator and sensors. The estimator's max_update_interval is
+# drawn about the dropouts' lengths (up to 0.2 s): a dropout longer than it restarts the
+# estimator's time base when the imu comes back, a shorter one propagates over the gap;
+# 0.001 s (below the 2 ms step) never propagates.
+JOINED = dict(CRAZYFLIE, campaign={'runs': 32, 'duration': 1.0, 'seed': 9, 'block': 32},
+              estimator=dict(ESTIMATOR, max_update_interval={'choice': [0.5, 0.03, 0.001]}))
+
+
+def test_every_run_on_the_estimate_with_rotors_and_faults_is_its_offline_closed_loop():
+    c, out = check_block(JOINED)
+    assert c.estimator is not None and c.motors
+    # The block held what the kernel treats apart: both inertia models, every fault on
+    # for some runs, and dropouts both shorter and longer than the estimator's interval.
+    assert set(out['inertia_products.xy'] != 0.0) == {False, True}
+    assert (out['faults.time'] < c.duration).any() and (out['faults.motor_efficiency'] < 1).all()
+    assert set(out['faults.gyro_stuck_axes']) == {0.0, 1.0, 6.0, 7.0}
+    length, interval = out['faults.imu_dropout'], out['estimator.max_update_interval']
+    start = out['faults.imu_dropout_time']
+    inside = (length > 0.0) & (start + length < c.duration)
+    assert (inside & (length > interval)).any() and (inside & (length < interval)).any()
+    assert (length == 0.0).any()
+    # The controller flew on the estimate: the same runs on the true attitude go otherwise.
+    truth = runs.evaluate(config.parse({k: v for k, v in JOINED.items() if k != 'estimator'}),
+                          0)
+    assert not all(same(a, b) for a, b in zip(truth['peak_error'], out['peak_error']))
+
+
+def test_a_dropout_leaves_the_estimate_as_it_was_and_the_estimator_resumes_on_its_clock():
+    # One run, a dropout of 0.05 s from 0.2 s, stuck y from 0.3 s: replayed offline, the
+    # estimate is held over the dropped samples and moves again after them; the kernel
+    # agrees to the bit with the estimator's interval above the gap (it propagates over
+    # it) and below it (its time base restarts).
+    for interval in (0.5, 0.03):
+        document = dict(JOINED, campaign={'runs': 2, 'duration': 0.5, 'seed': 1, 'block': 2},
+                        faults={'imu_dropout': 0.05, 'imu_dropout_time': 0.2,
+                                'gyro_stuck_axes': 'y', 'gyro_stuck_time': 0.3,
+                                'motor_efficiency': 0.7, 'time': 0.25},
+                        estimator=dict(ESTIMATOR, max_update_interval=interval))
+        c, out = check_block(document)
+        run, _ = offline.replay(c, {k: v[0] for k, v in out.items()})
+        dropped = np.flatnonzero(run.imu_dropped)
+        assert len(dropped) == round(0.05 / c.vehicle.step_size)
+        seen, held, back = run.seen_orientation, dropped[0] - 1, dropped[-1] + 1
+        assert (seen[dropped] == seen[held]).all()
+        # Back after 0.05 s: propagated over the gap within the interval; past it the
+        # first update only restarts the time base (the estimate as it was), then moves.
+        assert (seen[back] == seen[held]).all() == (interval < 0.05)
+        assert not (seen[back + 1] == seen[held]).all()
+
+
+def test_the_joined_campaign_compiles_on_demand_and_its_table_is_the_same_on_1_and_2_workers(
+        tmp_path):
+    # Its signatures are not among the warmed ones (the ideal plant's four, no pass):
+    # the runner compiles them before the blocks, and the blocks compile none.
+    assert all(args[4:] == (None, None, None) for _, args in batch.signatures())
+    c = config.parse(dict(JOINED, campaign={'runs': 12, 'duration': 0.3, 'seed': 2,
+                                            'block': 4}))
+    runner.prepare_kernels(c)
+    ready = set(batch.closed_loop_rows.overloads)
+    tables = [runner.read(runner.run(c, str(tmp_path / f'w{workers}'),
+                                     workers=workers)['results']) for workers in (1, 2)]
+    assert set(batch.closed_loop_rows.overloads) == ready
+    assert tables[0].num_rows == 12 and tables[0].equals(tables[1])
+    again = runs.evaluate(c, 2)
+    for name in runs.FIGURES:
+        got = tables[0].column(name).to_numpy(zero_copy_only=False)[8:12]
+        assert all(same(a, b) for a, b in zip(got, again[name])), name
