@@ -288,8 +288,8 @@ def parse(document):
     elif document.get('rotors') is not None:
         raise ParameterError('rotors', document['rotors'], 'needs vehicle.actuation motors')
     efficiency, fault_time = 1.0, 0.0
-    if not motors.faults(document.get('faults'), vehicle.motors, h, distribution,
-                         _check_support, sampled):
+    if not motors.faults(document.get('faults'), vehicle, h, distribution, _check_support,
+                         sampled):
         faults = document.get('faults') or {}
         efficiency = _number('faults.motor_efficiency', faults.get('motor_efficiency', 1.0))
         if not 0.0 <= efficiency <= 1.0:
@@ -301,6 +301,11 @@ def parse(document):
         fault_time = _number('faults.time', faults.get('time', 0.0))
         if fault_time < 0.0:
             raise ParameterError('faults.time', fault_time, 'must be >= 0 (s)')
+    if controller_kind == 'compiled' and 'faults.imu_dropout' in sampled:
+        raise ParameterError('controller.kind', controller_kind,
+                             'cannot fly the sensor faults (faults.gyro_stuck_axes, '
+                             'faults.imu_dropout) yet: the compiled law has no dropout pass; '
+                             'use kind python or the reference cascade')
     from . import estimation
     # Drawn after every other value: the section leaves the other draws as they are.
     estimator = estimation.parse(document.get('estimator'), sampled, h)

@@ -376,7 +376,7 @@ class _Group:
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
         from ..control import stepped
         # With the rotors the reading row holds the truth without a gyro, and stuck axes.
-        if self.g.gyro_on or self.rotors is not None:
+        if self.g.gyro_on or self.g.faults is not None:
             return self.scratch[stepped.MEASURED]
         return self.g.omega
 

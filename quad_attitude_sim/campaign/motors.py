@@ -30,8 +30,8 @@ from .draws import _described
 from ..sim import mixer, profiles
 from ..sim.params import ParameterError
 
-__all__ = ['FAULT_KEYS', 'ROTOR_KEYS', 'faults_of', 'hover_speeds', 'parse', 'preset_path',
-           'rotors_of', 'schedule', 'sim_changes', 'STUCK_BITS']
+__all__ = ['FAULT_KEYS', 'ROTOR_KEYS', 'SENSOR_FAULT_KEYS', 'faults_of', 'hover_speeds', 'parse',
+           'preset_path', 'rotors_of', 'schedule', 'sensor_faults', 'sim_changes', 'STUCK_BITS']
 
 # The rotors section's keys -> the attitude_sim parameter each samples.
 ROTOR_KEYS = {
@@ -42,6 +42,8 @@ ROTOR_KEYS = {
 # The faults section's keys with the rotors, and their defaults (no fault).
 FAULT_KEYS = {'motor_efficiency': 1.0, 'motor': 1.0, 'time': 0.0, 'gyro_stuck_axes': '',
               'gyro_stuck_time': 0.0, 'imu_dropout': 0.0, 'imu_dropout_time': 0.0}
+# The sensor faults, which fly with the ideal plant too.
+SENSOR_FAULT_KEYS = ('gyro_stuck_axes', 'gyro_stuck_time', 'imu_dropout', 'imu_dropout_time')
 # The stuck axes as a number (the column faults.gyro_stuck_axes): x 1, y 2, z 4.
 STUCK_BITS = {'x': 1, 'y': 2, 'z': 4}
 # The vehicle keys a preset gives (attitude_sim's section); the others are the node's.
@@ -188,13 +190,17 @@ def _stuck(key, value, distribution):
     return distribution(key, bits(value))
 
 
-def faults(section, motors, h, distribution, check_support, sampled):
+def faults(section, vehicle, h, distribution, check_support, sampled):
     """
-    Add the faults section's sampled values to sampled (with the rotors).
+    Add the faults section's sampled values to sampled.
 
-    Returns True when the section is the rotors' one; without the rotors only
-    motor_efficiency 1.0 and time are taken (the caller's rules), the others refused.
+    vehicle: the campaign's SimParams (its actuation, its command_timeout). Returns True
+    when the section is the rotors' one (every key sampled); without the rotors the
+    sensor faults (:data:`SENSOR_FAULT_KEYS`) are sampled when the section gives one of
+    them, motor_efficiency 1.0 and time are left to the caller's rules, and a motor is
+    refused.
     """
+    motors = vehicle.motors
     section = section or {}
     if not isinstance(section, dict):
         raise ParameterError('faults', section, f'must be a mapping with keys '
@@ -203,14 +209,18 @@ def faults(section, motors, h, distribution, check_support, sampled):
         if key not in FAULT_KEYS:
             raise ParameterError(f'faults.{key}', section[key],
                                  f'unknown key; known: {", ".join(FAULT_KEYS)}')
+    keys = FAULT_KEYS
     if not motors:
         for key in section:
-            if key not in ('motor_efficiency', 'time'):
+            if key not in ('motor_efficiency', 'time') + SENSOR_FAULT_KEYS:
                 raise ParameterError(f'faults.{key}', section[key],
                                      "is a fault of the rotors' campaign kernel: needs "
                                      'vehicle.actuation motors')
-        return False
-    for key, default in FAULT_KEYS.items():
+        if not any(key in section for key in SENSOR_FAULT_KEYS):
+            return False
+        keys = {key: FAULT_KEYS[key] for key in SENSOR_FAULT_KEYS}
+    timeout = vehicle.command_timeout
+    for key, default in keys.items():
         name = f'faults.{key}'
         value = section.get(key, default)
         if key == 'gyro_stuck_axes':
@@ -225,11 +235,21 @@ def faults(section, motors, h, distribution, check_support, sampled):
                     any(v not in (1.0, 2.0, 3.0, 4.0) for v in dist.values):
                 raise ParameterError(name, _described(dist),
                                      'must be a rotor number 1 to 4, or {choice: [...]} of them')
+        elif key == 'imu_dropout' and timeout > 0.0:
+            # attitude_sim's held command expires after command_timeout, which a dropout
+            # that long would show (the kernel holds the command through a dropout).
+            check_support(name, dist, f'[0, {timeout!r}) s of simulated time: below '
+                          'vehicle.command_timeout', lambda v: 0.0 <= v < timeout)
         else:
             unit = 's of simulated time' if key == 'imu_dropout' else 's'
             check_support(name, dist, f'[0, inf) {unit}', lambda v: v >= 0.0)
         sampled[name] = dist
-    return True
+    return motors
+
+
+def sensor_faults(config):
+    """Return True when config's runs have sensor faults (the rotors', or their own)."""
+    return config.motors or 'faults.imu_dropout' in config.sampled
 
 
 def hover_speeds(controller):
@@ -295,7 +315,6 @@ def rotors_of(config, cols, rows, steps):
         plant=plant, command=np.zeros((4, n)), faulted_mixer=faulted_mixer,
         faulted_thrust=faulted_thrust,
         motor_step=_first_sample(take('faults.time'), step_ns, steps),
-        last_update=np.full(n, -1, dtype=np.int64),
         allocation=rotor_loop.allocation_row(allocator, c.hover_thrust))
 
 
@@ -328,7 +347,7 @@ def faults_of(config, cols, rows, steps):
     return rotor_loop.SensorFaults(
         stuck_axes=np.ascontiguousarray(stuck_axes), stuck_step=stuck_step,
         stuck=np.zeros((3, n)), drop_first=first, drop_end=end, drop_until=until,
-        dropped=np.zeros(n, dtype=np.bool_))
+        dropped=np.zeros(n, dtype=np.bool_), last_update=np.full(n, -1, dtype=np.int64))
 
 
 def sim_changes(config, row):
@@ -341,10 +360,12 @@ def sim_changes(config, row):
 
 
 def schedule(config, row):
-    """Return the run's :class:`~..sim.profiles.FaultSchedule` (a row)."""
-    events = {'motor_efficiency': {'times': [float(row['faults.time'])],
-                                   'motors': [int(row['faults.motor'])],
-                                   'values': [float(row['faults.motor_efficiency'])]}}
+    """Return the run's :class:`~..sim.profiles.FaultSchedule` (a row): the rotors' or sensors'."""
+    events = {}
+    if config.motors:
+        events['motor_efficiency'] = {'times': [float(row['faults.time'])],
+                                      'motors': [int(row['faults.motor'])],
+                                      'values': [float(row['faults.motor_efficiency'])]}
     bits = int(row['faults.gyro_stuck_axes'])
     if bits:
         events['gyro_stuck_axes'] = {
@@ -356,11 +377,13 @@ def schedule(config, row):
     return profiles.FaultSchedule.from_dict(events)
 
 
-def kernel_signatures(combinations, estimator=False):
+def kernel_signatures(config, combinations):
     """
-    Return (kernel, arguments) of closed_loop_rows with the rotors, per (tensor, lag).
+    Return (kernel, arguments) of closed_loop_rows of config's passes, per (tensor, lag).
 
-    With their sensor faults, and with the estimator when estimator.
+    The rotors with their sensor faults, or the sensor faults alone, and the estimator
+    when config has them.
     """
     from ..control import batch
-    return batch.signatures(combinations, estimator=estimator, rotors=True)
+    return batch.signatures(combinations, estimator=config.estimator is not None,
+                            rotors=config.motors, faults=sensor_faults(config))

@@ -33,7 +33,7 @@ class Inputs(NamedTuple):
     steps: int
     setpoint: object     # attitude_steps Profile
     disturbance: object  # torque Profile, or None for none
-    faults: object = None  # FaultSchedule with the rotors, else None
+    faults: object = None  # FaultSchedule with the rotors or sensor faults, else None
     estimator: object = None  # EstimatorParams, or None: the controller reads the truth
 
 
@@ -80,7 +80,7 @@ def inputs(config, row):
         'roll': [float(row['setpoint.roll'])], 'pitch': [float(row['setpoint.pitch'])],
         'yaw': [float(row['setpoint.yaw'])]})
     return Inputs(sim, controller, config.steps, setpoint, _disturbance(config, row),
-                  motors.schedule(config, row) if config.motors else None,
+                  motors.schedule(config, row) if motors.sensor_faults(config) else None,
                   estimation.estimator_of(config, row))
 
 

@@ -250,13 +250,10 @@ def prepare_kernels(config, progress=False):
     process filled, none compiling them; announced on stderr when it compiles, with a
     progress bar with progress. Returns the number of signatures compiled.
     """
-    from ..control import batch
     from ..physics import compiled
     from .motors import kernel_signatures
     combinations = model_combinations(config)
-    estimator = config.estimator is not None
-    examples = (kernel_signatures(combinations, estimator) if config.motors
-                else batch.signatures(combinations, estimator=estimator))
+    examples = kernel_signatures(config, combinations)
     return compiled.prepare(examples, progress=progress)
 
 

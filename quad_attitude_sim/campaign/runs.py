@@ -204,7 +204,8 @@ def group_inputs(config, cols, rows, steps, index_of_turbulence):
         angle=np.empty(n), running=np.empty((batch.RUNNING, n)),
         diverged=np.empty(n, dtype=np.bool_), clamped=np.empty(n, dtype=np.bool_),
         rotors=motors.rotors_of(config, cols, rows, steps) if config.motors else None,
-        faults=motors.faults_of(config, cols, rows, steps) if config.motors else None,
+        faults=(motors.faults_of(config, cols, rows, steps) if motors.sensor_faults(config)
+                else None),
         estimator=estimation.rows(config, cols, rows, steps))
 
 

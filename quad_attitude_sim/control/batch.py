@@ -245,13 +245,31 @@ def _scale_chunk(error, scale, first, last):
         scale[i] = quaternion.rotation_scale(quaternion_of(error, i))
 
 
-def _rate_chunk(fresh, dt, law, measured, scratch, cut, first, last):
-    """Write the torque, integral and cut of vehicles first..last: rate command and PID."""
+def _rate_chunk(timing, law, measured, loop, faults, first, last):
+    """
+    Write the torque, integral and cut of vehicles first..last: rate command and PID.
+
+    timing: (time_ns, fresh, dt) of the sample, the controller's update_timing;
+    measured (3, N): the rate it reads. faults (a :class:`.rotor_loop.SensorFaults`,
+    None without them): a vehicle whose imu was dropped keeps its torque, integral and
+    cut, and each update's timing runs from the vehicle's own last one.
+    """
+    time_ns, fresh, dt = timing
     gains, feed_forward, anti_windup = law.gains, law.feed_forward, law.anti_windup
+    scratch, cut = loop.scratch, loop.flags[1]
     last_omega, integral, error, scale, torque = (scratch[16:19], scratch[19:22],
                                                   scratch[25:29], scratch[29], scratch[30:33])
     for k in range(first, last):
         i = numba.uint64(k)
+        if faults is not None:
+            if faults.dropped[i]:
+                continue
+            previous = faults.last_update[i]
+            if previous < 0:
+                fresh, dt = True, 0.0
+            else:
+                fresh, dt = controller.update_timing(time_ns, previous, law.max_interval_ns)
+            faults.last_update[i] = time_ns
         g = gains_of(gains, i)
         command = controller.rate_command(quaternion_of(error, i), scale[i], g[0], g[5])
         out, new_integral, saturated = controller.rate_control(
@@ -434,13 +452,14 @@ def closed_loop_rows(rows, law, tensor, lag, rotors, faults, estimator):
     (:func:`..physics.compiled.tensor_of`), lag a :class:`..sim.batch.Lag`, rotors the
     rotors and the motor fault (:class:`.rotor_loop.Rotors`; the controller allocates
     to them), faults the gyro's stuck axes and the imu dropouts
-    (:class:`.rotor_loop.SensorFaults`; with the rotors), estimator an
+    (:class:`.rotor_loop.SensorFaults`; always with the rotors, and alone with the
+    ideal plant: a dropped sample leaves the controller as it was), estimator an
     :class:`.estimation_kernel.Estimation` (the controller flies on its estimate; with
     faults the estimator, as the controller, sees nothing of a dropped sample).
     """
     run, state, model, gyro, loop = rows.run, rows.state, rows.model, rows.gyro, rows.loop
     n = state.omega.shape[1]
-    scratch, measured, cut = loop.scratch, loop.scratch[13:16], loop.flags[1]
+    scratch, measured = loop.scratch, loop.scratch[13:16]
     error, scale = scratch[25:29], scratch[29]
     for first in range(0, n, CHUNK):
         last = min(first + CHUNK, n)
@@ -471,7 +490,7 @@ def closed_loop_rows(rows, law, tensor, lag, rotors, faults, estimator):
             _error_chunk(sample.time, seen_q, run, error, first, last)
             _scale_chunk(error, scale, first, last)
             if rotors is None:
-                _rate_chunk(fresh, dt, law, seen_rate, scratch, cut, first, last)
+                _rate_chunk((time_ns, fresh, dt), law, seen_rate, loop, faults, first, last)
             else:
                 rotor_loop.control_chunk(time_ns, law, seen_rate, loop, rotors, faults, first,
                                          last)
@@ -502,15 +521,16 @@ def records(g, steps, step_ns, band, transient, decimation, index_of_turbulence)
 
 
 def signatures(combinations=((False, False), (False, True), (True, False), (True, True)),
-               estimator=False, rotors=False):
+               estimator=False, rotors=False, faults=False):
     """
     Return (kernel, arguments) of :func:`closed_loop_rows` for each (tensor, lag) combination.
 
     combinations: (full inertia tensor, actuator lag) pairs, by default all four the
     package uses (:func:`..physics.compiled.prepare`); estimator: with the estimator
     (an :class:`.estimation_kernel.Estimation`); rotors: with the rotors and their
-    sensor faults (:mod:`.rotor_loop`). The variants with either are compiled where a
-    campaign first needs them (:func:`..campaign.runner.prepare_kernels`), not warmed.
+    sensor faults (:mod:`.rotor_loop`); faults: with the sensor faults (stuck axes,
+    dropouts) alone. The variants with any are compiled where a campaign first needs
+    them (:func:`..campaign.runner.prepare_kernels`), not warmed.
     """
     examples = []
     for full, lagged in combinations:
@@ -519,7 +539,7 @@ def signatures(combinations=((False, False), (False, True), (True, False), (True
         examples.append((closed_loop_rows, (
             Rows(run, state, model, disturbance, gyro, loop), law, tensor, lag,
             rotor_loop.example() if rotors else None,
-            rotor_loop.faults_example() if rotors else None,
+            rotor_loop.faults_example() if rotors or faults else None,
             estimation_kernel.example() if estimator else None)))
     return examples
 

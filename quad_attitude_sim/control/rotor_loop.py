@@ -22,7 +22,8 @@ rotors and an :class:`.controller.AttitudeController` with ``output: motors``, u
 
 The rows are a :class:`Rotors` record, the kernel's ``rotors`` argument, and a
 :class:`SensorFaults` record, its ``faults`` argument (each None when off, so that their
-branches are compiled out of the other signatures).
+branches are compiled out of the other signatures; the faults, with the controller's
+clock, come with the rotors, and may come without them: :mod:`.batch`).
 
 Rows: (4, N) rotor values rad/s; (12, N) mixer rows b_x, b_y, b_z (N m s^2); (N,) per
 vehicle; steps (N,) int64 sample indices (:data:`NEVER` for a fault that never starts).
@@ -58,6 +59,7 @@ class SensorFaults(NamedTuple):
     drop_end: np.ndarray        # (N,) int64, the step at which the dropout's value ends
     drop_until: np.ndarray      # (N,) int64 ns, the dropout's end as attitude_sim sets it
     dropped: np.ndarray         # (N,) bool, the imu of the coming sample is dropped
+    last_update: np.ndarray     # (N,) int64 ns, the controller's last update (-1: none)
 
 
 class Rotors(NamedTuple):
@@ -68,7 +70,6 @@ class Rotors(NamedTuple):
     faulted_mixer: np.ndarray   # (12, N) the mixer with the motor fault
     faulted_thrust: np.ndarray  # (4, N) e_i k_f with the motor fault
     motor_step: np.ndarray      # (N,) int64, the sample at which the motor fault starts
-    last_update: np.ndarray     # (N,) int64 ns, the controller's last update (-1: none)
     allocation: np.ndarray      # (ALLOCATION,) the controller's allocation (allocation_row)
 
 
@@ -96,19 +97,19 @@ def control_chunk(time_ns, law, rate, loop, rotors, faults, first, last):
     on the closed loop's rows (:mod:`.batch`): the attitude error and its rotation scale
     (loop.scratch), and rate (3, N), the rate the controller reads (rad/s: the gyro's
     reading, or the estimator's rates). Writes the torque (N m), integral, last rate,
-    cut and the rotors' speed commands; with faults (a :class:`SensorFaults`, None
-    without them) a vehicle whose imu was dropped keeps all of them, as the controller
-    saw nothing.
+    cut and the rotors' speed commands, and the update's time (faults.last_update:
+    faults, a :class:`SensorFaults`, comes with the rotors); a vehicle whose imu was
+    dropped keeps all of them, as the controller saw nothing.
     """
     rows, columns, low, high, hover = _allocator_of(rotors.allocation)
     gains, feed_forward, anti_windup = law.gains, law.feed_forward, law.anti_windup
     scratch, cut = loop.scratch, loop.flags[1]
     last_omega, integral = scratch[16:19], scratch[19:22]
     error, scale, torque = scratch[25:29], scratch[29], scratch[30:33]
-    last_update, command = rotors.last_update, rotors.command
+    last_update, command = faults.last_update, rotors.command
     for k in range(first, last):
         i = numba.uint64(k)
-        if faults is not None and faults.dropped[i]:
+        if faults.dropped[i]:
             continue
         previous = last_update[i]
         if previous < 0:
@@ -160,12 +161,12 @@ def example(n=1):
                                one.copy(), np.zeros((12, n)), np.zeros((4, n)),
                                np.zeros((4, n)), np.zeros(n), np.zeros(n, dtype=np.bool_))
     return Rotors(plant, np.zeros((4, n)), np.zeros((12, n)), np.zeros((4, n)),
-                  np.full(n, NEVER, dtype=np.int64), np.full(n, -1, dtype=np.int64),
-                  np.zeros(ALLOCATION))
+                  np.full(n, NEVER, dtype=np.int64), np.zeros(ALLOCATION))
 
 
 def faults_example(n=1):
     """Return a :class:`SensorFaults` of n vehicles without a fault, for a signature."""
     never = np.full(n, NEVER, dtype=np.int64)
     return SensorFaults(np.zeros((3, n), dtype=np.bool_), never.copy(), np.zeros((3, n)),
-                        never.copy(), never.copy(), never.copy(), np.zeros(n, dtype=np.bool_))
+                        never.copy(), never.copy(), never.copy(), np.zeros(n, dtype=np.bool_),
+                        np.full(n, -1, dtype=np.int64))

@@ -1,9 +1,12 @@
 """The estimator and the rotors with their faults in one campaign kernel, bit for bit."""
 
 import numpy as np
+import pytest
 from quad_attitude_sim.campaign import config, offline, runner, runs
 from quad_attitude_sim.control import batch
+from quad_attitude_sim.sim.params import ParameterError
 from test_campaign_estimation import ESTIMATOR
+from test_kernel import DISTURBANCES, MODELS
 from test_motors import check_block, CRAZYFLIE, same
 
 # The Crazyflie's campaign of test_motors (sampled rotors, a motor-efficiency fault, stuck
@@ -75,3 +78,61 @@ def test_the_joined_campaign_compiles_on_demand_and_its_table_is_the_same_on_1_a
     for name in runs.FIGURES:
         got = tables[0].column(name).to_numpy(zero_copy_only=False)[8:12]
         assert all(same(a, b) for a, b in zip(got, again[name])), name
+
+
+# Stuck gyro axes and imu dropouts on the ideal plant (no rotors): test_kernel's block of
+# every model combination (the full tensor, the lag, the gyro) under a gust, each fault on
+# for some runs and off for others.
+SENSOR_FAULTS = {'gyro_stuck_axes': {'choice': ['', '', 'x', 'yz', 'xyz']},
+                 'gyro_stuck_time': {'uniform': [0.0, 1.2]},
+                 'imu_dropout': {'uniform': [0.001, 0.3], 'zero': 0.35},
+                 'imu_dropout_time': {'uniform': [0.0, 1.2]}}
+IDEAL = dict(MODELS, campaign=dict(MODELS['campaign'], runs=24, block=24),
+             faults=SENSOR_FAULTS, disturbance=DISTURBANCES['gust'])
+
+
+def test_sensor_faults_on_the_ideal_plant_are_bit_for_bit_the_offline_loop_with_its_schedule():
+    c, out = check_block(IDEAL)
+    assert not c.motors
+    assert not [k for k in out if k.startswith('rotors.') or k in ('faults.motor',
+                                                                   'faults.motor_efficiency')]
+    tensor = out['inertia_products.xy'] != 0.0
+    lagged = out['actuator_time_constant'] > 0.0
+    assert {(bool(t), bool(g)) for t, g in zip(tensor, lagged)} == {
+        (False, False), (False, True), (True, False), (True, True)}
+    assert set(out['faults.gyro_stuck_axes']) == {0.0, 1.0, 6.0, 7.0}
+    length = out['faults.imu_dropout']
+    assert (length == 0.0).any() and (length > 0.0).any()
+    # The faults act: the same runs without them go otherwise.
+    clean = runs.evaluate(config.parse({k: v for k, v in IDEAL.items() if k != 'faults'}), 0)
+    assert not all(same(a, b) for a, b in zip(clean['peak_error'], out['peak_error']))
+    # A run's replay holds the command through its dropout, and the stuck axis.
+    j = int(np.flatnonzero((length > 0.05) & (out['faults.imu_dropout_time'] < 1.0))[0])
+    run, _ = offline.replay(c, {k: v[j] for k, v in out.items()})
+    dropped = np.flatnonzero(run.imu_dropped)
+    assert len(dropped) and (run.torque_cmd[dropped] == run.torque_cmd[dropped[0] - 1]).all()
+
+
+def test_sensor_faults_on_the_ideal_plant_with_the_estimator_are_the_offline_loop():
+    # One model combination (principal axes, no lag), the estimator's interval about the
+    # dropouts' lengths.
+    document = dict(IDEAL, inertia={'jx': 0.002, 'jy': 0.002, 'ratio': 0.9},
+                    actuator_time_constant=0.0,
+                    estimator=dict(ESTIMATOR, max_update_interval={'choice': [0.5, 0.05]}))
+    c, out = check_block(document)
+    assert c.estimator is not None and not c.motors
+
+
+def test_sensor_fault_configurations_that_cannot_fly_are_refused_naming_the_key():
+    # A dropout as long as attitude_sim's command_timeout would let its command expire.
+    for document in (dict(IDEAL, faults=dict(SENSOR_FAULTS, imu_dropout={'uniform': [0, 0.6]})),
+                     dict(JOINED, faults={'imu_dropout': 0.5})):
+        with pytest.raises(ParameterError) as caught:
+            config.parse(document)
+        assert caught.value.name == 'faults.imu_dropout', str(caught.value)
+    with pytest.raises(ParameterError) as caught:
+        config.parse(dict(IDEAL, controller={'kind': 'compiled',
+                                             'target': 'examples.compiled_cascade:law'}))
+    assert caught.value.name == 'controller.kind'
+    # Without a sensor fault's key the draws are those of a campaign without faults.
+    assert not [name for name in config.parse(MODELS).sampled if name.startswith('faults.')]

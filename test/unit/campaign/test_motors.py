@@ -202,7 +202,7 @@ def test_a_rotor_configuration_that_cannot_fly_is_refused_naming_its_key(change,
 
 @pytest.mark.parametrize('document, key', [
     ({'faults': {'motor_efficiency': 0.5}}, 'faults.motor_efficiency'),
-    ({'faults': {'imu_dropout': 0.1}}, 'faults.imu_dropout'),
+    ({'faults': {'motor': 2}}, 'faults.motor'),
     ({'rotors': {'thrust_coefficient': 1e-6}}, 'rotors'),
     ({'controller': {'output': 'motors'}}, 'controller.output'),
     ({'vehicle': {'actuation': 'motors', 'preset': 'racing_250'},
