@@ -136,3 +136,17 @@ def test_sensor_fault_configurations_that_cannot_fly_are_refused_naming_the_key(
     assert caught.value.name == 'controller.kind'
     # Without a sensor fault's key the draws are those of a campaign without faults.
     assert not [name for name in config.parse(MODELS).sampled if name.startswith('faults.')]
+
+
+def test_a_python_rotor_controller_flies_on_the_estimate_as_the_kernel_bit_for_bit():
+    # test_motors' interpreted cascade with its allocation (no dropouts: a python
+    # controller is called at every sample) on the estimate, against the reference kernel.
+    from quad_attitude_sim.campaign import controllers
+    from test_motors import PYTHON_ROTORS, python_rotors
+    reference = runs.evaluate(config.parse(dict(PYTHON_ROTORS, estimator=ESTIMATOR)), 0)
+    c = config.parse(dict(python_rotors('RotorCascade'), estimator=ESTIMATOR))
+    controllers.check(c)
+    out = controllers.evaluate_block(c, 0)
+    assert not out['controller_failed'].any()
+    for name in runs.FIGURES:
+        assert all(same(a, b) for a, b in zip(out[name], reference[name])), name
