@@ -375,13 +375,14 @@ class _Group:
     def rate(self):
         """Return the rate the controller reads: the gyro's reading, or the truth without."""
         from ..control import stepped
-        # With the rotors the reading row holds the truth without a gyro, and stuck axes.
+        # With the sensor faults the reading row holds the truth without a gyro, and stuck
+        # axes.
         if self.g.gyro_on or self.g.faults is not None:
             return self.scratch[stepped.MEASURED]
         return self.g.omega
 
     def dropped(self):
-        """Return (n,) bool, True for a vehicle whose imu of this sample was lost (rotors)."""
+        """Return (n,) bool, True for a vehicle whose imu of this sample was lost (faults)."""
         if self.g.faults is None:
             return np.zeros(self.g.n, dtype=bool)
         return self.g.faults.dropped
