@@ -150,3 +150,31 @@ def test_a_python_rotor_controller_flies_on_the_estimate_as_the_kernel_bit_for_b
     assert not out['controller_failed'].any()
     for name in runs.FIGURES:
         assert all(same(a, b) for a, b in zip(out[name], reference[name])), name
+
+
+def test_a_numpy_controller_reads_the_stuck_gyro_on_the_ideal_plant_as_the_kernel_within_1e_9():
+    # Stuck axes only (a python controller is called at every sample), one model
+    # combination: the numpy cascade's table is the reference kernel's within its own
+    # 1e-9 (test_controllers: numpy's sqrt and arctan2 an ulp or so off per sample).
+    from quad_attitude_sim.campaign import controllers
+    document = dict(IDEAL, inertia={'jx': 0.002, 'jy': 0.002, 'ratio': 0.9},
+                    actuator_time_constant=0.0,
+                    faults={k: v for k, v in SENSOR_FAULTS.items() if 'dropout' not in k})
+    reference = runs.evaluate(config.parse(document), 0)
+    mine = config.parse(dict(document, controller={
+        'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'}))
+    controllers.check(mine)
+    out = controllers.evaluate_block(mine, 0)
+    assert not out['controller_failed'].any()
+    for name in runs.FIGURES:
+        a, b = np.asarray(reference[name]), np.asarray(out[name])
+        if a.dtype == bool:
+            assert np.array_equal(a, b), name
+            continue
+        finite = np.isfinite(a)
+        assert np.array_equal(finite, np.isfinite(b)), name
+        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+    # The stuck axes act on these runs: without them the table is another.
+    clean = runs.evaluate(config.parse({k: v for k, v in document.items() if k != 'faults'}),
+                          0)
+    assert not all(same(a, b) for a, b in zip(clean['peak_error'], reference['peak_error']))
