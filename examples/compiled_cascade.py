@@ -4,8 +4,10 @@ The package's reference cascade as a compiled law (``controller.kind: compiled``
 The very functions of :mod:`quad_attitude_sim.control.controller` that the campaign
 kernel compiles, called for one vehicle through the law's generic signature
 ``law(t, x, p, s, u) -> saturated``: so its campaign's table is the reference campaign's
-bit for bit (a test). Its state s: the rate integral (N m), the last rate (rad/s) and
-the samples taken.
+bit for bit (a test). Its first stage, the attitude error and its rotation scale, is the
+kernel's (``ATTITUDE_ERROR``: x[11:15] and x[15], computed for a chunk of vehicles at
+once); the law takes the rate command and the rate PID from there. Its state s: the
+rate integral (N m), the last rate (rad/s) and the samples taken.
 
     study campaign --config config/campaign.yaml \\
         --controller compiled:examples.compiled_cascade:law
@@ -14,7 +16,6 @@ the samples taken.
 import numba
 from quad_attitude_sim.control import batch  # noqa: F401 (registers the law's functions)
 from quad_attitude_sim.control import controller
-from quad_attitude_sim.physics import primitives, quaternion
 
 _AXES = ('x', 'y', 'z')
 # p's columns: the sampled gains, the controller's fixed limits, the step and the gap.
@@ -25,6 +26,8 @@ PARAMETERS = tuple(f'{name}.{a}' for name in (
     'controller.feed_forward', 'controller.anti_windup', 'vehicle.step_ns',
     'controller.max_update_interval_ns')
 STATE = 7
+# x[11:15] the attitude error q_e, x[15] its rotation scale (the kernel's passes).
+ATTITUDE_ERROR = True
 
 
 @numba.njit(error_model='numpy', inline='always')
@@ -44,10 +47,7 @@ def law(t, x, p, s, u):
         fresh, dt = True, 0.0
     else:
         fresh, dt = controller.update_timing(k * step_ns, (k - 1) * step_ns, max_ns)
-    q = (x[0], x[1], x[2], x[3])
-    error = controller.attitude_error(q, primitives.hypot4(x[0], x[1], x[2], x[3]),
-                                      (x[7], x[8], x[9], x[10]))
-    command = controller.rate_command(error, quaternion.rotation_scale(error), gains[0],
+    command = controller.rate_command((x[11], x[12], x[13], x[14]), x[15], gains[0],
                                       gains[5])
     out, integral, cut = controller.rate_control(
         fresh, dt, command, rate, (s[3], s[4], s[5]), (s[0], s[1], s[2]), gains,

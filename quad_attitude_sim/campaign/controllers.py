@@ -132,6 +132,11 @@ def load_law(target):
         raise ParameterError('controller.target', target,
                              f'its module {module.__name__} must give STATE, the number of '
                              'values of s (an integer >= 0)')
+    if getattr(module, 'ATTITUDE_ERROR', False) not in (True, False):
+        raise ParameterError('controller.target', target,
+                             f'its module {module.__name__} must give ATTITUDE_ERROR as '
+                             'True (x (16,) with the attitude error) or False, not '
+                             f'{module.ATTITUDE_ERROR!r}')
     return module, law, tuple(names), size
 
 
@@ -296,10 +301,10 @@ def _check_law(config):
     cols = columns(config, 0)
     rows = np.arange(min(2, len(cols['index'])))
     p = _law_parameters(config, cols, names, rows)
+    size_x = fused.input_size(module)
     for j in rows:
-        x = np.zeros(fused.INPUTS)
-        x[3] = x[10] = 1.0
-        x[4:7] = [cols[f'initial_angular_velocity.{a}'][j] for a in _AXES]
+        x = fused.inputs(IDENTITY, [cols[f'initial_angular_velocity.{a}'][j] for a in _AXES],
+                         IDENTITY, size_x)
         u = np.zeros(3)
         try:
             saturated = law(0.0, x, p[j], np.zeros(size), u)
@@ -325,6 +330,7 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
     from ..control import batch, fused, metrics
     module, law, names, size = load_law(config.target)
     loop, _ = fused.kernel(law, module)
+    size_x = fused.input_size(module)
     n = len(cols['index'])
     v = config.vehicle
     figures = {name: np.empty(n) for name in metrics.FIELDS}
@@ -337,9 +343,10 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
             g, steps, v.step_ns, config.settling_band, config.transient,
             v.publish_decimation, index_of_turbulence)
         law_rows = fused.LawRows(_law_parameters(config, cols, names, rows),
-                                 np.zeros((g.n, size)), failed, np.empty((g.n, fused.INPUTS)),
-                                 np.empty((g.n, 3)))
-        loop(run, state, model, law_rows, disturbance, gyro, rows_of, tensor, lag, g.estimator)
+                                 np.zeros((g.n, size)), failed, np.empty((g.n, size_x)),
+                                 np.empty((g.n, 3)), np.empty((5, g.n if size_x == fused.ERROR_INPUTS else 0)))
+        loop(fused.Closed(run, state, model, disturbance, gyro, rows_of), law_rows, tensor,
+             lag, g.estimator)
         done = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
         done.update(diverged=g.diverged, clamped=g.clamped, controller_failed=failed)
         for name, values in done.items():

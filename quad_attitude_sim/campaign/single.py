@@ -109,6 +109,7 @@ class Vehicle:
     def __init__(self, spec, sim, controller):
         """Make spec's controller for the vehicle sim (SimParams), with controller's values."""
         from . import controllers
+        from ..control import fused
         self.spec = spec
         self._params = controller
         self._outputs = controllers._outputs
@@ -121,7 +122,7 @@ class Vehicle:
             self._law = law
             self._p = controllers._law_parameters(holder, values, names)[0]
             self._s = np.zeros(size)
-            self._x = np.zeros(11)
+            self._inputs, self._size = fused.inputs, fused.input_size(module)
             self._u = np.zeros(3)
         else:
             made = _maker(spec)
@@ -166,8 +167,7 @@ class Vehicle:
         """Return the torque command (3 floats, N m) at time_ns (ns) for the state seen."""
         t = time_ns / 1e9
         if self._law is not None:
-            x = self._x
-            x[0:4], x[4:7], x[7:11] = orientation, angular_velocity, self._setpoint
+            x = self._inputs(orientation, angular_velocity, self._setpoint, self._size)
             self._u[:] = 0.0
             cut = self._law(t, x, self._p, self._s, self._u)
             if not isinstance(cut, (bool, np.bool_)):
