@@ -2,8 +2,9 @@
 The Monte Carlo campaign's benchmarks, as ratios against baselines measured in the same run.
 
 :func:`run` returns the figures (``make bench BENCH_ARGS='--only campaign'``, or alone
-``python -m benchmarks.campaign [--smoke] [--million]``, which prints them as JSON;
-``--million`` adds the campaign of 1e6 runs, too long for ``make bench``):
+``python -m benchmarks.campaign [--smoke] [--million] [--controllers]``, which prints
+them as JSON; ``--million`` adds the campaign of 1e6 runs, too long for ``make bench``;
+``--controllers`` gives the controllers' figures alone):
 
 * ``throughput``: body-steps per second of one block of N = 1e5 closed-loop runs
   (:func:`..campaign.runs.evaluate`: sampling, the host's set-up and the compiled loop of
@@ -18,7 +19,8 @@ The Monte Carlo campaign's benchmarks, as ratios against baselines measured in t
   interleaved: ``python`` (``examples/numpy_cascade.py``, numpy between compiled plant
   steps), ``compiled`` (``examples/compiled_cascade.py``, the cascade as a fused law)
   and ``geometric`` (``examples/geometric_law.py``), and ``policy``, an MLP of 64 x 64
-  (tanh) in onnxruntime on the CPU, a PD law in its weights (both reported, no target).
+  (tanh) in onnxruntime on the CPU, a PD law in its weights (both reported, no target),
+  each printed as its ratio to the reference.
 * ``rotors``: body-steps per second of one block of N = 4096 runs of the target case
   with the rotors (``vehicle.actuation: motors``, the seed's body as the ``seed`` preset)
   and a motor fault at a sampled time, against the target case, alternated runs.
@@ -402,20 +404,27 @@ def run(mode='full', with_million=False, with_cluster=True):
 
 def table_lines(f):
     """Return the lines the runner prints for the figures of :func:`run`."""
-    t = f['throughput']
-    ns = t['ns_per_body_step']
-    lines = [f'{"campaign: N=" + str(t["n"]) + " bare kernel / closed loop":<44} '
-             f'{ns["bare"]:>12.4g} {ns["closed"]:>12.4g} ns/body-step',
-             f'{"campaign: compiled loop alone / with models":<44} '
-             f'{ns["kernel_only"]:>12.4g} {ns["models"]:>12.4g} ns/body-step '
-             f'(models N={t["models_n"]})']
+    lines = []
+    if 'throughput' in f:
+        t = f['throughput']
+        ns = t['ns_per_body_step']
+        lines += [f'{"campaign: N=" + str(t["n"]) + " bare kernel / closed loop":<44} '
+                  f'{ns["bare"]:>12.4g} {ns["closed"]:>12.4g} ns/body-step',
+                  f'{"campaign: compiled loop alone / with models":<44} '
+                  f'{ns["kernel_only"]:>12.4g} {ns["models"]:>12.4g} ns/body-step '
+                  f'(models N={t["models_n"]})']
     if 'controllers' in f:
         c = f['controllers']
         rate = c['body_steps_per_s']
+        ratio = c['ratio']
         lines.append(f'{"campaign: N=" + str(c["n"]) + " reference / python / compiled":<44} '
                      f'{rate["reference"]:>12.4g} {rate["python"]:>12.4g} '
                      f'{rate["compiled"]:>12.4g} body-steps/s (geometric law '
                      f'{rate["geometric"]:.4g}, policy MLP 64 x 64 {rate["policy"]:.4g})')
+        lines.append(f'{"campaign: N=" + str(c["n"]) + " / reference: python, compiled":<44} '
+                     f'{ratio["python"]:>12.3f} {ratio["compiled"]:>12.3f} x (geometric law '
+                     f'{ratio["geometric"]:.3f} x, policy {ratio["policy"]:.3f} x; load '
+                     f'{c["load"]} to {c["load_after"]})')
     if 'rotors' in f:
         r = f['rotors']
         rate = r['body_steps_per_s']
@@ -447,8 +456,16 @@ def main(argv=None):
     parser.add_argument('--smoke', action='store_true')
     parser.add_argument('--million', action='store_true')
     parser.add_argument('--no-cluster', action='store_true')
+    parser.add_argument('--controllers', action='store_true',
+                        help="only the controllers' figures (the kinds against the reference)")
     args = parser.parse_args(argv)
-    figures = run('smoke' if args.smoke else 'full', args.million, not args.no_cluster)
+    mode = 'smoke' if args.smoke else 'full'
+    if args.controllers:
+        figures = {'controllers': controllers(**CONFIG[mode]['controllers'])}
+        figures['ratios'] = {f'{name} / reference': value
+                             for name, value in figures['controllers']['ratio'].items()}
+    else:
+        figures = run(mode, args.million, not args.no_cluster)
     print('\n'.join(table_lines(figures)))
     print(json.dumps(figures, indent=1, default=str))
     return 0
