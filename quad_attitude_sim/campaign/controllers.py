@@ -132,7 +132,7 @@ def load_law(target):
         raise ParameterError('controller.target', target,
                              f'its module {module.__name__} must give STATE, the number of '
                              'values of s (an integer >= 0)')
-    if getattr(module, 'ATTITUDE_ERROR', False) not in (True, False):
+    if not isinstance(getattr(module, 'ATTITUDE_ERROR', False), bool):
         raise ParameterError('controller.target', target,
                              f'its module {module.__name__} must give ATTITUDE_ERROR as '
                              'True (x (16,) with the attitude error) or False, not '

@@ -289,6 +289,8 @@ def test_an_edited_law_module_compiles_a_kernel_of_its_own(tmp_path, monkeypatch
      'def law(t, x, p, s, u):\n    return False\n', 'PARAMETERS name parameters.k'),
     ('import numba\nPARAMETERS = ()\nSTATE = 0\n\n\n@numba.njit\n'
      'def law(t, x, p, s, u):\n    u[0] = 1.0\n    return 1.0\n', 'returned float'),
+    ('import numba\nPARAMETERS = ()\nSTATE = 0\nATTITUDE_ERROR = 1\n\n\n@numba.njit\n'
+     'def law(t, x, p, s, u):\n    return False\n', 'must give ATTITUDE_ERROR as True'),
 ])
 def test_a_bad_law_is_refused_before_any_block_runs(body, says, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -301,6 +303,33 @@ def test_a_bad_law_is_refused_before_any_block_runs(body, says, tmp_path, monkey
         campaign.run(config, str(tmp_path / 'out'), workers=1, figures=False)
     assert says in str(error.value) and f'badlaws.{name}:law' in str(error.value)
     assert not (tmp_path / 'out').exists()
+
+
+def test_the_attitude_error_a_law_is_given_is_the_kernels_from_python_too():
+    # fused.inputs (the studies' and the probe's x) against the kernel's own error and
+    # scale passes, every bit: tilted, upside down (the shorter way round flips q_e), a
+    # zero rotation (scale 0) and an unnormalised attitude.
+    import numba
+    from quad_attitude_sim.control import batch, fused
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(4, 64))
+    q[:, 0], q[:, 1], q[:, 2] = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 3.0)
+    target = rng.normal(size=(4, 64))
+    target /= np.linalg.norm(target, axis=0)
+    target[:, 0] = target[:, 2] = (0.0, 0.0, 0.0, 1.0)
+    run = batch.Run(1, 1, np.zeros(64), target, 0.02, 1.0)
+
+    @numba.njit
+    def passes(q, run, rows):
+        batch._error_chunk(0.5, q, run, rows[0:4], 0, q.shape[1])
+        batch._scale_chunk(rows[0:4], rows[4], 0, q.shape[1])
+    rows = np.empty((5, 64))
+    passes(q, run, rows)
+    for i in range(64):
+        x = fused.inputs(q[:, i], (0.1, 0.2, 0.3), target[:, i], fused.ERROR_INPUTS)
+        assert x.shape == (16,) and x[11:16].tobytes() == rows[:, i].tobytes(), i
+    assert rows[4, 0] == 0.0 and rows[3].min() >= 0.0
+    assert fused.inputs(q[:, 3], (0.1, 0.2, 0.3), target[:, 3]).shape == (11,)
 
 
 def mlp(path, inputs=9, outputs=3, kp=6.0, kd=0.6, error=(0, 1, 2), rate=(3, 4, 5),
