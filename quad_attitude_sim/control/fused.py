@@ -55,7 +55,7 @@ ERROR_INPUTS = 16
 
 
 def input_size(module):
-    """Return the size of x for a law's module: ERROR_INPUTS with ``ATTITUDE_ERROR``, else INPUTS."""
+    """Return the size of x for a law's module: ERROR_INPUTS with ATTITUDE_ERROR, else INPUTS."""
     return ERROR_INPUTS if getattr(module, 'ATTITUDE_ERROR', False) is True else INPUTS
 
 
@@ -196,8 +196,8 @@ def kernel(law, module):
     if key in _KERNELS:
         return _KERNELS[key], key
     # Copies of the passes with the law a global, so numba compiles it into the loop.
-    chunk = types.FunctionType(_law_chunk.__code__,
-                               dict(globals(), _LAW=law, _ERROR=input_size(module) == ERROR_INPUTS),
+    error = input_size(module) == ERROR_INPUTS
+    chunk = types.FunctionType(_law_chunk.__code__, dict(globals(), _LAW=law, _ERROR=error),
                                f'_law_chunk_{key}')
     numba.extending.register_jitable(**compiled._OPTIONS)(chunk)
     function = types.FunctionType(law_rows.__code__, dict(globals(), _law_chunk=chunk),
