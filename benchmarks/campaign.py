@@ -20,7 +20,8 @@ them as JSON; ``--million`` adds the campaign of 1e6 runs, too long for ``make b
   steps), ``compiled`` (``examples/compiled_cascade.py``, the cascade as a fused law)
   and ``geometric`` (``examples/geometric_law.py``), and ``policy``, an MLP of 64 x 64
   (tanh) in onnxruntime on the CPU, a PD law in its weights (both reported, no target),
-  each printed as its ratio to the reference.
+  each printed as its ratio to the reference; the compiled kinds and the reference are
+  timed 3 times as often as the others (their blocks are short).
 * ``rotors``: body-steps per second of one block of N = 4096 runs of the target case
   with the rotors (``vehicle.actuation: motors``, the seed's body as the ``seed`` preset)
   and a motor fault at a sampled time, against the target case, alternated runs.
@@ -101,6 +102,9 @@ FLOWN = {
     'geometric': {'kind': 'compiled', 'target': 'examples.geometric_law:law',
                   'parameters': {'k_R': [0.6, 0.6, 0.5], 'k_omega': [0.06, 0.06, 0.1]}},
 }
+
+# The kinds whose blocks are compiled through: timed 3 times as often (controllers()).
+FAST = ('reference', 'compiled', 'geometric')
 
 
 def _load():
@@ -222,9 +226,15 @@ def controllers(n=4096, repeats=3):
         kinds.check(parsed[name])
     steps = parsed['reference'].steps
     load = _load()
+    flights = {name: (lambda c=c: kinds.evaluate_block(c, 0)) for name, c in parsed.items()}
     # The warm-up run compiles or loads every kernel; the best of the repeats counts.
-    seconds, _ = interleaved({name: (lambda c=c: kinds.evaluate_block(c, 0))
-                              for name, c in parsed.items()}, repeats)
+    seconds, _ = interleaved(flights, repeats)
+    # The compiled kinds' blocks take a fraction of the others': twice as many repeats
+    # again, alternated among themselves, so that a burst of the machine's load misses
+    # some of them.
+    more, _ = interleaved({name: flights[name] for name in FAST}, 2 * repeats, warmup=0)
+    for name in FAST:
+        seconds[name] += more[name]
     rate = {name: n * steps / min(times) for name, times in seconds.items()}
     return {'n': n, 'steps': steps, 'load': load, 'load_after': _load(),
             'body_steps_per_s': rate,

@@ -16,20 +16,20 @@ integral, the last rate); u (3,) float64 the torque command it writes (N m). It 
 whether the command was cut on some axis (bool).
 
 A module that sets ``ATTITUDE_ERROR = True`` gets x (16,): besides, the attitude error
-q_e = conj(q / |q|) (x) q_sp the shorter way round (w >= 0, :func:`.controller.attitude_error`)
-in x[11:15] and its rotation scale angle / |vec(q_e)| (0 without a rotation,
-:func:`..physics.quaternion.rotation_scale`) in x[15], so x[11:14] x[15] is the rotation
-vector (rad) from the attitude to the setpoint, in the body frame. The kernel computes
-them for a chunk of vehicles at once before it calls the law (the reference cascade's
-own passes, which vectorise), bit for bit those functions (:func:`inputs` gives them
-from Python).
+q_e = conj(q / |q|) (x) q_sp the shorter way round (w >= 0,
+:func:`.controller.attitude_error`) in x[11:15] and its rotation scale angle /
+|vec(q_e)| (0 without a rotation, :func:`..physics.quaternion.rotation_scale`) in
+x[15], so x[11:14] x[15] is the rotation vector (rad) from the attitude to the
+setpoint, in the body frame. The kernel computes them for a chunk of vehicles at once
+before it calls the law (the reference cascade's own passes, which vectorise), bit for
+bit those functions (:func:`inputs` gives them from Python).
 
 :func:`kernel` returns the closed loop of :func:`.batch.closed_loop_rows` with the law
-fused in: per sample (the attitude error's passes for a law that takes it) the law for every
-vehicle, then the figures, the disturbance, the
-plant step, the renormalisation, the divergence hold and the gyro, with the same compiled
-passes of :mod:`.batch`. A vehicle whose command is not finite is marked failed and
-commanded 0 from then on. Each law gets a kernel of its own, cached on disk under a key
+fused in: per sample the law for every vehicle (after the attitude error's passes for a
+law that takes it), then the figures, the disturbance, the plant step, the
+renormalisation, the divergence hold and the gyro, with the same compiled passes of
+:mod:`.batch`. A vehicle whose command is not finite is marked failed and commanded 0
+from then on. Each law gets a kernel of its own, cached on disk under a key
 that includes a hash of the law's module source (an edit of the module recompiles it)
 and of every kernel source of the package.
 """
@@ -105,7 +105,7 @@ _ERROR = False
 
 
 def _law_chunk(time, q, rate, run, law, loop, first, last):
-    """Run the law of vehicles first..last; write their torque and saturation."""
+    """Run the law of vehicles first..last (the error's passes first); write its torque and cut."""
     parameters, memory, failed, inputs, out = (law.parameters, law.memory, law.failed,
                                                law.inputs, law.out)
     torque, cut, error = loop.scratch[30:33], loop.flags[1], law.error
