@@ -346,7 +346,7 @@ def _fly_law(config, cols, groups, steps, index_of_turbulence):
                                  np.zeros((g.n, size)), failed, np.empty((g.n, size_x)),
                                  np.empty((g.n, 3)),
                                  np.empty((5, g.n if size_x == fused.ERROR_INPUTS else 0)))
-        loop(fused.Closed(run, state, model, disturbance, gyro, rows_of), law_rows, tensor,
+        loop(batch.Rows(run, state, model, disturbance, gyro, rows_of), law_rows, tensor,
              lag, g.estimator)
         done = metrics.finish(g.running, steps, v.step_ns, g.step_time, g.angle)
         done.update(diverged=g.diverged, clamped=g.clamped, controller_failed=failed)

@@ -45,7 +45,7 @@ from . import batch, controller, estimation_kernel
 from ..physics import compiled, primitives, quaternion
 from ..physics.compiled import quaternion_of, row3
 
-__all__ = ['Closed', 'ERROR_INPUTS', 'INPUTS', 'LawRows', 'input_size', 'inputs', 'is_compiled',
+__all__ = ['ERROR_INPUTS', 'INPUTS', 'LawRows', 'input_size', 'inputs', 'is_compiled',
            'kernel', 'law_rows']
 
 # Values of x: attitude (4), rate (3), setpoint (4); with the attitude error q_e (4) and
@@ -74,17 +74,6 @@ def inputs(orientation, rate, setpoint, size=INPUTS):
         x[11:15] = error
         x[15] = quaternion.rotation_scale(error)
     return x
-
-
-class Closed(NamedTuple):
-    """The records of the closed loop around the law (:func:`.batch.records`'s)."""
-
-    run: batch.Run
-    state: batch.PlantState
-    model: batch.PlantModel
-    disturbance: batch.Disturbance
-    gyro: batch.Gyro
-    loop: batch.Loop
 
 
 class LawRows(NamedTuple):
@@ -139,7 +128,7 @@ def law_rows(closed, law, tensor, lag, estimator):
     The template of :func:`kernel`'s copies, one per law (its _law_chunk calls the law).
 
     The arguments of :func:`.batch.closed_loop_rows`, its records but the law's in a
-    :class:`Closed`, with law a :class:`LawRows` in place of the cascade's
+    :class:`.batch.Rows`, with law a :class:`LawRows` in place of the cascade's
     :class:`.batch.Law` (its memory zeroed and failed written here); with an estimator
     the law's attitude and rate are its estimate.
     """
@@ -162,8 +151,7 @@ def law_rows(closed, law, tensor, lag, estimator):
                                                last)
                 seen_q, seen_rate = estimator.attitude, estimator.rates
             _law_chunk(sample.time, seen_q, seen_rate, run, law, loop, first, last)
-            batch.after_control(sample, batch.Rows(run, state, model, disturbance, gyro, loop),
-                                tensor, lag, None, None, estimator)
+            batch.after_control(sample, closed, tensor, lag, None, None, estimator)
 
 
 _KERNELS = {}
