@@ -376,13 +376,16 @@ class _Fleet:
         self.diverged = np.zeros(n, dtype=np.bool_)
         self.bounds = (np.array(np.broadcast_to(self.max_torque[:, None], (3, n))),
                        np.array(np.broadcast_to(self.limit[:, None], (3, n))))
+        # The kernel's records, built once: they hold these same arrays for the vehicles'
+        # life (everything that changes is written into them in place).
+        self._arguments = self._step_arguments()
         self._entry = None
         # Compiled (or loaded) now, before the first step, with progress on stderr.
         compiled.prepare(self.signatures(), progress=True, processes=compiled.cores())
 
     def signatures(self):
         """Return [(kernel, arguments)] of the kernels these vehicles call (compiled.prepare)."""
-        return [(task.step_rows, self._step_arguments()),
+        return [(task.step_rows, self._arguments),
                 (task.observe_rows, (self.omega, self.orientation, self.setpoint, self.obs)),
                 (self.compiled.normalize_rows, (self.orientation,))]
 
@@ -485,7 +488,7 @@ class _Fleet:
 
     def step(self, actions):
         np.copyto(self.action, actions)
-        arguments = self._step_arguments()
+        arguments = self._arguments
         if self._entry is None:
             # The compiled step of these models, called without the dispatcher's typing.
             self._entry = self.compiled.entry(task.step_rows, arguments)
