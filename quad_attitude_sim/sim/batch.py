@@ -191,9 +191,9 @@ def _torque_chunk(state, model, step, saved, tensor, actuator, time_constant, fi
         if saved is not None:
             compiled.save_state(saved, omega, q, actuator, i)
         new_omega, clamped_i, new_q, _, _, control, torque = plant.advance(
-            omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
+            omega_i, q_i, (applied_i, total), (h, principal_of(inertia, i), row3(limit, i)),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None, row3(limit, i))
+            None)
         put1(clamped, i, clamped_i)
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
@@ -234,8 +234,8 @@ def _rotor_step(omega_i, q_i, speeds_i, rotors, step, model, tensor, i):
               plant.rotor_time_constants(speeds_i, commands_i, rotors.up[i], rotors.down[i]),
               mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i), d)
     inertia_i, tensor_i = principal_of(model.inertia, i), tensor_of(model.inertia, tensor, i)
-    stepped = plant.advance(omega_i, q_i, (0.0, 0.0, 0.0), d, model.h, inertia_i, tensor_i,
-                            None, models, row3(model.limit, i))
+    stepped = plant.advance(omega_i, q_i, ((0.0, 0.0, 0.0), d),
+                            (model.h, inertia_i, row3(model.limit, i)), tensor_i, None, models)
     return stepped, saturated, inertia_i, tensor_i
 
 

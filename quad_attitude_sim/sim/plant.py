@@ -55,20 +55,24 @@ def clamp_rates(free, limit):
     return (wx, wy, wz), (wx != fx) or (wy != fy) or (wz != fz)
 
 
-def advance(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
+def advance(omega, q, torques, body, tensor, lag, rotors):
     """
     Take the RK4 step and the rate clamp of one body; return the new state and torques.
 
-    applied: the saturated command (N m); total: applied plus the disturbance (N m), the
-    torque on the body without the lag or the rotors. inertia, tensor, lag, rotors: as in
-    :func:`.rigid_body.step_body` (with the lag, the command is applied and lag carries
-    tau_a, T and the disturbance; with the rotors, the rotors give the torque). limit:
-    the rate clamp (rad/s). Returns (omega, clamped, q, lag, rotors, control, acting):
+    torques: (applied, total), the saturated command (N m) and applied plus the
+    disturbance (N m), the torque on the body without the lag or the rotors. body: (h,
+    inertia, limit), the step (s), the principal inertia (as in
+    :func:`.rigid_body.step_body`) and the rate clamp (rad/s). tensor, lag, rotors: as in
+    :func:`.rigid_body.step_body`, each None when off (with the lag, the command is
+    applied and lag carries tau_a, T and the disturbance; with the rotors, the rotors
+    give the torque). Returns (omega, clamped, q, lag, rotors, control, acting):
     the clamped omega (rad/s), whether the clamp acted, q not yet normalised (None
     without attitude), lag and rotors advanced (None when off), the control torque at
     the end of the step (tau_a, the rotors' torque at the new state, or applied; N m)
     and the torque acting then (control plus the disturbance, or total; N m).
     """
+    applied, total = torques
+    h, inertia, limit = body
     torque = total if lag is None else applied
     free, new_q, new_lag, new_rotors = rigid_body.step_body(omega, q, torque, torque, torque,
                                                             h, inertia, tensor, lag, rotors)
@@ -86,7 +90,7 @@ def advance(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
     return new_omega, clamped, new_q, new_lag, new_rotors, control, acting
 
 
-def step(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
+def step(omega, q, torques, body, tensor, lag, rotors):
     """
     Take one plant step of one body: advance, renormalise, outputs, and whether it is finite.
 
@@ -98,9 +102,9 @@ def step(omega, q, applied, total, h, inertia, tensor, lag, rotors, limit):
     and the outputs at the new state under the torque acting then (rad/s^2, J).
     """
     new_omega, clamped, new_q, new_lag, new_rotors, control, acting = advance(
-        omega, q, applied, total, h, inertia, tensor, lag, rotors, limit)
+        omega, q, torques, body, tensor, lag, rotors)
     unit = quaternion.normalize(*new_q)
-    acceleration, energy = outputs(new_omega, acting, inertia, tensor)
+    acceleration, energy = outputs(new_omega, acting, body[1], tensor)
     finite = is_finite_state(new_omega, unit, acceleration, energy,
                              None if lag is None else control)
     return finite, new_omega, clamped, unit, new_lag, new_rotors, control, acceleration, energy

@@ -136,6 +136,7 @@ def _relative(value, reference):
 # that every step fills every field.
 _new = tuple.__new__
 _NO_DRIFT = (None, None)
+_UNSAMPLED = (None, 0.0)
 
 
 class Simulator:
@@ -180,6 +181,8 @@ class Simulator:
         self._step_ns = p.step_ns
         self._h = p.step_ns / 1e9
         self._rate_limit = p.max_angular_velocity
+        # The body's record of the plant step (plant.step): step, inertia, rate clamp.
+        self._body = (self._h, self._principal, self._rate_limit)
         self._timeout_ns = (round(p.command_timeout * 1e9) if p.command_timeout > 0.0
                             else None)
         self._configure_rotors(p)
@@ -288,6 +291,7 @@ class Simulator:
         self._command, self._command_time_ns = command, command_time_ns
         self._disturbance = disturbance
         self._applied, self._saturated, self._total = applied, saturated, total
+        self._torques = (applied, total)
         self._torque_free = total == ZERO
         # The first step that starts at or after this simulated time finds the command
         # expired: the same integer test as time_ns - command_time_ns >= timeout.
@@ -387,9 +391,9 @@ class Simulator:
         # Outputs of the last finite step, held while diverged: (acceleration, energy).
         self._held = plant.outputs(self.angular_velocity, ZERO, self._principal,
                                    self._tensor_fields)
-        # No sample yet: current_result gives the truth.
-        self._specific_force = self._magnetic = None
-        self._accelerometer_variance = self._magnetometer_variance = 0.0
+        # No sample yet: current_result gives the truth. The readings as a step gives them:
+        # (value, variance), value None while not sampled.
+        self._force_reading = self._field_reading = _UNSAMPLED
 
     def _energy(self, omega):
         wx, wy, wz = omega
@@ -451,13 +455,14 @@ class Simulator:
             return self._result(self._applied_now(), expired, False, _NO_DRIFT)
         before, disturbance = self.angular_velocity, self._disturbance
         lag = rotors = None
-        applied, total, torque_free = self._applied, self._total, self._torque_free
+        torque_free = self._torque_free
         if self._motors:
+            # The held torques are (zero, the disturbance): the rotors give the control.
             speeds, commands = self.rotor_speeds, self._motor_commands
             up, down = self._time_constants
             rotors = (speeds, commands, plant.rotor_time_constants(speeds, commands, up, down),
                       self._mixer, self._gyroscopic, disturbance)
-            applied, total, torque_free = ZERO, disturbance, False
+            torque_free = False
         elif self._lag_on:
             ux, uy, uz = self.actuator_torque
             dx, dy, dz = disturbance
@@ -466,8 +471,8 @@ class Simulator:
             torque_free = (self.actuator_torque == ZERO and self._applied == ZERO
                            and disturbance == ZERO)
         finite, omega, clamped, orientation, _, rotors, control, acceleration, energy = \
-            plant.step(before, self.orientation, applied, total, self._h, self._principal,
-                       self._tensor_fields, lag, rotors, self._rate_limit)
+            plant.step(before, self.orientation, self._torques, self._body,
+                       self._tensor_fields, lag, rotors)
         if not finite:
             # Hold the last finite state until reset: nothing non-finite leaves here.
             self.diverged = True
@@ -484,12 +489,24 @@ class Simulator:
             energy_drift, momentum_drift = self._track_invariants(before, omega, energy)
         else:
             self._invariant_reference = energy_drift = momentum_drift = None
-        measured = self._sample_all(omega)
+        if self._quiet:
+            # _sample_all's quiet path, inline: only the time of the last published step.
+            self._measured = omega
+            if not step % self._decimation:
+                self._last_sample_ns = time_ns
+                if self._force_reading[0] is not None or self._field_reading[0] is not None:
+                    self._unsample()
+        else:
+            self._sample_all(omega)
+        readings = {'gyro': (self._measured, self._gyro_variance),
+                    'accelerometer': self._force_reading, 'magnetometer': self._field_reading}
+        if self._plugins:
+            self._sample_plugins(readings)
         until = self._dropout_until_ns
         return _new(StepResult, (
             step, time_ns, omega, orientation, control, disturbance, acceleration, energy,
             self._saturated, clamped, expired, False, energy_drift, momentum_drift,
-            self._readings(measured), speeds, thrust, until is not None and time_ns <= until))
+            readings, speeds, thrust, until is not None and time_ns <= until))
 
     def current_result(self):
         """
@@ -514,7 +531,8 @@ class Simulator:
         if self._stuck_axes:
             measured = self._stick(measured)
         acceleration, energy = self._held
-        force, field = self._specific_force, self._magnetic
+        (force, force_variance), (field, field_variance) = (self._force_reading,
+                                                            self._field_reading)
         if force is None:
             force = self._accelerometer.truth(self.orientation, self.angular_velocity,
                                               acceleration)
@@ -535,8 +553,8 @@ class Simulator:
             energy_drift=None,
             momentum_drift=None,
             readings={**self._readings(measured, sample=False), 'gyro': (measured, variance),
-                      'accelerometer': (force, self._accelerometer_variance),
-                      'magnetometer': (field, self._magnetometer_variance)},
+                      'accelerometer': (force, force_variance),
+                      'magnetometer': (field, field_variance)},
             rotor_speeds=self.rotor_speeds,
             thrust=self._thrust(),
             imu_dropped=False,
@@ -571,14 +589,20 @@ class Simulator:
             self._measured = self._gyro.measure(omega, dt)
             self._gyro_variance = self._gyro.variance(dt)
         if not (self._imu_noise or self.sample_imu):
-            self._specific_force = self._magnetic = None
+            self._unsample()
             return
         accelerometer, magnetometer = self._accelerometer, self._magnetometer
         # The step's own angular acceleration at the new state: omega_dot of the offset term.
-        self._specific_force = accelerometer.measure(q, omega, self._held[0], dt)
-        self._accelerometer_variance = accelerometer.variance(dt)
-        self._magnetic = magnetometer.measure(q, dt)
-        self._magnetometer_variance = magnetometer.variance(dt)
+        self._force_reading = (accelerometer.measure(q, omega, self._held[0], dt),
+                               accelerometer.variance(dt))
+        self._field_reading = magnetometer.measure(q, dt), magnetometer.variance(dt)
+
+    def _unsample(self):
+        # A published step that samples neither: no value, the last sample's variance.
+        if self._force_reading[0] is not None:
+            self._force_reading = (None, self._force_reading[1])
+        if self._field_reading[0] is not None:
+            self._field_reading = (None, self._field_reading[1])
 
     def _sample_all(self, omega):
         """Take the sensors' samples after a step to omega; return the gyro reading (rad/s)."""
@@ -586,7 +610,8 @@ class Simulator:
             # _sample with every sensor off: only the time of the last published step.
             if not self.step_count % self._decimation:
                 self._last_sample_ns = self.time_ns
-                self._specific_force = self._magnetic = None
+                if self._force_reading[0] is not None or self._field_reading[0] is not None:
+                    self._unsample()
             self._measured = omega
             return omega
         if not self._gyro_on:
@@ -614,14 +639,20 @@ class Simulator:
         sample False (current_result): the other sensors' latest, no sample taken.
         """
         readings = {'gyro': (measured, self._gyro_variance),
-                    'accelerometer': (self._specific_force, self._accelerometer_variance),
-                    'magnetometer': (self._magnetic, self._magnetometer_variance)}
+                    'accelerometer': self._force_reading, 'magnetometer': self._field_reading}
         if self._plugins:
-            time_ns, q, omega = self.time_ns, self.orientation, self.angular_velocity
-            for name, model in self._plugins:
-                readings[name] = (model.sample(time_ns, q, omega) if sample
-                                  else model.current())
+            if sample:
+                self._sample_plugins(readings)
+            else:
+                for name, model in self._plugins:
+                    readings[name] = model.current()
         return readings
+
+    def _sample_plugins(self, readings):
+        """Sample each sensor of its own that is on into readings, under its name."""
+        time_ns, q, omega = self.time_ns, self.orientation, self.angular_velocity
+        for name, model in self._plugins:
+            readings[name] = model.sample(time_ns, q, omega)
 
     def _track_invariants(self, before, after, energy_after):
         """Return the relative (energy, momentum) drift of a torque-free stretch."""
