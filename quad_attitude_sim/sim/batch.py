@@ -245,10 +245,11 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
 
     The three passes of the torque step (advance, normalise, outputs or hold) in one loop,
     each row read and written once: a vehicle whose quaternion is ordinary (so that the
-    vectorised norm is the exact one) and whose new state is finite (or with no hold,
-    saved None) takes its new state and outputs; the others keep their state and outputs
-    and are marked in redo for :func:`_rotor_redo`. The stores are unconditional (the new
-    or the kept values), so that the loop vectorises.
+    vectorised norm is the exact one) and, with the hold (saved given), not diverged and
+    whose new values sum to a finite number (:func:`.plant.finite_sum`, branch-free)
+    takes its new state and outputs; the others keep their state and outputs and are
+    marked in redo for :func:`_rotor_redo`, which decides them exactly. The stores are
+    unconditional (the new or the kept values), so that the loop vectorises.
     """
     omega, q, diverged = state.omega, state.q, state.diverged
     speeds, thrust, redo = rotors.speeds, rotors.thrust, rotors.redo
@@ -269,8 +270,8 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
         unit = (qx / norm, qy / norm, qz / norm, qw / norm)
         a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
         if hold:
-            good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a,
-                                                                          e, None)
+            # '&', not 'and': no branch, so that the loop vectorises.
+            good = ordinary & (not diverged[i]) & plant.finite_sum(new_omega, unit, a, e, None)
         else:
             good = ordinary
         redo[i] = not good
@@ -364,7 +365,7 @@ def plant_chunk(state, model, step, saved, tensor, lag, rotors, first, last):
 
 compiled.jitable(holds, _torque_chunk, _output_or_hold_chunk, _rotor_step, _rotor_chunk,
                  _rotor_redo, plant_chunk, plant.saturate, plant.clamp_rates, plant.advance,
-                 plant.outputs, plant.is_finite_state, plant.clamp_speeds,
+                 plant.outputs, plant.finite_sum, plant.is_finite_state, plant.clamp_speeds,
                  plant.rotor_time_constants, plant.rotor_thrust)
 
 

@@ -24,7 +24,7 @@ import math
 from ..physics import quaternion, rigid_body
 from ..physics.limits import clip
 
-__all__ = ['advance', 'clamp_rates', 'clamp_speeds', 'is_finite_state', 'outputs',
+__all__ = ['advance', 'clamp_rates', 'clamp_speeds', 'finite_sum', 'is_finite_state', 'outputs',
            'rotor_thrust', 'rotor_time_constants', 'saturate', 'step']
 
 
@@ -105,8 +105,10 @@ def step(omega, q, torques, body, tensor, lag, rotors):
         omega, q, torques, body, tensor, lag, rotors)
     unit = quaternion.normalize(*new_q)
     acceleration, energy = outputs(new_omega, acting, body[1], tensor)
-    finite = is_finite_state(new_omega, unit, acceleration, energy,
-                             None if lag is None else control)
+    torque = None if lag is None else control
+    # The sum's test settles nearly every step at the cost of one call.
+    finite = (finite_sum(new_omega, unit, acceleration, energy, torque)
+              or is_finite_state(new_omega, unit, acceleration, energy, torque))
     return finite, new_omega, clamped, unit, new_lag, new_rotors, control, acceleration, energy
 
 
@@ -123,22 +125,35 @@ def outputs(omega, torque, inertia, tensor):
             rigid_body.energy(wx, wy, wz, inertia, tensor))
 
 
+def finite_sum(omega, q, acceleration, energy, lag):
+    """
+    Return True when the sum of a step's values is finite: then every value is finite.
+
+    The arguments of :func:`is_finite_state`. NaN and inf carry through a sum, so True
+    settles it; False may still be a finite state whose sum overflowed. Free of
+    branches, so a compiled loop over N vehicles that takes it vectorises (the vehicles
+    it fails are then taken one by one with :func:`is_finite_state`).
+    """
+    total = (energy + acceleration[0] + acceleration[1] + acceleration[2] + omega[0]
+             + omega[1] + omega[2] + q[0] + q[1] + q[2] + q[3])
+    if lag is not None:
+        total += lag[0] + lag[1] + lag[2]
+    return math.isfinite(total)
+
+
 def is_finite_state(omega, q, acceleration, energy, lag):
     """
     Return True when every value of a step's state is finite.
 
     omega, acceleration: 3 floats; q: 4 floats; energy: a float; lag: the applied
-    torque (3 floats), or None. NaN and inf carry through a sum, so a finite sum settles
-    it at once; a sum that overflowed, or a non-finite value, is looked at value by value.
+    torque (3 floats), or None. A finite sum (:func:`finite_sum`) settles it at once; a
+    sum that overflowed, or a non-finite value, is looked at value by value.
     """
+    if finite_sum(omega, q, acceleration, energy, lag):
+        return True
     wx, wy, wz = omega
     qx, qy, qz, qw = q
     ax, ay, az = acceleration
-    total = energy + ax + ay + az + wx + wy + wz + qx + qy + qz + qw
-    if lag is not None:
-        total += lag[0] + lag[1] + lag[2]
-    if math.isfinite(total):
-        return True
     values_finite = (math.isfinite(energy) and math.isfinite(ax) and math.isfinite(ay)
                      and math.isfinite(az) and math.isfinite(wx) and math.isfinite(wy)
                      and math.isfinite(wz) and math.isfinite(qx) and math.isfinite(qy)
