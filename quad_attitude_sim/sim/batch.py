@@ -192,9 +192,9 @@ def _torque_chunk(state, model, step, saved, tensor, lag, first, last):
         if saved is not None:
             compiled.save_state(saved, omega, q, actuator, i)
         new_omega, clamped_i, new_q, _, _, control, torque = plant.advance(
-            omega_i, q_i, applied_i, total, h, principal_of(inertia, i),
+            omega_i, q_i, (applied_i, total), (h, principal_of(inertia, i), row3(limit, i)),
             tensor_of(inertia, tensor, i), lag_of(actuator, time_constant, disturbance, i),
-            None, row3(limit, i))
+            None)
         put1(clamped, i, clamped_i)
         omega[0, i], omega[1, i], omega[2, i] = new_omega
         q[0, i], q[1, i], q[2, i], q[3, i] = new_q
@@ -234,8 +234,8 @@ def _rotor_step(omega_i, q_i, speeds_i, rotors, step, model, tensor, i):
               plant.rotor_time_constants(speeds_i, commands_i, rotors.up[i], rotors.down[i]),
               mixer_of(rotors.mixer, i), row4(rotors.gyroscopic, i), d)
     inertia_i, tensor_i = principal_of(model.inertia, i), tensor_of(model.inertia, tensor, i)
-    stepped = plant.advance(omega_i, q_i, (0.0, 0.0, 0.0), d, model.h, inertia_i, tensor_i,
-                            None, models, row3(model.limit, i))
+    stepped = plant.advance(omega_i, q_i, ((0.0, 0.0, 0.0), d),
+                            (model.h, inertia_i, row3(model.limit, i)), tensor_i, None, models)
     return stepped, saturated, inertia_i, tensor_i
 
 
@@ -245,10 +245,11 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
 
     The three passes of the torque step (advance, normalise, outputs or hold) in one loop,
     each row read and written once: a vehicle whose quaternion is ordinary (so that the
-    vectorised norm is the exact one) and whose new state is finite (or with no hold,
-    saved None) takes its new state and outputs; the others keep their state and outputs
-    and are marked in redo for :func:`_rotor_redo`. The stores are unconditional (the new
-    or the kept values), so that the loop vectorises.
+    vectorised norm is the exact one) and, with the hold (saved given), not diverged and
+    whose new values sum to a finite number (:func:`.plant.finite_sum`, branch-free)
+    takes its new state and outputs; the others keep their state and outputs and are
+    marked in redo for :func:`_rotor_redo`, which decides them exactly. The stores are
+    unconditional (the new or the kept values), so that the loop vectorises.
     """
     omega, q, diverged = state.omega, state.q, state.diverged
     speeds, thrust, redo = rotors.speeds, rotors.thrust, rotors.redo
@@ -269,8 +270,8 @@ def _rotor_chunk(state, model, step, saved, tensor, rotors, first, last):
         unit = (qx / norm, qy / norm, qz / norm, qw / norm)
         a, e = plant.outputs(new_omega, torque, inertia_i, tensor_i)
         if hold:
-            good = ordinary and not diverged[i] and plant.is_finite_state(new_omega, unit, a,
-                                                                          e, None)
+            # '&', not 'and': no branch, so that the loop vectorises.
+            good = ordinary & (not diverged[i]) & plant.finite_sum(new_omega, unit, a, e, None)
         else:
             good = ordinary
         redo[i] = not good
@@ -364,7 +365,7 @@ def plant_chunk(state, model, step, saved, tensor, lag, rotors, first, last):
 
 compiled.jitable(holds, _torque_chunk, _output_or_hold_chunk, _rotor_step, _rotor_chunk,
                  _rotor_redo, plant_chunk, plant.saturate, plant.clamp_rates, plant.advance,
-                 plant.outputs, plant.is_finite_state, plant.clamp_speeds,
+                 plant.outputs, plant.finite_sum, plant.is_finite_state, plant.clamp_speeds,
                  plant.rotor_time_constants, plant.rotor_thrust)
 
 
