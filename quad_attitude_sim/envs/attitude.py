@@ -30,12 +30,16 @@ those seeds (tests compare them).
 q_ref (4)]``, the
 accelerometer's specific force over gravity and the magnetometer's field over its
 norm (both unit vectors in the body frame without noise; the IMU sits at the pivot),
-the gyro's rates, the previous action and the setpoint quaternion, then with
-``mocap_enabled`` the motion capture's latest attitude (4 more values, zeros before its
-first sample, :mod:`~quad_attitude_sim.sim.sensors.mocap`); their noise
-options are attitude_sim's (``accelerometer_noise_density``,
-``accelerometer_bias_random_walk``, ``accelerometer_bias``, ``magnetometer_noise_density``,
-``magnetometer_bias``, ``magnetic_field``, ``gravity``), each sensor's stream its own
+the gyro's rates, the previous action and the setpoint quaternion, then the
+observation of each sensor of its own (not the IMU's) in
+:data:`~quad_attitude_sim.sim.sensors.SENSORS` that is on for the options, in the
+registry's order: the module's ``OBSERVATION`` values, each within
++-``OBSERVATION_BOUND``, from ``observation(bank)`` of its ``bank(n, params)``, reset
+with the episode's noise seed, sampled after every step (zeros before its first
+sample; docs/sensing.md lists them). The IMU's noise options are attitude_sim's
+(``accelerometer_noise_density``, ``accelerometer_bias_random_walk``,
+``accelerometer_bias``, ``magnetometer_noise_density``, ``magnetometer_bias``,
+``magnetic_field``, ``gravity``), each sensor's stream its own
 (:mod:`~quad_attitude_sim.sim.sensors`) from the episode's noise seed, so a vehicle's
 readings are bit for bit a Simulator's with that noise_seed. The reward and the
 termination keep the truth.
@@ -267,6 +271,23 @@ def _rotations(rng, count, max_angle):
     return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
 
 
+def _plug_ins(config):
+    """
+    Return the sensors of their own that config observes: modules of sensors.SENSORS.
+
+    Each plug-in that is not the IMU's and is on for config.sim, in the registry's order,
+    while the observation is 'sensors' (none otherwise). A module gives ``bank(n,
+    params)``, whose ``reset(index, seeds)`` seeds bodies and ``sample(time_ns, q, omega,
+    index)`` takes a step's samples (time_ns (n,) int ns, q (4, n), omega (3, n) rad/s,
+    index the bodies stepped), ``OBSERVATION`` (its width), ``OBSERVATION_BOUND`` (of
+    each value's magnitude) and ``observation(bank)``, its (OBSERVATION, n) rows.
+    """
+    if config.observation != 'sensors':
+        return ()
+    return tuple(sensor for sensor in sensors.SENSORS
+                 if not sensor.IMU and sensor.on(config.sim))
+
+
 def _observation_space(config):
     limit = np.array(config.sim.max_angular_velocity)
     if config.sim.gyro_active:
@@ -277,10 +298,11 @@ def _observation_space(config):
         # Unit vectors without noise; with it, no bound.
         force = np.inf if sim.accelerometer_active else 1.0
         field = np.inf if sim.magnetometer_active else 1.0
-        # With the motion capture on, its attitude (4 more values, zeros before the first).
-        mocap = 4 if sim.mocap_enabled else 0
+        # Then each sensor of its own that is on, its declared width and bound.
+        plug_ins = [[sensor.OBSERVATION_BOUND] * sensor.OBSERVATION
+                    for sensor in _plug_ins(config)]
         high = np.concatenate([[force] * 3, [field] * 3, limit,
-                               [1.0] * (config.action_size + 4 + mocap)]).astype(np.float32)
+                               [1.0] * (config.action_size + 4), *plug_ins]).astype(np.float32)
         return spaces.Box(-high, high, dtype=np.float32)
     high = np.concatenate([[2.0] * 3, limit, [1.0] * config.action_size]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
@@ -336,15 +358,16 @@ class _Fleet:
                 n, sim.magnetometer_noise_density, sim.magnetometer_bias, sim.magnetic_field)
             self.readings = np.zeros((6, n))
             self.field_norm = math.sqrt(sum(v * v for v in sim.magnetic_field)) or 1.0
+        # The sensors of their own (sensors.SENSORS) that are on, observed after the IMU's
+        # and the setpoint: ((module, its bank), ...), in the registry's order.
+        self.plug_ins = tuple((sensor, sensor.bank(n, sim)) for sensor in _plug_ins(config))
+        if config.observation == 'sensors':
             self.sensor_obs = np.zeros(
-                (n, SENSOR_OBSERVATION_SIZE + config.action_size - 3 + 4 * sim.mocap_enabled),
-                dtype=np.float32)
-        # The motion capture (sensors.mocap), observed with the sensors while it is on.
-        self.mocap = (sensors.mocap.bank(n, sim)
-                      if config.observation == 'sensors' and sim.mocap_enabled else None)
+                (n, SENSOR_OBSERVATION_SIZE + config.action_size - 3
+                 + sum(sensor.OBSERVATION for sensor, _ in self.plug_ins)), dtype=np.float32)
         # Noise seeds are drawn when some sensor is noisy.
         self.noisy = self.gyro is not None or (self.accelerometers is not None and (
-            sim.accelerometer_active or sim.magnetometer_active)) or self.mocap is not None
+            sim.accelerometer_active or sim.magnetometer_active)) or bool(self.plug_ins)
         self.turbulence = None
         if config.turbulence is not None:
             self.turbulence = profiles.TurbulenceBank(n, *config.turbulence, sim.step_size)
@@ -457,8 +480,8 @@ class _Fleet:
             q = self.orientation[:, index]
             self.readings[:3, index] = self.accelerometers.truth(q, None, None)
             self.readings[3:, index] = self.magnetometers.truth(q)
-        if self.mocap is not None:
-            self.mocap.reset(index, seeds)
+        for _, bank in self.plug_ins:
+            bank.reset(index, seeds)
         if self.turbulence is not None:
             self.turbulence.reset(index, turbulence_seed)
             self.turbulence_seed[index] = turbulence_seed
@@ -480,8 +503,10 @@ class _Fleet:
         a = self.config.action_size
         o[:, 9:9 + a] = self.obs[:, 6:6 + a]
         o[:, 9 + a:13 + a] = self.setpoint.T
-        if self.mocap is not None:
-            o[:, 13 + a:17 + a] = np.where(self.mocap.delivered, self.mocap.attitude, 0.0).T
+        start = 13 + a
+        for sensor, bank in self.plug_ins:
+            o[:, start:start + sensor.OBSERVATION] = sensor.observation(bank).T
+            start += sensor.OBSERVATION
         # Nothing non-finite leaves: a diverged vehicle observes zeros.
         o[~np.isfinite(o).all(axis=1)] = 0.0
         return o
@@ -520,8 +545,9 @@ class _Fleet:
             q = self.orientation[:, rows]
             self.readings[:3, rows] = self.accelerometers.measure(q, None, None, self.h, index)
             self.readings[3:, rows] = self.magnetometers.measure(q, self.h, index)
-        if self.mocap is not None:
-            self.mocap.sample(self.steps * self.config.sim.step_ns, self.orientation, index)
+        for _, bank in self.plug_ins:
+            bank.sample(self.steps * self.config.sim.step_ns, self.orientation, self.omega,
+                        index)
         if self.gyro is None:
             return
         rows = index if index.size < self.n else slice(None)

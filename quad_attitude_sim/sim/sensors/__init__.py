@@ -59,5 +59,8 @@ __all__ = ['ACCELEROMETER', 'Accelerometer', 'AccelerometerBank', 'Accelerometer
 # section, a rules._Section), and either IMU True (the IMU's sensors, sampled together on
 # published steps) or the form of a sensor of its own: model(params), a sensor of one body
 # whose sample(time_ns, orientation, angular_velocity) returns the reading of the step,
-# on(params), whether it is on, and for a node its topic (TOPIC, MESSAGE, FRAME, fill).
+# on(params), whether it is on, bank(n, params), N of them as rows (reset(index, seeds),
+# sample(time_ns, orientation, angular_velocity, index)), for the envs' observation its
+# OBSERVATION values a body, each within +-OBSERVATION_BOUND, as observation(bank)'s
+# (OBSERVATION, n) rows, and for a node its topic (TOPIC, MESSAGE, FRAME, fill).
 SENSORS = (gyro, accelerometer, magnetometer, mocap)

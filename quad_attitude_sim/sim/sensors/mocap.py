@@ -233,12 +233,13 @@ class MotionCaptureBank:
         for entry in self._queue:
             entry[1][np.isin(entry[1], index)] = -1
 
-    def sample(self, time_ns, q, index=None):
+    def sample(self, time_ns, q, omega=None, index=None):
         """
         Take one step's samples of bodies index (all: None) at times time_ns, attitudes q.
 
-        time_ns (n,) ns and q (4, n) are every body's; the samples in flight move one
-        step on for every body (a body not stepped is one about to be reset).
+        time_ns (n,) ns and q (4, n) are every body's (omega, the rates, is not read, as
+        in :meth:`MotionCapture.sample`); the samples in flight move one step on for
+        every body (a body not stepped is one about to be reset).
         """
         time_ns = np.broadcast_to(np.asarray(time_ns, dtype=np.int64), (self.n,))
         rows = np.arange(self.n) if index is None else np.asarray(index, dtype=np.int64)
@@ -286,6 +287,17 @@ def model(params):
 def bank(n, params):
     """Return the motion captures of n bodies for params (seed each with reset)."""
     return MotionCaptureBank(n, params)
+
+
+# Its observation in the environments' observation='sensors': the latest attitude
+# delivered, OBSERVATION values a body, each within +-OBSERVATION_BOUND.
+OBSERVATION = 4
+OBSERVATION_BOUND = 1.0
+
+
+def observation(bank):
+    """Return a bank's (4, n) latest attitudes [x, y, z, w] delivered, zeros before the first."""
+    return np.where(bank.delivered, bank.attitude, 0.0)
 
 
 def stamp_ns(reading):
