@@ -15,6 +15,7 @@ from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.sim import sensors
 from quad_attitude_sim.sim.params import ParameterError
 from test_kernel import check_block, DISTURBANCES, MODELS, same
+from test_controllers import assert_within_1e_9
 import yaml
 
 ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
@@ -219,14 +220,7 @@ def test_the_numpy_cascade_flies_on_the_estimate_as_the_kernel_within_1e_9():
     controllers.check(mine_config)
     mine = controllers.evaluate_block(mine_config, 0)
     assert not mine['controller_failed'].any()
-    for name in runs.FIGURES:
-        a, b = np.asarray(reference[name]), np.asarray(mine[name])
-        if a.dtype == bool:
-            assert np.array_equal(a, b), name
-            continue
-        finite = np.isfinite(a)
-        assert np.array_equal(finite, np.isfinite(b)), name
-        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+    assert_within_1e_9(reference, mine)
 
 
 def test_a_replayed_row_is_run_closed_loop_with_its_estimator(tmp_path):

@@ -44,6 +44,20 @@ def flying(document, target, **section):
     return dict(document, controller=dict(section, kind='python', target=target))
 
 
+def assert_within_1e_9(reference, mine):
+    """Assert every figure of table mine is reference's: flags equal, values within 1e-9."""
+    for name in runs.FIGURES:
+        a, b = np.asarray(reference[name]), np.asarray(mine[name])
+        if a.dtype == bool:
+            assert np.array_equal(a, b), name
+            continue
+        # NaN (a figure not reached) and -inf (a margin) must agree exactly.
+        finite = np.isfinite(a)
+        assert np.array_equal(finite, np.isfinite(b)), name
+        assert np.array_equal(a[~finite], b[~finite], equal_nan=True), name
+        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+
+
 @pytest.fixture(scope='module')
 def reference():
     return runs.evaluate(campaign.parse(MODELS), 0)
@@ -56,16 +70,7 @@ def test_the_numpy_cascade_flies_the_compiled_cascades_campaign_within_1e_9(refe
     controllers.check(config)
     mine = controllers.evaluate_block(config, 0)
     assert not mine['controller_failed'].any()
-    for name in runs.FIGURES:
-        a, b = np.asarray(reference[name]), np.asarray(mine[name])
-        if a.dtype == bool:
-            assert np.array_equal(a, b), name
-            continue
-        # NaN (a figure not reached) and -inf (a margin) must agree exactly.
-        finite = np.isfinite(a)
-        assert np.array_equal(finite, np.isfinite(b)), name
-        assert np.array_equal(a[~finite], b[~finite], equal_nan=True), name
-        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+    assert_within_1e_9(reference, mine)
     # The campaign flies every model and both outcomes, or the test would show little.
     assert reference['clamped'].any() or reference['saturation_time'].max() > 0.0
     assert 0 < reference['passed'].sum() < len(reference['passed'])

@@ -6,6 +6,7 @@ from quad_attitude_sim.campaign import config, offline, runner, runs
 from quad_attitude_sim.control import batch
 from quad_attitude_sim.sim.params import ParameterError
 from test_campaign_estimation import ESTIMATOR
+from test_controllers import assert_within_1e_9
 from test_kernel import DISTURBANCES, MODELS
 from test_motors import check_block, CRAZYFLIE, same
 
@@ -166,14 +167,7 @@ def test_a_numpy_controller_reads_the_stuck_gyro_on_the_ideal_plant_as_the_kerne
     controllers.check(mine)
     out = controllers.evaluate_block(mine, 0)
     assert not out['controller_failed'].any()
-    for name in runs.FIGURES:
-        a, b = np.asarray(reference[name]), np.asarray(out[name])
-        if a.dtype == bool:
-            assert np.array_equal(a, b), name
-            continue
-        finite = np.isfinite(a)
-        assert np.array_equal(finite, np.isfinite(b)), name
-        assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
+    assert_within_1e_9(reference, out)
     # The stuck axes act on these runs: without them the table is another.
     clean = runs.evaluate(config.parse({k: v for k, v in document.items() if k != 'faults'}),
                           0)
