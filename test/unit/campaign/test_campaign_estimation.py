@@ -14,8 +14,8 @@ from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.sim import sensors
 from quad_attitude_sim.sim.params import ParameterError
-from test_kernel import check_block, DISTURBANCES, MODELS, same
 from test_controllers import assert_within_1e_9
+from test_kernel import check_block, DISTURBANCES, MODELS, same
 import yaml
 
 ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
