@@ -14,7 +14,7 @@ from quad_attitude_sim.control.closed_loop import run_closed_loop
 from quad_attitude_sim.physics import quaternion
 from quad_attitude_sim.sim import sensors
 from quad_attitude_sim.sim.params import ParameterError
-from test_controllers import assert_within_1e_9
+from test_controllers import numpy_cascade_within_1e_9
 from test_kernel import check_block, DISTURBANCES, MODELS, same
 import yaml
 
@@ -214,13 +214,7 @@ def test_the_numpy_cascade_flies_on_the_estimate_as_the_kernel_within_1e_9():
     # cascade gets the estimate: the reference kernel's table within the numpy cascade's
     # own 1e-9 (test_controllers: numpy's sqrt and arctan2 an ulp or so off per sample).
     document = with_estimator(24, disturbance=DISTURBANCES['gust'])
-    reference = runs.evaluate(config.parse(document), 0)
-    mine_config = config.parse(dict(document, controller={
-        'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'}))
-    controllers.check(mine_config)
-    mine = controllers.evaluate_block(mine_config, 0)
-    assert not mine['controller_failed'].any()
-    assert_within_1e_9(reference, mine)
+    numpy_cascade_within_1e_9(document)
 
 
 def test_a_replayed_row_is_run_closed_loop_with_its_estimator(tmp_path):

@@ -58,6 +58,17 @@ def assert_within_1e_9(reference, mine):
         assert np.all(np.abs(a[finite] - b[finite]) <= 1e-9), (name, np.abs(a - b).max())
 
 
+def numpy_cascade_within_1e_9(document):
+    """Fly document's block 0 by the reference and by the numpy cascade; assert within 1e-9."""
+    reference = runs.evaluate(campaign.parse(document), 0)
+    config = campaign.parse(flying(document, CASCADE))
+    controllers.check(config)
+    mine = controllers.evaluate_block(config, 0)
+    assert not mine['controller_failed'].any()
+    assert_within_1e_9(reference, mine)
+    return reference
+
+
 @pytest.fixture(scope='module')
 def reference():
     return runs.evaluate(campaign.parse(MODELS), 0)

@@ -6,7 +6,7 @@ from quad_attitude_sim.campaign import config, offline, runner, runs
 from quad_attitude_sim.control import batch
 from quad_attitude_sim.sim.params import ParameterError
 from test_campaign_estimation import ESTIMATOR
-from test_controllers import assert_within_1e_9
+from test_controllers import numpy_cascade_within_1e_9
 from test_kernel import DISTURBANCES, MODELS
 from test_motors import check_block, CRAZYFLIE, same
 
@@ -157,17 +157,10 @@ def test_a_numpy_controller_reads_the_stuck_gyro_on_the_ideal_plant_as_the_kerne
     # Stuck axes only (a python controller is called at every sample), one model
     # combination: the numpy cascade's table is the reference kernel's within its own
     # 1e-9 (test_controllers: numpy's sqrt and arctan2 an ulp or so off per sample).
-    from quad_attitude_sim.campaign import controllers
     document = dict(IDEAL, inertia={'jx': 0.002, 'jy': 0.002, 'ratio': 0.9},
                     actuator_time_constant=0.0,
                     faults={k: v for k, v in SENSOR_FAULTS.items() if 'dropout' not in k})
-    reference = runs.evaluate(config.parse(document), 0)
-    mine = config.parse(dict(document, controller={
-        'kind': 'python', 'target': 'examples.numpy_cascade:NumpyCascade'}))
-    controllers.check(mine)
-    out = controllers.evaluate_block(mine, 0)
-    assert not out['controller_failed'].any()
-    assert_within_1e_9(reference, out)
+    reference = numpy_cascade_within_1e_9(document)
     # The stuck axes act on these runs: without them the table is another.
     clean = runs.evaluate(config.parse({k: v for k, v in document.items() if k != 'faults'}),
                           0)
