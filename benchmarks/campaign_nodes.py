@@ -21,12 +21,11 @@ load falls on all alike; each figure is the median. ``python -m benchmarks.campa
 
 import argparse
 import os
-import re
 import sys
 import time
 
-from .closed_loop import _rates, _wait, bench_lockstep, REPORT_PERIOD_S, START_TIMEOUT_S
-from .common import machine_load, program, stats
+from .closed_loop import bench_bounce, bench_lockstep
+from .common import machine_load, stats
 
 __all__ = ['CONFIG', 'TARGETS', 'run']
 
@@ -39,31 +38,6 @@ CLASS_KEY = 'node class campaign vehicle-steps / lockstep pair steps'
 PAIR_KEY = 'lockstep pair / imu bounce floor'
 TARGETS = ((COMMAND_KEY, '>=', 1.5), (CLASS_KEY, '>=', 3.0), (PAIR_KEY, '>=', 0.8))
 NODE_CLASS = 'quad_attitude_sim.ros.attitude_controller:AttitudeControllerNode'
-
-
-def bench_imu_bounce(domain, warmup_s, windows):
-    """Return round trips per second of two bare processes bouncing Imu / Vector3Stamped."""
-    from quad_attitude_sim.ros.testing import NodeProcess
-
-    def start(role):
-        return NodeProcess(command=program('bounce', role, '--imu', '--report-period',
-                                           repr(REPORT_PERIOD_S)), domain=domain)
-    pong = start('pong')
-    ping = start('ping')
-    try:
-        def marks():
-            return [(int(t), int(c)) for t, c in
-                    re.findall(r'^count (\d+) (\d+)$', ping.output(), re.MULTILINE)]
-        _wait(lambda: any(c > 0 for _, c in marks()), START_TIMEOUT_S, 'round trips',
-              (ping, pong))
-        time.sleep(warmup_s)
-        first = len(marks())
-        _wait(lambda: len(marks()) >= first + windows + 1, START_TIMEOUT_S + windows * 2,
-              'count reports', (ping, pong))
-        return _rates(marks()[first:first + windows + 1])
-    finally:
-        ping.stop()
-        pong.stop()
 
 
 def _config(kind, vehicles, duration):
@@ -106,7 +80,7 @@ def run(domain, mode='full'):
     config = CONFIG[mode]
     pair, floor, command, cls, overhead = [], [], [], [], []
     for i in range(config['repeats']):
-        floor += bench_imu_bounce(domain, config['warmup_s'], config['windows'])
+        floor += bench_bounce(domain, config['warmup_s'], config['windows'], imu=True)
         pair += bench_lockstep(domain, config['warmup_s'], config['windows'], 200 + i)
         rate, extra = bench_fleet('node', config['vehicles'], config['duration'])
         command.append(rate)

@@ -62,6 +62,29 @@ def _wait(predicate, timeout_s, what, processes, spin=None):
             spin()
 
 
+def diagnostics_rates(probe, marks, processes, windows, start_timeout_s, what):
+    """
+    Return the rates of windows[1] report windows after windows[0] s of warm-up.
+
+    marks: the (arrival ns, count) list the probe's diagnostics callback appends to; the
+    probe is spun until a nonzero count arrives (within start_timeout_s, else
+    RuntimeError naming what and the processes' output), through the warm-up, and until
+    the windows are in.
+    """
+    warmup_s, count = windows
+
+    def spin():
+        probe.executor.spin_once(timeout_sec=0.05)
+    _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, start_timeout_s, what, processes, spin)
+    deadline = time.monotonic() + warmup_s
+    while time.monotonic() < deadline:
+        spin()
+    first = len(marks)
+    _wait(lambda: len(marks) >= first + count + 1, START_TIMEOUT_S + count * 2,
+          'diagnostics', processes, spin)
+    return _rates(marks[first:first + count + 1])
+
+
 def bench_lockstep(domain, warmup_s, windows, index=0):
     """Return steps per second of the lockstep pair, from attitude_sim's diagnostics."""
     namespace = f'/bench_cl_{os.getpid()}_{index}'
@@ -83,27 +106,25 @@ def bench_lockstep(domain, warmup_s, windows, index=0):
     try:
         processes = (sim, controller)
 
-        def spin():
-            probe.executor.spin_once(timeout_sec=0.05)
-        _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, START_TIMEOUT_S,
-              'steps in attitude_sim diagnostics', processes, spin)
-        deadline = time.monotonic() + warmup_s
-        while time.monotonic() < deadline:
-            spin()
-        first = len(marks)
-        _wait(lambda: len(marks) >= first + windows + 1, START_TIMEOUT_S + windows * 2,
-              'diagnostics', processes, spin)
-        return _rates(marks[first:first + windows + 1])
+        return diagnostics_rates(probe, marks, processes, (warmup_s, windows),
+                                 START_TIMEOUT_S, 'steps in attitude_sim diagnostics')
     finally:
         controller.stop()
         sim.stop()
         probe.close()
 
 
-def bench_bounce(domain, warmup_s, windows):
-    """Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped."""
+def bench_bounce(domain, warmup_s, windows, imu=False):
+    """
+    Return round trips per second of two bare rclpy processes bouncing a Vector3Stamped.
+
+    imu: bounce a sensor_msgs/Imu out and a Vector3Stamped back instead (the campaign
+    nodes' floor: an IMU in, a torque out).
+    """
+    extra = ('--imu',) if imu else ()
+
     def start(role):
-        return NodeProcess(command=program('bounce', role, '--report-period',
+        return NodeProcess(command=program('bounce', role, *extra, '--report-period',
                                            repr(REPORT_PERIOD_S)), domain=domain)
     pong = start('pong')
     ping = start('ping')

@@ -21,7 +21,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from quad_attitude_sim.ros.testing import installed_config, NodeProcess, Probe
 
-from .closed_loop import _rates, _wait, bench_lockstep, START_TIMEOUT_S
+from .closed_loop import bench_lockstep, diagnostics_rates, START_TIMEOUT_S
 from .common import machine_load, stats, table_row
 
 __all__ = ['CONFIG', 'RATIO_KEY', 'run', 'table_lines', 'TARGETS']
@@ -57,17 +57,8 @@ def bench_fleet(domain, vehicles, warmup_s, windows, index=0):
     try:
         processes = (fleet, *controllers)
 
-        def spin():
-            probe.executor.spin_once(timeout_sec=0.05)
-        _wait(lambda: len(marks) >= 2 and marks[-1][1] > 0, START_TIMEOUT_S * 2,
-              'steps in fleet_sim diagnostics', processes, spin)
-        deadline = time.monotonic() + warmup_s
-        while time.monotonic() < deadline:
-            spin()
-        first = len(marks)
-        _wait(lambda: len(marks) >= first + windows + 1, START_TIMEOUT_S + windows * 2,
-              'diagnostics', processes, spin)
-        return _rates(marks[first:first + windows + 1])
+        return diagnostics_rates(probe, marks, processes, (warmup_s, windows),
+                                 START_TIMEOUT_S * 2, 'steps in fleet_sim diagnostics')
     finally:
         for p in controllers:
             p.stop()
