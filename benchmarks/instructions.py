@@ -5,10 +5,10 @@ Run with ``python3 -m benchmarks.instructions [--against REV] [--only CASE ...]`
 shell with this tree's package sourced; it needs valgrind (Debian's package).
 
 Why counts: on these shared 2-core machines the same code times up to 1.7 x apart from
-one process to the next (a process lands in a fast or a slow mode and stays there), so
-the medians of three timed rounds cannot tell 5 % apart. callgrind counts the
+one process to the next (a process runs in a fast or a slow mode, now and then changing
+midway), so the medians of three timed rounds cannot tell 5 % apart. callgrind counts the
 instructions a process executes, which do not depend on the load or on the mode: two
-runs of the same workload give the same count to well under 0.1 %.
+runs of the same case have given counts within 0.3 % of each other here.
 
 How: each case (:data:`CASES`) is one repeated call, :meth:`Simulator.step`, the compiled
 plant step, an env ``step()``, the single-body RK4. ``benchmarks/programs/count_workload.py``

@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 
 from benchmarks import bench, common
 from benchmarks import campaign as bench_campaign, closed_loop as bench_closed_loop
@@ -158,3 +159,11 @@ def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps()
     # say the node went from step 1 to step 10 meanwhile.
     arrivals = [(10, 1 * step), (20, 2 * step), (70, 7 * step), (100, 10 * step)]
     assert common.steps_between(arrivals, 15, 100) == (10 - 1, 3)
+
+
+@pytest.mark.skipif(shutil.which('valgrind') is None, reason='benchmarks.instructions needs valgrind')
+def test_instructions_counts_one_call_of_this_tree():
+    from benchmarks import instructions
+    # One body's RK4 step in plain floats: some 2e4 instructions (the set-up, 1e9, cancels).
+    one = instructions.per_call(instructions.ROOT, 'rk4_step:project', 1000)
+    assert 5e3 < one < 1e5
