@@ -161,7 +161,8 @@ def test_free_run_count_comes_from_stamps_so_missed_messages_do_not_hide_steps()
     assert common.steps_between(arrivals, 15, 100) == (10 - 1, 3)
 
 
-@pytest.mark.skipif(shutil.which('valgrind') is None, reason='benchmarks.instructions needs valgrind')
+@pytest.mark.skipif(shutil.which('valgrind') is None,
+                    reason='benchmarks.instructions needs valgrind')
 def test_instructions_counts_one_call_of_this_tree():
     from benchmarks import instructions
     # One body's RK4 step in plain floats: some 2e4 instructions (the set-up, 1e9, cancels).
