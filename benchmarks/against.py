@@ -15,6 +15,8 @@ times (``_us``, ``_ns``, ``ns_per``, seconds) are better lower, rates (``per_s``
 ``WORSE`` marks a figure more than ``--tolerance`` (5 % by default) worse than the base.
 The floors and the plain baselines the reports carry (numpy, plain float) are compared
 too: they ran the same code in both trees, so their spread is the sitting's noise.
+When that noise is larger than the tolerance, :mod:`.instructions` counts the work per
+call of the same workloads in both trees (callgrind), which the load does not move.
 """
 
 import argparse
