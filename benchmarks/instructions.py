@@ -13,20 +13,24 @@ runs of the same case have given counts within 0.3 % of each other here.
 How: each case (:data:`CASES`) is one repeated call, :meth:`Simulator.step`, the compiled
 plant step, an env ``step()``, the single-body RK4. ``benchmarks/programs/count_workload.py``
 sets it up through the measured tree's own ``benchmarks`` helpers (so each tree runs its
-own API) and repeats it. Every case runs three times under callgrind in that tree's
-sourced install: once to warm (numba's cache keeps a separate entry for the CPU that
-valgrind presents, compiled on first use), once with no repetitions, once with ``REPS``;
-the difference over ``REPS`` is the instructions of one call. OpenBLAS runs one thread
-and the hash seed is fixed, so nothing else adds instructions.
+own API) and repeats it, in that tree's sourced install: once natively to warm, then
+under callgrind with no repetitions and with ``REPS``; the difference over ``REPS`` is
+the instructions of one call. valgrind presents an older CPU than the host's (here
+haswell for znver3), and numba's cache keys its entries by CPU, so every run is given
+that CPU (``NUMBA_CPU_NAME``, ``NUMBA_CPU_FEATURES``, read once under valgrind): the
+warm-up compiles for it natively, at native speed, and the counted runs load it. OpenBLAS
+runs one thread and the hash seed is fixed, so nothing else adds instructions.
 
 Counts are not times (a cache miss or a vectorised loop costs what an instruction count
 does not show), and numba's code under valgrind is compiled for the CPU valgrind presents
-(no AVX-512), the same for both trees. They say whether a tree does more work per call; a
+(see above), the same for both trees. They say whether a tree does more work per call; a
 timed figure that moved while its count did not moved with the machine.
 """
 
 import argparse
+import ast
 import concurrent.futures
+import functools
 import glob
 import os
 import shutil
@@ -56,21 +60,43 @@ CASES = (
     ('vector env step:all', 5),
     ('AttitudeEnv step:single', 2000),
 )
-# The cases whose first run may compile (numba): they get a warm-up run.
-COMPILED = ('plant_rows', 'vector env step', 'AttitudeEnv step')
 ENVIRONMENT = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'PYTHONHASHSEED': '0'}
 
 
-def count(tree, case, reps):
-    """Return the instructions callgrind counts for case with reps repetitions in tree."""
+# Prints numba's target under valgrind: (triple, CPU name, features).
+_TARGET = ('from numba.core.registry import cpu_target; '
+           'print(repr(cpu_target.target_context.codegen().magic_tuple()))')
+
+
+def valgrind_target():
+    """Return {NUMBA_CPU_NAME, NUMBA_CPU_FEATURES}: the CPU numba sees under valgrind."""
+    # --trace-children: the venv's python3 may exec the interpreter again.
+    done = subprocess.run(['valgrind', '--tool=none', '--trace-children=yes',
+                           '--log-file=/dev/null', sys.executable, '-c', _TARGET],
+                          capture_output=True, text=True, check=True)
+    _, name, features = ast.literal_eval(done.stdout.strip().splitlines()[-1])
+    return {'NUMBA_CPU_NAME': name, 'NUMBA_CPU_FEATURES': features}
+
+
+def count(tree, case, reps, valgrind=True):
+    """
+    Return the instructions callgrind counts for case with reps repetitions in tree.
+
+    valgrind False: run it natively instead (the warm-up) and return None.
+    """
     with tempfile.TemporaryDirectory() as scratch:
         log = os.path.join(scratch, 'log.%p')
-        command = ('source install/setup.bash > /dev/null 2>&1 && exec valgrind --tool=callgrind '
-                   f'--trace-children=yes --callgrind-out-file=/dev/null --log-file={log} '
+        tool = (f'valgrind --tool=callgrind --trace-children=yes --callgrind-out-file=/dev/null '
+                f'--log-file={log} ' if valgrind else '')
+        command = (f'source install/setup.bash > /dev/null 2>&1 && exec {tool}'
                    f'"$(command -v python3)" {program_path("count_workload")} "$CASE" {reps}')
-        # --trace-children: the venv's python3 may exec the interpreter again.
         done = subprocess.run(['bash', '-c', command], cwd=tree, capture_output=True, text=True,
-                              env={**os.environ, **ENVIRONMENT, 'CASE': case})
+                              env={**os.environ, **ENVIRONMENT, **_target(), 'CASE': case})
+        if not valgrind:
+            if done.returncode:
+                raise RuntimeError(f'{case} in {tree}: exit {done.returncode}\n'
+                                   f'{done.stderr[-2000:]}')
+            return None
         if done.returncode:
             raise RuntimeError(f'{case} in {tree}: exit {done.returncode}\n{done.stderr[-2000:]}')
         counts = []
@@ -84,10 +110,14 @@ def count(tree, case, reps):
         return max(counts)
 
 
+@functools.lru_cache(maxsize=None)
+def _target():
+    return valgrind_target()
+
+
 def per_call(tree, case, reps):
     """Return the instructions of one repetition of case in tree (warm, then 0 and reps)."""
-    if case.startswith(COMPILED):
-        count(tree, case, 0)
+    count(tree, case, 0, valgrind=False)
     return (count(tree, case, reps) - count(tree, case, 0)) / reps
 
 
@@ -112,6 +142,7 @@ def main(argv=None):
         header += f' {options.against:>12} {"this/base":>9}  verdict'
     print(header, flush=True)
     trees = (ROOT, base) if base else (ROOT,)
+    _target()
     pool = concurrent.futures.ThreadPoolExecutor(options.jobs)
     futures = {(tree, name): pool.submit(per_call, tree, name, reps)
                for name, reps in cases for tree in trees}
