@@ -57,14 +57,14 @@ def same(a, b):
         math.isnan(a) and math.isnan(b))
 
 
-def check_block(document):
-    """Evaluate a block in the kernel and replay each run offline; every figure equal."""
+def check_block(document, names=FIGURES):
+    """Evaluate block 0 in the kernel and replay each run offline; every figure equal."""
     c = config.parse(document)
     out = runs.evaluate(c, 0)
     for j in range(len(out['index'])):
         row = {k: v[j] for k, v in out.items()}
         _, figures = replay.replay(c, row)
-        for name in FIGURES:
+        for name in names:
             assert same(figures[name], row[name]), (j, name, figures[name], row[name])
     return c, out
 

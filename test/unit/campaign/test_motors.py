@@ -1,6 +1,5 @@
 """The rotors and the faults in the campaign kernel against the offline loop, bit for bit."""
 
-import math
 import os
 
 import numpy as np
@@ -11,6 +10,7 @@ from quad_attitude_sim.cli import study
 from quad_attitude_sim.control import metrics
 from quad_attitude_sim.ros import scenario
 from quad_attitude_sim.sim.params import ParameterError
+from test_kernel import check_block as kernel_check_block, same
 
 FIGURES = metrics.FIELDS + ('diverged', 'clamped', 'passed', 'margin')
 SHIPPED = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'config',
@@ -52,22 +52,9 @@ CRAZYFLIE = {
 }
 
 
-def same(a, b):
-    a, b = float(a), float(b)
-    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b) or (
-        math.isnan(a) and math.isnan(b))
-
-
 def check_block(document):
-    """Evaluate block 0 in the kernel and replay each run offline; every figure equal."""
-    c = config.parse(document)
-    out = runs.evaluate(c, 0)
-    for j in range(len(out['index'])):
-        row = {k: v[j] for k, v in out.items()}
-        run, figures = offline.replay(c, row)
-        for name in FIGURES:
-            assert same(figures[name], row[name]), (j, name, figures[name], row[name])
-    return c, out
+    """test_kernel.check_block over the figures with the rotors' margin."""
+    return kernel_check_block(document, FIGURES)
 
 
 def test_every_run_with_rotors_and_faults_is_bit_for_bit_its_offline_closed_loop():
