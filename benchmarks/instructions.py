@@ -8,7 +8,9 @@ Why counts: on these shared 2-core machines the same code times up to 1.7 x apar
 one process to the next (a process runs in a fast or a slow mode, now and then changing
 midway), so the medians of three timed rounds cannot tell 5 % apart. callgrind counts the
 instructions a process executes, which do not depend on the load or on the mode: two
-runs of the same case have given counts within 0.3 % of each other here.
+counts of the same interpreted case (``Simulator.step``, ``rk4_step``) have agreed within
+0.3 % here, of an array case (the compiled plant step, the envs) within 4 % (the arrays'
+alignment moves the vector loops' ends, and numpy's), so ``--counts 3`` compares medians.
 
 How: each case (:data:`CASES`) is one repeated call, :meth:`Simulator.step`, the compiled
 plant step, an env ``step()``, the single-body RK4. ``benchmarks/programs/count_workload.py``
@@ -34,6 +36,7 @@ import functools
 import glob
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -126,6 +129,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--against', metavar='REV', help='the base commit (e.g. 896c0d7)')
     parser.add_argument('--only', nargs='+', metavar='CASE', help='case names, or prefixes')
+    parser.add_argument('--counts', type=int, default=1,
+                        help='counts of each case in each tree: the median is compared, '
+                             'the spread (max / min - 1) printed')
     parser.add_argument('--tolerance', type=float, default=0.05)
     parser.add_argument('--jobs', type=int, default=os.cpu_count(),
                         help='callgrind runs at once (counts do not depend on the load)')
@@ -137,30 +143,35 @@ def main(argv=None):
              if not options.only or any(name.startswith(o) for o in options.only)]
     base = prepare(options.against) if options.against else None
     width = max(len(name) for name, _ in CASES)
-    header = f'{"case":<{width}} {"this tree":>12}'
+    header = f'{"case":<{width}} {"this tree":>12} {"spread":>7}'
     if base:
-        header += f' {options.against:>12} {"this/base":>9}  verdict'
+        header += f' {options.against:>12} {"spread":>7} {"this/base":>9}  verdict'
     print(header, flush=True)
     trees = (ROOT, base) if base else (ROOT,)
     _target()
     pool = concurrent.futures.ThreadPoolExecutor(options.jobs)
-    futures = {(tree, name): pool.submit(per_call, tree, name, reps)
-               for name, reps in cases for tree in trees}
+    futures = {(tree, name, k): pool.submit(per_call, tree, name, reps)
+               for k in range(options.counts) for name, reps in cases for tree in trees}
+
+    def counted(tree, name):
+        values = [futures[tree, name, k].result() for k in range(options.counts)]
+        return statistics.median(values), max(values) / min(values) - 1.0
     worse = 0
     for name, reps in cases:
-        ours = futures[ROOT, name].result()
-        line = f'{name:<{width}} {ours:>12.0f}'
+        ours, spread = counted(ROOT, name)
+        line = f'{name:<{width}} {ours:>12.0f} {spread:>7.1%}'
         if base:
-            theirs = futures[base, name].result()
+            theirs, base_spread = counted(base, name)
             ratio = ours / theirs
             verdict = ('WORSE' if ratio > 1 + options.tolerance else
                        'better' if ratio < 1 - options.tolerance else 'same')
             worse += verdict == 'WORSE'
-            line += f' {theirs:>12.0f} {ratio:>9.3f}  {verdict}'
+            line += f' {theirs:>12.0f} {base_spread:>7.1%} {ratio:>9.3f}  {verdict}'
         print(line, flush=True)
     if base:
         print(f'{len(cases)} cases, {worse} with more than {options.tolerance:.0%} more '
-              f'instructions per call than {options.against}')
+              f'instructions per call than {options.against} (median of {options.counts} '
+              'counts each)')
     return 0
 
 
