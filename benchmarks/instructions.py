@@ -10,7 +10,8 @@ midway), so the medians of three timed rounds cannot tell 5 % apart. callgrind c
 instructions a process executes, which do not depend on the load or on the mode: two
 counts of the same interpreted case (``Simulator.step``, ``rk4_step``) have agreed within
 0.3 % here, of an array case (the compiled plant step, the envs) within 4 % (the arrays'
-alignment moves the vector loops' ends, and numpy's), so ``--counts 3`` compares medians.
+alignment moves the vector loops' ends, and numpy's: :func:`per_call`), so ``--counts 3``
+compares medians of counts with three alignments.
 
 How: each case (:data:`CASES`) is one repeated call, :meth:`Simulator.step`, the compiled
 plant step, an env ``step()``, the single-body RK4. ``benchmarks/programs/count_workload.py``
@@ -81,11 +82,12 @@ def valgrind_target():
     return {'NUMBA_CPU_NAME': name, 'NUMBA_CPU_FEATURES': features}
 
 
-def count(tree, case, reps, valgrind=True):
+def count(tree, case, reps, valgrind=True, pad=0):
     """
     Return the instructions callgrind counts for case with reps repetitions in tree.
 
-    valgrind False: run it natively instead (the warm-up) and return None.
+    valgrind False: run it natively instead (the warm-up) and return None. pad: see
+    :func:`per_call`.
     """
     with tempfile.TemporaryDirectory() as scratch:
         log = os.path.join(scratch, 'log.%p')
@@ -94,7 +96,8 @@ def count(tree, case, reps, valgrind=True):
         command = (f'source install/setup.bash > /dev/null 2>&1 && exec {tool}'
                    f'"$(command -v python3)" {program_path("count_workload")} "$CASE" {reps}')
         done = subprocess.run(['bash', '-c', command], cwd=tree, capture_output=True, text=True,
-                              env={**os.environ, **ENVIRONMENT, **_target(), 'CASE': case})
+                              env={**os.environ, **ENVIRONMENT, **_target(), 'CASE': case,
+                                   'COUNT_PAD': 'x' * pad})
         if not valgrind:
             if done.returncode:
                 raise RuntimeError(f'{case} in {tree}: exit {done.returncode}\n'
@@ -118,10 +121,17 @@ def _target():
     return valgrind_target()
 
 
-def per_call(tree, case, reps):
-    """Return the instructions of one repetition of case in tree (warm, then 0 and reps)."""
-    count(tree, case, 0, valgrind=False)
-    return (count(tree, case, reps) - count(tree, case, 0)) / reps
+def per_call(tree, case, reps, pad=0):
+    """
+    Return the instructions of one repetition of case in tree (warm, then 0 and reps).
+
+    pad: the length of a padding variable in the runs' environment. valgrind lays a
+    process out the same way every time, so a count repeats exactly; the environment's
+    size moves the heap, and with it the arrays' alignment, which moves the ends of the
+    vector loops (and numpy's): counts with other pads sample that.
+    """
+    count(tree, case, 0, valgrind=False, pad=pad)
+    return (count(tree, case, reps, pad=pad) - count(tree, case, 0, pad=pad)) / reps
 
 
 def main(argv=None):
@@ -150,7 +160,8 @@ def main(argv=None):
     trees = (ROOT, base) if base else (ROOT,)
     _target()
     pool = concurrent.futures.ThreadPoolExecutor(options.jobs)
-    futures = {(tree, name, k): pool.submit(per_call, tree, name, reps)
+    # Count k runs with a pad of 40 k bytes (per_call): k = 0 is the plain count.
+    futures = {(tree, name, k): pool.submit(per_call, tree, name, reps, 40 * k)
                for k in range(options.counts) for name, reps in cases for tree in trees}
 
     def counted(tree, name):
