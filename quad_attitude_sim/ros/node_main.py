@@ -19,7 +19,7 @@ import signal
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 
@@ -62,11 +62,20 @@ def spin(node, kind=None):
     """
     kind = kind or executor_kind()
     if kind == 'single':
-        rclpy.spin(node)
+        executor = _executor_while_up(node.context, SingleThreadedExecutor)
+        if executor is None:
+            return
+        try:
+            executor.add_node(node)
+            executor.spin()
+        finally:
+            executor.shutdown()
         return
     from rclpy.experimental import EventsExecutor
     from rclpy.task import Future
-    executor = EventsExecutor(context=node.context)
+    executor = _executor_while_up(node.context, EventsExecutor)
+    if executor is None:
+        return
     try:
         executor.add_node(node)
         never = Future()
@@ -74,6 +83,22 @@ def spin(node, kind=None):
             executor.spin_until_future_complete(never, timeout_sec=EVENTS_SPIN_SLICE_S)
     finally:
         executor.shutdown()
+
+
+def _executor_while_up(context, kind):
+    """
+    Return kind(context=context) built with SIGINT and SIGTERM held, or None if it is down.
+
+    A signal during the node's construction shuts the context down before the spin. An
+    executor built on a context that is down raises half-way through its __init__, and its
+    __del__ then prints a traceback at exit (rclpy 7.1.6); held, a signal is served once
+    the executor exists, and wakes it.
+    """
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        return kind(context=context) if context.ok() else None
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 def _missing_params_file(argv):

@@ -477,6 +477,9 @@ def test_a_peer_killed_with_sigkill_does_not_disturb_the_node(watcher, namespace
         assert w.spin_until(lambda: w.applied == (0.001, 0.0, 0.0), 5)
         peer.kill()
         peer.wait()
+        # The probe did not spin while the peer died: up to QOS's depth (10) of the node's
+        # messages wait for it, to arrive at once with older stamps. Sample after them.
+        spin_for(w.executor, 0.2)
         w.sampling = True
         spin_for(w.executor, 1.5)
         w.probe.send_torque(0.0, 0.002, 0.0)
