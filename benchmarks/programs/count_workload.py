@@ -24,8 +24,10 @@ ENV_N = 4096
 KERNEL_N = 10_000
 
 
-def _simulator(changes, torque):
-    from benchmarks.step import make_simulator
+def _simulator(name):
+    """Return Simulator.step of the timed bench's variant name (``step.VARIANTS``)."""
+    from benchmarks.step import make_simulator, VARIANTS
+    changes, torque = next((c, t) for n, c, t in VARIANTS if n == name)
     sim = make_simulator(changes)
     sim.reset()
     sim.command_torque(torque)
@@ -82,12 +84,9 @@ def _rotors_simulator(motors):
 
 def workload(case):
     """Return the zero-argument callable of one repetition of case (see CASES)."""
-    from benchmarks.common import TORQUE
-    simulators = {'ideal': {}, 'lag': {'actuator_time_constant': 0.02},
-                  'tensor': {'inertia_products': [1e-4, 0.0, 0.0]}, 'torque_free': {}}
     kind, _, name = case.partition(':')
     if kind == 'Simulator.step':
-        return _simulator(simulators[name], (0.0,) * 3 if name == 'torque_free' else TORQUE)
+        return _simulator(name)
     if kind == 'Simulator.step rotors bench':
         return _rotors_simulator(name == 'motors')
     if kind == 'plant_rows':
